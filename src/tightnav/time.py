@@ -13,6 +13,7 @@ System time relations (nominal, without the broadcast sub-nanosecond offsets):
 from __future__ import annotations
 
 import datetime as _dt
+
 import numpy as np
 
 SECONDS_PER_WEEK = 604_800.0
@@ -74,13 +75,17 @@ def calendar_to_gps_seconds(
     minute: np.ndarray | int = 0,
     second: np.ndarray | float = 0.0,
 ) -> np.ndarray | float:
-    """Seconds since the GPS epoch for a calendar date given in the same time scale (no leap seconds).
+    """Seconds since the GPS epoch of a calendar date in the same time scale (no leap seconds).
 
     Vectorised over array arguments. Two-digit years (RINEX 2) must be expanded by the caller.
     """
     days = _days_from_civil(year, month, day) - _GPS_EPOCH_DAYS_1970
-    out = (days * SECONDS_PER_DAY + np.asarray(hour, dtype=np.float64) * 3600.0
-           + np.asarray(minute, dtype=np.float64) * 60.0 + np.asarray(second, dtype=np.float64))
+    out = (
+        days * SECONDS_PER_DAY
+        + np.asarray(hour, dtype=np.float64) * 3600.0
+        + np.asarray(minute, dtype=np.float64) * 60.0
+        + np.asarray(second, dtype=np.float64)
+    )
     return float(out) if np.ndim(out) == 0 else out
 
 
@@ -94,15 +99,27 @@ def gps_seconds_to_calendar(t_gps_s: float) -> tuple[int, int, int, int, int, fl
 
 def gps_seconds(week: np.ndarray | int, tow_s: np.ndarray | float) -> np.ndarray | float:
     """Seconds since the GPS epoch from GPS week and time of week."""
-    out = np.asarray(week, dtype=np.float64) * SECONDS_PER_WEEK + np.asarray(tow_s, dtype=np.float64)
+    w = np.asarray(week, dtype=np.float64)
+    out = w * SECONDS_PER_WEEK + np.asarray(tow_s, dtype=np.float64)
     return float(out) if np.ndim(out) == 0 else out
 
 
 def week_tow(t_gps_s: np.ndarray | float) -> tuple[np.ndarray | int, np.ndarray | float]:
-    """GPS week and time of week (s) from seconds since the GPS epoch."""
+    """GPS week and time of week (s) from seconds since the GPS epoch.
+
+    The time of week is always in ``[0, 604800)``; times before the epoch give negative weeks.
+    Returns ``(int, float)`` for a scalar, ``(int64 array, float array)`` otherwise.
+    """
     t = np.asarray(t_gps_s, dtype=np.float64)
     week = np.floor(t / SECONDS_PER_WEEK)
     tow = t - week * SECONDS_PER_WEEK
+    # guard against the division rounding across a week boundary: keep 0 <= tow < 1 week
+    neg = tow < 0.0
+    week = np.where(neg, week - 1.0, week)
+    tow = np.where(neg, tow + SECONDS_PER_WEEK, tow)
+    over = tow >= SECONDS_PER_WEEK
+    week = np.where(over, week + 1.0, week)
+    tow = np.where(over, tow - SECONDS_PER_WEEK, tow)
     if np.ndim(t) == 0:
         return int(week), float(tow)
     return week.astype(np.int64), tow
