@@ -14,7 +14,8 @@ from .constants import WGS84_A_M, WGS84_E2
 def radii_of_curvature(L_b: np.ndarray | float) -> tuple[np.ndarray | float, np.ndarray | float]:
     """Meridian (R_N) and transverse (R_E) radii of curvature (m) at geodetic latitude ``L_b``.
 
-    Groves (2.105)/(2.106): R_N = R_0 (1 − e²) / (1 − e² sin²L)^{3/2}, R_E = R_0 / sqrt(1 − e² sin²L).
+    Groves (2.105)/(2.106): R_N = R_0 (1 − e²) / (1 − e² sin²L)^{3/2},
+    R_E = R_0 / sqrt(1 − e² sin²L).
     """
     s2 = np.sin(L_b) ** 2
     den = 1.0 - WGS84_E2 * s2
@@ -29,8 +30,9 @@ def geocentric_radius(L_b: np.ndarray | float) -> np.ndarray | float:
     return R_E * np.sqrt(np.cos(L_b) ** 2 + (1.0 - WGS84_E2) ** 2 * np.sin(L_b) ** 2)
 
 
-def geodetic_to_ecef(L_b: np.ndarray | float, lambda_b: np.ndarray | float,
-                     h_b: np.ndarray | float) -> np.ndarray:
+def geodetic_to_ecef(
+    L_b: np.ndarray | float, lambda_b: np.ndarray | float, h_b: np.ndarray | float
+) -> np.ndarray:
     """ECEF position r_eb_e (m) from latitude, longitude (rad) and ellipsoidal height (m).
 
     Returns shape (3,) for scalars or (N, 3) for arrays.
@@ -46,8 +48,9 @@ def geodetic_to_ecef(L_b: np.ndarray | float, lambda_b: np.ndarray | float,
     return np.stack([x, y, z], axis=-1)
 
 
-def ecef_to_geodetic(r_eb_e: np.ndarray) -> tuple[np.ndarray | float, np.ndarray | float,
-                                                  np.ndarray | float]:
+def ecef_to_geodetic(
+    r_eb_e: np.ndarray,
+) -> tuple[np.ndarray | float, np.ndarray | float, np.ndarray | float]:
     """Latitude, longitude (rad) and ellipsoidal height (m) from ECEF position(s).
 
     Accurate to well below a micrometre from the Earth's surface to GNSS orbit, poles included.
@@ -94,24 +97,46 @@ def C_e_enu(L_b: np.ndarray | float, lambda_b: np.ndarray | float) -> np.ndarray
     return np.stack([C[..., 1, :], C[..., 0, :], -C[..., 2, :]], axis=-2)
 
 
-def ecef_to_enu(d_e: np.ndarray, L_b: float, lambda_b: float) -> np.ndarray:
-    """Resolve ECEF vector(s) ``d_e`` (…, 3) in the local ENU frame at (L_b, lambda_b)."""
-    return np.asarray(d_e, dtype=np.float64) @ C_e_enu(L_b, lambda_b).T
+def _apply(C: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """``C @ d`` for C (…, 3, 3) and vectors d (…, 3), broadcasting the leading axes."""
+    return np.einsum("...ij,...j->...i", C, np.asarray(d, dtype=np.float64))
 
 
-def enu_to_ecef(d_enu: np.ndarray, L_b: float, lambda_b: float) -> np.ndarray:
-    """Resolve local ENU vector(s) (…, 3) at (L_b, lambda_b) in ECEF axes."""
-    return np.asarray(d_enu, dtype=np.float64) @ C_e_enu(L_b, lambda_b)
+def _apply_t(C: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """``C^T @ d`` for C (…, 3, 3) and vectors d (…, 3), broadcasting the leading axes."""
+    return np.einsum("...ji,...j->...i", C, np.asarray(d, dtype=np.float64))
 
 
-def ecef_to_ned(d_e: np.ndarray, L_b: float, lambda_b: float) -> np.ndarray:
-    """Resolve ECEF vector(s) (…, 3) in the local NED frame at (L_b, lambda_b)."""
-    return np.asarray(d_e, dtype=np.float64) @ C_e_n(L_b, lambda_b).T
+def ecef_to_enu(
+    d_e: np.ndarray, L_b: np.ndarray | float, lambda_b: np.ndarray | float
+) -> np.ndarray:
+    """Resolve ECEF vector(s) ``d_e`` (…, 3) in the local ENU frame at (L_b, lambda_b) (rad).
+
+    ``L_b``/``lambda_b`` are one point (scalars) or one per vector (shape …); the unit of
+    ``d_e`` is kept.
+    """
+    return _apply(C_e_enu(L_b, lambda_b), d_e)
 
 
-def ned_to_ecef(d_n: np.ndarray, L_b: float, lambda_b: float) -> np.ndarray:
-    """Resolve local NED vector(s) (…, 3) at (L_b, lambda_b) in ECEF axes."""
-    return np.asarray(d_n, dtype=np.float64) @ C_e_n(L_b, lambda_b)
+def enu_to_ecef(
+    d_enu: np.ndarray, L_b: np.ndarray | float, lambda_b: np.ndarray | float
+) -> np.ndarray:
+    """Resolve local ENU vector(s) (…, 3) at (L_b, lambda_b) (rad) in ECEF axes."""
+    return _apply_t(C_e_enu(L_b, lambda_b), d_enu)
+
+
+def ecef_to_ned(
+    d_e: np.ndarray, L_b: np.ndarray | float, lambda_b: np.ndarray | float
+) -> np.ndarray:
+    """Resolve ECEF vector(s) (…, 3) in the local NED frame at (L_b, lambda_b) (rad)."""
+    return _apply(C_e_n(L_b, lambda_b), d_e)
+
+
+def ned_to_ecef(
+    d_n: np.ndarray, L_b: np.ndarray | float, lambda_b: np.ndarray | float
+) -> np.ndarray:
+    """Resolve local NED vector(s) (…, 3) at (L_b, lambda_b) (rad) in ECEF axes."""
+    return _apply_t(C_e_n(L_b, lambda_b), d_n)
 
 
 def elevation_azimuth(r_ea_e: np.ndarray, r_ej_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
