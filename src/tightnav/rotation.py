@@ -187,7 +187,7 @@ def dcm_to_euler321(
 ) -> tuple[np.ndarray | float, np.ndarray | float, np.ndarray | float]:
     """Euler 321 angles ``(roll, pitch, yaw)`` (rad) of ``C_b_n`` (..., 3, 3).
 
-    Inverse of :func:`euler321_to_dcm`: roll and yaw in ``(-pi, pi]``, pitch in
+    Inverse of :func:`euler321_to_dcm`: roll and yaw in ``[-pi, pi]``, pitch in
     ``[-pi/2, pi/2]``. At gimbal lock (``cos(pitch) < 1e-12``) roll is set to 0 and yaw
     carries the whole rotation about the vertical, so the angles still reproduce ``C_b_n``.
     Returns floats for a single matrix, arrays otherwise.
@@ -230,7 +230,7 @@ def dcm_to_euler312(
     """Euler 312 angles ``(roll, pitch, yaw)`` (rad) of ``C_b_n`` (..., 3, 3).
 
     Inverse of :func:`euler312_to_dcm`: roll (about x, the middle rotation) in
-    ``[-pi/2, pi/2]``, pitch and yaw in ``(-pi, pi]``. At gimbal lock (``cos(roll) < 1e-12``)
+    ``[-pi/2, pi/2]``, pitch and yaw in ``[-pi, pi]``. At gimbal lock (``cos(roll) < 1e-12``)
     pitch is set to 0 and yaw carries the rotation. Floats for a single matrix.
     """
     C = _mat3(C_b_n)
