@@ -601,3 +601,82 @@ def test_spirent_static_count_mismatch_is_reported(shared_data: Path):
     assert sum(len(v) for v in d.sats.values()) == 65
     assert any("fewer satellite records than declared" in w for w in d.warnings)
     assert d.header.glonass_slots["R10"] == -7 and len(d.header.glonass_slots) == 26
+
+
+def test_v2_observation_types_redefined_by_event(tmp_path: Path):
+    """A flag-4 event carrying '# / TYPES OF OBSERV' changes the record layout from there on."""
+    text = _v2_header("G", types=["C1", "L1"])
+    text += "\n".join(_v2_epoch_lines((2005, 4, 2, 0, 0, 0.0), 0, ["G01"]))
+    text += "\n" + _field(20000000.001, 0, 0) + _field(100000000.002, 0, 0) + "\n"
+    text += "                            4  1\n"
+    text += _hline("     3    C1    S1    L1", "# / TYPES OF OBSERV") + "\n"
+    text += "\n".join(_v2_epoch_lines((2005, 4, 2, 0, 0, 30.0), 0, ["G01"]))
+    text += "\n" + _field(20000000.003, 0, 0) + _field(45.25, 0, 0) + _field(100000000.004, 0, 0)
+    text += "\n"
+    p = tmp_path / "redef.05o"
+    p.write_text(text)
+    d = read_obs(p)
+    assert d.header.obs_types["G"] == ["C1", "L1", "S1"]
+    np.testing.assert_array_equal(d.get("G", "C1")[:, 0], [20000000.001, 20000000.003])
+    np.testing.assert_array_equal(d.get("G", "L1")[:, 0], [100000000.002, 100000000.004])
+    assert np.isnan(d.get("G", "S1")[0, 0]) and d.get("G", "S1")[1, 0] == 45.25
+
+
+def test_random_corruption_never_escapes_as_traceback(tmp_path: Path, v3_file: Path, v2_file: Path):
+    """Seeded mutations (deleted, duplicated, swapped, garbled, truncated lines): every outcome is
+    either a result or an InputFileError naming the file."""
+    rng = np.random.default_rng(20260101)
+    sources = [_lines_of(v3_file), _lines_of(v2_file)]
+    p = tmp_path / "mutant.obs"
+    outcomes = {"ok": 0, "error": 0}
+    for it in range(300):
+        lines = list(sources[it % 2])
+        for _ in range(int(rng.integers(1, 4))):
+            i = int(rng.integers(len(lines)))
+            op = int(rng.integers(5))
+            if op == 0:
+                del lines[i]
+            elif op == 1:
+                lines.insert(i, lines[i])
+            elif op == 2:
+                j = int(rng.integers(len(lines)))
+                lines[i], lines[j] = lines[j], lines[i]
+            elif op == 3 and lines[i]:
+                chars = list(lines[i])
+                for k in rng.integers(len(chars), size=3):
+                    chars[k] = chr(int(rng.integers(32, 127)))
+                lines[i] = "".join(chars)
+            else:
+                lines = lines[: i + 1]
+                lines[-1] = lines[-1][: int(rng.integers(len(lines[-1]) + 1))]
+        p.write_text("\n".join(lines), encoding="latin-1")
+        try:
+            d = read_obs(p)
+        except InputFileError as exc:
+            assert "mutant.obs" in str(exc)
+            outcomes["error"] += 1
+            continue
+        outcomes["ok"] += 1
+        assert d.n_epochs >= 1 and d.t_gps_s.shape == d.epoch_flag.shape
+        for s, v in d.values.items():
+            assert v.shape[:2] == (d.n_epochs, len(d.sats[s]))
+    assert outcomes["ok"] > 100 and outcomes["error"] > 0
+
+
+def test_writer_that_overcounts_every_epoch_keeps_them_all(tmp_path: Path, v3_file: Path):
+    """Like the Spirent files: every epoch line declares more satellites than it has records."""
+    lines = _lines_of(v3_file)
+    marks = [i for i, ln in enumerate(lines) if ln.startswith(">") and ln[31] in "01"]
+    for i in marks:
+        lines[i] = lines[i][:32] + f"{int(lines[i][32:35]) + 2:3d}" + lines[i][35:]
+    p = tmp_path / "overcount.rnx"
+    p.write_text("\n".join(lines))
+    d = read_obs(p)
+    ref = read_obs(v3_file)
+    assert d.n_epochs == ref.n_epochs == 4
+    for s in ref.values:
+        np.testing.assert_array_equal(d.values[s], ref.values[s])
+    lines_no = ", ".join(str(i + 1) for i in marks)
+    assert d.warnings == [
+        f"4 epochs with fewer satellite records than declared (kept) (lines {lines_no})"
+    ]

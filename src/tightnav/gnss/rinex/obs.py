@@ -471,9 +471,11 @@ class _Lines:
         if nl.size < n:
             ends[n - 1] = arr.size
         self.lens = ends - starts
-        pad = np.concatenate([arr, np.full(3, _SP, dtype=np.uint8)])
+        top = max(arr.size - 1, 0)
         self.c = [
-            np.where(self.lens > j, pad[starts + j] if n else pad[:0], _SP).astype(np.uint8)
+            np.where(
+                self.lens > j, arr[np.minimum(starts + j, top)] if arr.size else 0, _SP
+            ).astype(np.uint8)
             for j in range(3)
         ]
 
@@ -717,7 +719,11 @@ def _read_v3(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str) -> tu
     used_cnt = np.bincount(blk[used], minlength=nmk) if used.any() else np.zeros(nmk, np.int64)
     obs_mk = (flag == 0) | (flag == 1)
     keep = obs_mk.copy()
-    if nmk and obs_mk[-1] and (used_cnt[-1] < nsat[-1] or last_incomplete):
+    # The last epoch has fewer records than declared: a truncated file, unless the line is
+    # complete and earlier epochs are short as well (a writer that miscounts, e.g. Spirent).
+    other_short = bool(np.any(obs_mk[:-1] & (used_cnt[:-1] < nsat[:-1])))
+    last_short = nmk and obs_mk[-1] and used_cnt[-1] < nsat[-1]
+    if nmk and obs_mk[-1] and (last_incomplete or (last_short and not other_short)):
         keep[-1] = False
         warn.plain.append(f"truncated last epoch at line {lines.lineno(mk[-1])} dropped")
     short = keep & (used_cnt < nsat)
@@ -752,6 +758,25 @@ def _read_v3(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str) -> tu
     return (t_parts, flags, clock_k, sats, values, lli, ssi, events, dict(hp.obs_types))
 
 
+_CHUNK_BYTES = 8_000_000  # size of the byte matrix decoded at once (bounds memory use)
+
+
+def _parse_records_v3(
+    lines: _Lines, li: np.ndarray, k: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Decode the k observations of the RINEX 3 satellite lines li, in chunks."""
+    step = max(1, _CHUNK_BYTES // (_F_WIDTH * k))
+    parts = []
+    for a in range(0, li.size, step):
+        sub = li[a : a + step]
+        mat = lines.matrix(sub, _F_WIDTH * k, offset=3).reshape(sub.size, k, _F_WIDTH)
+        parts.append(_parse_obs_fields(mat))
+    if len(parts) == 1:
+        return parts[0]
+    v, l_, s_, bad = zip(*parts, strict=True)
+    return np.concatenate(v), np.concatenate(l_), np.concatenate(s_), np.concatenate(bad)
+
+
 def _scatter_v3(
     lines: _Lines,
     obs_types: dict[str, list[str]],
@@ -773,8 +798,7 @@ def _scatter_v3(
         li = uidx[sel]
         ep = ep_of_line[sel]
         if li.size and k:
-            mat = lines.matrix(li, _F_WIDTH * k, offset=3).reshape(li.size, k, _F_WIDTH)
-            v, l_, s_, bad = _parse_obs_fields(mat)
+            v, l_, s_, bad = _parse_records_v3(lines, li, k)
             if bad.any():
                 warn.add("satellite records with unreadable fields skipped", lines.lineno(li[bad]))
                 good = ~bad
@@ -820,10 +844,10 @@ def _check_dup(
 
 def _epoch_v2(line: bytes) -> tuple | None:
     """Parse a RINEX 2 epoch line; None if the line does not have that layout."""
-    if len(line) < 32 or line[28:29] not in b"0123456":
+    if len(line) < 32 or line[28:29] not in b" 0123456":
         return None
     try:
-        flag = int(line[28:29])
+        flag = int(line[28:29]) if line[28:29] != b" " else 0  # blank flag: 0 (OK)
         ns = int(line[29:32])
     except ValueError:
         return None
@@ -979,15 +1003,18 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
             continue
         k = len(ts)
         nlr = max(1, -(-k // 5))
-        li = (starts[sel, None] + np.arange(nlr)).ravel()
-        mat = lines.matrix(li, _V2_LINE).reshape(sel.size, nlr * _V2_LINE)
-        mat = mat[:, : _F_WIDTH * k].reshape(sel.size, k, _F_WIDTH)
-        v, l_, s_, bad = _parse_obs_fields(mat)
         cols = np.array([union.index(x) for x in ts])
-        vals[sel[:, None], cols] = v
-        llis[sel[:, None], cols] = l_
-        ssis[sel[:, None], cols] = s_
-        badr[sel] = bad
+        step = max(1, _CHUNK_BYTES // (_V2_LINE * nlr))
+        for a in range(0, sel.size, step):
+            sub = sel[a : a + step]
+            li = (starts[sub, None] + np.arange(nlr)).ravel()
+            mat = lines.matrix(li, _V2_LINE).reshape(sub.size, nlr * _V2_LINE)
+            mat = np.ascontiguousarray(mat[:, : _F_WIDTH * k]).reshape(sub.size, k, _F_WIDTH)
+            v, l_, s_, bad = _parse_obs_fields(mat)
+            vals[sub[:, None], cols] = v
+            llis[sub[:, None], cols] = l_
+            ssis[sub[:, None], cols] = s_
+            badr[sub] = bad
     if badr.any():
         warn.add("satellite records with unreadable fields skipped", lines.lineno(starts[badr]))
     good = ~badr
