@@ -680,3 +680,11 @@ def test_writer_that_overcounts_every_epoch_keeps_them_all(tmp_path: Path, v3_fi
     assert d.warnings == [
         f"4 epochs with fewer satellite records than declared (kept) (lines {lines_no})"
     ]
+
+
+def test_missing_obs_types_continuation_is_an_error(tmp_path: Path, v3_file: Path):
+    lines = [ln for ln in _lines_of(v3_file) if not ln.startswith("       L8Q D8Q")]
+    p = tmp_path / "nocont.rnx"
+    p.write_text("\n".join(lines))
+    with pytest.raises(InputFileError, match="E: 13 observation types, 15 declared"):
+        read_obs(p)

@@ -314,6 +314,7 @@ class _HeaderParser:
         self.obs_types: dict[str, list[str]] = {}
         self.types_v2: list[str] | None = None
         self._pending: tuple[str, int] | None = None  # (system or '', expected count)
+        self._declared: dict[str, int] = {}
         self._scale_pending: tuple[str, float, int] | None = None
         self.scale_v3: list[tuple[str, float, list[str]]] = []
         self.scale_v2: list[tuple[float, list[str]]] = []
@@ -382,6 +383,7 @@ class _HeaderParser:
             except ValueError:
                 raise self._err(lineno, "cannot read the number of observation types") from None
             self.obs_types[sys] = []
+            self._declared[sys] = n
             self._pending = (sys, n)
         elif self._pending is None:
             raise self._err(lineno, "SYS / # / OBS TYPES continuation without a system")
@@ -435,9 +437,9 @@ class _HeaderParser:
 
     def check_complete(self, lineno: int) -> None:
         for sys, types in self.obs_types.items():
-            if self._pending and self._pending[0] == sys and len(types) != self._pending[1]:
+            if len(types) != self._declared[sys]:
                 raise self._err(
-                    lineno, f"{sys}: {len(types)} observation types, {self._pending[1]} declared"
+                    lineno, f"{sys}: {len(types)} observation types, {self._declared[sys]} declared"
                 )
         if self.types_v2 is not None and self._pending and len(self.types_v2) != self._pending[1]:
             raise self._err(
