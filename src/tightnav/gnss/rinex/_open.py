@@ -40,6 +40,6 @@ def read_rinex_bytes(path: str | Path) -> bytes:
             raise InputFileError(p, f"cannot decompress (Hatanaka/compress): {exc}") from None
         if isinstance(raw, str):
             raw = raw.encode("ascii", errors="replace")
-    if not raw.strip():
+    if raw.isspace():
         raise InputFileError(p, "file is empty")
     return raw
