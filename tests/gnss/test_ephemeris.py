@@ -130,6 +130,11 @@ def test_spirent_kepler_positions(spirent, system: str, tol_pos_m: float) -> Non
     assert st.valid.all()
     r_rx_frame = sagnac_rotation(st.r_ej_e, tau)
     err = np.linalg.norm(r_rx_frame - truth["pos"][k], axis=1)
+    dv = np.linalg.norm(sagnac_rotation(st.v_ej_e, tau) - truth["vel"][k], axis=1)
+    print(
+        f"\n[figure] {system} sat position max {err.max() * 1e3:.3f} mm, velocity max "
+        f"{dv.max() * 1e3:.3f} mm/s over {k.size} samples"
+    )
     assert err.max() < tol_pos_m, f"{system}: max {err.max():.2e} m"
     # the geometric range the simulator reports agrees with ours to the same level
     assert np.abs(rng - truth["range"][k]).max() < tol_pos_m
@@ -149,6 +154,9 @@ def test_spirent_elevation_azimuth(spirent, system: str) -> None:
     el, az = elevation_azimuth(SPIRENT_RX_E, sagnac_rotation(st.r_ej_e, tau))
     d_el = np.degrees(np.abs(el - truth["el"][k]))
     d_az = np.degrees(np.abs(np.angle(np.exp(1j * (az - truth["az"][k])))))
+    print(
+        f"\n[figure] {system} elevation max {d_el.max():.5f} deg, azimuth max {d_az.max():.5f} deg"
+    )
     assert d_el.max() < 0.003
     assert d_az.max() < 0.003
 
@@ -167,6 +175,9 @@ def test_spirent_clock_with_group_delay(spirent, system: str) -> None:
     st = satellite_states(nav, truth["sat"][k], truth["t_rx_gps_s"][k] - tau)
     resid = truth["pr_a"][k] - truth["range"][k] + C_MPS * (st.dt_sv_s - st.tgd_s)
     tol = 0.03 if system == "E" else 2e-4
+    print(
+        f"\n[figure] {system} clock: max |P - range + c(dt_sv - tgd)| {np.abs(resid).max():.2e} m"
+    )
     assert np.abs(resid).max() < tol
     if system == "E":
         # the other BGD would be off by up to 0.5 m
@@ -186,6 +197,10 @@ def test_spirent_bds_geo_is_not_icd_consistent(spirent) -> None:
     k = np.flatnonzero(np.asarray(is_bds_geo(truth["sat"])))
     st, tau, _ = _light_time_states(nav, truth["sat"][k], truth["t_rx_gps_s"][k], SPIRENT_RX_E)
     err = np.linalg.norm(sagnac_rotation(st.r_ej_e, tau) - truth["pos"][k], axis=1)
+    print(
+        f"\n[figure] C GEO vs Spirent: median {np.median(err) / 1e3:.0f} km, max "
+        f"{err.max() / 1e3:.0f} km"
+    )
     assert np.median(err) > 1e5
 
 
@@ -205,6 +220,14 @@ def test_spirent_glonass(spirent) -> None:
     ok = st.valid
     assert set(truth["sat"][first][~ok]) <= {"R25", "R26"}
     err = np.linalg.norm(sagnac_rotation(st.r_ej_e[ok], tau[ok]) - truth["pos"][first][ok], axis=1)
+    st_all, tau_all, _ = _light_time_states(
+        nav, truth["sat"][k], truth["t_rx_gps_s"][k], SPIRENT_RX_E
+    )
+    e_all = np.linalg.norm(sagnac_rotation(st_all.r_ej_e, tau_all) - truth["pos"][k], axis=1)
+    print(
+        f"\n[figure] R first epoch max {err.max():.3f} m; whole 4 h: median "
+        f"{np.nanmedian(e_all):.0f} m, max {np.nanmax(e_all):.0f} m"
+    )
     assert err.max() < 1.0
 
 
@@ -258,6 +281,11 @@ def test_real_pseudorange_residuals(shared_data: Path) -> None:
         m = use & (sysl == s)
         assert m.sum() >= 2
         ref = np.median(resid[m & ~geo])
+        print(
+            f"\n[figure] real data {s}: max |residual - median| "
+            f"{np.abs(resid[m] - ref).max():.2f} m"
+            + (f" (GEO {np.abs(resid[m & geo] - ref).max():.2f} m)" if s == "C" else "")
+        )
         assert np.abs(resid[m] - ref).max() < 8.0, s
 
 

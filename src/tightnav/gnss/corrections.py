@@ -301,11 +301,17 @@ def range_rate_sagnac(
     v_ea_e: np.ndarray,
     tau_s: float | np.ndarray,
     omega_ie: float = OMEGA_IE_RADPS,
+    *,
+    light_time: bool = False,
 ) -> np.ndarray:
     """Predicted range rate (m/s), Groves (8.45):
     u_as^eT [C_I^e(τ)(v_ej^e + Ω_ie^e r_ej^e) − (v_ea^e + Ω_ie^e r_ea^e)].
 
     Satellite states are ECEF at the transmit time; the receiver's at the reception time.
+    With ``light_time=True`` the rate of change of the signal travel time is included:
+    the transmit time moves at dt_tx/dt_rx = 1 − dτ/dt, so with a = u·C(v_ej + Ω r_ej) and
+    b = u·(v_ea + Ω r_ea) the rate is (a − b)/(1 + a/c) instead of a − b (a relative change of
+    ~ρ̇/c, up to 3 mm/s; this is what the Spirent simulator's ``Range_rate`` contains).
     """
     r_s = np.asarray(r_ej_e, dtype=np.float64)
     v_s = np.asarray(v_ej_e, dtype=np.float64)
@@ -315,4 +321,8 @@ def range_rate_sagnac(
     _, u = range_sagnac(r_s, r_a, tau_s, omega_ie)
     vs_i = sagnac_rotation(v_s + np.cross(w, r_s), tau_s, omega_ie)
     va_i = v_a + np.cross(w, r_a)
-    return np.sum(u * (vs_i - va_i), axis=-1)
+    a = np.sum(u * vs_i, axis=-1)
+    b = np.sum(u * va_i, axis=-1)
+    if light_time:
+        return (a - b) / (1.0 + a / C_MPS)
+    return a - b
