@@ -497,3 +497,11 @@ def test_invalid_rows_are_nan(fixtures: Path) -> None:
     assert st.valid.tolist() == [True, False, False]  # G31 absent; no R02 record within 30 min
     assert np.isnan(st.r_ej_e[1:]).all() and np.isnan(st.dt_sv_s[1:]).all()
     assert st.eph_index.tolist()[1:] == [-1, -1]
+
+
+def test_bad_eph_index_is_rejected(fixtures: Path) -> None:
+    nav = read_nav(fixtures / "nav" / "mixed_304_trim.nav")
+    with pytest.raises(ValueError, match="out of range"):
+        satellite_states(nav, ["G05"], 0.0, eph_index=np.array([99]))
+    with pytest.raises(ValueError, match="shape"):
+        satellite_states(nav, ["G05", "G07"], 0.0, eph_index=np.array([0]))

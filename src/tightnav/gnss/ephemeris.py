@@ -437,6 +437,8 @@ def satellite_states(
     if eph_index is None:
         eph_index = select_ephemeris(nav, list(sats_arr), t, iode, galileo_nav=galileo_nav)
     eph_index = np.asarray(eph_index, dtype=np.int64)
+    if eph_index.shape != (n,):
+        raise ValueError(f"eph_index has shape {eph_index.shape}, expected ({n},)")
     r = np.full((n, 3), np.nan)
     v = np.full((n, 3), np.nan)
     dts = np.full(n, np.nan)
@@ -448,6 +450,10 @@ def satellite_states(
         if rows.size == 0:
             continue
         idx = eph_index[rows]
+        table = nav.glonass if system == "R" else nav.kepler.get(str(system))
+        n_rec = 0 if table is None else len(table)
+        if np.any(idx >= n_rec):
+            raise ValueError(f"eph_index out of range for system {system} ({n_rec} records)")
         if system == "R":
             geph = nav.glonass
             if geph is None:

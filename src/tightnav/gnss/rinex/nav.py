@@ -51,6 +51,19 @@ SKIPPED_SYSTEMS = ("S", "I")
 _INT_FIELDS = ("week", "iode", "health", "iodc", "data_source")
 
 
+def _indices_of(eph: KeplerEphemeris | GlonassEphemeris, sat: str) -> np.ndarray:
+    """Record indices per satellite, from a lookup table built on first use (rebuilt when the
+    ``sat`` array object is replaced)."""
+    cache = eph.__dict__.get("_by_sat")
+    if cache is None or cache[0] is not eph.sat:
+        table: dict[str, list[int]] = {}
+        for i, s in enumerate(eph.sat.tolist()):
+            table.setdefault(s, []).append(i)
+        cache = (eph.sat, {s: np.asarray(v, dtype=np.int64) for s, v in table.items()})
+        eph.__dict__["_by_sat"] = cache
+    return cache[1].get(sat, np.zeros(0, dtype=np.int64))
+
+
 @dataclass
 class KeplerEphemeris:
     """Keplerian broadcast ephemerides (GPS, Galileo, BeiDou, QZSS) as a struct of arrays.
@@ -155,7 +168,7 @@ class KeplerEphemeris:
 
     def indices_of(self, sat: str) -> np.ndarray:
         """Record indices of satellite ``sat`` (sorted by t_oe)."""
-        return np.flatnonzero(self.sat == sat)
+        return _indices_of(self, sat)
 
 
 @dataclass
@@ -208,7 +221,7 @@ class GlonassEphemeris:
 
     def indices_of(self, sat: str) -> np.ndarray:
         """Record indices of satellite ``sat`` (sorted by t_b)."""
-        return np.flatnonzero(self.sat == sat)
+        return _indices_of(self, sat)
 
 
 @dataclass
