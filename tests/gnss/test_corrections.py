@@ -302,3 +302,30 @@ def test_range_rate_against_numeric_derivative_and_spirent(shared_data: Path) ->
     _, u = range_sagnac(st.r_ej_e, SPIRENT_RX_E, tau)
     plain = np.sum(u * st.v_ej_e, axis=1)
     assert np.abs(plain - numeric).max() > 5e-3
+
+
+def test_receiver_position_may_be_per_satellite_arrays() -> None:
+    """Latitude/longitude/height may be arrays (one per satellite, e.g. several receivers or
+    epochs in one call); the result equals the scalar calls."""
+    alpha = np.array([2.4214e-08, 7.4506e-09, -1.1921e-07, 5.9605e-08])
+    beta = np.array([1.4746e05, -1.9661e05, 0.0, 2.6214e05])
+    L = np.radians([30.0, -45.0, 60.0])
+    lam = np.radians([95.0, -10.0, 170.0])
+    h = np.array([0.0, 500.0, 50000.0])
+    el = np.radians([10.0, 45.0, 80.0])
+    az = np.radians([30.0, 200.0, 310.0])
+    t = 1357207200.0 + np.array([0.0, 3600.0, 7200.0])
+    for fn in (klobuchar_gps, klobuchar_bds):
+        vec = fn(alpha, beta, L, lam, el, az, t)
+        ref = [
+            fn(alpha, beta, L[i], lam[i], el[i : i + 1], az[i : i + 1], t[i])[0] for i in range(3)
+        ]
+        np.testing.assert_allclose(vec, ref, rtol=1e-14)
+    for mapping in ("cosz", "niell"):
+        vec = saastamoinen(L, h, el, mapping=mapping, t_gps_s=float(t[0]))
+        ref = [
+            saastamoinen(L[i], h[i], el[i : i + 1], mapping=mapping, t_gps_s=float(t[0]))[0]
+            for i in range(3)
+        ]
+        np.testing.assert_allclose(vec, ref, rtol=1e-14)
+        assert vec[2] == 0.0  # 50 km is outside the model

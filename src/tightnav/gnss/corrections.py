@@ -44,8 +44,8 @@ def _sec_of_day(t_s: np.ndarray | float) -> np.ndarray:
 def klobuchar_gps(
     alpha: np.ndarray,
     beta: np.ndarray,
-    L_b: float,
-    lambda_b: float,
+    L_b: float | np.ndarray,
+    lambda_b: float | np.ndarray,
     el: np.ndarray,
     az: np.ndarray,
     t_gps_s: float | np.ndarray,
@@ -55,7 +55,8 @@ def klobuchar_gps(
     Args:
         alpha: α0…α3 (s, s/semicircle, s/semicircle², s/semicircle³), e.g. ``nav.iono['GPSA']``.
         beta: β0…β3 (s, s/semicircle, …), ``nav.iono['GPSB']``.
-        L_b, lambda_b: receiver geodetic latitude and longitude (rad).
+        L_b, lambda_b: receiver geodetic latitude and longitude (rad), scalars or arrays that
+            broadcast with ``el``.
         el, az: satellite elevation and azimuth (rad), arrays of the same shape.
         t_gps_s: GPS time (s since the GPS epoch; only the time of day matters).
 
@@ -68,8 +69,8 @@ def klobuchar_gps(
     el = np.asarray(el, dtype=np.float64)
     az = np.asarray(az, dtype=np.float64)
     E = el / math.pi  # semicircles
-    phi_u = L_b / math.pi
-    lam_u = lambda_b / math.pi
+    phi_u = np.asarray(L_b, dtype=np.float64) / math.pi
+    lam_u = np.asarray(lambda_b, dtype=np.float64) / math.pi
     psi = 0.0137 / (E + 0.11) - 0.022
     phi_i = np.clip(phi_u + psi * np.cos(az), -0.416, 0.416)
     lam_i = lam_u + psi * np.sin(az) / np.cos(phi_i * math.pi)
@@ -94,8 +95,8 @@ BDS_IONO_H_M = 375_000.0
 def klobuchar_bds(
     alpha: np.ndarray,
     beta: np.ndarray,
-    L_b: float,
-    lambda_b: float,
+    L_b: float | np.ndarray,
+    lambda_b: float | np.ndarray,
     el: np.ndarray,
     az: np.ndarray,
     t_gps_s: float | np.ndarray,
@@ -111,7 +112,7 @@ def klobuchar_bds(
 
     Args:
         alpha, beta: BDS coefficients ``nav.iono['BDSA']``, ``nav.iono['BDSB']``.
-        L_b, lambda_b: receiver latitude/longitude (rad).
+        L_b, lambda_b: receiver latitude/longitude (rad), scalars or arrays like ``el``.
         el, az: elevation/azimuth (rad).
         t_gps_s: GPS time (s); converted to BDT (GPST − 14 s) for the local time.
 
@@ -124,7 +125,8 @@ def klobuchar_bds(
     az = np.asarray(az, dtype=np.float64)
     k = BDS_IONO_R_M / (BDS_IONO_R_M + BDS_IONO_H_M) * np.cos(el)
     psi = math.pi / 2.0 - el - np.arcsin(k)
-    phi_m = np.arcsin(math.sin(L_b) * np.cos(psi) + math.cos(L_b) * np.sin(psi) * np.cos(az))
+    L_b = np.asarray(L_b, dtype=np.float64)
+    phi_m = np.arcsin(np.sin(L_b) * np.cos(psi) + np.cos(L_b) * np.sin(psi) * np.cos(az))
     lam_m = lambda_b + np.arcsin(np.clip(np.sin(psi) * np.sin(az) / np.cos(phi_m), -1.0, 1.0))
     t_bdt = np.asarray(t_gps_s, dtype=np.float64) + BDT_MINUS_GPST_S
     t = np.mod(_sec_of_day(t_bdt) + lam_m * 43200.0 / math.pi, SECONDS_PER_DAY)
@@ -147,20 +149,26 @@ def iono_frequency_scale(f_hz: float | np.ndarray, f_ref_hz: float = F_L1_HZ) ->
 
 
 def saastamoinen_zenith(
-    L_b: float, h_b: float, humidity: float = 0.7, temp0_c: float = 15.0
-) -> tuple[float, float]:
+    L_b: float | np.ndarray,
+    h_b: float | np.ndarray,
+    humidity: float = 0.7,
+    temp0_c: float = 15.0,
+) -> tuple[np.ndarray | float, np.ndarray | float]:
     """Zenith hydrostatic and wet delays (m) of the Saastamoinen model, standard atmosphere.
 
     Standard atmosphere at the height ``h_b`` (m, clipped at 0):
     p = 1013.25·(1 − 2.2557e-5·h)^5.2568 hPa, T = ``temp0_c`` − 6.5e-3·h + 273.16 K, water
-    vapour pressure from ``humidity`` (0…1) (RTKLIB ``tropmodel``).
+    vapour pressure from ``humidity`` (0…1) (RTKLIB ``tropmodel``). Scalars or arrays.
     """
-    hgt = max(h_b, 0.0)
+    L = np.asarray(L_b, dtype=np.float64)
+    hgt = np.maximum(np.asarray(h_b, dtype=np.float64), 0.0)
     pres = 1013.25 * (1.0 - 2.2557e-5 * hgt) ** 5.2568
     temp = temp0_c - 6.5e-3 * hgt + 273.16
-    e = 6.108 * humidity * math.exp((17.15 * temp - 4684.0) / (temp - 38.45))
-    zhd = 0.0022768 * pres / (1.0 - 0.00266 * math.cos(2.0 * L_b) - 0.00028 * hgt / 1e3)
+    e = 6.108 * humidity * np.exp((17.15 * temp - 4684.0) / (temp - 38.45))
+    zhd = 0.0022768 * pres / (1.0 - 0.00266 * np.cos(2.0 * L) - 0.00028 * hgt / 1e3)
     zwd = 0.002277 * (1255.0 / temp + 0.05) * e
+    if zhd.ndim == 0:
+        return float(zhd), float(zwd)
     return zhd, zwd
 
 
@@ -196,33 +204,38 @@ def _mf(sinel: np.ndarray, a: float, b: float, c: float) -> np.ndarray:
 
 
 def niell_mapping(
-    L_b: float, h_b: float, el: np.ndarray, day_of_year: float
+    L_b: float | np.ndarray,
+    h_b: float | np.ndarray,
+    el: np.ndarray,
+    day_of_year: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Niell (1996) hydrostatic and wet mapping functions at elevation ``el`` (rad).
 
+    ``L_b`` (rad) and ``h_b`` (m) are scalars or arrays that broadcast with ``el``;
     ``day_of_year`` is the UT day of year (1 = 1 January); the seasonal term is phased to
     day 28 (southern hemisphere shifted by half a year). Returns (m_h, m_w).
     """
     el = np.asarray(el, dtype=np.float64)
-    lat = abs(math.degrees(L_b))
-    doy = day_of_year + (182.625 if L_b < 0.0 else 0.0)
-    cosy = math.cos(2.0 * math.pi * (doy - 28.0) / 365.25)
+    L = np.asarray(L_b, dtype=np.float64)
+    lat = np.abs(np.degrees(L))
+    doy = day_of_year + np.where(L < 0.0, 182.625, 0.0)
+    cosy = np.cos(2.0 * math.pi * (doy - 28.0) / 365.25)
 
-    def interp(tab: np.ndarray) -> np.ndarray:
-        return np.array([np.interp(lat, _NMF_LAT, row) for row in tab])
+    def interp(tab: np.ndarray) -> list[np.ndarray]:
+        return [np.interp(lat, _NMF_LAT, row) for row in tab]
 
     avg, amp, wet = interp(_NMF_HYD_AVG), interp(_NMF_HYD_AMP), interp(_NMF_WET)
-    ah, bh, ch = avg - amp * cosy
+    ah, bh, ch = (avg[i] - amp[i] * cosy for i in range(3))
     s = np.sin(el)
     mh = _mf(s, ah, bh, ch)
-    dm = (1.0 / s - _mf(s, *_NMF_HT)) * h_b / 1e3
+    dm = (1.0 / s - _mf(s, *_NMF_HT)) * np.asarray(h_b, dtype=np.float64) / 1e3
     mw = _mf(s, *wet)
     return mh + dm, mw
 
 
 def saastamoinen(
-    L_b: float,
-    h_b: float,
+    L_b: float | np.ndarray,
+    h_b: float | np.ndarray,
     el: np.ndarray,
     humidity: float = 0.7,
     *,
@@ -234,7 +247,8 @@ def saastamoinen(
 
     Args:
         L_b, h_b: receiver geodetic latitude (rad) and height (m; RTKLIB uses the ellipsoidal
-            height for want of a geoid; outside −100 m … 10 km the delay is 0).
+            height for want of a geoid; outside −100 m … 10 km the delay is 0); scalars or
+            arrays that broadcast with ``el``.
         el: elevation (rad); 0 for el ≤ 0.
         humidity: relative humidity 0…1 (RTKLIB default 0.7).
         mapping: ``'cosz'`` (default, RTKLIB ``tropmodel``: both parts / cos z) or ``'niell'``
@@ -243,10 +257,9 @@ def saastamoinen(
         temp0_c: sea-level temperature of the standard atmosphere (°C).
     """
     el = np.asarray(el, dtype=np.float64)
-    if h_b < -100.0 or h_b > 1e4:
-        return np.zeros_like(el)
-    zhd, zwd = saastamoinen_zenith(L_b, h_b, humidity, temp0_c)
-    pos = el > 0.0
+    h = np.asarray(h_b, dtype=np.float64)
+    zhd, zwd = saastamoinen_zenith(L_b, np.clip(h, -100.0, 1e4), humidity, temp0_c)
+    pos = (el > 0.0) & (h >= -100.0) & (h <= 1e4)
     safe = np.where(pos, el, math.pi / 2.0)
     if mapping == "cosz":
         d = (zhd + zwd) / np.sin(safe)
