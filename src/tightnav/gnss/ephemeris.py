@@ -68,7 +68,8 @@ __all__ = [
     "transmit_time",
 ]
 
-#: Maximum |t − t_oe| (s) for which an ephemeris is used (RTKLIB MAXDTOE values).
+#: Maximum |t − t_oe| (s) for which an ephemeris is used (RTKLIB MAXDTOE values; GPS's 7200 s
+#: is a 4 h window centred on t_oe, i.e. the 2 h curve fit plus a margin on each side).
 MAX_DTOE_S: dict[str, float] = {"G": 7200.0, "J": 7200.0, "E": 14400.0, "C": 21600.0, "R": 1800.0}
 #: Gravitational constant per system (m³/s²).
 GM_M3PS2: dict[str, float] = {
