@@ -1,0 +1,252 @@
+"""The ``tightnav`` command line.
+
+Every user error (bad file, bad option) ends in a one-line message on stderr and exit code 2;
+nothing the user can cause ends in a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __version__
+from .errors import ConfigError, TightnavError
+
+SAMPLE_DIR = Path(__file__).resolve().parent / "data" / "sample" / "spirent_rose"
+
+
+def _systems(text: str) -> tuple[str, ...]:
+    out = tuple(s.strip().upper() for s in text.split(",") if s.strip())
+    if not out:
+        raise argparse.ArgumentTypeError("give at least one system, e.g. G,E")
+    for s in out:
+        if s not in ("G", "E", "C", "J", "R"):
+            raise argparse.ArgumentTypeError(f"unknown system {s!r} (use G, E, C, J, R)")
+    return out
+
+
+def _floats3(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three numbers a,b,c, got {text!r}") from None
+    if len(vals) != 3:
+        raise argparse.ArgumentTypeError(f"expected three numbers a,b,c, got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def _add_gnss_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--systems",
+        type=_systems,
+        default=("G", "E", "C", "J"),
+        help="GNSS systems to use, comma separated from G,E,C,J,R (default G,E,C,J)",
+    )
+    p.add_argument(
+        "--elevation-mask",
+        type=float,
+        default=10.0,
+        metavar="DEG",
+        help="elevation mask in degrees (default 10)",
+    )
+    p.add_argument(
+        "--cn0-mask", type=float, default=0.0, metavar="DBHZ", help="C/N0 mask (default off)"
+    )
+    p.add_argument("--iono", choices=("klobuchar", "off"), default="klobuchar")
+    p.add_argument("--tropo", choices=("saastamoinen", "off"), default="saastamoinen")
+    p.add_argument(
+        "--weighting",
+        choices=("sin2", "seed", "equal"),
+        default="sin2",
+        help="pseudorange elevation weighting: sin2 = a²+b²/sin²(el) (default), "
+        "seed = 1/(2 sin el) below 30°, equal",
+    )
+    p.add_argument(
+        "--no-fde", action="store_true", help="no chi-square fault detection and exclusion"
+    )
+
+
+def _spp_options(args: argparse.Namespace):  # noqa: ANN202 - lazy import of the types
+    from .gnss.observables import ObservableOptions
+    from .gnss.spp import SppOptions
+
+    obs_opt = ObservableOptions(
+        systems=args.systems,
+        elevation_mask_deg=args.elevation_mask,
+        cn0_mask_dbhz=args.cn0_mask,
+        iono=args.iono,
+        tropo=args.tropo,
+    )
+    return SppOptions(observables=obs_opt, weighting=args.weighting, fde=not args.no_fde)
+
+
+def _report_skips(label: str, items: dict[str, int] | list[str]) -> None:
+    if not items:
+        return
+    if isinstance(items, dict):
+        for reason, n in items.items():
+            print(f"  skipped ({label}): {reason}: {n}")
+    else:
+        for msg in items:
+            print(f"  skipped ({label}): {msg}")
+
+
+def cmd_spp(args: argparse.Namespace) -> int:
+    """Run SPP on a RINEX observation file and navigation file(s); write a solution CSV."""
+    from .gnss.spp import run_spp_files
+    from .io.results import solution_from_spp
+    from .io.solution import make_provenance, write_solution_csv
+
+    t0 = time.perf_counter()
+    opt = _spp_options(args)
+    run = run_spp_files(args.obs, args.nav, opt)
+    sol = solution_from_spp(run.result)
+    prov = make_provenance(" ".join(["tightnav", *sys.argv[1:]]), [args.obs, *args.nav])
+    out = Path(args.out)
+    try:
+        write_solution_csv(out, sol, prov)
+    except OSError as exc:
+        raise TightnavError(f"{out}: cannot write: {exc.strerror}") from None
+    dt = time.perf_counter() - t0
+    print(run.summary())
+    print(f"wrote {len(sol)} epochs to {out} in {dt:.2f} s")
+    return 0
+
+
+def _parse_llh(text: str) -> tuple[float, float, float]:
+    try:
+        return _floats3(text)
+    except argparse.ArgumentTypeError as exc:
+        raise ConfigError(f"--truth-llh: {exc}") from None
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Print the error table of a solution CSV against a truth file or a fixed point."""
+    import json
+
+    import numpy as np
+
+    from .evaluate import format_error_table, position_errors
+    from .frames import geodetic_to_ecef
+    from .io.solution import read_truth
+
+    if (args.truth is None) == (args.truth_llh is None):
+        raise ConfigError("give exactly one of --truth FILE or --truth-llh LAT,LON,H")
+    sol = read_truth(args.solution)
+    if args.truth is not None:
+        truth = read_truth(args.truth)
+    else:
+        lat, lon, h = args.truth_llh
+        truth = geodetic_to_ecef(np.radians(lat), np.radians(lon), h)
+    table = position_errors(sol, truth)
+    print(format_error_table({Path(args.solution).name: table}))
+    if args.json:
+        Path(args.json).write_text(json.dumps(table.to_dict(), indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """SPP on the shipped Spirent rose sample, with its error table against the exact truth."""
+    from .evaluate import format_error_table, position_errors
+    from .gnss.observables import ObservableOptions
+    from .gnss.spp import SppOptions, run_spp_files
+    from .io.results import solution_from_spp
+    from .io.solution import read_truth, write_solution_csv
+
+    out_dir = Path(args.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    obs = SAMPLE_DIR / "rover.obs"
+    navs = [SAMPLE_DIR / "RINEX_GN_Spirent.23N", SAMPLE_DIR / "RINEX_EN_Spirent.23L"]
+    truth = read_truth(SAMPLE_DIR / "Rover-dynamic_PVA_Spirent.csv")
+    print("tightnav demo: Spirent SimGEN 'rose' drive near Stuttgart, 10 min at 1 Hz,")
+    print("GPS + Galileo L1/E1, no atmosphere simulated; truth = simulator PVA at 10 Hz")
+    rows = {}
+    for label, systems in (("spp-G", ("G",)), ("spp-E", ("E",)), ("spp-GE", ("G", "E"))):
+        t0 = time.perf_counter()
+        opt = SppOptions(observables=ObservableOptions(systems=systems, iono="off", tropo="off"))
+        run = run_spp_files(obs, navs, opt)
+        sol = solution_from_spp(run.result)
+        path = out_dir / f"demo_{label}.csv"
+        write_solution_csv(path, sol)
+        rows[label] = position_errors(sol, truth)
+        print(f"  {label}: {len(sol)} epochs in {time.perf_counter() - t0:.2f} s -> {path}")
+    print()
+    print(format_error_table(rows))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``tightnav`` command."""
+    p = argparse.ArgumentParser(
+        prog="tightnav",
+        description="GNSS/INS integrated navigation: RINEX reading, single point positioning, "
+        "evaluation against truth.",
+    )
+    p.add_argument("--version", action="version", version=f"tightnav {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    sp = sub.add_parser(
+        "spp",
+        help="single point positioning from RINEX obs + nav",
+        description="Single point positioning (weighted least squares, Doppler velocity, "
+        "chi-square FDE) of every epoch of a RINEX observation file.",
+    )
+    sp.add_argument("obs", help="RINEX observation file (2.x/3.x, plain, .gz or Hatanaka)")
+    sp.add_argument("nav", nargs="+", help="RINEX navigation file(s)")
+    sp.add_argument("--out", required=True, metavar="SOL.csv", help="solution CSV to write")
+    _add_gnss_options(sp)
+    sp.set_defaults(func=cmd_spp)
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="error table of a solution against truth",
+        description="Position errors (east/north/up max, mean, std; horizontal/3D RMS, 95th "
+        "percentile, availability) of a solution CSV against a truth.",
+    )
+    ev.add_argument("solution", help="solution CSV written by tightnav (or an RTKLIB .pos)")
+    ev.add_argument(
+        "--truth", help="truth: solution CSV, RTKLIB .pos, or Spirent PVA CSV (interpolated)"
+    )
+    ev.add_argument(
+        "--truth-llh",
+        type=_floats3,
+        metavar="LAT,LON,H",
+        help="fixed true point: latitude, longitude (deg), ellipsoidal height (m)",
+    )
+    ev.add_argument("--json", metavar="OUT.json", help="also write the figures as JSON")
+    ev.set_defaults(func=cmd_evaluate)
+
+    dm = sub.add_parser(
+        "demo",
+        help="run the main job on the shipped sample",
+        description="SPP on the shipped Spirent rose sample and its error table against truth.",
+    )
+    dm.add_argument("--out-dir", default="out", help="where to write results (default ./out)")
+    dm.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``tightnav`` command; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except TightnavError as exc:
+        print(f"tightnav: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("tightnav: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

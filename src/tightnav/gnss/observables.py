@@ -1,0 +1,467 @@
+"""GNSS observables: the per-epoch, per-satellite record that SPP and the TC filter consume.
+
+Two steps, both vectorised across satellites and epochs:
+
+1. :func:`build_observables` picks one signal per system from the RINEX observations
+   (pseudorange, Doppler, C/N0), computes each signal's transmit time, the satellite position,
+   velocity, clock bias and clock drift from the broadcast ephemeris. Nothing here depends on
+   the receiver position. The result, :class:`GnssObservables`, is a long table (one row per
+   epoch and satellite) with CSR offsets per epoch.
+2. :func:`correct_epoch` (or :func:`line_of_sight` / :func:`atmospheric_delays` on arrays of
+   any shape) adds what depends on the receiver position: the Earth rotation during signal
+   travel (Sagnac), elevation and azimuth, Klobuchar ionosphere and Saastamoinen troposphere,
+   giving the seed's *GNSS TC record* (:class:`EpochMeasurements`): time, satellite id,
+   corrected pseudorange, pseudorange rate from Doppler, satellite position/velocity/clock/clock
+   rate, elevation, azimuth, C/N0.
+
+Sign conventions: corrected pseudorange ``pseudorange_m = P + c·dt_sv − I − T`` where ``dt_sv``
+is the satellite clock correction for the signal used (relativistic term and group delay
+included), so that ``pseudorange_m ≈ ρ + c·dt_rx``; pseudorange rate
+``range_rate_mps = −λ·D + c·ddt_sv`` so that ``range_rate_mps ≈ ρ̇ + c·ddt_rx``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..constants import (
+    C_MPS,
+    F_B1I_HZ,
+    F_G1_BASE_HZ,
+    F_G1_STEP_HZ,
+    F_L1_HZ,
+    OMEGA_IE_RADPS,
+)
+from ..errors import ConfigError
+from ..frames import C_e_enu, ecef_to_geodetic
+from . import corrections, ephemeris
+from .rinex.nav import NavData
+from .rinex.obs import ObsData
+
+#: Pseudorange codes tried per system, first found wins (per satellite and epoch).
+#: RINEX 2 codes ('C1', 'P1') are included so that version 2 files work unchanged.
+DEFAULT_CODES: dict[str, tuple[str, ...]] = {
+    "G": ("C1C", "C1", "C1X", "C1W", "C1P", "P1"),
+    "E": ("C1C", "C1X", "C1B", "C1A", "C1Z", "C1"),
+    "C": ("C2I", "C1I", "C2X", "C2"),
+    "J": ("C1C", "C1X", "C1", "C1Z"),
+    "R": ("C1C", "C1", "C1P", "P1"),
+}
+
+
+@dataclass(frozen=True)
+class ObservableOptions:
+    """Which signals to use and which measurements to keep."""
+
+    systems: tuple[str, ...] = ("G", "E", "C", "J")
+    elevation_mask_deg: float = 10.0
+    cn0_mask_dbhz: float = 0.0
+    iono: str = "klobuchar"  # "klobuchar" | "off"
+    tropo: str = "saastamoinen"  # "saastamoinen" | "off"
+    tropo_mapping: str = "niell"  # "niell" | "cosz" (RTKLIB's 1/cos z)
+    exclude_sats: tuple[str, ...] = ()  # satellites never used, e.g. ("G05", "C01")
+    codes: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_CODES))
+
+    def __post_init__(self) -> None:
+        for s in self.systems:
+            if s not in DEFAULT_CODES:
+                raise ConfigError(f"systems: unknown GNSS system {s!r} (use G, E, C, J, R)")
+        if self.iono not in ("klobuchar", "off"):
+            raise ConfigError(f"iono: {self.iono!r} is not one of klobuchar, off")
+        if self.tropo not in ("saastamoinen", "off"):
+            raise ConfigError(f"tropo: {self.tropo!r} is not one of saastamoinen, off")
+        if self.tropo_mapping not in ("niell", "cosz"):
+            raise ConfigError(f"tropo mapping: {self.tropo_mapping!r} is not one of niell, cosz")
+        if not -90.0 <= self.elevation_mask_deg <= 90.0:
+            raise ConfigError(f"elevation mask {self.elevation_mask_deg} deg is out of range")
+
+
+def _signal_codes(code: str) -> tuple[str, str]:
+    """Doppler and C/N0 codes that go with a pseudorange code ('C1C' -> 'D1C', 'S1C')."""
+    return "D" + code[1:], "S" + code[1:]
+
+
+@dataclass
+class GnssObservables:
+    """Position-independent observables of a whole file: one row per epoch and satellite.
+
+    Rows of epoch ``k`` are ``epoch_start[k]:epoch_start[k+1]``. Satellite states are at the
+    signal transmit time and resolved in the ECEF frame *of the transmit time* (no Sagnac
+    rotation yet: that needs the receiver position, see :func:`line_of_sight`).
+    """
+
+    t_rx_gps_s: np.ndarray  #: (E,) receiver time tags, GPS seconds
+    epoch_start: np.ndarray  #: (E+1,) row offsets
+    sat: np.ndarray  #: (M,) satellite ids 'G05'
+    system: np.ndarray  #: (M,) system letter
+    code: np.ndarray  #: (M,) pseudorange code used
+    freq_hz: np.ndarray  #: (M,) carrier frequency
+    pseudorange_raw_m: np.ndarray  #: (M,) as observed
+    doppler_hz: np.ndarray  #: (M,) NaN when absent
+    cn0_dbhz: np.ndarray  #: (M,) NaN when absent
+    t_tx_gps_s: np.ndarray  #: (M,) transmit time, GPS seconds
+    r_ej_e: np.ndarray  #: (M, 3) satellite position at transmit time (m)
+    v_ej_e: np.ndarray  #: (M, 3) satellite velocity (m/s)
+    dt_sv_s: np.ndarray  #: (M,) satellite clock correction for this signal (TGD/BGD included)
+    ddt_sv_sps: np.ndarray  #: (M,) satellite clock drift (s/s)
+    sv_var_m2: np.ndarray  #: (M,) broadcast accuracy variance (URA/SISA squared)
+    skipped: dict[str, int] = field(default_factory=dict)  #: reason -> count
+
+    @property
+    def n_epochs(self) -> int:
+        """Number of epochs (including epochs left without any usable satellite)."""
+        return int(self.t_rx_gps_s.shape[0])
+
+    @property
+    def range_rate_mps(self) -> np.ndarray:
+        """Pseudorange rate from Doppler, satellite clock drift removed (m/s), (M,)."""
+        return -self.doppler_hz * C_MPS / self.freq_hz + C_MPS * self.ddt_sv_sps
+
+    def rows(self, k: int) -> slice:
+        """Row slice of epoch ``k``."""
+        return slice(int(self.epoch_start[k]), int(self.epoch_start[k + 1]))
+
+
+@dataclass
+class EpochMeasurements:
+    """The seed's GNSS TC record for one epoch, vectorised across its m satellites."""
+
+    t_rx_gps_s: float
+    sat: np.ndarray  #: (m,)
+    system: np.ndarray  #: (m,)
+    pseudorange_m: np.ndarray  #: corrected pseudorange P + c·dt_sv − I − T (m)
+    range_rate_mps: np.ndarray  #: −λD + c·ddt_sv (m/s), NaN without Doppler
+    r_ej_e: np.ndarray  #: (m, 3) satellite position, transmit time, ECEF of transmit time
+    v_ej_e: np.ndarray  #: (m, 3)
+    dt_sv_s: np.ndarray
+    ddt_sv_sps: np.ndarray
+    el_rad: np.ndarray
+    az_rad: np.ndarray
+    cn0_dbhz: np.ndarray
+    iono_m: np.ndarray
+    tropo_m: np.ndarray
+    sv_var_m2: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of satellites."""
+        return int(self.sat.shape[0])
+
+
+def _pick_signal(
+    obs: ObsData, system: str, codes: Sequence[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Pseudorange, Doppler, C/N0 and code index per (epoch, satellite) of one system."""
+    present = [c for c in codes if obs.get(system, c) is not None]
+    if not present:
+        return None
+    n_ep = obs.n_epochs
+    n_sat = len(obs.sats[system])
+    pr = np.full((n_ep, n_sat), np.nan)
+    dop = np.full((n_ep, n_sat), np.nan)
+    snr = np.full((n_ep, n_sat), np.nan)
+    which = np.full((n_ep, n_sat), -1, dtype=np.int16)
+    for c in present:
+        p = obs.get(system, c)
+        take = np.isnan(pr) & np.isfinite(p) & (p != 0.0)
+        if not take.any():
+            continue
+        pr[take] = p[take]
+        which[take] = codes.index(c)
+        dcode, scode = _signal_codes(c)
+        d = obs.get(system, dcode)
+        s = obs.get(system, scode)
+        if d is not None:
+            dop[take] = d[take]
+        if s is not None:
+            snr[take] = s[take]
+    return pr, dop, snr, which
+
+
+def _carrier_frequency(system: str, sats: np.ndarray, obs: ObsData, nav: NavData) -> np.ndarray:
+    """Carrier frequency (Hz) of the signal used, per satellite row."""
+    if system in ("G", "E", "J"):
+        return np.full(sats.shape, F_L1_HZ)
+    if system == "C":
+        return np.full(sats.shape, F_B1I_HZ)
+    # GLONASS FDMA: channel number from the observation header or the navigation message
+    slots = dict(obs.header.glonass_slots or {})
+    glo = nav.glonass
+    if glo is not None:
+        for s, k in zip(glo.sat, glo.freq_num, strict=True):
+            slots.setdefault(str(s), int(k))
+    k = np.array([slots.get(str(s), np.nan) for s in sats], dtype=np.float64)
+    return F_G1_BASE_HZ + k * F_G1_STEP_HZ
+
+
+def build_observables(
+    obs: ObsData, nav: NavData, options: ObservableOptions | None = None
+) -> GnssObservables:
+    """Select signals and compute satellite states for every epoch and satellite of ``obs``.
+
+    Satellites without a usable ephemeris (none, unhealthy or too old), or without the carrier
+    frequency (GLONASS without channel number), are dropped and counted in ``skipped``.
+    """
+    opt = options or ObservableOptions()
+    skipped: dict[str, int] = {}
+    ep_list: list[np.ndarray] = []
+    sat_list: list[np.ndarray] = []
+    cols: dict[str, list[np.ndarray]] = {"pr": [], "dop": [], "snr": [], "code": []}
+    for system in opt.systems:
+        if system not in obs.sats:
+            continue
+        codes = opt.codes.get(system, DEFAULT_CODES[system])
+        picked = _pick_signal(obs, system, codes)
+        if picked is None:
+            skipped[f"{system}: none of the codes {'/'.join(codes)} in the file"] = 1
+            continue
+        pr, dop, snr, which = picked
+        sats = np.asarray(obs.sats[system], dtype="U3")
+        excluded = np.isin(sats, np.asarray(opt.exclude_sats, dtype="U3"))
+        if excluded.any():
+            n_ex = int(np.isfinite(pr[:, excluded]).sum())
+            skipped[f"excluded by option ({', '.join(sats[excluded])})"] = n_ex
+            pr[:, excluded] = np.nan
+        ei, si = np.nonzero(np.isfinite(pr))
+        ep_list.append(ei)
+        sat_list.append(sats[si])
+        cols["pr"].append(pr[ei, si])
+        cols["dop"].append(dop[ei, si])
+        cols["snr"].append(snr[ei, si])
+        cols["code"].append(np.asarray(codes, dtype="U3")[which[ei, si]])
+    if ep_list:
+        ep = np.concatenate(ep_list)
+        sat = np.concatenate(sat_list)
+        pr = np.concatenate(cols["pr"])
+        dop = np.concatenate(cols["dop"])
+        snr = np.concatenate(cols["snr"])
+        code = np.concatenate(cols["code"])
+    else:
+        ep = np.zeros(0, dtype=np.int64)
+        sat = np.zeros(0, dtype="U3")
+        pr = dop = snr = np.zeros(0)
+        code = np.zeros(0, dtype="U3")
+    order = np.lexsort((sat, ep))
+    ep, sat, pr, dop, snr, code = (a[order] for a in (ep, sat, pr, dop, snr, code))
+    system = sat.astype("U1")
+    freq = np.full(sat.shape, np.nan)
+    for s in np.unique(system):
+        m = system == s
+        freq[m] = _carrier_frequency(str(s), sat[m], obs, nav)
+
+    t_rx = obs.t_gps_s[ep]
+    # transmit time: t_tx = t_rx − P/c − dt_sv, the clock taken at the first estimate
+    t_tx = t_rx - pr / C_MPS
+    st = ephemeris.satellite_states(nav, sat, t_tx)
+    t_tx = t_tx - (st.dt_sv_s - st.tgd_s)
+    st = ephemeris.satellite_states(nav, sat, t_tx)
+    dt_sv = st.dt_sv_s - st.tgd_s
+    keep = np.asarray(st.valid, dtype=bool) & np.isfinite(freq)
+    n_noeph = int(np.count_nonzero(~np.asarray(st.valid, dtype=bool)))
+    if n_noeph:
+        bad = np.unique(sat[~np.asarray(st.valid, dtype=bool)])
+        skipped[f"no valid ephemeris ({', '.join(bad[:12])}{'…' if bad.size > 12 else ''})"] = (
+            n_noeph
+        )
+    n_nofreq = int(np.count_nonzero(np.asarray(st.valid, dtype=bool) & ~np.isfinite(freq)))
+    if n_nofreq:
+        skipped["GLONASS without frequency channel"] = n_nofreq
+    sv_var = getattr(st, "sv_var_m2", None)
+    if sv_var is None:
+        sv_var = np.zeros(sat.shape)
+    counts = np.bincount(ep[keep], minlength=obs.n_epochs)
+    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return GnssObservables(
+        t_rx_gps_s=np.asarray(obs.t_gps_s, dtype=np.float64),
+        epoch_start=start,
+        sat=sat[keep],
+        system=system[keep],
+        code=code[keep],
+        freq_hz=freq[keep],
+        pseudorange_raw_m=pr[keep],
+        doppler_hz=dop[keep],
+        cn0_dbhz=snr[keep],
+        t_tx_gps_s=t_tx[keep],
+        r_ej_e=np.asarray(st.r_ej_e)[keep],
+        v_ej_e=np.asarray(st.v_ej_e)[keep],
+        dt_sv_s=dt_sv[keep],
+        ddt_sv_sps=np.asarray(st.ddt_sv_sps)[keep],
+        sv_var_m2=np.asarray(sv_var, dtype=np.float64)[keep],
+        skipped=skipped,
+    )
+
+
+@dataclass
+class LineOfSight:
+    """Geometry between receiver and satellites, Earth rotation during signal travel included."""
+
+    range_m: np.ndarray  #: geometric range ρ (m)
+    u_as_e: np.ndarray  #: unit line of sight receiver -> satellite, (..., 3)
+    r_ej_rx_e: np.ndarray  #: satellite position resolved in the ECEF frame at reception
+    v_ej_rx_e: np.ndarray  #: satellite velocity, same frame
+
+
+def line_of_sight(
+    r_ea_e: np.ndarray, r_ej_e: np.ndarray, v_ej_e: np.ndarray | None = None
+) -> LineOfSight:
+    """Range and line of sight with the Sagnac effect, exact rotation form (Groves 8.34–8.36).
+
+    ``r_ea_e`` (..., 3) broadcasts against the satellite arrays (..., 3). The signal travel
+    time is taken from the geometric range itself (one fixed-point step, error < 1e-9 m).
+    The velocity returned includes the frame rotation, so that the range rate is
+    ``u · (v_ej_rx_e − (v_ea_e + Ω r_ea_e))`` with :func:`range_rate`.
+    """
+    d0 = r_ej_e - r_ea_e
+    tau = np.sqrt(np.einsum("...i,...i->...", d0, d0)) / C_MPS
+    r_rot = corrections.sagnac_rotation(r_ej_e, tau)
+    d = r_rot - r_ea_e
+    rng = np.sqrt(np.einsum("...i,...i->...", d, d))
+    u = d / np.where(rng > 0, rng, 1.0)[..., None]
+    if v_ej_e is None:
+        v_rot = np.zeros_like(r_rot)
+    else:
+        # C (v + Ω r) of Groves (8.45), i.e. inertial-frame velocity of the satellite
+        w = np.stack([-r_ej_e[..., 1], r_ej_e[..., 0], np.zeros_like(r_ej_e[..., 0])], axis=-1)
+        v_rot = corrections.sagnac_rotation(v_ej_e + OMEGA_IE_RADPS * w, tau)
+    return LineOfSight(range_m=rng, u_as_e=u, r_ej_rx_e=r_rot, v_ej_rx_e=v_rot)
+
+
+def range_rate(los: LineOfSight, r_ea_e: np.ndarray, v_ea_e: np.ndarray) -> np.ndarray:
+    """Predicted range rate (m/s) of Groves (8.45): u·[C(v_j + Ω r_j) − (v_a + Ω r_a)]."""
+    w = np.stack([-r_ea_e[..., 1], r_ea_e[..., 0], np.zeros_like(r_ea_e[..., 0])], axis=-1)
+    v_a = v_ea_e + OMEGA_IE_RADPS * w
+    return np.einsum("...i,...i->...", los.u_as_e, los.v_ej_rx_e - v_a)
+
+
+def elevation_azimuth_from_los(
+    r_ea_e: np.ndarray, u_as_e: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Elevation, azimuth (rad) of lines of sight ``u_as_e`` (..., n, 3) from receivers
+    ``r_ea_e`` (..., 3); also returns the receivers' latitude, longitude and height."""
+    L, lam, h = ecef_to_geodetic(r_ea_e)
+    C = C_e_enu(L, lam)  # (..., 3, 3)
+    enu = np.einsum("...ij,...nj->...ni", C, u_as_e)
+    el = np.arcsin(np.clip(enu[..., 2], -1.0, 1.0))
+    az = np.mod(np.arctan2(enu[..., 0], enu[..., 1]), 2.0 * np.pi)
+    return el, az, np.asarray(L), np.asarray(lam), np.asarray(h)
+
+
+def atmospheric_delays(
+    nav: NavData,
+    system: np.ndarray,
+    freq_hz: np.ndarray,
+    t_gps_s: np.ndarray | float,
+    L_b: np.ndarray,
+    lambda_b: np.ndarray,
+    h_b: np.ndarray,
+    el_rad: np.ndarray,
+    az_rad: np.ndarray,
+    options: ObservableOptions,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ionospheric and tropospheric slant delays (m) for arrays of any common shape.
+
+    Ionosphere: GPS Klobuchar (IS-GPS-200) scaled by (f_L1/f)² for GPS, Galileo, QZSS and
+    GLONASS; the BeiDou Klobuchar variant with the BDS coefficients for BeiDou when the
+    navigation header has them (else GPS Klobuchar scaled to B1I). Troposphere: Saastamoinen
+    zenith delays with the standard atmosphere, mapped with Niell's functions (default) or
+    RTKLIB's 1/cos z. Receivers far from the Earth's surface (|h| > 100 km, e.g.
+    the first SPP iterate at the Earth's centre) get no atmospheric corrections.
+    """
+    shape = np.broadcast(system, el_rad).shape
+    iono = np.zeros(shape)
+    tropo = np.zeros(shape)
+    near = np.broadcast_to(np.abs(h_b) < 100e3, shape) & (np.broadcast_to(el_rad, shape) > 0)
+    if not near.any():
+        return iono, tropo
+    sysb = np.broadcast_to(system, shape)
+    Lb = np.broadcast_to(L_b, shape)
+    lb = np.broadcast_to(lambda_b, shape)
+    hb = np.broadcast_to(h_b, shape)
+    el = np.broadcast_to(el_rad, shape)
+    az = np.broadcast_to(az_rad, shape)
+    tb = np.broadcast_to(t_gps_s, shape)
+    fb = np.broadcast_to(freq_hz, shape)
+    if options.iono == "klobuchar":
+        alpha = nav.iono.get("GPSA")
+        beta = nav.iono.get("GPSB")
+        bds_a = nav.iono.get("BDSA")
+        bds_b = nav.iono.get("BDSB")
+        use_bds = near & (sysb == "C") & (bds_a is not None) & (bds_b is not None)
+        use_gps = near & ~use_bds
+        if alpha is not None and beta is not None and use_gps.any():
+            m = use_gps
+            d = corrections.klobuchar_gps(alpha, beta, Lb[m], lb[m], el[m], az[m], tb[m])
+            iono[m] = d * (F_L1_HZ / fb[m]) ** 2
+        if use_bds.any():
+            m = use_bds
+            d = corrections.klobuchar_bds(bds_a, bds_b, Lb[m], lb[m], el[m], az[m], tb[m])
+            iono[m] = d * (F_B1I_HZ / fb[m]) ** 2
+    if options.tropo == "saastamoinen":
+        tropo[near] = corrections.saastamoinen(
+            Lb[near],
+            hb[near],
+            el[near],
+            mapping=options.tropo_mapping,
+            t_gps_s=float(np.min(tb[near])),  # day of year for Niell's seasonal term
+        )
+    return iono, tropo
+
+
+def correct_epoch(
+    gobs: GnssObservables,
+    k: int,
+    nav: NavData,
+    r_ea_e: np.ndarray,
+    options: ObservableOptions | None = None,
+    apply_masks: bool = True,
+) -> EpochMeasurements:
+    """The seed's GNSS TC record of epoch ``k`` for a receiver near ``r_ea_e`` (m).
+
+    Elevation/azimuth and the atmospheric delays use ``r_ea_e`` (an SPP or INS position is
+    good enough: a 10 m error changes them by millimetres). With ``apply_masks`` the
+    satellites below the elevation mask or under the C/N0 mask are removed.
+    """
+    opt = options or ObservableOptions()
+    sl = gobs.rows(k)
+    r_ea_e = np.asarray(r_ea_e, dtype=np.float64)
+    los = line_of_sight(r_ea_e, gobs.r_ej_e[sl], gobs.v_ej_e[sl])
+    el, az, L, lam, h = elevation_azimuth_from_los(r_ea_e, los.u_as_e)
+    iono, tropo = atmospheric_delays(
+        nav, gobs.system[sl], gobs.freq_hz[sl], gobs.t_rx_gps_s[k], L, lam, h, el, az, opt
+    )
+    pr = gobs.pseudorange_raw_m[sl] + C_MPS * gobs.dt_sv_s[sl] - iono - tropo
+    meas = EpochMeasurements(
+        t_rx_gps_s=float(gobs.t_rx_gps_s[k]),
+        sat=gobs.sat[sl],
+        system=gobs.system[sl],
+        pseudorange_m=pr,
+        range_rate_mps=gobs.range_rate_mps[sl],
+        r_ej_e=gobs.r_ej_e[sl],
+        v_ej_e=gobs.v_ej_e[sl],
+        dt_sv_s=gobs.dt_sv_s[sl],
+        ddt_sv_sps=gobs.ddt_sv_sps[sl],
+        el_rad=el,
+        az_rad=az,
+        cn0_dbhz=gobs.cn0_dbhz[sl],
+        iono_m=iono,
+        tropo_m=tropo,
+        sv_var_m2=gobs.sv_var_m2[sl],
+    )
+    if not apply_masks:
+        return meas
+    keep = el >= np.radians(opt.elevation_mask_deg)
+    if opt.cn0_mask_dbhz > 0:
+        keep &= ~(gobs.cn0_dbhz[sl] < opt.cn0_mask_dbhz)
+    return select(meas, keep)
+
+
+def select(meas: EpochMeasurements, keep: np.ndarray) -> EpochMeasurements:
+    """A copy of ``meas`` with only the satellites where ``keep`` is true."""
+    kw = {}
+    for name in meas.__dataclass_fields__:
+        v = getattr(meas, name)
+        kw[name] = v[keep] if isinstance(v, np.ndarray) else v
+    return EpochMeasurements(**kw)

@@ -1,0 +1,513 @@
+"""Single point positioning: weighted least squares position, clock, velocity and clock drift.
+
+All epochs are solved together (batched Gauss–Newton over padded (epoch, satellite) arrays), so a
+file of a few hundred epochs takes milliseconds of numerical work.
+
+State per epoch: ``[x, y, z, c·dt_G, c·dt_E, …]`` — one receiver clock per configured system
+(QZSS shares the GPS clock when both are used: QZSS time is steered to GPS time, and a separate
+clock would waste the few QZSS satellites on estimating it),
+which is the same as one clock plus one inter-system bias per extra system (reported as
+``isb_m[sys] = clock[sys] − clock[reference]``, the reference being the first configured system
+seen in the epoch). A system without satellites in an epoch has its clock held by a unit
+pseudo-observation of the normal matrix and does not count as an unknown.
+
+Measurement variance (m²) of a pseudorange, after RTKLIB's error budget::
+
+    σ² = σ_code² · g(el) + σ_eph² + (0.5·I)² + (0.3 / (sin el + 0.1))² + σ_bias²
+
+with ``g(el) = 1 + 1/sin²el`` for ``weighting="sin2"`` (RTKLIB's a² + b²/sin²el with a = b),
+the seed's rule ``g(el) = 1/(2 sin el)`` below 30° and 1 above for ``weighting="seed"``, and
+``g = 1`` for ``"equal"``; ``σ_eph`` from the broadcast URA/SISA, I the ionospheric delay, and
+``σ_bias`` = 0.3 m for code biases (GLONASS code variance × 1.5², as RTKLIB).
+
+Fault detection and exclusion: after convergence the weighted residual sum of squares is tested
+against χ²(1 − α, n − m); an epoch that fails has its satellites excluded one at a time (the
+subset with the smallest residual sum wins) until the test passes or too few remain.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import chi2 as _chi2
+
+from ..constants import C_MPS
+from ..errors import ConfigError
+from ..frames import C_e_enu, ecef_to_geodetic
+from .observables import (
+    GnssObservables,
+    ObservableOptions,
+    atmospheric_delays,
+    elevation_azimuth_from_los,
+    line_of_sight,
+    range_rate,
+)
+from .rinex.nav import NavData
+
+WEIGHTINGS = ("sin2", "seed", "equal")
+
+#: Systems whose receiver clock is that of another system when both are used.
+SHARED_CLOCK = {"J": "G"}
+
+
+def clock_systems(systems: tuple[str, ...]) -> tuple[str, ...]:
+    """The systems that get a receiver-clock state of their own, in configured order."""
+    return tuple(s for s in systems if SHARED_CLOCK.get(s) not in systems)
+
+
+#: Status of an epoch's solution.
+STATUS_OK = "ok"
+STATUS_FDE = "fde"  # passed after excluding satellites
+STATUS_CHI2 = "chi2"  # failed the residual test (position kept but flagged)
+STATUS_FEW = "few-sats"  # fewer satellites than unknowns
+STATUS_GDOP = "gdop"  # geometry too weak
+STATUS_DIVERGED = "diverged"
+
+
+@dataclass(frozen=True)
+class SppOptions:
+    """Options of :func:`solve_spp`. Units in the names; elevation weighting by name."""
+
+    observables: ObservableOptions = field(default_factory=ObservableOptions)
+    weighting: str = "sin2"
+    pseudorange_sd_m: float = 0.3
+    doppler_sd_mps: float = 0.1
+    code_bias_sd_m: float = 0.3
+    fde: bool = True
+    chi2_alpha: float = 1e-3
+    max_exclusions: int = 3
+    max_gdop: float = 30.0
+    max_iterations: int = 10
+
+    def __post_init__(self) -> None:
+        if self.weighting not in WEIGHTINGS:
+            raise ConfigError(
+                f"weighting: {self.weighting!r} is not one of {', '.join(WEIGHTINGS)}"
+            )
+        if self.pseudorange_sd_m <= 0 or self.doppler_sd_mps <= 0:
+            raise ConfigError("pseudorange_sd_m and doppler_sd_mps must be positive")
+
+
+@dataclass
+class SppResult:
+    """SPP solution of every epoch (arrays of length E; NaN where no solution)."""
+
+    t_rx_gps_s: np.ndarray  #: receiver time tags
+    t_gps_s: np.ndarray  #: solution time = tag − receiver clock offset
+    r_ea_e: np.ndarray  #: (E, 3) antenna position (m)
+    v_ea_e: np.ndarray  #: (E, 3) antenna velocity (m/s), NaN without Doppler
+    clock_m: np.ndarray  #: receiver clock c·dt of the reference system (m)
+    clock_drift_mps: np.ndarray  #: c·d(dt)/dt (m/s)
+    isb_m: dict[str, np.ndarray]  #: inter-system bias per extra system (m)
+    sd_enu_m: np.ndarray  #: (E, 3) formal standard deviations east/north/up
+    sd_v_enu_mps: np.ndarray  #: (E, 3)
+    gdop: np.ndarray
+    pdop: np.ndarray
+    hdop: np.ndarray
+    vdop: np.ndarray
+    num_sats: np.ndarray  #: satellites used
+    chi2: np.ndarray  #: weighted residual sum of squares
+    status: np.ndarray  #: per-epoch status string
+    excluded: list[list[str]]  #: satellites excluded by FDE per epoch
+    skipped: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Epochs with a usable position (status ok or fde)."""
+        return np.isin(self.status, (STATUS_OK, STATUS_FDE))
+
+
+@dataclass
+class _Batch:
+    """Padded (B, S) arrays of the satellites of B epoch problems."""
+
+    epoch: np.ndarray  # (B,) epoch index of each problem
+    t: np.ndarray  # (B,)
+    rs: np.ndarray  # (B, S, 3)
+    vs: np.ndarray
+    pr: np.ndarray  # pseudorange + c·dt_sv (m)
+    rr: np.ndarray  # range rate from Doppler (m/s)
+    sys: np.ndarray  # (B, S) system index, -1 padding
+    sysl: np.ndarray  # (B, S) system letter
+    freq: np.ndarray
+    sv_var: np.ndarray
+    sat: np.ndarray  # (B, S) ids
+    valid: np.ndarray  # (B, S) bool
+
+
+def _make_batch(gobs: GnssObservables, systems: tuple[str, ...]) -> _Batch:
+    E = gobs.n_epochs
+    counts = np.diff(gobs.epoch_start)
+    S = int(counts.max()) if E and counts.size else 0
+    S = max(S, 1)
+    ep = np.repeat(np.arange(E), counts)
+    col = np.arange(gobs.sat.shape[0]) - gobs.epoch_start[ep]
+    valid = np.zeros((E, S), dtype=bool)
+    valid[ep, col] = True
+
+    def pad(a: np.ndarray, fill: float | str) -> np.ndarray:
+        out = np.full((E, S) + a.shape[1:], fill, dtype=a.dtype)
+        out[ep, col] = a
+        return out
+
+    sys_index = np.full(gobs.sat.shape, -1, dtype=np.int64)
+    clocks = clock_systems(systems)
+    for s in systems:
+        owner = s if s in clocks else SHARED_CLOCK[s]
+        sys_index[gobs.system == s] = clocks.index(owner)
+    valid[ep, col] &= sys_index >= 0
+    return _Batch(
+        epoch=np.arange(E),
+        t=gobs.t_rx_gps_s.copy(),
+        rs=pad(gobs.r_ej_e, 0.0),
+        vs=pad(gobs.v_ej_e, 0.0),
+        pr=pad(gobs.pseudorange_raw_m + C_MPS * gobs.dt_sv_s, np.nan),
+        rr=pad(gobs.range_rate_mps, np.nan),
+        sys=pad(sys_index, -1),
+        sysl=pad(gobs.system.astype("U1"), ""),
+        freq=pad(gobs.freq_hz, np.nan),
+        sv_var=pad(gobs.sv_var_m2, 0.0),
+        sat=pad(gobs.sat.astype("U3"), ""),
+        valid=valid,
+    )
+
+
+def _take(b: _Batch, rows: np.ndarray) -> _Batch:
+    return _Batch(**{k: getattr(b, k)[rows] for k in b.__dataclass_fields__})
+
+
+def _code_variance(
+    el: np.ndarray, sysl: np.ndarray, iono: np.ndarray, sv_var: np.ndarray, opt: SppOptions
+) -> np.ndarray:
+    sin_el = np.clip(np.sin(el), 0.05, 1.0)
+    if opt.weighting == "sin2":
+        g = 1.0 + 1.0 / sin_el**2
+    elif opt.weighting == "seed":
+        g = np.where(el < np.radians(30.0), 1.0 / (2.0 * sin_el), 1.0)
+    else:
+        g = np.ones_like(el)
+    fact = np.where(sysl == "R", 1.5**2, 1.0)
+    return (
+        fact * opt.pseudorange_sd_m**2 * g
+        + sv_var
+        + (0.5 * iono) ** 2
+        + (0.3 / (sin_el + 0.1)) ** 2 * (opt.observables.tropo != "off")
+        + opt.code_bias_sd_m**2
+    )
+
+
+@dataclass
+class _Wls:
+    x: np.ndarray  # (B, n)
+    Q: np.ndarray  # (B, n, n) covariance (a-priori variances)
+    v: np.ndarray  # (B, S) residuals (m)
+    w: np.ndarray  # (B, S) weights (1/m²), 0 for unused
+    used: np.ndarray  # (B, S)
+    u: np.ndarray  # (B, S, 3) line of sight
+    el: np.ndarray
+    converged: np.ndarray
+    nsys: np.ndarray  # (B,) systems present
+
+
+def _wls(
+    b: _Batch, x0: np.ndarray, nav: NavData, systems: tuple[str, ...], opt: SppOptions
+) -> _Wls:
+    """Batched iterative weighted least squares on the pseudoranges."""
+    B, S = b.valid.shape
+    nsys = len(systems)
+    n = 3 + nsys
+    x = x0.copy()
+    mask_rad = np.radians(opt.observables.elevation_mask_deg)
+    onehot = (b.sys[..., None] == np.arange(nsys)).astype(np.float64)  # (B, S, nsys)
+    converged = np.zeros(B, dtype=bool)
+    eye = np.eye(n)
+    for _ in range(opt.max_iterations):
+        r = x[:, :3]
+        los = line_of_sight(r[:, None, :], b.rs)
+        near = np.linalg.norm(r, axis=1) > 1e6
+        el, az, L, lam, h = elevation_azimuth_from_los(r, los.u_as_e)
+        el = np.where(near[:, None], el, np.pi / 2)
+        iono, tropo = atmospheric_delays(
+            nav,
+            b.sysl,
+            b.freq,
+            b.t[:, None],
+            L[:, None],
+            lam[:, None],
+            h[:, None],
+            el,
+            az,
+            opt.observables,
+        )
+        used = b.valid & np.isfinite(b.pr) & ((el >= mask_rad) | ~near[:, None])
+        clk = np.einsum("bsk,bk->bs", onehot, x[:, 3:])
+        v = np.where(used, b.pr - iono - tropo - (los.range_m + clk), 0.0)
+        var = _code_variance(el, b.sysl, iono, b.sv_var, opt)
+        w = np.where(used, 1.0 / var, 0.0)
+        H = np.concatenate([-los.u_as_e, onehot], axis=2)  # (B, S, n)
+        Hw = H * w[..., None]
+        N = np.einsum("bsi,bsj->bij", Hw, H)
+        rhs = np.einsum("bsi,bs->bi", Hw, v)
+        present = np.einsum("bsk,bs->bk", onehot, used.astype(np.float64)) > 0
+        # systems without satellites: hold their clock with a unit pseudo-observation
+        N[:, 3:, 3:] += np.einsum("bk,kl->bkl", (~present).astype(np.float64), np.eye(nsys))
+        ok = used.sum(axis=1) >= 3 + present.sum(axis=1)
+        N[~ok] = eye
+        rhs[~ok] = 0.0
+        dx = np.linalg.solve(N, rhs[..., None])[..., 0]
+        x = x + dx
+        step = np.linalg.norm(dx[:, :3], axis=1) + np.abs(dx[:, 3:]).max(axis=1)
+        converged = ok & (step < 1e-4)
+        if np.all(converged | ~ok):
+            break
+    Q = np.linalg.inv(N)
+    # residuals at the final state
+    r = x[:, :3]
+    los = line_of_sight(r[:, None, :], b.rs)
+    clk = np.einsum("bsk,bk->bs", onehot, x[:, 3:])
+    v = np.where(used, b.pr - iono - tropo - (los.range_m + clk), 0.0)
+    return _Wls(
+        x=x,
+        Q=Q,
+        v=v,
+        w=w,
+        used=used,
+        u=los.u_as_e,
+        el=el,
+        converged=converged,
+        nsys=present.sum(axis=1),
+    )
+
+
+def _chi2_test(sol: _Wls, alpha: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    chi = np.sum(sol.w * sol.v**2, axis=1)
+    dof = sol.used.sum(axis=1) - 3 - sol.nsys
+    limit = np.where(dof > 0, _chi2.ppf(1.0 - alpha, np.maximum(dof, 1)), np.inf)
+    return chi, dof, chi <= limit
+
+
+def _dops(u_enu: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, ...]:
+    """GDOP, PDOP, HDOP, VDOP from ENU lines of sight (B, S, 3) (single receiver clock)."""
+    H = np.concatenate([-u_enu, np.ones(u_enu.shape[:2] + (1,))], axis=2) * used[..., None]
+    N = np.einsum("bsi,bsj->bij", H, H)
+    good = used.sum(axis=1) >= 4
+    N[~good] = np.eye(4)
+    Q = np.linalg.inv(N)
+    d = np.diagonal(Q, axis1=1, axis2=2)
+    nan = np.where(good, 1.0, np.nan)
+    gdop = np.sqrt(np.abs(d.sum(axis=1))) * nan
+    pdop = np.sqrt(np.abs(d[:, :3].sum(axis=1))) * nan
+    hdop = np.sqrt(np.abs(d[:, :2].sum(axis=1))) * nan
+    vdop = np.sqrt(np.abs(d[:, 2])) * nan
+    return gdop, pdop, hdop, vdop
+
+
+def solve_spp(
+    gobs: GnssObservables,
+    nav: NavData,
+    options: SppOptions | None = None,
+    r_approx_e: np.ndarray | None = None,
+) -> SppResult:
+    """Position, clock(s), velocity and clock drift of every epoch of ``gobs``.
+
+    ``r_approx_e`` (3,) is the starting point of the iteration (the RINEX header position, say);
+    without it the iteration starts at the Earth's centre as RTKLIB does.
+    """
+    opt = options or SppOptions()
+    b = _make_batch(gobs, tuple(opt.observables.systems))
+    systems = clock_systems(tuple(opt.observables.systems))
+    nsys = len(systems)
+    E = b.valid.shape[0]
+    x0 = np.zeros((E, 3 + nsys))
+    if r_approx_e is not None and np.linalg.norm(r_approx_e) > 6.0e6:
+        x0[:, :3] = r_approx_e
+    sol = _wls(b, x0, nav, systems, opt)
+    chi, dof, passed = _chi2_test(sol, opt.chi2_alpha)
+    status = np.full(E, STATUS_OK, dtype="U8")
+    excluded: list[list[str]] = [[] for _ in range(E)]
+
+    if opt.fde:
+        todo = np.nonzero(~passed & sol.converged & (dof > 0))[0]
+        for _ in range(opt.max_exclusions):
+            if todo.size == 0:
+                break
+            # one problem per (epoch, candidate satellite), started from the current solution
+            rows, cand = np.nonzero(sol.used[todo])
+            if rows.size == 0:
+                break
+            sub = _take(b, todo[rows])
+            sub.valid = sub.valid & sol.used[todo[rows]]
+            sub.valid[np.arange(rows.size), cand] = False
+            trial = _wls(sub, sol.x[todo[rows]], nav, systems, opt)
+            tchi, tdof, tpass = _chi2_test(trial, opt.chi2_alpha)
+            tchi = np.where(trial.converged & (tdof >= 0), tchi, np.inf)
+            still: list[int] = []
+            for j, e in enumerate(todo):
+                mine = np.nonzero(rows == j)[0]
+                if mine.size == 0:
+                    continue
+                best = mine[np.argmin(tchi[mine])]
+                if not np.isfinite(tchi[best]):
+                    continue
+                excluded[e].append(str(b.sat[e, cand[best]]))
+                b.valid[e, cand[best]] = False
+                for name in ("x", "Q", "v", "w", "used", "u", "el", "converged", "nsys"):
+                    getattr(sol, name)[e] = getattr(trial, name)[best]
+                chi[e], dof[e] = tchi[best], tdof[best]
+                if tpass[best]:
+                    passed[e] = True
+                    status[e] = STATUS_FDE
+                elif tdof[best] > 0:
+                    still.append(e)
+            todo = np.asarray(still, dtype=np.int64)
+
+    status[~passed] = STATUS_CHI2
+    nused = sol.used.sum(axis=1)
+    r = sol.x[:, :3]
+    L, lam, _ = ecef_to_geodetic(r)
+    C = C_e_enu(L, lam)  # (E, 3, 3)
+    u_enu = np.einsum("eij,esj->esi", C, sol.u)
+    gdop, pdop, hdop, vdop = _dops(u_enu, sol.used)
+    status[gdop > opt.max_gdop] = STATUS_GDOP
+    status[~sol.converged] = STATUS_DIVERGED
+    status[nused < 3 + np.maximum(sol.nsys, 1)] = STATUS_FEW
+    good = np.isin(status, (STATUS_OK, STATUS_FDE, STATUS_CHI2))
+
+    Qenu = np.einsum("eij,ejk,elk->eil", C, sol.Q[:, :3, :3], C)
+    sd_enu = np.sqrt(np.abs(np.diagonal(Qenu, axis1=1, axis2=2)))
+
+    # reference clock: first configured system with satellites; ISBs relative to it
+    onehot = (b.sys[..., None] == np.arange(nsys)) & sol.used[..., None]
+    present = onehot.any(axis=1)  # (E, nsys)
+    ref = np.argmax(present, axis=1)
+    clk_ref = sol.x[np.arange(E), 3 + ref]
+    isb = {
+        s: np.where(present[:, j], sol.x[:, 3 + j] - clk_ref, np.nan)
+        for j, s in enumerate(systems[1:], start=1)
+    }
+
+    v, drift, sd_v = _solve_velocity(b, sol, opt)
+    nan = np.where(good, 1.0, np.nan)
+    return SppResult(
+        t_rx_gps_s=b.t,
+        t_gps_s=b.t - clk_ref / C_MPS * np.where(good, 1.0, 0.0),
+        r_ea_e=r * nan[:, None],
+        v_ea_e=v * nan[:, None],
+        clock_m=clk_ref * nan,
+        clock_drift_mps=drift * nan,
+        isb_m=isb,
+        sd_enu_m=sd_enu * nan[:, None],
+        sd_v_enu_mps=sd_v * nan[:, None],
+        gdop=gdop,
+        pdop=pdop,
+        hdop=hdop,
+        vdop=vdop,
+        num_sats=np.where(good, nused, 0),
+        chi2=chi,
+        status=status,
+        excluded=excluded,
+        skipped=dict(gobs.skipped),
+    )
+
+
+def _solve_velocity(
+    b: _Batch, sol: _Wls, opt: SppOptions
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Velocity and clock drift from the Doppler range rates (linear weighted LS, with a
+    χ² test that drops the worst standardised residual until it passes)."""
+    E = b.valid.shape[0]
+    r = sol.x[:, :3]
+    los = line_of_sight(r[:, None, :], b.rs, b.vs)
+    use = sol.used & np.isfinite(b.rr)
+    sin_el = np.clip(np.sin(sol.el), 0.05, 1.0)
+    var = opt.doppler_sd_mps**2 * (1.0 + 1.0 / sin_el**2) / 2.0
+    H = np.concatenate([-los.u_as_e, np.ones((E, b.valid.shape[1], 1))], axis=2)
+    v = np.zeros((E, 3))
+    drift = np.zeros(E)
+    Q = np.tile(np.eye(4), (E, 1, 1))
+    for _ in range(opt.max_exclusions + 1):
+        w = np.where(use, 1.0 / var, 0.0)
+        Hw = H * w[..., None]
+        N = np.einsum("bsi,bsj->bij", Hw, H)
+        ok = use.sum(axis=1) >= 4
+        N[~ok] = np.eye(4)
+        # predicted range rate without receiver velocity: u · C(v_j + Ω r_j) − u·(Ω r_a)
+        rr0 = range_rate(los, r[:, None, :], np.zeros_like(b.rs))
+        y = np.where(use, b.rr - rr0, 0.0)
+        rhs = np.einsum("bsi,bs->bi", Hw, y)
+        xv = np.linalg.solve(N, rhs[..., None])[..., 0]
+        Q = np.linalg.inv(N)
+        res = np.where(use, y - np.einsum("bsi,bi->bs", H, xv), 0.0)
+        chi = np.sum(w * res**2, axis=1)
+        dof = use.sum(axis=1) - 4
+        limit = np.where(dof > 0, _chi2.ppf(1.0 - opt.chi2_alpha, np.maximum(dof, 1)), np.inf)
+        v = np.where(ok[:, None], xv[:, :3], np.nan)
+        drift = np.where(ok, xv[:, 3], np.nan)
+        bad = (chi > limit) & (dof > 1)
+        if not opt.fde or not bad.any():
+            break
+        # drop the largest standardised residual in failing epochs
+        std = np.abs(res) * np.sqrt(w)
+        worst = np.argmax(np.where(use, std, -1.0), axis=1)
+        use[np.nonzero(bad)[0], worst[bad]] = False
+    L, lam, _ = ecef_to_geodetic(r)
+    C = C_e_enu(L, lam)
+    Qenu = np.einsum("eij,ejk,elk->eil", C, Q[:, :3, :3], C)
+    sd = np.sqrt(np.abs(np.diagonal(Qenu, axis1=1, axis2=2)))
+    return v, drift, sd
+
+
+@dataclass
+class SppRun:
+    """SPP of a pair of files: the result and what was read or skipped on the way."""
+
+    result: SppResult
+    obs_path: str
+    nav_paths: list[str]
+    n_epochs_read: int
+    warnings: list[str]
+
+    def summary(self) -> str:
+        """A few lines for the terminal: epochs, solutions by status, what was skipped."""
+        res = self.result
+        lines = [f"{self.obs_path}: {self.n_epochs_read} epochs read"]
+        st, counts = np.unique(res.status, return_counts=True)
+        lines.append(
+            "  solutions: "
+            + ", ".join(f"{s} {c}" for s, c in zip(st, counts, strict=True))
+            + f" (valid {int(res.valid.sum())} of {res.status.size})"
+        )
+        n_ex = sum(len(e) for e in res.excluded)
+        if n_ex:
+            lines.append(f"  FDE excluded {n_ex} satellite measurements")
+        for reason, n in res.skipped.items():
+            lines.append(f"  skipped: {reason}: {n}")
+        for w in self.warnings:
+            lines.append(f"  warning: {w}")
+        return "\n".join(lines)
+
+
+def run_spp_files(
+    obs_path: str | Path, nav_paths: Sequence[str | Path], options: SppOptions | None = None
+) -> SppRun:
+    """Read a RINEX observation file and navigation file(s) and solve SPP for every epoch."""
+    from .observables import build_observables
+    from .rinex.nav import read_nav
+    from .rinex.obs import read_obs
+
+    opt = options or SppOptions()
+    obs = read_obs(obs_path)
+    nav = read_nav(list(nav_paths))
+    gobs = build_observables(obs, nav, opt.observables)
+    res = solve_spp(gobs, nav, opt, r_approx_e=obs.header.approx_position_m)
+    warnings = [*obs.warnings, *nav.warnings]
+    return SppRun(
+        result=res,
+        obs_path=str(obs_path),
+        nav_paths=[str(p) for p in nav_paths],
+        n_epochs_read=obs.n_epochs,
+        warnings=warnings,
+    )

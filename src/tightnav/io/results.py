@@ -1,0 +1,39 @@
+"""Turn estimator results into :class:`~tightnav.io.solution.Solution` tables for writing."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..gnss.spp import SppResult
+from .solution import Solution
+
+
+def solution_from_spp(res: SppResult, include_invalid: bool = False) -> Solution:
+    """Solution table of an SPP result: valid epochs only (unless ``include_invalid``), mode
+    ``spp``, with clock, drift, inter-system biases, DOPs and status as extra columns."""
+    keep = np.ones(res.status.size, dtype=bool) if include_invalid else res.valid
+    extra: dict[str, np.ndarray] = {
+        "clock_m": res.clock_m[keep],
+        "clock_drift_mps": res.clock_drift_mps[keep],
+    }
+    for s, isb in res.isb_m.items():
+        extra[f"isb_{s}_m"] = isb[keep]
+    extra.update(
+        {
+            "gdop": res.gdop[keep],
+            "pdop": res.pdop[keep],
+            "hdop": res.hdop[keep],
+            "vdop": res.vdop[keep],
+            "status": res.status[keep],
+        }
+    )
+    return Solution.from_t_gps_s(
+        res.t_gps_s[keep],
+        res.r_ea_e[keep],
+        v_eb_e=res.v_ea_e[keep],
+        num_sats=res.num_sats[keep],
+        mode="spp",
+        sd_enu_m=res.sd_enu_m[keep],
+        sd_v_enu_mps=res.sd_v_enu_mps[keep],
+        extra=extra,
+    )

@@ -1,0 +1,351 @@
+"""Single point positioning against exact truth (Spirent simulator), real receivers (with
+RTKLIB's figures as the bar) and synthetic faults.
+
+Tests on the shipped sample always run; those on ../shared/data skip when it is absent.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav.frames import ecef_to_enu, ecef_to_geodetic, geodetic_to_ecef
+from tightnav.gnss.observables import ObservableOptions, build_observables
+from tightnav.gnss.rinex.nav import read_nav
+from tightnav.gnss.rinex.obs import read_obs
+from tightnav.gnss.spp import SppOptions, run_spp_files, solve_spp
+from tightnav.io.solution import read_truth
+
+SAMPLE = (
+    Path(__file__).resolve().parents[2] / "src" / "tightnav" / "data" / "sample" / "spirent_rose"
+)
+SPIRENT_RX_E = np.array([-481819.31349724, 5507219.95375401, 3170373.73538364])
+#: Spirent's BeiDou GEO truth does not follow the ICD GEO model applied to its own broadcast
+#: records (thousands of km apart: tests/gnss/test_ephemeris.py), so its GEO pseudoranges
+#: cannot be matched by a receiver; E11's simulated clock leaves its broadcast polynomial by
+#: 2.6 cm 300 s after toc (the other Galileo satellites agree to 0.1 mm). Both are excluded
+#: where mm-level agreement is tested, and said so.
+SPIRENT_DATA_DEFECTS = ("C01", "C02", "C03", "C04", "C05", "E11")
+
+
+def enu_errors(r: np.ndarray, truth_e: np.ndarray) -> np.ndarray:
+    L, lam, _ = ecef_to_geodetic(truth_e)
+    return ecef_to_enu(r - truth_e, L, lam)
+
+
+# --------------------------------------------------------------------------------------------
+# shipped sample: Spirent rose drive (moving, exact PVA truth), no atmosphere simulated
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def rose():
+    obs = read_obs(SAMPLE / "rover.obs")
+    nav = read_nav([SAMPLE / "RINEX_GN_Spirent.23N", SAMPLE / "RINEX_EN_Spirent.23L"])
+    truth = read_truth(SAMPLE / "Rover-dynamic_PVA_Spirent.csv")
+    return obs, nav, truth
+
+
+def _truth_at(truth, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r = np.stack([np.interp(t, truth.t_gps_s, truth.r_eb_e[:, i]) for i in range(3)], axis=1)
+    v = np.stack([np.interp(t, truth.t_gps_s, truth.v_eb_e[:, i]) for i in range(3)], axis=1)
+    return r, v
+
+
+@pytest.mark.parametrize("systems", [("G",), ("E",), ("G", "E")])
+def test_rose_moving_rover_millimetre(rose, systems) -> None:
+    """Noise-free simulator ranges of a moving rover: every epoch within 2 mm in 3D (the RINEX
+    file prints pseudoranges to 1 mm), velocity from Doppler within 1 cm/s."""
+    obs, nav, truth = rose
+    opt = ObservableOptions(systems=systems, iono="off", tropo="off")
+    gobs = build_observables(obs, nav, opt)
+    res = solve_spp(gobs, nav, SppOptions(observables=opt), obs.header.approx_position_m)
+    assert res.valid.all()
+    r_true, v_true = _truth_at(truth, res.t_gps_s)
+    err = np.linalg.norm(res.r_ea_e - r_true, axis=1)
+    assert err.max() < 2.5e-3
+    verr = np.abs(res.v_ea_e - v_true)
+    assert verr.max() < 0.01
+    # the simulated receiver clock is exactly zero: offset and drift estimated as such
+    assert np.abs(res.clock_m).max() < 3e-3
+    assert np.abs(res.clock_drift_mps).max() < 0.01
+
+
+def test_rose_weightings_agree_on_clean_data(rose) -> None:
+    """Weighting changes only the noise mapping: on clean data all three schemes agree."""
+    obs, nav, _ = rose
+    opt = ObservableOptions(systems=("G", "E"), iono="off", tropo="off")
+    gobs = build_observables(obs, nav, opt)
+    pos = {
+        w: solve_spp(gobs, nav, SppOptions(observables=opt, weighting=w)).r_ea_e
+        for w in ("sin2", "seed", "equal")
+    }
+    assert np.abs(pos["sin2"] - pos["seed"]).max() < 3e-3
+    assert np.abs(pos["sin2"] - pos["equal"]).max() < 3e-3
+
+
+def test_fde_excludes_a_faulty_satellite(rose) -> None:
+    """A 60 m error on one satellite for 100 epochs is detected by the chi-square test and
+    excluded; the position stays at the clean level."""
+    obs, nav, truth = rose
+    opt = ObservableOptions(systems=("G", "E"), iono="off", tropo="off")
+    gobs = build_observables(obs, nav, opt)
+    clean = solve_spp(gobs, nav, SppOptions(observables=opt))
+    bad_sat = "G14"
+    rows = np.flatnonzero(gobs.sat == bad_sat)[100:200]
+    gobs.pseudorange_raw_m[rows] += 60.0
+    faulty_epochs = np.searchsorted(gobs.epoch_start, rows, side="right") - 1
+    res = solve_spp(gobs, nav, SppOptions(observables=opt))
+    assert np.all(res.status[faulty_epochs] == "fde")
+    assert all(res.excluded[e] == [bad_sat] for e in faulty_epochs)
+    assert np.abs(res.r_ea_e - clean.r_ea_e).max() < 3e-3
+    # without FDE the fault is flagged, not silently accepted
+    res_nofde = solve_spp(gobs, nav, SppOptions(observables=opt, fde=False))
+    assert np.all(res_nofde.status[faulty_epochs] == "chi2")
+    assert np.abs(res_nofde.r_ea_e[faulty_epochs] - clean.r_ea_e[faulty_epochs]).max() > 5.0
+
+
+def test_dops_match_independent_computation(rose) -> None:
+    """DOPs from the ENU geometry matrix, recomputed here from the satellite positions."""
+    obs, nav, _ = rose
+    opt = ObservableOptions(systems=("G",), iono="off", tropo="off")
+    gobs = build_observables(obs, nav, opt)
+    res = solve_spp(gobs, nav, SppOptions(observables=opt))
+    k = 42
+    r = res.r_ea_e[k]
+    sl = gobs.rows(k)
+    d = gobs.r_ej_e[sl] - r
+    u = d / np.linalg.norm(d, axis=1)[:, None]
+    L, lam, _ = ecef_to_geodetic(r)
+    u_enu = ecef_to_enu(u, L, lam)
+    el = np.arcsin(u_enu[:, 2])
+    u_enu = u_enu[el >= np.radians(10.0)]
+    G = np.hstack([-u_enu, np.ones((u_enu.shape[0], 1))])
+    Q = np.linalg.inv(G.T @ G)
+    assert res.num_sats[k] == u_enu.shape[0]
+    assert res.pdop[k] == pytest.approx(np.sqrt(np.trace(Q[:3, :3])), rel=1e-4)
+    assert res.hdop[k] == pytest.approx(np.sqrt(Q[0, 0] + Q[1, 1]), rel=1e-4)
+    assert res.vdop[k] == pytest.approx(np.sqrt(Q[2, 2]), rel=1e-4)
+    assert res.gdop[k] == pytest.approx(np.sqrt(np.trace(Q)), rel=1e-4)
+
+
+def test_too_few_satellites_reported_not_solved(rose) -> None:
+    """An epoch left with three satellites has no solution and says why."""
+    obs, nav, _ = rose
+    opt = ObservableOptions(systems=("G",), iono="off", tropo="off")
+    gobs = build_observables(obs, nav, opt)
+    k = 10
+    sl = gobs.rows(k)
+    gobs.pseudorange_raw_m[sl.start + 3 : sl.stop] = np.nan
+    res = solve_spp(gobs, nav, SppOptions(observables=opt))
+    assert res.status[k] == "few-sats"
+    assert not res.valid[k]
+    assert np.isnan(res.r_ea_e[k]).all()
+    assert res.valid[k + 1]
+
+
+def test_missing_ephemeris_is_counted(rose, tmp_path: Path) -> None:
+    """A navigation file without the records of some satellites: their observations are
+    skipped and counted, the others are used."""
+    obs, _, _ = rose
+    src = (SAMPLE / "RINEX_GN_Spirent.23N").read_text().splitlines(keepends=True)
+    end = next(i for i, ln in enumerate(src) if "END OF HEADER" in ln) + 1
+    body = src[end:]
+    keep: list[str] = []
+    i = 0
+    while i < len(body):  # RINEX 3 GPS records: 8 lines each
+        rec = body[i : i + 8]
+        if not rec[0].startswith(("G05", "G07")):
+            keep += rec
+        i += 8
+    nav_path = tmp_path / "partial.23N"
+    nav_path.write_text("".join(src[:end] + keep))
+    nav = read_nav(nav_path)
+    opt = ObservableOptions(systems=("G",), iono="off", tropo="off")
+    gobs = build_observables(obs, nav, opt)
+    reason = next(k for k in gobs.skipped if k.startswith("no valid ephemeris"))
+    assert "G05" in reason and "G07" in reason
+    n_obs_g05_g07 = sum(
+        int(np.isfinite(obs.get("G", "C1C")[:, obs.sats["G"].index(s)]).sum())
+        for s in ("G05", "G07")
+    )
+    assert gobs.skipped[reason] == n_obs_g05_g07
+    assert not np.isin(gobs.sat, ["G05", "G07"]).any()
+    res = solve_spp(gobs, nav, SppOptions(observables=opt))
+    assert res.valid.mean() > 0.99
+
+
+def test_excluded_satellites_option(rose) -> None:
+    obs, nav, _ = rose
+    opt = ObservableOptions(systems=("G",), iono="off", tropo="off", exclude_sats=("G14",))
+    gobs = build_observables(obs, nav, opt)
+    assert "G14" not in set(gobs.sat)
+    assert any("G14" in k for k in gobs.skipped)
+
+
+def test_empty_epoch_has_no_solution(tmp_path: Path) -> None:
+    """An epoch record with no satellites is kept as an epoch without a solution."""
+    lines = (SAMPLE / "rover.obs").read_text().splitlines(keepends=True)
+    end = next(i for i, ln in enumerate(lines) if "END OF HEADER" in ln) + 1
+    epochs = [i for i in range(end, len(lines)) if lines[i].startswith(">")]
+    head = lines[:end] + lines[epochs[0] : epochs[3]]
+    empty = "> 2023 01 08 10 00  3.0000000  0  0\n"
+    path = tmp_path / "empty_epoch.obs"
+    path.write_text("".join(head) + empty + "".join(lines[epochs[4] : epochs[6]]))
+    run = run_spp_files(
+        path,
+        [SAMPLE / "RINEX_GN_Spirent.23N"],
+        SppOptions(observables=ObservableOptions(systems=("G",), iono="off", tropo="off")),
+    )
+    res = run.result
+    assert res.status.size == 6
+    assert res.status[3] == "few-sats"
+    assert res.valid.sum() == 5
+    assert "few-sats 1" in run.summary()
+
+
+# --------------------------------------------------------------------------------------------
+# Spirent static 4 h (exact truth at 30°N 95°E 0 m)
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def spirent_static(shared_data: Path):
+    d = shared_data / "spirent-static-4h"
+    nav = read_nav(sorted(d.glob("Spirent_RINEX_*.23?")))
+    return d, nav
+
+
+def _spirent_spp(d: Path, nav, folder: str, systems, **kw):
+    obs = read_obs(d / folder / "Spirent_RINEX_MO.obs")
+    opt = ObservableOptions(systems=systems, **kw)
+    gobs = build_observables(obs, nav, opt)
+    res = solve_spp(gobs, nav, SppOptions(observables=opt), obs.header.approx_position_m)
+    return res, enu_errors(res.r_ea_e, SPIRENT_RX_E)
+
+
+@pytest.mark.shared
+def test_spirent_static_gps_sub_millimetre(spirent_static) -> None:
+    """GPS only, no atmosphere: every epoch within 1 mm horizontally and 1.5 mm vertically
+    (RTKLIB and INSTINCT reach < 1 mm). Elevation mask 0° as in RTKLIB's reference run:
+    the simulator has no multipath or noise, so low satellites only help the geometry."""
+    d, nav = spirent_static
+    res, e = _spirent_spp(
+        d, nav, "Iono-none_tropo-none", ("G",), iono="off", tropo="off", elevation_mask_deg=0.0
+    )
+    assert res.valid.all() and res.status.size == 49
+    h = np.hypot(e[:, 0], e[:, 1])
+    print(
+        f"\n[figure] Spirent GPS: max h {h.max() * 1e3:.3f} mm, max v "
+        f"{np.abs(e[:, 2]).max() * 1e3:.3f} mm over {h.size} epochs"
+    )
+    assert h.max() < 1.0e-3
+    assert np.abs(e[:, 2]).max() < 1.5e-3
+
+
+@pytest.mark.shared
+def test_spirent_static_multi_gnss_millimetre(spirent_static) -> None:
+    """GPS + Galileo + BeiDou + QZSS (simulator defects excluded, see SPIRENT_DATA_DEFECTS):
+    every epoch within 5 mm in each axis."""
+    d, nav = spirent_static
+    res, e = _spirent_spp(
+        d,
+        nav,
+        "Iono-none_tropo-none",
+        ("G", "E", "C", "J"),
+        iono="off",
+        tropo="off",
+        elevation_mask_deg=0.0,
+        exclude_sats=SPIRENT_DATA_DEFECTS,
+    )
+    assert res.valid.all()
+    assert set(res.isb_m) == {"E", "C"}  # QZSS shares the GPS clock
+    h = np.hypot(e[:, 0], e[:, 1])
+    print(
+        f"\n[figure] Spirent GECJ: max h {h.max() * 1e3:.3f} mm, max v "
+        f"{np.abs(e[:, 2]).max() * 1e3:.3f} mm"
+    )
+    assert h.max() < 5e-3
+    assert np.abs(e[:, 2]).max() < 5e-3
+
+
+@pytest.mark.shared
+def test_spirent_static_klobuchar_saastamoinen(spirent_static) -> None:
+    """Klobuchar and Saastamoinen simulated and corrected: GPS within 0.3 m at every epoch
+    (the simulator maps its Saastamoinen delays with Niell's functions, our default)."""
+    d, nav = spirent_static
+    res, e = _spirent_spp(d, nav, "Iono-Klob_tropo-Saast", ("G",))
+    assert res.valid.all()
+    err3d = np.linalg.norm(e, axis=1)
+    print(f"\n[figure] Spirent Klobuchar+Saastamoinen GPS: max 3D {err3d.max():.3f} m")
+    assert err3d.max() < 0.3
+    # and the corrections matter: without them the error is metres
+    _, e_raw = _spirent_spp(d, nav, "Iono-Klob_tropo-Saast", ("G",), iono="off", tropo="off")
+    assert np.linalg.norm(e_raw, axis=1).max() > 3.0
+
+
+# --------------------------------------------------------------------------------------------
+# real receivers
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def matrtklib(shared_data: Path):
+    d = shared_data / "matrtklib-static"
+    obs = read_obs(d / "rover.obs")
+    nav = read_nav([d / "base.nav"])
+    truth = geodetic_to_ecef(np.radians(35.13469901), np.radians(136.97757549), 104.8626)
+    return obs, nav, truth
+
+
+def _rms(e: np.ndarray) -> tuple[float, float]:
+    return float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2))), float(
+        np.sqrt(np.mean(e[:, 2] ** 2))
+    )
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize(
+    ("systems", "h_max", "v_max"),
+    [
+        # RTKLIB 2.4.3 with the same models and mask: 3.22/2.60 (G), 2.72/1.64 (GE),
+        # 2.51/0.70 (GECJ); the issue's bar for G+E+C+J: 2.5 and 0.7
+        (("G",), 3.30, 2.65),
+        (("G", "E"), 2.72, 1.64),
+        (("G", "E", "C", "J"), 2.50, 0.70),
+        # GLONASS added (inter-frequency biases not modelled): still sub-RTKLIB-GPS level
+        (("G", "E", "C", "J", "R"), 2.60, 1.10),
+    ],
+)
+def test_matrtklib_real_receiver(matrtklib, systems, h_max, v_max) -> None:
+    obs, nav, truth = matrtklib
+    opt = ObservableOptions(systems=systems)
+    gobs = build_observables(obs, nav, opt)
+    res = solve_spp(gobs, nav, SppOptions(observables=opt), obs.header.approx_position_m)
+    assert res.valid.all() and res.status.size == 301
+    h, v = _rms(enu_errors(res.r_ea_e, truth))
+    vel = np.sqrt(np.mean(res.v_ea_e**2, axis=0))
+    print(
+        f"\n[figure] matrtklib {''.join(systems)}: hRMS {h:.3f} m, vRMS {v:.3f} m, "
+        f"velocity RMS {np.round(vel, 4)} m/s"
+    )
+    assert h <= h_max
+    assert v <= v_max
+    assert np.all(vel <= 0.05)  # static receiver: truth is zero
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize("station", ["0759", "3040"])
+def test_rinex2_geonet(shared_data: Path, station: str) -> None:
+    """RINEX 2.10 GEONET files: SPP mean within 5 m of the header position (no Doppler in the
+    files, so no velocity)."""
+    d = shared_data / "rtklib-rinex2"
+    run = run_spp_files(
+        d / f"{station}0920.05o",
+        [d / f"{station}0920.05n"],
+        SppOptions(observables=ObservableOptions(systems=("G",))),
+    )
+    res = run.result
+    obs = read_obs(d / f"{station}0920.05o")
+    assert res.valid.mean() > 0.95
+    mean = np.nanmean(res.r_ea_e[res.valid], axis=0)
+    off = np.linalg.norm(mean - obs.header.approx_position_m)
+    print(f"\n[figure] RINEX 2 {station}: mean {off:.2f} m from header position")
+    assert off < 5.0
+    assert np.isnan(res.v_ea_e).all()
