@@ -1,0 +1,147 @@
+"""The per-epoch GNSS record (the seed's TC record): corrected pseudorange, range rate from
+Doppler, satellite states, elevation/azimuth — checked against the Spirent simulator's truth
+and against independent formulas."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav.constants import C_MPS, OMEGA_IE_RADPS
+from tightnav.errors import ConfigError
+from tightnav.gnss.observables import (
+    ObservableOptions,
+    build_observables,
+    correct_epoch,
+    line_of_sight,
+    range_rate,
+)
+from tightnav.gnss.rinex.nav import read_nav
+from tightnav.gnss.rinex.obs import read_obs
+
+SAMPLE = Path(__file__).resolve().parents[2] / "src" / "tightnav" / "data" / "sample"
+ROSE = SAMPLE / "spirent_rose"
+SPIRENT_RX_E = np.array([-481819.31349724, 5507219.95375401, 3170373.73538364])
+
+
+def _load_sat_data():
+    """The Spirent sat_data reader of the ephemeris tests (one reader, not two)."""
+    path = Path(__file__).with_name("test_ephemeris.py")
+    spec = importlib.util.spec_from_file_location("_test_ephemeris", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.load_spirent_sat_data
+
+
+def test_options_are_validated() -> None:
+    with pytest.raises(ConfigError, match="systems"):
+        ObservableOptions(systems=("X",))
+    with pytest.raises(ConfigError, match="iono"):
+        ObservableOptions(iono="nequick")
+    with pytest.raises(ConfigError, match="mapping"):
+        ObservableOptions(tropo_mapping="gmf")
+
+
+def test_exact_sagnac_matches_linearised_form() -> None:
+    """The exact rotation form agrees with the usual first-order correction
+    ω(x_s y_r − y_s x_r)/c to well below a millimetre."""
+    rng = np.random.default_rng(1)
+    r_rx = np.array([-3817681.4, 3562840.0, 3650158.4])
+    dirs = rng.normal(size=(50, 3))
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    r_sat = r_rx + dirs * 2.2e7
+    los = line_of_sight(r_rx, r_sat)
+    lin = (
+        np.linalg.norm(r_sat - r_rx, axis=1)
+        + OMEGA_IE_RADPS * (r_sat[:, 0] * r_rx[1] - r_sat[:, 1] * r_rx[0]) / C_MPS
+    )
+    assert np.abs(los.range_m - lin).max() < 1e-4
+    assert np.allclose(np.linalg.norm(los.u_as_e, axis=1), 1.0)
+
+
+def test_range_rate_is_the_derivative_of_range() -> None:
+    """Groves (8.45) against a numerical derivative of the Sagnac-corrected range of a
+    satellite and a moving receiver (both moving linearly over ±0.5 s)."""
+    r_sat = np.array([[15483892.8, -426898.7, 21422541.6]])
+    v_sat = np.array([[903.3, 2604.6, -577.6]])
+    r_rx = np.array([4157161.1, 671329.2, 4774767.0])
+    v_rx = np.array([-3.9, -0.6, 3.4])
+    rr = range_rate(line_of_sight(r_rx, r_sat, v_sat), r_rx, v_rx)
+
+    def rho(dt: float) -> float:
+        return float(line_of_sight(r_rx + v_rx * dt, r_sat + v_sat * dt).range_m[0])
+
+    numeric = (rho(0.5) - rho(-0.5)) / 1.0
+    # the light-time rate (ρ̇/c · ρ̇) is not in (8.45): a few mm/s
+    assert rr[0] == pytest.approx(numeric, abs=5e-3)
+
+
+def test_record_fields_on_the_sample() -> None:
+    """The TC record of one epoch has every field of the seed's list, one entry per
+    satellite, with satellite clocks applied in the corrected pseudorange."""
+    obs = read_obs(ROSE / "rover.obs")
+    nav = read_nav([ROSE / "RINEX_GN_Spirent.23N", ROSE / "RINEX_EN_Spirent.23L"])
+    opt = ObservableOptions(systems=("G", "E"), iono="off", tropo="off", elevation_mask_deg=0)
+    gobs = build_observables(obs, nav, opt)
+    assert gobs.n_epochs == obs.n_epochs == 601
+    rec = correct_epoch(gobs, 0, nav, obs.header.approx_position_m, opt)
+    assert rec.n == 19
+    for name in ("pseudorange_m", "range_rate_mps", "el_rad", "az_rad", "cn0_dbhz"):
+        assert getattr(rec, name).shape == (rec.n,)
+    assert rec.r_ej_e.shape == rec.v_ej_e.shape == (rec.n, 3)
+    assert set(rec.system) == {"G", "E"}
+    assert np.all(np.isfinite(rec.range_rate_mps)) and np.all(rec.cn0_dbhz > 40)
+    np.testing.assert_allclose(
+        rec.pseudorange_m, gobs.pseudorange_raw_m[gobs.rows(0)] + C_MPS * rec.dt_sv_s
+    )
+    # no atmosphere simulated: corrected pseudorange = geometric range (receiver clock 0)
+    los = line_of_sight(obs.header.approx_position_m, rec.r_ej_e)
+    assert np.abs(rec.pseudorange_m - los.range_m).max() < 0.05  # approx position of the header
+    # masks: a 30° mask removes the low satellites
+    high = correct_epoch(
+        gobs,
+        0,
+        nav,
+        obs.header.approx_position_m,
+        ObservableOptions(systems=("G", "E"), elevation_mask_deg=30.0),
+    )
+    assert 0 < high.n < rec.n and np.all(high.el_rad >= np.radians(30.0))
+
+
+@pytest.mark.shared
+def test_spirent_record_against_simulator_truth(shared_data: Path) -> None:
+    """Iono/tropo-free Spirent static run: corrected pseudorange = range (simulator receiver
+    clock is zero) to 1 mm; range rate from Doppler against Groves (8.45) at the true static
+    position; elevation and azimuth within 0.005° of the file."""
+    d = shared_data / "spirent-static-4h"
+    nav = read_nav(sorted(d.glob("Spirent_RINEX_*.23?")))
+    obs = read_obs(d / "Iono-none_tropo-none" / "Spirent_RINEX_MO.obs")
+    truth = _load_sat_data()(d / "Iono-none_tropo-none" / "sat_data_V1A1.csv")
+    opt = ObservableOptions(systems=("G", "J"), iono="off", tropo="off", elevation_mask_deg=0)
+    gobs = build_observables(obs, nav, opt)
+    n_checked = 0
+    worst = dict(pr=0.0, rr=0.0, el=0.0, az=0.0)
+    for k in range(gobs.n_epochs):
+        rec = correct_epoch(gobs, k, nav, SPIRENT_RX_E, opt)
+        t = rec.t_rx_gps_s
+        los = line_of_sight(SPIRENT_RX_E, rec.r_ej_e, rec.v_ej_e)
+        model_rr = range_rate(los, SPIRENT_RX_E, np.zeros(3))
+        for i, sat in enumerate(rec.sat):
+            m = np.flatnonzero((truth["sat"] == sat) & (np.abs(truth["t_rx_gps_s"] - t) < 1e-3))
+            if m.size != 1:
+                continue
+            j = m[0]
+            n_checked += 1
+            worst["pr"] = max(worst["pr"], abs(rec.pseudorange_m[i] - truth["range"][j]))
+            worst["rr"] = max(worst["rr"], abs(rec.range_rate_mps[i] - model_rr[i]))
+            worst["el"] = max(worst["el"], abs(np.degrees(rec.el_rad[i] - truth["el"][j])))
+            daz = np.angle(np.exp(1j * (rec.az_rad[i] - truth["az"][j])))
+            worst["az"] = max(worst["az"], abs(np.degrees(daz)))
+    print(f"\n[figure] Spirent record vs truth over {n_checked} satellite-epochs: {worst}")
+    assert n_checked > 400
+    assert worst["pr"] < 1e-3
+    assert worst["rr"] < 0.01  # Doppler printed to 1 mHz = 0.2 mm/s; (8.45) omits light-time rate
+    assert worst["el"] < 0.005 and worst["az"] < 0.005

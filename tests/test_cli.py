@@ -1,0 +1,177 @@
+"""The ``tightnav`` command: normal runs on the shipped sample, and bad input ending in a
+one-line message with exit code 2 — never a traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav.cli import SAMPLE_DIR, main
+from tightnav.io.solution import read_solution_csv
+
+OBS = SAMPLE_DIR / "rover.obs"
+NAV_G = SAMPLE_DIR / "RINEX_GN_Spirent.23N"
+NAV_E = SAMPLE_DIR / "RINEX_EN_Spirent.23L"
+TRUTH = SAMPLE_DIR / "Rover-dynamic_PVA_Spirent.csv"
+
+
+def _run(argv: list[str], capsys) -> tuple[int, str, str]:
+    code = main(argv)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_spp_then_evaluate(tmp_path: Path, capsys) -> None:
+    sol = tmp_path / "sol.csv"
+    code, out, _ = _run(
+        [
+            "spp",
+            str(OBS),
+            str(NAV_G),
+            str(NAV_E),
+            "--out",
+            str(sol),
+            "--systems",
+            "G,E",
+            "--iono",
+            "off",
+            "--tropo",
+            "off",
+        ],
+        capsys,
+    )
+    assert code == 0
+    assert "601 epochs read" in out and f"wrote 601 epochs to {sol}" in out
+    s = read_solution_csv(sol)
+    assert len(s) == 601 and set(s.mode) == {"spp"}
+    assert {"clock_m", "clock_drift_mps", "isb_E_m", "pdop", "status"} <= set(s.extra)
+    header = [ln for ln in sol.read_text().splitlines() if not ln.startswith("#")][0]
+    assert header.startswith(
+        "gps_week,gps_tow_s,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps,lat_deg,lon_deg,height_m,num_sats,mode"
+    )
+    assert "# input.rover.obs: sha256=" in sol.read_text()
+    js = tmp_path / "err.json"
+    code, out, _ = _run(["evaluate", str(sol), "--truth", str(TRUTH), "--json", str(js)], capsys)
+    assert code == 0
+    assert "hRMS" in out and "sol.csv" in out
+    import json
+
+    d = json.loads(js.read_text())
+    assert d["n_evaluated"] == 601
+    assert d["rms_h_m"] < 0.002
+
+
+def test_evaluate_fixed_point(tmp_path: Path, capsys) -> None:
+    sol = tmp_path / "sol.csv"
+    assert main(["spp", str(OBS), str(NAV_G), "--out", str(sol), "--systems", "G"]) == 0
+    capsys.readouterr()
+    code, out, _ = _run(["evaluate", str(sol), "--truth-llh", "48.78,9.18,320"], capsys)
+    assert code == 0 and "avail" in out
+
+
+def test_demo_prints_the_error_table(tmp_path: Path, capsys) -> None:
+    code, out, _ = _run(["demo", "--out-dir", str(tmp_path)], capsys)
+    assert code == 0
+    lines = out.splitlines()
+    row = next(ln for ln in lines if ln.startswith("spp-GE"))
+    hrms = float(row.split()[10])
+    assert hrms < 0.002
+    assert (tmp_path / "demo_spp-GE.csv").exists()
+
+
+def _assert_clean_error(code: int, err: str, *needles: str) -> None:
+    assert code == 2
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("tightnav: error: ")
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_missing_file(tmp_path: Path, capsys) -> None:
+    code, _, err = _run(["spp", str(tmp_path / "nope.obs"), str(NAV_G), "--out", "x.csv"], capsys)
+    _assert_clean_error(code, err, "nope.obs", "not found")
+
+
+def test_wrong_file_type(tmp_path: Path, capsys) -> None:
+    """A navigation file given as the observation file, and the other way round."""
+    code, _, err = _run(["spp", str(NAV_G), str(NAV_G), "--out", str(tmp_path / "x.csv")], capsys)
+    _assert_clean_error(code, err, "RINEX_GN_Spirent.23N")
+    code, _, err = _run(["spp", str(OBS), str(OBS), "--out", str(tmp_path / "x.csv")], capsys)
+    _assert_clean_error(code, err, "rover.obs")
+
+
+def test_binary_garbage_file(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "garbage.obs"
+    bad.write_bytes(np.random.default_rng(0).integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    code, _, err = _run(["spp", str(bad), str(NAV_G), "--out", str(tmp_path / "x.csv")], capsys)
+    _assert_clean_error(code, err, "garbage.obs")
+
+
+def test_truncated_observation_file_is_reported(tmp_path: Path, capsys) -> None:
+    """A file cut in the middle of an epoch: the partial epoch is dropped and said so."""
+    text = OBS.read_text()
+    cut = tmp_path / "cut.obs"
+    cut.write_text(text[: len(text) // 2 + 37])
+    sol = tmp_path / "sol.csv"
+    code, out, _ = _run(["spp", str(cut), str(NAV_G), "--systems", "G", "--out", str(sol)], capsys)
+    assert code == 0
+    assert "truncated" in out
+    assert 280 < len(read_solution_csv(sol)) < 310
+
+
+def test_garbage_line_in_observation_file(tmp_path: Path, capsys) -> None:
+    lines = OBS.read_text().splitlines(keepends=True)
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("G14")) + 200
+    while not lines[i].startswith("G"):
+        i += 1
+    lines[i] = lines[i][:3] + "  this is not a number at all!!" + lines[i][34:]
+    bad = tmp_path / "bad.obs"
+    bad.write_text("".join(lines))
+    sol = tmp_path / "sol.csv"
+    code, out, _ = _run(["spp", str(bad), str(NAV_G), "--systems", "G", "--out", str(sol)], capsys)
+    assert code == 0
+    assert f"line {i + 1}" in out or f":{i + 1}" in out  # the skip names the line
+    assert len(read_solution_csv(sol)) >= 600
+
+
+def test_truncated_nav_file(tmp_path: Path, capsys) -> None:
+    text = NAV_G.read_text()
+    cut = tmp_path / "cut.23N"
+    cut.write_text(text[: int(len(text) * 0.6)])
+    sol = tmp_path / "sol.csv"
+    code, out, err = _run(["spp", str(OBS), str(cut), "--systems", "G", "--out", str(sol)], capsys)
+    assert "Traceback" not in err
+    if code == 0:
+        assert "skipped" in out or "warning" in out
+    else:
+        _assert_clean_error(code, err, "cut.23N")
+
+
+def test_bad_options(tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["spp", str(OBS), str(NAV_G), "--out", "x.csv", "--systems", "G,X"])
+    assert exc.value.code == 2
+    assert "unknown system" in capsys.readouterr().err
+    code, _, err = _run(["evaluate", str(OBS)], capsys)
+    _assert_clean_error(code, err, "--truth")
+
+
+def test_unwritable_output(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "no" / "such" / "dir" / "sol.csv"
+    code, _, err = _run(["spp", str(OBS), str(NAV_G), "--systems", "G", "--out", str(out)], capsys)
+    _assert_clean_error(code, err, "sol.csv")
+
+
+def test_console_script_help() -> None:
+    """`python -m tightnav.cli --help` works and lists the commands (help text stays true)."""
+    r = subprocess.run(
+        [sys.executable, "-m", "tightnav.cli", "--help"], capture_output=True, text=True, check=True
+    )
+    for cmd in ("spp", "evaluate", "demo"):
+        assert cmd in r.stdout
