@@ -161,13 +161,20 @@ def select_ephemeris(
     """
     if galileo_nav not in ("inav", "fnav", "any"):
         raise ValueError("galileo_nav must be 'inav', 'fnav' or 'any'")
-    n = len(sats)
+    arr = np.asarray(sats) if isinstance(sats, np.ndarray) else np.asarray(list(sats), dtype=str)
+    n = arr.shape[0]
     t = np.broadcast_to(np.asarray(t_gps_s, dtype=np.float64), (n,))
     lim = dict(MAX_DTOE_S)
     if max_dtoe_s:
         lim.update(max_dtoe_s)
     out = np.full(n, -1, dtype=np.int64)
-    for j, sat in enumerate(sats):
+    if n == 0:
+        return out
+    # one vectorised pass per distinct satellite over all its requested times
+    uniq, inverse = np.unique(arr, return_inverse=True)
+    order = np.argsort(inverse, kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(np.bincount(inverse, minlength=uniq.size))])
+    for u, sat in enumerate(uniq.tolist()):
         system = sat[:1]
         eph: KeplerEphemeris | GlonassEphemeris | None
         if system == "R":
@@ -181,27 +188,32 @@ def select_ephemeris(
             continue
         if system == "R":
             tref = eph.toc_gps_s[idx]
-            ok = eph.health[idx] == 0
+            ok0 = eph.health[idx] == 0
             ttm = eph.toc_gps_s[idx]
         else:
             tref = eph.toe_gps_s[idx]
-            ok = _healthy(system, eph.health[idx], eph.data_source[idx])
+            ok0 = _healthy(system, eph.health[idx], eph.data_source[idx])
             ttm = np.nan_to_num(eph.ttm_gps_s[idx], nan=-np.inf)
             if iode is not None and sat in iode:
-                ok &= eph.iode[idx] == int(iode[sat])
-        dt = np.abs(t[j] - tref)
-        ok &= dt <= lim[system] + 1.0
+                ok0 &= eph.iode[idx] == int(iode[sat])
+        rows = order[bounds[u] : bounds[u + 1]]
+        dt = np.abs(t[rows][:, None] - tref[None, :])  # (rows, records)
+        ok = ok0[None, :] & (dt <= lim[system] + 1.0)
         if system == "E" and galileo_nav != "any":
             inav, fnav = _galileo_kind(eph.data_source[idx])
             pref = inav if galileo_nav == "inav" else fnav
-            if np.any(ok & pref):
-                ok &= pref
-        if not np.any(ok):
+            ok = np.where(np.any(ok & pref, axis=1)[:, None], ok & pref, ok)
+        has = ok.any(axis=1)
+        if not has.any():
             continue
-        cand = np.flatnonzero(ok)
-        # closest reference time; ties -> later t_oe, then later transmission time
-        order = np.lexsort((ttm[cand], tref[cand], -dt[cand]))
-        out[j] = idx[cand[order[-1]]]
+        # closest reference time; ties -> later t_oe, then later transmission time, then the
+        # later record: the rank of each record in that (t_oe, ttm, position) order
+        rank = np.empty(idx.size, dtype=np.int64)
+        rank[np.lexsort((np.arange(idx.size), ttm, tref))] = np.arange(idx.size)
+        dmin = np.where(ok, dt, np.inf).min(axis=1)
+        score = np.where(ok & (dt == dmin[:, None]), rank, -1)
+        pick = np.argmax(score, axis=1)
+        out[rows[has]] = idx[pick[has]]
     return out
 
 
@@ -432,11 +444,11 @@ def satellite_states(
     """
     if velocity not in ("analytic", "difference"):
         raise ValueError("velocity must be 'analytic' or 'difference'")
-    sats_arr = np.asarray(list(sats), dtype="<U3")
+    sats_arr = np.asarray(sats if isinstance(sats, np.ndarray) else list(sats), dtype="<U3")
     n = sats_arr.shape[0]
     t = np.broadcast_to(np.asarray(t_tx_gps_s, dtype=np.float64), (n,)).copy()
     if eph_index is None:
-        eph_index = select_ephemeris(nav, list(sats_arr), t, iode, galileo_nav=galileo_nav)
+        eph_index = select_ephemeris(nav, sats_arr, t, iode, galileo_nav=galileo_nav)
     eph_index = np.asarray(eph_index, dtype=np.int64)
     if eph_index.shape != (n,):
         raise ValueError(f"eph_index has shape {eph_index.shape}, expected ({n},)")
