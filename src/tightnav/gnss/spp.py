@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import chi2 as _chi2
 
 from ..constants import C_MPS
 from ..errors import ConfigError
@@ -56,6 +55,50 @@ SHARED_CLOCK = {"J": "G"}
 def clock_systems(systems: tuple[str, ...]) -> tuple[str, ...]:
     """The systems that get a receiver-clock state of their own, in configured order."""
     return tuple(s for s in systems if SHARED_CLOCK.get(s) not in systems)
+
+
+#: χ²(0.999, k) quantiles for k = 1…100 degrees of freedom (the default ``chi2_alpha`` = 1e-3),
+#: the values of ``scipy.stats.chi2.ppf(0.999, k)``; a table keeps SciPy's import (≈ 0.5 s)
+#: off the SPP path. Other α or more degrees of freedom fall back to SciPy.
+_CHI2_ALPHA_TABLE = 1e-3
+# fmt: off
+_CHI2_TABLE = np.array([
+    10.827566170662733, 13.815510557964274, 16.26623619623813, 18.46682695290317,
+    20.515005652432873, 22.457744484825323, 24.321886347856854, 26.12448155837614,
+    27.877164871256568, 29.58829844507442, 31.264133620239985, 32.90949040736021,
+    34.52817897487089, 36.12327368039813, 37.69729821835383, 39.252354790768464,
+    40.79021670690253, 42.31239633167996, 43.82019596451753, 45.31474661812586,
+    46.797038041561315, 48.26794229083518, 49.7282324664315, 51.17859777737739,
+    52.619655776172834, 54.05196238857664, 55.47602020574521, 56.892285393353625,
+    58.301173489794905, 59.70306430442994, 61.098306081058126, 62.487219057088474,
+    63.870098522344946, 65.24721746094244, 66.61882884370104, 67.98516762602424, 69.3464524962412,
+    70.70288741150503, 72.0546629519878, 73.40195751899103, 74.74493839842374, 76.08376270770002,
+    77.41857824131394, 78.74952422804303, 80.07673201081901, 81.40032565870999, 82.72042251912399,
+    84.03713371722348, 85.35056460859305, 86.66081519040317, 87.96798047562868, 89.27215083430448,
+    90.5734123052986, 91.8718468816601, 93.16753277222854, 94.46054464187807, 95.75095383248956,
+    97.03882856650883, 98.32423413474163, 99.60723306984946, 100.8878853068583,
+    102.16624833184879, 103.44237731987324, 104.71632526304057, 105.98814308961282,
+    107.25787977487072, 108.52558244443486, 109.79129647066172, 111.05506556267146,
+    112.31693185051572, 113.57693596394476, 114.83511710619328, 116.09151312316095,
+    117.34616056833929, 118.59909476379528, 119.85034985750531, 121.09995887729859,
+    122.34795378165676, 123.59436550758484, 124.83922401576478, 126.08255833316952,
+    127.32439659331791, 128.56476607432293, 129.80369323488026, 131.04120374833502,
+    132.27732253494605, 133.51207379246583, 134.7454810251423, 135.97756707124026,
+    137.20835412917324, 138.437863782331, 139.66611702268335, 140.8931342732306,
+    142.11893540936777, 143.34353977923126, 144.56696622308277, 145.7892330917839,
+    147.01035826441762, 148.23035916510173, 149.44925277903886,
+])
+# fmt: on
+
+
+def _chi2_limit(alpha: float, dof: np.ndarray) -> np.ndarray:
+    """χ²(1 − α, dof) quantile per element (dof ≥ 1 expected; smaller values read as 1)."""
+    k = np.maximum(np.asarray(dof), 1)
+    if alpha == _CHI2_ALPHA_TABLE and (k.size == 0 or int(k.max()) <= _CHI2_TABLE.size):
+        return _CHI2_TABLE[k - 1]
+    from scipy.stats import chi2
+
+    return chi2.ppf(1.0 - alpha, k)
 
 
 #: Status of an epoch's solution.
@@ -285,7 +328,7 @@ def _wls(
 def _chi2_test(sol: _Wls, alpha: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     chi = np.sum(sol.w * sol.v**2, axis=1)
     dof = sol.used.sum(axis=1) - 3 - sol.nsys
-    limit = np.where(dof > 0, _chi2.ppf(1.0 - alpha, np.maximum(dof, 1)), np.inf)
+    limit = np.where(dof > 0, _chi2_limit(alpha, dof), np.inf)
     return chi, dof, chi <= limit
 
 
@@ -443,7 +486,7 @@ def _solve_velocity(
         res = np.where(use, y - np.einsum("bsi,bi->bs", H, xv), 0.0)
         chi = np.sum(w * res**2, axis=1)
         dof = use.sum(axis=1) - 4
-        limit = np.where(dof > 0, _chi2.ppf(1.0 - opt.chi2_alpha, np.maximum(dof, 1)), np.inf)
+        limit = np.where(dof > 0, _chi2_limit(opt.chi2_alpha, dof), np.inf)
         v = np.where(ok[:, None], xv[:, :3], np.nan)
         drift = np.where(ok, xv[:, 3], np.nan)
         bad = (chi > limit) & (dof > 1)
