@@ -1,4 +1,5 @@
-"""Build the shipped sample (src/tightnav/data/sample/spirent_rose) from ../shared/data/spirent-rose.
+"""Build the shipped sample (src/tightnav/data/sample/spirent_rose) from
+../shared/data/spirent-rose.
 
 Keeps only the L1/E1 signals the package uses (GPS C1C L1C D1C S1C, Galileo C1C L1C D1C S1C) of
 the RINEX 3.04 observation file; copies the navigation files, the 10 Hz PVA truth and the licence.
@@ -33,7 +34,9 @@ def trim_obs(src: Path, dst: Path) -> None:
             if label == "END OF HEADER":
                 for sys, keep in KEEP.items():
                     codes = " ".join(keep)
-                    out.append(f"{sys}  {len(keep):3d} {codes:<52s}"[:60].ljust(60) + "SYS / # / OBS TYPES")
+                    out.append(
+                        f"{sys}  {len(keep):3d} {codes:<52s}"[:60].ljust(60) + "SYS / # / OBS TYPES"
+                    )
                 out.append(line)
                 break
             if label == "SYS / PHASE SHIFT" and line[2:5] not in KEEP.get(line[0], []):
@@ -58,8 +61,12 @@ def trim_obs(src: Path, dst: Path) -> None:
 def main() -> None:
     DST.mkdir(parents=True, exist_ok=True)
     trim_obs(SRC / "iono-none_tropo-none" / "Rover-dynamic_MO_Spirent.obs", DST / "rover.obs")
-    for name in ["RINEX_GN_Spirent.23N", "RINEX_EN_Spirent.23L", "Rover-dynamic_PVA_Spirent.csv",
-                 "LICENSE"]:
+    for name in [
+        "RINEX_GN_Spirent.23N",
+        "RINEX_EN_Spirent.23L",
+        "Rover-dynamic_PVA_Spirent.csv",
+        "LICENSE",
+    ]:
         shutil.copyfile(SRC / name, DST / name)
     print(f"sample written to {DST}")
 

@@ -69,5 +69,12 @@ F_G2_STEP_HZ = 437_500.0
 
 #: Single-letter RINEX system codes handled by the package.
 SYSTEMS = ("G", "R", "E", "C", "J")
-SYSTEM_NAMES = {"G": "GPS", "R": "GLONASS", "E": "Galileo", "C": "BeiDou", "J": "QZSS", "I": "IRNSS",
-                "S": "SBAS"}
+SYSTEM_NAMES = {
+    "G": "GPS",
+    "R": "GLONASS",
+    "E": "Galileo",
+    "C": "BeiDou",
+    "J": "QZSS",
+    "I": "IRNSS",
+    "S": "SBAS",
+}
