@@ -16,6 +16,10 @@ from . import __version__
 from .errors import ConfigError, TightnavError
 
 SAMPLE_DIR = Path(__file__).resolve().parent / "data" / "sample" / "spirent_rose"
+ERROR_TABLE_NOTE = (
+    "errors in metres, east/north/up at the truth; max = largest |error|; h95 = 95th "
+    "percentile of horizontal error; avail% = epochs with a solution"
+)
 
 
 def _systems(text: str) -> tuple[str, ...]:
@@ -117,32 +121,16 @@ def cmd_spp(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_llh(text: str) -> tuple[float, float, float]:
-    try:
-        return _floats3(text)
-    except argparse.ArgumentTypeError as exc:
-        raise ConfigError(f"--truth-llh: {exc}") from None
-
-
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Print the error table of a solution CSV against a truth file or a fixed point."""
     import json
 
-    import numpy as np
-
-    from .evaluate import format_error_table, position_errors
-    from .frames import geodetic_to_ecef
-    from .io.solution import read_truth
+    from .evaluate import evaluate_files, format_error_table
 
     if (args.truth is None) == (args.truth_llh is None):
         raise ConfigError("give exactly one of --truth FILE or --truth-llh LAT,LON,H")
-    sol = read_truth(args.solution)
-    if args.truth is not None:
-        truth = read_truth(args.truth)
-    else:
-        lat, lon, h = args.truth_llh
-        truth = geodetic_to_ecef(np.radians(lat), np.radians(lon), h)
-    table = position_errors(sol, truth)
+    table = evaluate_files(args.solution, truth_path=args.truth, truth_llh=args.truth_llh)
+    print(ERROR_TABLE_NOTE)
     print(format_error_table({Path(args.solution).name: table}))
     if args.json:
         Path(args.json).write_text(json.dumps(table.to_dict(), indent=2) + "\n")
@@ -176,6 +164,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         rows[label] = position_errors(sol, truth)
         print(f"  {label}: {len(sol)} epochs in {time.perf_counter() - t0:.2f} s -> {path}")
     print()
+    print(ERROR_TABLE_NOTE)
     print(format_error_table(rows))
     return 0
 
