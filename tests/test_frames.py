@@ -7,8 +7,6 @@ and the poles, and the closed-form forward transform for the iterative inverse.
 
 from __future__ import annotations
 
-import csv
-
 import numpy as np
 import pytest
 
@@ -182,22 +180,12 @@ def test_elevation_azimuth_cardinal_directions() -> None:
     assert 2 * np.pi - 1e-4 < az[0] < 2 * np.pi
 
 
-def test_elevation_azimuth_spirent_truth(shared_data) -> None:
+def test_elevation_azimuth_spirent_truth(spirent_sat_data) -> None:
     """Against the simulator's elevation/azimuth for every satellite of the static scenario."""
-    path = shared_data / "spirent-static-4h" / "Iono-none_tropo-none" / "sat_data_V1A1.csv"
-    if not path.is_file():
-        pytest.skip(f"{path} is absent")
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    header = [h.strip() for h in rows[4]]
-    col = {name: header.index(name) for name in ("Sat_Pos_X", "Azimuth", "Elevation")}
-    ix, iaz, iel = col["Sat_Pos_X"], col["Azimuth"], col["Elevation"]
-    data = np.array(
-        [[float(x) for x in (*r[ix : ix + 3], r[iaz], r[iel])] for r in rows[5:] if len(r) > iel]
-    )
-    assert len(data) > 2000
-    el, az = F.elevation_azimuth(SPIRENT_R_E, data[:, :3])
+    tr = spirent_sat_data("Iono-none_tropo-none")
+    assert len(tr["sat"]) > 2000
+    el, az = F.elevation_azimuth(SPIRENT_R_E, tr["pos"])
     # the file gives 4 decimals (rounding <= 5e-5 rad); measured max difference 5.0e-5 rad
     tol = 6e-5
-    assert np.abs(el - data[:, 4]).max() < tol
-    assert np.abs(np.angle(np.exp(1j * (az - data[:, 3])))).max() < tol
+    assert np.abs(el - tr["el"]).max() < tol
+    assert np.abs(np.angle(np.exp(1j * (az - tr["az"])))).max() < tol

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
@@ -36,46 +35,13 @@ from tightnav.gnss.ephemeris import is_bds_geo, satellite_states
 from tightnav.gnss.rinex.nav import read_nav
 
 SPIRENT_RX_E = np.array([-481819.31349724, 5507219.95375401, 3170373.73538364])
-_TYPES = {
-    "GPS": "G",
-    "GLONASS": "R",
-    "GALILEO": "E",
-    "BeiDou": "C",
-    "Quasi-Zenith": "J",
-    "IRNSS": "I",
-}
-
-
-def _load(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    t0 = float(rows[1][rows[0].index("GPS Time")])
-    col = {h: i for i, h in enumerate(rows[4])}
-    data = [r for r in rows[5:] if r]
-
-    def f(name: str) -> np.ndarray:
-        return np.array([float(r[col[name]]) for r in data])
-
-    return {
-        "sat": np.array(
-            [_TYPES[r[col["Sat_type"]]] + f"{int(r[col['Sat_ID']]):02d}" for r in data]
-        ),
-        "t": t0 + f("Time_ms") / 1000.0,
-        "el": f("Elevation"),
-        "az": f("Azimuth"),
-        "prn": f("Sat_PRN"),
-        "range": f("Range"),
-        "range_rate": f("Range_rate"),
-        "iono_a_m": f("Iono_delay Group A") * C_MPS,
-        "tropo_m": f("Tropo_delay") * C_MPS,
-    }
 
 
 @pytest.fixture(scope="module")
-def klob(shared_data: Path):
+def klob(shared_data: Path, spirent_sat_data):
     folder = shared_data / "spirent-static-4h"
     nav = read_nav(sorted(folder.glob("Spirent_RINEX_*")))
-    truth = _load(folder / "Iono-Klob_tropo-Saast" / "sat_data_V1A1.csv")
+    truth = spirent_sat_data("Iono-Klob_tropo-Saast")
     L, lam, h = ecef_to_geodetic(SPIRENT_RX_E)
     return nav, truth, (L, lam, h)
 
@@ -103,7 +69,7 @@ def test_klobuchar_against_spirent(klob, system: str) -> None:
         scale = 1.0
     if system == "R":  # Sat_PRN holds the GLONASS frequency channel k
         scale = iono_frequency_scale(F_G1_BASE_HZ + tr["prn"][k] * F_G1_STEP_HZ)
-    d = klobuchar_gps(alpha, beta, L, lam, tr["el"][k], tr["az"][k], tr["t"][k]) * scale
+    d = klobuchar_gps(alpha, beta, L, lam, tr["el"][k], tr["az"][k], tr["t_rx_gps_s"][k]) * scale
     err = np.abs(d - tr["iono_a_m"][k])
     print(f"\n[figure] Klobuchar {system}: max error {err.max() * 1e3:.2f} mm ({k.sum()} samples)")
     assert tr["iono_a_m"][k].max() > 20.0  # a real test: delays of 5-34 m
@@ -163,7 +129,7 @@ def test_klobuchar_bds_icd_vs_simulator(klob) -> None:
     nav, tr, (L, lam, _) = klob
     k = tr["sat"].astype("<U1") == "C"
     d = klobuchar_bds(
-        nav.iono["BDSA"], nav.iono["BDSB"], L, lam, tr["el"][k], tr["az"][k], tr["t"][k]
+        nav.iono["BDSA"], nav.iono["BDSB"], L, lam, tr["el"][k], tr["az"][k], tr["t_rx_gps_s"][k]
     )
     err = d - tr["iono_a_m"][k]
     print(f"\n[figure] BDS ICD Klobuchar vs simulator: max {np.abs(err).max():.2f} m")
@@ -213,7 +179,7 @@ def test_saastamoinen_against_spirent(klob) -> None:
     humidity: Niell mapping within 0.09 m above 10° (0.18 m at 4.9°); RTKLIB's 1/cos z mapping
     within 0.45 m above 10° (3.3 m at 4.9°)."""
     _, tr, (L, lam, h) = klob
-    el, t = tr["el"], tr["t"]
+    el, t = tr["el"], tr["t_rx_gps_s"]
     high = el > math.radians(10.0)
     niell = saastamoinen(L, h, el, mapping="niell", t_gps_s=float(t[0]))
     cosz = saastamoinen(L, h, el)
@@ -267,13 +233,15 @@ def test_range_sagnac_equals_rtklib_formula() -> None:
 
 
 @pytest.mark.shared
-def test_range_rate_against_numeric_derivative_and_spirent(shared_data: Path) -> None:
+def test_range_rate_against_numeric_derivative_and_spirent(
+    shared_data: Path, spirent_sat_data
+) -> None:
     """Range rate of the static Spirent receiver: the light-time-corrected form equals the
     numerical derivative of the exact (light-time, Sagnac) range within 0.2 mm/s; plain Groves
     (8.45) within 2.5 mm/s. The simulator's Range_rate column is within 1 mm/s of both."""
     folder = shared_data / "spirent-static-4h"
     nav = read_nav(sorted(folder.glob("Spirent_RINEX_*")))
-    tr = _load(folder / "Iono-none_tropo-none" / "sat_data_V1A1.csv")
+    tr = spirent_sat_data("Iono-none_tropo-none")
     k = np.flatnonzero((tr["sat"].astype("<U1") == "G") & ~np.asarray(is_bds_geo(tr["sat"])))
 
     def exact_range(t_rx: np.ndarray):
@@ -284,8 +252,8 @@ def test_range_rate_against_numeric_derivative_and_spirent(shared_data: Path) ->
             tau = rng / C_MPS
         return st, tau, rng
 
-    st, tau, _ = exact_range(tr["t"][k])
-    numeric = exact_range(tr["t"][k] + 0.5)[2] - exact_range(tr["t"][k] - 0.5)[2]
+    st, tau, _ = exact_range(tr["t_rx_gps_s"][k])
+    numeric = exact_range(tr["t_rx_gps_s"][k] + 0.5)[2] - exact_range(tr["t_rx_gps_s"][k] - 0.5)[2]
     zero = np.zeros(3)
     groves = range_rate_sagnac(st.r_ej_e, st.v_ej_e, SPIRENT_RX_E, zero, tau)
     lt = range_rate_sagnac(st.r_ej_e, st.v_ej_e, SPIRENT_RX_E, zero, tau, light_time=True)

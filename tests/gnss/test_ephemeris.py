@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 from dataclasses import fields
 from pathlib import Path
 
@@ -42,14 +41,6 @@ from tightnav.gnss.rinex.nav import KeplerEphemeris, NavData, read_nav
 from tightnav.time import calendar_to_gps_seconds
 
 SPIRENT_RX_E = np.array([-481819.31349724, 5507219.95375401, 3170373.73538364])
-_SAT_TYPES = {
-    "GPS": "G",
-    "GLONASS": "R",
-    "GALILEO": "E",
-    "BeiDou": "C",
-    "Quasi-Zenith": "J",
-    "IRNSS": "I",
-}
 
 
 # --------------------------------------------------------------------------------------------
@@ -57,44 +48,11 @@ _SAT_TYPES = {
 # --------------------------------------------------------------------------------------------
 
 
-def load_spirent_sat_data(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a Spirent ``sat_data_V1A1.csv`` (5 preamble lines, then a header row).
-
-    ``t_rx_gps_s`` is the receive time: the second preamble line's ``GPS Time`` (GPS seconds of
-    ``Time_ms`` = 0, i.e. 09:59:00 for a scenario whose first output is 10:00:00) + Time_ms/1000.
-    """
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    t0 = float(rows[1][rows[0].index("GPS Time")])
-    hdr = rows[4]
-    col = {h: i for i, h in enumerate(hdr)}
-    data = [r for r in rows[5:] if r]
-
-    def f(name: str) -> np.ndarray:
-        return np.array([float(r[col[name]]) for r in data])
-
-    sat = np.array([_SAT_TYPES[r[col["Sat_type"]]] + f"{int(r[col['Sat_ID']]):02d}" for r in data])
-    out = {
-        "sat": sat,
-        "t_rx_gps_s": t0 + f("Time_ms") / 1000.0,
-        "pos": np.stack([f("Sat_Pos_X"), f("Sat_Pos_Y"), f("Sat_Pos_Z")], axis=1),
-        "vel": np.stack([f("Sat_Vel_X"), f("Sat_Vel_Y"), f("Sat_Vel_Z")], axis=1),
-        "az": f("Azimuth"),
-        "el": f("Elevation"),
-        "range": f("Range"),
-        "pr_a": f("P-Range Group A"),
-        "prn": f("Sat_PRN"),
-        "iono_a_m": f("Iono_delay Group A") * C_MPS,
-        "tropo_m": f("Tropo_delay") * C_MPS,
-    }
-    return out
-
-
 @pytest.fixture(scope="module")
-def spirent(shared_data: Path) -> tuple[NavData, dict[str, np.ndarray]]:
+def spirent(shared_data: Path, spirent_sat_data) -> tuple[NavData, dict[str, np.ndarray]]:
     folder = shared_data / "spirent-static-4h"
     nav = read_nav(sorted(folder.glob("Spirent_RINEX_*")))
-    return nav, load_spirent_sat_data(folder / "Iono-none_tropo-none" / "sat_data_V1A1.csv")
+    return nav, spirent_sat_data("Iono-none_tropo-none")
 
 
 def _light_time_states(nav: NavData, sats: np.ndarray, t_rx: np.ndarray, r_rx: np.ndarray):

@@ -4,7 +4,6 @@ and against independent formulas."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -25,15 +24,6 @@ from tightnav.gnss.rinex.obs import read_obs
 SAMPLE = Path(__file__).resolve().parents[2] / "src" / "tightnav" / "data" / "sample"
 ROSE = SAMPLE / "spirent_rose"
 SPIRENT_RX_E = np.array([-481819.31349724, 5507219.95375401, 3170373.73538364])
-
-
-def _load_sat_data():
-    """The Spirent sat_data reader of the ephemeris tests (one reader, not two)."""
-    path = Path(__file__).with_name("test_ephemeris.py")
-    spec = importlib.util.spec_from_file_location("_test_ephemeris", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.load_spirent_sat_data
 
 
 def test_options_are_validated() -> None:
@@ -112,14 +102,14 @@ def test_record_fields_on_the_sample() -> None:
 
 
 @pytest.mark.shared
-def test_spirent_record_against_simulator_truth(shared_data: Path) -> None:
+def test_spirent_record_against_simulator_truth(shared_data: Path, spirent_sat_data) -> None:
     """Iono/tropo-free Spirent static run: corrected pseudorange = range (simulator receiver
     clock is zero) to 1 mm; range rate from Doppler against Groves (8.45) at the true static
     position; elevation and azimuth within 0.005° of the file."""
     d = shared_data / "spirent-static-4h"
     nav = read_nav(sorted(d.glob("Spirent_RINEX_*.23?")))
     obs = read_obs(d / "Iono-none_tropo-none" / "Spirent_RINEX_MO.obs")
-    truth = _load_sat_data()(d / "Iono-none_tropo-none" / "sat_data_V1A1.csv")
+    truth = spirent_sat_data("Iono-none_tropo-none")
     opt = ObservableOptions(systems=("G", "J"), iono="off", tropo="off", elevation_mask_deg=0)
     gobs = build_observables(obs, nav, opt)
     n_checked = 0
