@@ -1,0 +1,360 @@
+"""RINEX 3.04 observation file writer (the counterpart of :func:`tightnav.gnss.rinex.obs.read_obs`).
+
+The data layout is that of :class:`~tightnav.gnss.rinex.obs.ObsData`: one float array per
+satellite system of shape ``(n_epoch, n_sat, n_type)`` with NaN where a value is absent, epoch
+time tags in GPS seconds since the GPS epoch (``t_gps_s``; the file's time system is GPS).
+
+Format (RINEX 3.04, §5 and tables A1–A3):
+
+- header records are 80 columns: content in columns 1–60, the label from column 61;
+- ``SYS / # / OBS TYPES``: ``A1,2X,I3,13(1X,A3)``, continuation lines ``6X,13(1X,A3)``;
+- epoch record ``'>',1X,I4,4(1X,I2.2),F11.7,2X,I1,I3,6X,F15.12`` (the receiver clock offset in
+  seconds is written only when given);
+- satellite record ``A1,I2.2`` then per observation ``F14.3,I1,I1`` (value, loss-of-lock
+  indicator, signal strength indicator); absent values, LLI 0 and SSI 0 are blank, and trailing
+  blanks are removed (allowed by the format, and what most writers do).
+
+Values are rounded by the F14.3 format (0.001 m, cycle, Hz or dB-Hz): reading the file back gives
+``float(f"{v:.3f}")`` exactly. A value that does not fit F14.3 (|v| ≥ 1e10 − 0.0005) raises
+``ValueError`` rather than writing a broken field.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ... import time as _time
+from .obs import ObsData
+
+__all__ = ["ObsFileInfo", "ssi_from_cn0", "write_obs_data", "write_rinex3_obs"]
+
+_VERSION = 3.04
+_MAX_F14_3 = 9_999_999_999.9995
+_TYPES_PER_LINE = 13
+_SYSTEM_TEXT = {
+    "M": "MIXED",
+    "G": "GPS",
+    "R": "GLONASS",
+    "E": "GALILEO",
+    "C": "BEIDOU",
+    "J": "QZSS",
+    "I": "IRNSS",
+    "S": "SBAS",
+}
+
+
+@dataclass(frozen=True)
+class ObsFileInfo:
+    """Descriptive header fields of an observation file (everything but the data layout).
+
+    Attributes:
+        marker_name: MARKER NAME.
+        marker_type: MARKER TYPE (RINEX 3 keyword, e.g. GEODETIC, NON_PHYSICAL, GROUND_CRAFT).
+        observer, agency: OBSERVER / AGENCY.
+        receiver_number, receiver_type, receiver_version: REC # / TYPE / VERS.
+        antenna_number, antenna_type: ANT # / TYPE.
+        approx_position_m: APPROX POSITION XYZ (ECEF, m); written as zeros when None.
+        antenna_delta_hen_m: ANTENNA: DELTA H/E/N (height, east, north; m).
+        program, run_by: PGM / RUN BY / DATE (the date is the time of writing, UTC).
+        interval_s: INTERVAL (s); None: the median spacing of the epochs (omitted for 1 epoch).
+        leap_seconds: LEAP SECONDS (GPS − UTC, s); None: from the package's table at the first
+            epoch.
+        comments: COMMENT lines (each at most 60 characters; longer ones are wrapped).
+        glonass_slots: GLONASS frequency channel per satellite ('R01' -> k); required by the
+            format when GLONASS observations are written.
+        creation_time: file creation time (UTC) for PGM / RUN BY / DATE; None: now.
+    """
+
+    marker_name: str = "SIM"
+    marker_type: str = "NON_PHYSICAL"
+    observer: str = ""
+    agency: str = ""
+    receiver_number: str = ""
+    receiver_type: str = ""
+    receiver_version: str = ""
+    antenna_number: str = ""
+    antenna_type: str = ""
+    approx_position_m: Sequence[float] | None = None
+    antenna_delta_hen_m: Sequence[float] = (0.0, 0.0, 0.0)
+    program: str = "tightnav"
+    run_by: str = ""
+    interval_s: float | None = None
+    leap_seconds: int | None = None
+    comments: Sequence[str] = ()
+    glonass_slots: Mapping[str, int] | None = None
+    creation_time: _dt.datetime | None = None
+    extra: Mapping[str, str] = field(default_factory=dict)
+
+
+def ssi_from_cn0(cn0_dbhz: np.ndarray) -> np.ndarray:
+    """RINEX signal strength indicator (1–9) from C/N0 in dB-Hz (RINEX 3.04 §5.7): 1 below
+    12 dB-Hz, then one step per 6 dB, 9 from 54 dB-Hz; 0 (blank, unknown) where NaN."""
+    c = np.asarray(cn0_dbhz, dtype=np.float64)
+    s = np.clip(np.floor(np.nan_to_num(c, nan=0.0) / 6.0), 1, 9)
+    return np.where(np.isfinite(c), s, 0).astype(np.int8)
+
+
+def _hline(content: str, label: str) -> str:
+    if len(content) > 60:
+        raise ValueError(f"header record {label!r} content longer than 60 characters")
+    return content.ljust(60) + label.ljust(20)
+
+
+def _calendar_7(t_gps_s: float) -> tuple[int, int, int, int, int, int, int]:
+    """(year, month, day, hour, minute, whole second, 1e-7 s units) of t rounded to 0.1 µs."""
+    whole = int(np.floor(t_gps_s))
+    n7 = int(round((t_gps_s - whole) * 1e7))
+    if n7 >= 10_000_000:
+        whole += 1
+        n7 -= 10_000_000
+    y, mo, d, h, mi, s = _time.gps_seconds_to_calendar(float(whole))
+    return y, mo, d, h, mi, int(round(s)), n7
+
+
+def _format_fields(
+    values: np.ndarray, lli: np.ndarray | None, ssi: np.ndarray | None, where: str
+) -> np.ndarray:
+    """(..., k) values -> (...,) strings of k 16-character fields (trailing blanks kept)."""
+    v = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(v)
+    big = finite & (np.abs(v) >= _MAX_F14_3)
+    if big.any():
+        raise ValueError(
+            f"{where}: {int(big.sum())} value(s) too large for F14.3, e.g. {v[big][0]}"
+        )
+    txt = np.char.mod("%14.3f", np.where(finite, v, 0.0))
+    txt = np.where(finite, txt, " " * 14)
+
+    def ind(a: np.ndarray | None) -> np.ndarray:
+        if a is None:
+            return np.full(v.shape, " ", dtype="U1")
+        a = np.asarray(a)
+        if a.shape != v.shape:
+            raise ValueError(f"{where}: indicator array shape {a.shape}, expected {v.shape}")
+        if np.any((a < 0) | (a > 9)):
+            raise ValueError(f"{where}: LLI/SSI indicators must be 0..9")
+        return np.where(a > 0, a.astype(np.int64).astype("U1"), " ")
+
+    f = np.char.add(np.char.add(txt.astype("U14"), ind(lli)), ind(ssi))
+    # join the k fields of each record
+    out = f[..., 0]
+    for j in range(1, v.shape[-1]):
+        out = np.char.add(out, f[..., j])
+    return out
+
+
+def write_rinex3_obs(
+    path: str | Path,
+    t_gps_s: np.ndarray,
+    sats: Mapping[str, Sequence[str]],
+    obs_types: Mapping[str, Sequence[str]],
+    values: Mapping[str, np.ndarray],
+    *,
+    lli: Mapping[str, np.ndarray] | None = None,
+    ssi: Mapping[str, np.ndarray] | None = None,
+    epoch_flag: np.ndarray | None = None,
+    clock_offset_s: np.ndarray | None = None,
+    info: ObsFileInfo | None = None,
+) -> Path:
+    """Write a RINEX 3.04 observation file.
+
+    Args:
+        path: output file name (plain text).
+        t_gps_s: (E,) epoch time tags (receiver time), GPS seconds since the GPS epoch; written
+            rounded to 0.1 µs.
+        sats: system letter -> satellite ids ('G05', ...), the columns of ``values[sys]``.
+        obs_types: system letter -> observation codes ('C1C', 'L1C', 'D1C', 'S1C', ...), the
+            last axis of ``values[sys]``; units m, cycles, Hz, dB-Hz.
+        values: system letter -> (E, n_sat, n_type) float array, NaN where absent. A satellite
+            with no value in an epoch is not listed in that epoch.
+        lli, ssi: optional loss-of-lock and signal-strength indicators (0–9), same shapes as
+            ``values`` (0 is written blank).
+        epoch_flag: (E,) epoch flags, 0 (OK) or 1 (power failure before the epoch); default 0.
+        clock_offset_s: (E,) receiver clock offset (s) for the epoch lines, NaN to omit; by
+            default omitted.
+        info: descriptive header fields, see :class:`ObsFileInfo`.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ValueError: inconsistent shapes, unknown system letters, flags other than 0/1, values
+            too large for the format, or header text that does not fit its columns.
+    """
+    info = info or ObsFileInfo()
+    t = np.atleast_1d(np.asarray(t_gps_s, dtype=np.float64))
+    n_ep = t.shape[0]
+    systems = [s for s in obs_types if s in values]
+    for s in systems:
+        if len(s) != 1 or s not in "GRECJIS":
+            raise ValueError(f"unknown satellite system {s!r}")
+        shape = (n_ep, len(sats[s]), len(obs_types[s]))
+        if np.shape(values[s]) != shape:
+            raise ValueError(f"values[{s!r}] has shape {np.shape(values[s])}, expected {shape}")
+        if not obs_types[s]:
+            raise ValueError(f"system {s!r} has no observation types")
+    flags = np.zeros(n_ep, dtype=np.int64) if epoch_flag is None else np.asarray(epoch_flag)
+    if flags.shape != (n_ep,) or np.any((flags != 0) & (flags != 1)):
+        raise ValueError("epoch_flag must be (E,) with values 0 or 1")
+    clk = None if clock_offset_s is None else np.asarray(clock_offset_s, dtype=np.float64)
+    if clk is not None:
+        if clk.shape != (n_ep,):
+            raise ValueError(f"clock_offset_s has shape {clk.shape}, expected ({n_ep},)")
+        if np.any(np.abs(clk[np.isfinite(clk)]) >= 999.9999999999995):
+            raise ValueError("clock_offset_s too large for F15.12")
+
+    header = _header(t, systems, obs_types, values, info)
+
+    # formatted satellite records per system: (E, n_sat) strings, and presence masks
+    recs: dict[str, np.ndarray] = {}
+    present: dict[str, np.ndarray] = {}
+    for s in systems:
+        v = np.asarray(values[s], dtype=np.float64)
+        ll = None if lli is None or s not in lli else lli[s]
+        ss = None if ssi is None or s not in ssi else ssi[s]
+        fields = _format_fields(v, ll, ss, f"system {s}")
+        ids = np.asarray([f"{x[0]}{int(x[1:]):02d}" for x in sats[s]], dtype="U3")
+        if ids.size:
+            recs[s] = np.char.rstrip(np.char.add(ids[None, :], fields))
+        else:
+            recs[s] = np.zeros((n_ep, 0), dtype="U3")
+        present[s] = np.isfinite(v).any(axis=2)
+
+    out: list[str] = header
+    for k in range(n_ep):
+        y, mo, d, h, mi, sec, n7 = _calendar_7(float(t[k]))
+        lines = []
+        for s in systems:
+            lines.extend(recs[s][k, present[s][k]].tolist())
+        ep = f"> {y:4d} {mo:02d} {d:02d} {h:02d} {mi:02d}{sec:3d}.{n7:07d}  {int(flags[k]):1d}"
+        ep += f"{len(lines):3d}"
+        if clk is not None and np.isfinite(clk[k]):
+            ep += f"      {clk[k]:15.12f}"
+        out.append(ep)
+        out.extend(lines)
+    p = Path(path)
+    p.write_text("\n".join(out) + "\n", encoding="ascii")
+    return p
+
+
+def _header(
+    t: np.ndarray,
+    systems: list[str],
+    obs_types: Mapping[str, Sequence[str]],
+    values: Mapping[str, np.ndarray],
+    info: ObsFileInfo,
+) -> list[str]:
+    file_sys = systems[0] if len(systems) == 1 else "M"
+    sys_text = f"{file_sys}: {_SYSTEM_TEXT.get(file_sys, '')}"
+    created = info.creation_time or _dt.datetime.now(_dt.UTC)
+    h = [
+        _hline(
+            f"{_VERSION:9.2f}{'':11s}{'OBSERVATION DATA':20s}{sys_text:20s}", "RINEX VERSION / TYPE"
+        ),
+        _hline(
+            f"{info.program[:20]:20s}{info.run_by[:20]:20s}{created.strftime('%Y%m%d %H%M%S')} UTC",
+            "PGM / RUN BY / DATE",
+        ),
+    ]
+    for c in info.comments:
+        c = str(c)
+        for a in range(0, max(len(c), 1), 60):
+            h.append(_hline(c[a : a + 60], "COMMENT"))
+    h.append(_hline(info.marker_name[:60], "MARKER NAME"))
+    h.append(_hline(info.marker_type[:20], "MARKER TYPE"))
+    h.append(_hline(f"{info.observer[:20]:20s}{info.agency[:40]}", "OBSERVER / AGENCY"))
+    h.append(
+        _hline(
+            f"{info.receiver_number[:20]:20s}{info.receiver_type[:20]:20s}"
+            f"{info.receiver_version[:20]}",
+            "REC # / TYPE / VERS",
+        )
+    )
+    h.append(_hline(f"{info.antenna_number[:20]:20s}{info.antenna_type[:20]}", "ANT # / TYPE"))
+    pos = np.zeros(3) if info.approx_position_m is None else np.asarray(info.approx_position_m)
+    h.append(_hline("".join(f"{x:14.4f}" for x in pos), "APPROX POSITION XYZ"))
+    dh = np.asarray(info.antenna_delta_hen_m, dtype=np.float64)
+    h.append(_hline("".join(f"{x:14.4f}" for x in dh), "ANTENNA: DELTA H/E/N"))
+    for s in systems:
+        types = list(obs_types[s])
+        for a in range(0, len(types), _TYPES_PER_LINE):
+            chunk = "".join(f" {c:3s}" for c in types[a : a + _TYPES_PER_LINE])
+            head = f"{s}  {len(types):3d}" if a == 0 else " " * 6
+            h.append(_hline(head + chunk, "SYS / # / OBS TYPES"))
+    if any(c.startswith("S") for s in systems for c in obs_types[s]):
+        h.append(_hline("DBHZ", "SIGNAL STRENGTH UNIT"))
+    interval = info.interval_s
+    if interval is None and t.size > 1:
+        interval = float(np.median(np.diff(t)))
+    if interval is not None:
+        h.append(_hline(f"{interval:10.3f}", "INTERVAL"))
+    for label, tt in (("TIME OF FIRST OBS", t[0]), ("TIME OF LAST OBS", t[-1])):
+        y, mo, d, hh, mi, sec, n7 = _calendar_7(float(tt))
+        h.append(_hline(f"{y:6d}{mo:6d}{d:6d}{hh:6d}{mi:6d}{sec:5d}.{n7:07d}{'':5s}GPS", label))
+    for s in systems:
+        for c in obs_types[s]:
+            if c.startswith("L"):
+                h.append(_hline(f"{s} {c:3s}  0.00000", "SYS / PHASE SHIFT"))
+    if "R" in systems:
+        slots = dict(info.glonass_slots or {})
+        items = sorted(slots.items())
+        if not items:
+            h.append(_hline(f"{0:3d}", "GLONASS SLOT / FRQ #"))
+        for a in range(0, len(items), 8):
+            head = f"{len(items):3d} " if a == 0 else " " * 4
+            body = "".join(f"{sat[0]}{int(sat[1:]):02d} {k:2d} " for sat, k in items[a : a + 8])
+            h.append(_hline(head + body, "GLONASS SLOT / FRQ #"))
+        h.append(
+            _hline(
+                "".join(f" {c} {0.0:8.3f}" for c in ("C1C", "C1P", "C2C", "C2P")),
+                "GLONASS COD/PHS/BIS",
+            )
+        )
+    leap = info.leap_seconds
+    if leap is None:
+        leap = int(_time.leap_seconds_at_gps(float(t[0])))
+    h.append(_hline(f"{leap:6d}", "LEAP SECONDS"))
+    for label, text in info.extra.items():
+        h.append(_hline(str(text), str(label)))
+    h.append(_hline("", "END OF HEADER"))
+    return h
+
+
+def write_obs_data(path: str | Path, obs: ObsData, info: ObsFileInfo | None = None) -> Path:
+    """Write an :class:`~tightnav.gnss.rinex.obs.ObsData` (as read or built) as RINEX 3.04.
+
+    The header's marker name, approximate position, antenna delta, interval, leap seconds and
+    GLONASS channels are taken from ``obs.header`` unless ``info`` is given. RINEX 2 type
+    codes are written as they are (a 2-character code is not valid RINEX 3: convert first).
+    """
+    hdr = obs.header
+    if info is None:
+        info = ObsFileInfo(
+            marker_name=hdr.marker_name,
+            approx_position_m=hdr.approx_position_m,
+            antenna_delta_hen_m=(
+                (0.0, 0.0, 0.0) if hdr.antenna_delta_hen_m is None else hdr.antenna_delta_hen_m
+            ),
+            interval_s=hdr.interval_s,
+            leap_seconds=hdr.leap_seconds,
+            glonass_slots=hdr.glonass_slots,
+        )
+    systems = [s for s in hdr.obs_types if s in obs.values]
+    clk = np.asarray(obs.clock_offset_s, dtype=np.float64)
+    return write_rinex3_obs(
+        path,
+        obs.t_gps_s,
+        {s: obs.sats[s] for s in systems},
+        {s: hdr.obs_types[s] for s in systems},
+        {s: obs.values[s] for s in systems},
+        lli={s: obs.lli[s] for s in systems},
+        ssi={s: obs.ssi[s] for s in systems},
+        epoch_flag=obs.epoch_flag,
+        clock_offset_s=clk if np.isfinite(clk).any() else None,
+        info=info,
+    )
