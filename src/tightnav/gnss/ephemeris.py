@@ -62,6 +62,7 @@ __all__ = [
     "is_bds_geo",
     "kepler_clock",
     "kepler_orbit",
+    "satellite_clocks",
     "satellite_states",
     "satellite_states_from_pseudorange",
     "select_ephemeris",
@@ -101,8 +102,11 @@ _GLO_STEP_S = 60.0
 def is_bds_geo(sat: str | Sequence[str] | np.ndarray) -> np.ndarray | bool:
     """True for BeiDou GEO satellites (PRN 1–5 and 59–63)."""
     arr = np.atleast_1d(np.asarray(sat, dtype="<U3"))
-    prn = np.array([int(s[1:]) if s[:1] == "C" else 0 for s in arr])
-    out = (arr.astype("<U1") == "C") & (((prn >= 1) & (prn <= 5)) | ((prn >= 59) & (prn <= 63)))
+    # decode each distinct id once (arrays of observations repeat a few dozen ids)
+    uniq, inverse = _unique_ids(arr.ravel())
+    prn = np.array([int(s[1:]) if s[:1] == "C" else 0 for s in uniq.tolist()], dtype=np.int64)
+    geo = (uniq.astype("<U1") == "C") & (((prn >= 1) & (prn <= 5)) | ((prn >= 59) & (prn <= 63)))
+    out = geo[inverse.reshape(arr.shape)]
     return bool(out[0]) if np.ndim(sat) == 0 else out
 
 
@@ -127,6 +131,18 @@ def _healthy(system: str, health: np.ndarray, data_source: np.ndarray) -> np.nda
 def _galileo_kind(data_source: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ds = np.asarray(data_source, dtype=np.int64)
     return (ds & GAL_INAV_BITS) != 0, (ds & GAL_FNAV_BITS) != 0
+
+
+def _unique_ids(arr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(arr, return_inverse=True)`` for an array of satellite ids; ``<U3`` ids are
+    packed into one integer each first (sorting integers is several times faster)."""
+    if arr.dtype == np.dtype("<U3") and arr.ndim == 1:
+        cp = np.ascontiguousarray(arr).view(np.uint32).reshape(-1, 3).astype(np.int64)
+        code = (cp[:, 0] << 42) | (cp[:, 1] << 21) | cp[:, 2]
+        _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+        return arr[first], inverse.reshape(-1)
+    uniq, inverse = np.unique(arr, return_inverse=True)
+    return uniq, inverse.reshape(-1)
 
 
 def select_ephemeris(
@@ -171,7 +187,8 @@ def select_ephemeris(
     if n == 0:
         return out
     # one vectorised pass per distinct satellite over all its requested times
-    uniq, inverse = np.unique(arr, return_inverse=True)
+    uniq, inverse = _unique_ids(arr)
+    ttm_all: dict[str, np.ndarray] = {}
     order = np.argsort(inverse, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(np.bincount(inverse, minlength=uniq.size))])
     for u, sat in enumerate(uniq.tolist()):
@@ -193,7 +210,9 @@ def select_ephemeris(
         else:
             tref = eph.toe_gps_s[idx]
             ok0 = _healthy(system, eph.health[idx], eph.data_source[idx])
-            ttm = np.nan_to_num(eph.ttm_gps_s[idx], nan=-np.inf)
+            if system not in ttm_all:
+                ttm_all[system] = np.nan_to_num(eph.ttm_gps_s, nan=-np.inf)
+            ttm = ttm_all[system][idx]
             if iode is not None and sat in iode:
                 ok0 &= eph.iode[idx] == int(iode[sat])
         rows = order[bounds[u] : bounds[u + 1]]
@@ -228,6 +247,21 @@ def _solve_kepler(M: np.ndarray, e: np.ndarray) -> np.ndarray:
     return E
 
 
+def _kepler_anomaly(
+    eph: KeplerEphemeris, idx: np.ndarray, t_gps_s: np.ndarray, system: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Semi-major axis A, eccentricity e, corrected mean motion n, time from t_oe t_k and
+    eccentric anomaly E of records ``idx`` at GPS times ``t_gps_s``."""
+    t = np.asarray(t_gps_s, dtype=np.float64)
+    A = eph.sqrt_a[idx] ** 2
+    e = eph.e[idx]
+    n0 = np.sqrt(GM_M3PS2[system] / A**3)
+    tk = t - eph.toe_gps_s[idx]
+    n = n0 + eph.delta_n[idx]
+    M = eph.m0[idx] + n * tk
+    return A, e, n, tk, _solve_kepler(M, e)
+
+
 def kepler_orbit(
     eph: KeplerEphemeris,
     idx: np.ndarray,
@@ -243,16 +277,8 @@ def kepler_orbit(
         r_ej_e (N, 3) m, v_ej_e (N, 3) m/s, eccentric anomaly E (N,) rad and its rate Ė (rad/s).
     """
     idx = np.asarray(idx, dtype=np.int64)
-    t = np.asarray(t_gps_s, dtype=np.float64)
-    gm = GM_M3PS2[system]
     we = OMEGA_E_RADPS[system]
-    A = eph.sqrt_a[idx] ** 2
-    e = eph.e[idx]
-    n0 = np.sqrt(gm / A**3)
-    tk = t - eph.toe_gps_s[idx]
-    n = n0 + eph.delta_n[idx]
-    M = eph.m0[idx] + n * tk
-    E = _solve_kepler(M, e)
+    A, e, n, tk, E = _kepler_anomaly(eph, idx, t_gps_s, system)
     sinE, cosE = np.sin(E), np.cos(E)
     den = 1.0 - e * cosE
     Edot = n / den
@@ -275,8 +301,10 @@ def kepler_orbit(
     xpdot = rdot * cu - r * udot * su
     ypdot = rdot * su + r * udot * cu
 
-    geo = is_bds_geo(eph.sat[idx]) if system == "C" else np.zeros(idx.shape, dtype=bool)
-    geo = np.asarray(geo, dtype=bool)
+    if system == "C":
+        geo = np.asarray(is_bds_geo(eph.sat), dtype=bool)[idx]  # per record, then per row
+    else:
+        geo = np.zeros(idx.shape, dtype=bool)
     # Ω_k: rotating (ECEF) node for normal satellites, inertial-like node for BeiDou GEO
     omega_rate = eph.omega_dot[idx] - np.where(geo, 0.0, we)
     Om = eph.omega0[idx] + omega_rate * tk - we * eph.toe_sow[idx]
@@ -444,6 +472,38 @@ def satellite_states(
     """
     if velocity not in ("analytic", "difference"):
         raise ValueError("velocity must be 'analytic' or 'difference'")
+    return _states(nav, sats, t_tx_gps_s, eph_index, iode, galileo_nav, velocity, orbits=True)
+
+
+def satellite_clocks(
+    nav: NavData,
+    sats: Sequence[str],
+    t_tx_gps_s: float | np.ndarray,
+    *,
+    eph_index: np.ndarray | None = None,
+) -> SatelliteStates:
+    """Satellite clocks only: :func:`satellite_states` without the orbit (Kepler's equation is
+    still solved, for the relativistic term).
+
+    ``dt_sv_s``, ``tgd_s``, ``eph_index`` are those :func:`satellite_states` returns for the
+    same arguments, bit for bit; ``r_ej_e``/``v_ej_e`` are NaN, ``ddt_sv_sps`` is NaN and
+    ``valid`` only says that an ephemeris was found. Used for the first estimate of the
+    transmit time, where the satellite position is not needed.
+    """
+    return _states(nav, sats, t_tx_gps_s, eph_index, None, "inav", "analytic", orbits=False)
+
+
+def _states(
+    nav: NavData,
+    sats: Sequence[str],
+    t_tx_gps_s: float | np.ndarray,
+    eph_index: np.ndarray | None,
+    iode: Mapping[str, int] | None,
+    galileo_nav: str,
+    velocity: str,
+    *,
+    orbits: bool,
+) -> SatelliteStates:
     sats_arr = np.asarray(sats if isinstance(sats, np.ndarray) else list(sats), dtype="<U3")
     n = sats_arr.shape[0]
     t = np.broadcast_to(np.asarray(t_tx_gps_s, dtype=np.float64), (n,)).copy()
@@ -471,28 +531,35 @@ def satellite_states(
             geph = nav.glonass
             if geph is None:
                 continue
-            r[rows], v[rows] = glonass_orbit(geph, idx, t[rows])
             tb = t[rows] - geph.toc_gps_s[idx]
             dts[rows] = -geph.tau_n_s[idx] + geph.gamma_n[idx] * tb
-            ddts[rows] = geph.gamma_n[idx]
+            if orbits:
+                r[rows], v[rows] = glonass_orbit(geph, idx, t[rows])
+                ddts[rows] = geph.gamma_n[idx]
             tgd[rows] = 0.0
             continue
         eph = nav.kepler.get(str(system))
         if eph is None:
             continue
-        rr, vv, E, Edot = kepler_orbit(eph, idx, t[rows], str(system))
-        if velocity == "difference":
-            rp, _, _, _ = kepler_orbit(eph, idx, t[rows] + 0.5, str(system))
-            rm, _, _, _ = kepler_orbit(eph, idx, t[rows] - 0.5, str(system))
-            vv = rp - rm
-        r[rows], v[rows] = rr, vv
-        dts[rows], ddts[rows] = kepler_clock(eph, idx, t[rows], str(system), E, Edot)
+        if not orbits:
+            _, _, _, _, E = _kepler_anomaly(eph, idx, t[rows], str(system))
+            dts[rows], _ = kepler_clock(eph, idx, t[rows], str(system), E, np.zeros_like(E))
+        else:
+            rr, vv, E, Edot = kepler_orbit(eph, idx, t[rows], str(system))
+            if velocity == "difference":
+                rp, _, _, _ = kepler_orbit(eph, idx, t[rows] + 0.5, str(system))
+                rm, _, _, _ = kepler_orbit(eph, idx, t[rows] - 0.5, str(system))
+                vv = rp - rm
+            r[rows], v[rows] = rr, vv
+            dts[rows], ddts[rows] = kepler_clock(eph, idx, t[rows], str(system), E, Edot)
         if system == "E":
             tgd[rows] = _galileo_tgd(eph, idx)
         else:
             tgd[rows] = eph.tgd_s[idx]
     tgd = np.where(np.isnan(tgd) & (eph_index >= 0), 0.0, tgd)
-    valid = (eph_index >= 0) & np.all(np.isfinite(r), axis=1) & np.isfinite(dts)
+    valid = (eph_index >= 0) & np.isfinite(dts)
+    if orbits:
+        valid &= np.all(np.isfinite(r), axis=1)
     return SatelliteStates(sats_arr, r, v, dts, ddts, tgd, valid, eph_index)
 
 

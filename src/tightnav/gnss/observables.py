@@ -255,8 +255,8 @@ def build_observables(
     t_rx = obs.t_gps_s[ep]
     # transmit time: t_tx = t_rx − P/c − dt_sv, the clock taken at the first estimate
     t_tx = t_rx - pr / C_MPS
-    st = ephemeris.satellite_states(nav, sat, t_tx)
-    t_tx = t_tx - (st.dt_sv_s - st.tgd_s)
+    clk = ephemeris.satellite_clocks(nav, sat, t_tx)  # no orbit needed for the clock
+    t_tx = t_tx - (clk.dt_sv_s - clk.tgd_s)
     st = ephemeris.satellite_states(nav, sat, t_tx)
     dt_sv = st.dt_sv_s - st.tgd_s
     keep = np.asarray(st.valid, dtype=bool) & np.isfinite(freq)
