@@ -1,0 +1,1154 @@
+"""IMU file input and output: the canonical IMU CSV, mapped text layouts and the KF-GINS format.
+
+Every reader returns an :class:`ImuReadResult` ``(imu, report)`` — a named tuple, so both
+``res.imu`` and ``imu, report = read_imu_csv(path)`` work:
+
+- ``imu`` is an :class:`~tightnav.imu.data.ImuData` in FRD body axes and SI units (rad/s, m/s²,
+  or increments in rad and m/s), time tags in seconds (see *Time* below);
+- ``report`` is an :class:`ImuReadReport`: rows read, duplicated time tags dropped, gaps, the
+  sampling rate, the column mapping used and the file's ``#`` comment lines; ``summary()`` gives
+  a short text for the command line.
+
+Readers:
+
+- :func:`read_imu_csv` — the canonical IMU CSV of DESIGN.md (header row; columns recognised by
+  name and unit suffix).
+- :func:`read_imu_mapped` — any other CSV / whitespace text through an :class:`ImuMapping`
+  (columns, units, scale factors for counts, axis mounting, time scale).
+- :func:`read_kf_gins` — the i2Nav KF-GINS IMU text: GPS time of week, Δθ x y z (rad),
+  Δv x y z (m/s), FRD axes (extra columns after the 7th are ignored, as in KF-GINS).
+
+All three share one checking function, :func:`check_time_tags`: time tags must not decrease
+(:class:`~tightnav.errors.InputFileError` naming the file and the first offending line); repeated
+time tags are dropped (the first sample is kept) and counted; intervals longer than ``gap_factor``
+× the median interval are reported as gaps (not an error). NaN, infinite or unparseable fields,
+a wrong number of fields, an empty or header-only file, or fewer than two samples raise
+:class:`~tightnav.errors.InputFileError` with the file and the 1-based line.
+
+Units: ``g`` is standard gravity, :data:`STANDARD_GRAVITY_MPS2` = 9.80665 m/s² exactly (CGPM
+1901), not local gravity. Degrees convert with π/180.
+
+Time: ``ImuData.t_gps_s`` holds GPS seconds since the GPS epoch when the file gives (or the
+caller supplies) a GPS week; a file with GPS time of week and no week keeps seconds of week
+(``meta["time_reference"] == "gps_tow"``; a week roll-over inside the file, a drop of more than
+half a week, adds one week). A canonical ``time_s`` column is copied unchanged
+(``meta["time_reference"] == "time_s"``: GPS seconds if its producer knew them, otherwise the
+file's own relative scale).
+
+Parsing speed: the numeric block is read with :func:`numpy.loadtxt` (NumPy's C parser) after the
+header lines have been split off in Python; only when that fails is the file re-read line by line
+in Python to name the first bad line (and to read files with non-numeric unused columns).
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import itertools
+import math
+import re
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..errors import ConfigError, InputFileError
+from ..time import SECONDS_PER_WEEK, unix_to_gps, week_tow
+from .data import ImuData
+
+#: Standard gravity (m/s²), used for accelerations given in ``g`` (exact by definition).
+STANDARD_GRAVITY_MPS2 = 9.80665
+_DEG = math.pi / 180.0
+
+__all__ = [
+    "STANDARD_GRAVITY_MPS2",
+    "ImuMapping",
+    "ImuReadReport",
+    "ImuReadResult",
+    "TimeTagCheck",
+    "check_time_tags",
+    "mounting_matrix",
+    "read_imu_csv",
+    "read_imu_mapped",
+    "read_kf_gins",
+    "write_imu_csv",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# report types
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ImuReadReport:
+    """What a reader found in a file (times in the same scale as ``ImuData.t_gps_s``)."""
+
+    path: str
+    format: str  #: "canonical", "mapped" or "kf-gins"
+    kind: str  #: "rates" or "increments" (what the file holds)
+    n_read: int  #: data rows read (before dropping duplicated time tags)
+    n_duplicates_dropped: int  #: rows dropped because their time tag repeats the previous one
+    duplicate_lines: list[int]  #: 1-based lines of the first dropped rows (at most 20)
+    gaps: list[tuple[float, float]]  #: (t_start_s, length_s): start = last tag before the gap
+    rate_hz: float  #: 1 / median interval
+    median_dt_s: float  #: median interval between kept time tags (s)
+    t_start_s: float  #: first kept time tag (s)
+    t_end_s: float  #: last kept time tag (s)
+    gap_factor: float  #: an interval > gap_factor × median_dt_s is a gap
+    columns: dict[str, str] = field(default_factory=dict)  #: channel -> source column
+    ignored_columns: list[str] = field(default_factory=list)  #: header columns not used
+    comments: list[str] = field(default_factory=list)  #: '#' lines before the data (provenance)
+
+    @property
+    def n_samples(self) -> int:
+        """Samples kept (rows read minus duplicates dropped)."""
+        return self.n_read - self.n_duplicates_dropped
+
+    def summary(self) -> str:
+        """A short multi-line description for the command line."""
+        span = self.t_end_s - self.t_start_s
+        lines = [
+            f"{self.path}: {self.n_samples} IMU samples ({self.kind}, {self.format}), "
+            f"{self.rate_hz:.6g} Hz, {span:.3f} s from t = {self.t_start_s:.6f} s"
+        ]
+        if self.n_duplicates_dropped:
+            where = ", ".join(str(n) for n in self.duplicate_lines[:5])
+            more = ", ..." if self.n_duplicates_dropped > 5 else ""
+            lines.append(
+                f"  {self.n_duplicates_dropped} rows with a repeated time tag dropped "
+                f"(lines {where}{more})"
+            )
+        if self.gaps:
+            shown = "; ".join(f"at {t0:.6f} s for {dt:.6g} s" for t0, dt in self.gaps[:5])
+            more = f"; and {len(self.gaps) - 5} more" if len(self.gaps) > 5 else ""
+            lines.append(
+                f"  {len(self.gaps)} gaps longer than {self.gap_factor:g} x the median "
+                f"interval ({self.median_dt_s:.6g} s): {shown}{more}"
+            )
+        return "\n".join(lines)
+
+
+class ImuReadResult(NamedTuple):
+    """A reader's result: the samples and the report about them."""
+
+    imu: ImuData
+    report: ImuReadReport
+
+
+@dataclass
+class TimeTagCheck:
+    """Result of :func:`check_time_tags`."""
+
+    keep: np.ndarray  #: (N,) bool, False for dropped duplicates
+    n_duplicates: int
+    duplicate_lines: list[int]
+    gaps: list[tuple[float, float]]  #: (t_start_s, length_s)
+    median_dt_s: float
+    rate_hz: float
+
+
+def check_time_tags(
+    path: str | Path,
+    t_s: np.ndarray,
+    line_numbers: np.ndarray | None = None,
+    gap_factor: float = 3.0,
+) -> TimeTagCheck:
+    """Check the time tags of a file's samples (shared by every IMU reader).
+
+    Args:
+        path: file name used in error messages.
+        t_s: (N,) time tags (s), in file order, all finite.
+        line_numbers: (N,) 1-based file line of each sample (default 1..N).
+        gap_factor: an interval longer than ``gap_factor`` × the median interval is a gap.
+
+    Raises:
+        InputFileError: a time tag earlier than the previous one (first such line), no
+            samples, or fewer than two distinct time tags.
+        ConfigError: ``gap_factor`` not > 1.
+    """
+    if not gap_factor > 1.0:
+        raise ConfigError(f"gap_factor must be > 1, got {gap_factor!r}")
+    t = np.asarray(t_s, dtype=np.float64)
+    n = t.shape[0]
+    lines = np.arange(1, n + 1) if line_numbers is None else np.asarray(line_numbers)
+    if n == 0:
+        raise InputFileError(path, "no IMU samples")
+    d = np.diff(t)
+    back = np.flatnonzero(d < 0.0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise InputFileError(
+            path,
+            f"time tag {float(t[k])!r} s is earlier than the previous one "
+            f"({float(t[k - 1])!r} s, line "
+            f"{int(lines[k - 1])}); time tags must increase",
+            int(lines[k]),
+        )
+    dup = np.flatnonzero(d == 0.0) + 1
+    keep = np.ones(n, dtype=bool)
+    keep[dup] = False
+    tk = t[keep]
+    if tk.shape[0] < 2:
+        raise InputFileError(path, "fewer than two distinct time tags: no sampling interval")
+    dk = np.diff(tk)
+    median = float(np.median(dk))
+    big = np.flatnonzero(dk > gap_factor * median)
+    gaps = [(float(tk[i]), float(dk[i])) for i in big]
+    return TimeTagCheck(
+        keep=keep,
+        n_duplicates=int(dup.size),
+        duplicate_lines=[int(x) for x in lines[dup[:20]]],
+        gaps=gaps,
+        median_dt_s=median,
+        rate_hz=1.0 / median,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# low-level text parsing
+# --------------------------------------------------------------------------------------------
+
+
+def _read_bytes(path: str | Path) -> bytes:
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise InputFileError(path, "no such file") from None
+    except IsADirectoryError:
+        raise InputFileError(path, "is a directory, not a file") from None
+    except OSError as exc:
+        raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from None
+    if data[:2] == b"\x1f\x8b":
+        try:
+            data = gzip.decompress(data)
+        except (OSError, EOFError) as exc:
+            raise InputFileError(path, f"damaged gzip file: {exc}") from None
+    if data[:3] == b"\xef\xbb\xbf":
+        data = data[3:]
+    return data
+
+
+@dataclass
+class _Head:
+    header: list[str] | None  #: header fields (stripped, quotes removed), when asked for
+    header_line: int | None
+    comments: list[str]
+    body_offset: int  #: byte offset of the first data line
+    body_line: int  #: 1-based line number of the first data line
+    first_fields: int  #: fields in the first data line (0 when there is none)
+
+
+def _split_fields(s: str, delimiter: str | None) -> list[str]:
+    return s.split(delimiter) if delimiter is not None else s.split()
+
+
+def _strip_comment(s: str, comment: str | None) -> str:
+    if comment:
+        i = s.find(comment)
+        if i >= 0:
+            return s[:i]
+    return s
+
+
+def _split_head(
+    path: str | Path,
+    data: bytes,
+    delimiter: str | None,
+    skip_lines: int,
+    want_header: bool,
+    comment: str | None,
+) -> _Head:
+    """Skip ``skip_lines`` lines, collect comment lines, take the header row, find the data."""
+    pos = 0
+    lineno = 1
+    nbytes = len(data)
+    for _ in range(skip_lines):
+        nl = data.find(b"\n", pos)
+        if nl < 0:
+            pos = nbytes
+            break
+        pos = nl + 1
+        lineno += 1
+    comments: list[str] = []
+    header: list[str] | None = None
+    header_line: int | None = None
+    while pos < nbytes:
+        nl = data.find(b"\n", pos)
+        end = nbytes if nl < 0 else nl
+        s = data[pos:end].decode("utf-8", "replace").strip()
+        if comment and s.startswith(comment):
+            comments.append(s[len(comment) :].strip())
+        elif s:
+            if want_header and header is None:
+                header = [f.strip().strip("\"'").strip() for f in _split_fields(s, delimiter)]
+                header_line = lineno
+            else:
+                first = _split_fields(_strip_comment(s, comment), delimiter)
+                return _Head(header, header_line, comments, pos, lineno, len(first))
+        pos = end + 1
+        lineno += 1
+    if header is None and want_header:
+        raise InputFileError(path, "empty file: no header row and no data")
+    if header is not None:
+        raise InputFileError(path, "header only: no data rows", header_line)
+    raise InputFileError(path, "empty file: no data rows")
+
+
+_BLANK_LINE = re.compile(rb"\n[ \t\r]*\n")
+
+
+def _data_line_numbers(body: bytes, first_line: int, comment: str | None) -> np.ndarray:
+    """1-based line numbers of the data lines of ``body`` (skipping blank and comment lines)."""
+    cm = comment.encode() if comment else None
+    out = []
+    for i, raw in enumerate(body.split(b"\n")):
+        if cm:
+            j = raw.find(cm)
+            if j >= 0:
+                raw = raw[:j]
+        if raw.strip():
+            out.append(first_line + i)
+    return np.asarray(out, dtype=np.int64)
+
+
+def _parse_body(
+    path: str | Path,
+    data: bytes,
+    head: _Head,
+    delimiter: str | None,
+    comment: str | None,
+    n_fields: int,
+    usecols: Sequence[int],
+    labels: Sequence[str],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Parse the data lines into (values (N, len(usecols)), line numbers (N,)).
+
+    Every data line must have ``n_fields`` fields; the ``usecols`` fields must be finite numbers.
+    """
+    body = data[head.body_offset :].rstrip()
+    values: np.ndarray | None = None
+    lines: np.ndarray | None = None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            arr = np.loadtxt(
+                io.BytesIO(body),
+                dtype=np.float64,
+                delimiter=delimiter,
+                comments=comment,
+                ndmin=2,
+            )
+    except (ValueError, UserWarning):
+        arr = None
+    if arr is not None and arr.shape[1] == n_fields:
+        cm = comment.encode() if comment else None
+        if (cm and cm in body) or _BLANK_LINE.search(body):
+            lines = _data_line_numbers(body, head.body_line, comment)
+        else:
+            lines = head.body_line + np.arange(arr.shape[0], dtype=np.int64)
+        if lines.shape[0] == arr.shape[0]:
+            values = arr[:, list(usecols)]
+    if values is None:
+        values, lines = _parse_body_slow(
+            path, body, head, delimiter, comment, n_fields, usecols, labels
+        )
+    assert lines is not None
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise InputFileError(
+            path,
+            f"column {labels[usecols[col]]}: value {float(values[row, col])!r} is not a finite "
+            "number",
+            int(lines[row]),
+        )
+    return values, lines
+
+
+def _parse_body_slow(
+    path: str | Path,
+    body: bytes,
+    head: _Head,
+    delimiter: str | None,
+    comment: str | None,
+    n_fields: int,
+    usecols: Sequence[int],
+    labels: Sequence[str],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Line-by-line parse: names the first bad line; tolerates non-numeric unused columns."""
+    rows: list[list[float]] = []
+    lines: list[int] = []
+    cols = list(usecols)
+    for i, raw in enumerate(body.split(b"\n")):
+        lineno = head.body_line + i
+        s = _strip_comment(raw.decode("utf-8", "replace"), comment)
+        if not s.strip():
+            continue
+        parts = _split_fields(s, delimiter)
+        if len(parts) != n_fields:
+            raise InputFileError(path, f"{len(parts)} fields, expected {n_fields}", lineno)
+        row = []
+        for j in cols:
+            txt = parts[j].strip()
+            try:
+                v = float(txt)
+            except ValueError:
+                raise InputFileError(
+                    path, f"column {labels[j]}: cannot read {txt!r} as a number", lineno
+                ) from None
+            if not math.isfinite(v):
+                raise InputFileError(
+                    path, f"column {labels[j]}: value {txt!r} is not a finite number", lineno
+                )
+            row.append(v)
+        rows.append(row)
+        lines.append(lineno)
+    if not rows:
+        raise InputFileError(path, "no data rows", head.body_line)
+    return np.asarray(rows, dtype=np.float64), np.asarray(lines, dtype=np.int64)
+
+
+def _add_week_rollovers(tow: np.ndarray) -> np.ndarray:
+    """Add a week after every drop of more than half a week in a time-of-week sequence."""
+    d = np.diff(tow)
+    roll = d < -0.5 * SECONDS_PER_WEEK
+    if not roll.any():
+        return tow
+    weeks = np.concatenate([[0.0], np.cumsum(roll)])
+    return tow + weeks * SECONDS_PER_WEEK
+
+
+def _finish(
+    path: str | Path,
+    fmt: str,
+    t: np.ndarray,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    temp: np.ndarray | None,
+    kind: str,
+    lines: np.ndarray,
+    gap_factor: float,
+    time_reference: str,
+    columns: dict[str, str],
+    ignored: list[str],
+    comments: list[str],
+) -> ImuReadResult:
+    chk = check_time_tags(path, t, lines, gap_factor)
+    k = chk.keep
+    if chk.n_duplicates:
+        t, gyro, accel = t[k], gyro[k], accel[k]
+        temp = None if temp is None else temp[k]
+    meta = {"source": str(path), "format": fmt, "time_reference": time_reference}
+    if comments:
+        meta["provenance"] = "\n".join(comments)
+    if kind == "increments":
+        imu = ImuData(
+            t, dtheta_rad=gyro, dvel_mps=accel, temp_c=temp, nominal_dt_s=chk.median_dt_s, meta=meta
+        )
+    else:
+        imu = ImuData(t, gyro, accel, temp_c=temp, nominal_dt_s=chk.median_dt_s, meta=meta)
+    report = ImuReadReport(
+        path=str(path),
+        format=fmt,
+        kind=kind,
+        n_read=int(lines.shape[0]),
+        n_duplicates_dropped=chk.n_duplicates,
+        duplicate_lines=chk.duplicate_lines,
+        gaps=chk.gaps,
+        rate_hz=chk.rate_hz,
+        median_dt_s=chk.median_dt_s,
+        t_start_s=float(t[0]),
+        t_end_s=float(t[-1]),
+        gap_factor=float(gap_factor),
+        columns=columns,
+        ignored_columns=ignored,
+        comments=comments,
+    )
+    return ImuReadResult(imu, report)
+
+
+# --------------------------------------------------------------------------------------------
+# canonical IMU CSV
+# --------------------------------------------------------------------------------------------
+
+_AXES = "xyz"
+_CANON_PATTERNS: list[tuple[re.Pattern[str], str, str, float]] = [
+    # (pattern, sensor, kind, factor to SI)
+    (re.compile(r"gyro_([xyz])_radps"), "gyro", "rates", 1.0),
+    (re.compile(r"gyro_([xyz])_dps"), "gyro", "rates", _DEG),
+    (re.compile(r"dtheta_([xyz])_rad"), "gyro", "increments", 1.0),
+    (re.compile(r"accel_([xyz])_mps2"), "accel", "rates", 1.0),
+    (re.compile(r"accel_([xyz])_g"), "accel", "rates", STANDARD_GRAVITY_MPS2),
+    (re.compile(r"dvel_([xyz])_mps"), "accel", "increments", 1.0),
+]
+
+
+def read_imu_csv(
+    path: str | Path, *, gps_week: int | None = None, gap_factor: float = 3.0
+) -> ImuReadResult:
+    """Read a canonical IMU CSV (DESIGN.md "IMU CSV"); gzip-compressed files are accepted.
+
+    Columns are recognised by name (case-insensitive) and unit suffix; their order is free:
+
+    - time: ``gps_tow_s`` with optional ``gps_week`` (t = week·604800 + tow), or ``time_s``
+      (copied as is);
+    - gyro: rates ``gyro_{x,y,z}_{radps|dps}`` or angle increments ``dtheta_{x,y,z}_rad``;
+    - accelerometer: specific force ``accel_{x,y,z}_{mps2|g}`` (g = 9.80665 m/s²) or velocity
+      increments ``dvel_{x,y,z}_mps``; both sensors must be rates, or both increments;
+    - optional ``temp_c``. Other columns are ignored (listed in ``report.ignored_columns``).
+
+    Axes are FRD. Lines starting with ``#`` are comments; those before the header are kept as
+    provenance (``report.comments``, ``imu.meta["provenance"]``).
+
+    Args:
+        path: the file.
+        gps_week: GPS week for a file with ``gps_tow_s`` but no ``gps_week`` column (ignored when
+            the column exists); without either, time tags stay seconds of week.
+        gap_factor: see :func:`check_time_tags`.
+
+    Returns:
+        ``(imu, report)``: rates in rad/s and m/s² or increments in rad and m/s.
+
+    Raises:
+        InputFileError: missing/ambiguous columns, bad rows, bad time tags (file and line).
+    """
+    data = _read_bytes(path)
+    head = _split_head(path, data, ",", 0, True, "#")
+    assert head.header is not None and head.header_line is not None
+    names = [h.lower() for h in head.header]
+    hl = head.header_line
+    seen: dict[str, int] = {}
+    for i, nm in enumerate(names):
+        if nm in seen:
+            raise InputFileError(path, f"column {nm!r} appears twice in the header", hl)
+        seen[nm] = i
+    chan: dict[tuple[str, str], tuple[int, float, str]] = {}
+    used: set[int] = set()
+    for i, nm in enumerate(names):
+        for pat, sensor, kind, factor in _CANON_PATTERNS:
+            m = pat.fullmatch(nm)
+            if m:
+                key = (sensor, m.group(1))
+                if key in chan:
+                    other = head.header[chan[key][0]]
+                    raise InputFileError(
+                        path,
+                        f"columns {other!r} and {head.header[i]!r} both give {sensor} {m.group(1)}",
+                        hl,
+                    )
+                chan[key] = (i, factor, kind)
+                used.add(i)
+    missing = [f"{s} {a}" for s in ("gyro", "accel") for a in _AXES if (s, a) not in chan]
+    if missing:
+        raise InputFileError(
+            path,
+            f"no column for {', '.join(missing)} (expected gyro_x_radps|dps or dtheta_x_rad, "
+            f"accel_x_mps2|g or dvel_x_mps, ...)",
+            hl,
+        )
+    kinds = {v[2] for v in chan.values()}
+    if len(kinds) != 1:
+        raise InputFileError(
+            path, "mixed rates and increments: give both sensors as rates or both as increments", hl
+        )
+    kind = kinds.pop()
+    has_tow, has_week, has_time = "gps_tow_s" in seen, "gps_week" in seen, "time_s" in seen
+    if has_time and (has_tow or has_week):
+        raise InputFileError(path, "both time_s and gps_tow_s/gps_week: give one time", hl)
+    if has_week and not has_tow:
+        raise InputFileError(path, "gps_week without gps_tow_s", hl)
+    if not (has_tow or has_time):
+        raise InputFileError(path, "no time column (gps_tow_s [+ gps_week] or time_s)", hl)
+    time_col = seen["gps_tow_s"] if has_tow else seen["time_s"]
+    usecols = [time_col]
+    used.add(time_col)
+    if has_week:
+        usecols.append(seen["gps_week"])
+        used.add(seen["gps_week"])
+    order = [chan[("gyro", a)] for a in _AXES] + [chan[("accel", a)] for a in _AXES]
+    usecols += [c[0] for c in order]
+    has_temp = "temp_c" in seen
+    if has_temp:
+        usecols.append(seen["temp_c"])
+        used.add(seen["temp_c"])
+    n_fields = len(names)
+    if head.first_fields != n_fields:
+        raise InputFileError(
+            path, f"{head.first_fields} fields, expected {n_fields} (header)", head.body_line
+        )
+    vals, lines = _parse_body(path, data, head, ",", "#", n_fields, usecols, head.header)
+    j = 1
+    if has_tow:
+        tow = vals[:, 0]
+        if has_week:
+            t = vals[:, 1] * SECONDS_PER_WEEK + tow
+            j = 2
+            ref = "gps"
+        elif gps_week is not None:
+            t = float(gps_week) * SECONDS_PER_WEEK + _add_week_rollovers(tow)
+            ref = "gps"
+        else:
+            t = _add_week_rollovers(tow)
+            ref = "gps_tow"
+    else:
+        t = vals[:, 0].copy()
+        ref = "time_s"
+    factors = np.array([c[1] for c in order])
+    sens = vals[:, j : j + 6] * factors
+    gyro = np.ascontiguousarray(sens[:, :3])
+    accel = np.ascontiguousarray(sens[:, 3:])
+    temp = vals[:, j + 6].copy() if has_temp else None
+    columns = {f"{s}_{a}": head.header[chan[(s, a)][0]] for s in ("gyro", "accel") for a in _AXES}
+    columns["time"] = head.header[time_col]
+    if has_week:
+        columns["week"] = head.header[seen["gps_week"]]
+    if has_temp:
+        columns["temp"] = head.header[seen["temp_c"]]
+    ignored = [head.header[i] for i in range(n_fields) if i not in used]
+    return _finish(
+        path,
+        "canonical",
+        t,
+        gyro,
+        accel,
+        temp,
+        kind,
+        lines,
+        gap_factor,
+        ref,
+        columns,
+        ignored,
+        head.comments,
+    )
+
+
+def write_imu_csv(
+    path: str | Path,
+    imu: ImuData,
+    provenance: str | Sequence[str] | None = None,
+    *,
+    time_format: str | None = None,
+) -> None:
+    """Write ``imu`` as a canonical IMU CSV (gzip-compressed when ``path`` ends in ``.gz``).
+
+    Columns: the time, then ``gyro_{x,y,z}_radps`` and ``accel_{x,y,z}_mps2`` for rates or
+    ``dtheta_{x,y,z}_rad`` and ``dvel_{x,y,z}_mps`` for increments, then ``temp_c`` if present.
+    Sensor values are written with Python's shortest round-trip representation (exact float64
+    round trip). ``provenance`` lines are written first as ``# `` comments.
+
+    Args:
+        path: output file.
+        imu: samples (FRD, SI).
+        provenance: text (may contain newlines) or lines recorded as comments.
+        time_format: ``"week_tow"`` (``gps_week,gps_tow_s``, TOW with 9 decimals: the float64
+            time tags read back exactly for any GPS time after 1980-02), ``"tow"`` (``gps_tow_s``
+            only) or ``"time_s"`` (shortest exact repr). Default: from
+            ``imu.meta["time_reference"]`` (``gps_tow`` -> ``"tow"``, ``time_s`` -> ``"time_s"``),
+            otherwise ``"week_tow"``.
+    """
+    if time_format is None:
+        ref = imu.meta.get("time_reference")
+        time_format = {"gps_tow": "tow", "time_s": "time_s"}.get(ref or "", "week_tow")
+    if time_format not in ("week_tow", "tow", "time_s"):
+        raise ConfigError(f"time_format: {time_format!r} is not one of week_tow, tow, time_s")
+    if imu.is_increments:
+        a, b = imu.dtheta_rad, imu.dvel_mps
+        names = [f"dtheta_{x}_rad" for x in _AXES] + [f"dvel_{x}_mps" for x in _AXES]
+    else:
+        a, b = imu.omega_ib_b_radps, imu.f_ib_b_mps2
+        names = [f"gyro_{x}_radps" for x in _AXES] + [f"accel_{x}_mps2" for x in _AXES]
+    assert a is not None and b is not None
+    cols: list[list[Any]] = []
+    t = imu.t_gps_s
+    if time_format == "week_tow":
+        week, tow = week_tow(t)
+        cols += [np.asarray(week).tolist(), np.asarray(tow).tolist()]
+        head = ["gps_week", "gps_tow_s"]
+        fmt = "%d,%.9f"
+    elif time_format == "tow":
+        cols.append(np.asarray(week_tow(t)[1]).tolist())
+        head = ["gps_tow_s"]
+        fmt = "%.9f"
+    else:
+        cols.append(t.tolist())
+        head = ["time_s"]
+        fmt = "%r"
+    cols += [a[:, i].tolist() for i in range(3)] + [b[:, i].tolist() for i in range(3)]
+    head += names
+    fmt += ",%r" * 6
+    if imu.temp_c is not None:
+        cols.append(np.asarray(imu.temp_c, dtype=np.float64).tolist())
+        head.append("temp_c")
+        fmt += ",%r"
+    out: list[str] = []
+    if provenance is not None:
+        plines = provenance.splitlines() if isinstance(provenance, str) else list(provenance)
+        out += [f"# {p}".rstrip() for p in plines]
+    out.append(",".join(head))
+    rows = zip(*cols, strict=True)
+    p = Path(path)
+    raw = p.open("wb")
+    fh = gzip.GzipFile(fileobj=raw, mode="wb", compresslevel=6) if p.suffix == ".gz" else raw
+    try:
+        fh.write(("\n".join(out) + "\n").encode())
+        while True:
+            chunk = [fmt % row for row in itertools.islice(rows, 65536)]
+            if not chunk:
+                break
+            fh.write(("\n".join(chunk) + "\n").encode())
+    finally:
+        if fh is not raw:
+            fh.close()
+        raw.close()
+
+
+# --------------------------------------------------------------------------------------------
+# mapped text layouts
+# --------------------------------------------------------------------------------------------
+
+_MOUNT_AXES = {
+    "F": (0, 1.0),
+    "B": (0, -1.0),
+    "R": (1, 1.0),
+    "L": (1, -1.0),
+    "D": (2, 1.0),
+    "U": (2, -1.0),
+}
+
+
+def mounting_matrix(mounting: str | Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
+    """C_s_b: the 3×3 rotation from sensor axes to FRD body axes (``v_b = C_s_b @ v_s``).
+
+    Args:
+        mounting: three letters giving the vehicle direction of the sensor x, y and z axes
+            (F/B forward/back, R/L right/left, D/U down/up), e.g. ``"FRD"`` (identity),
+            ``"FLU"``, ``"RFU"``; or a 3×3 matrix C_s_b (orthonormal, determinant +1).
+
+    Raises:
+        ConfigError: not a right-handed axis triple or not a rotation matrix.
+    """
+    if isinstance(mounting, str):
+        code = mounting.strip().upper()
+        if len(code) != 3 or any(c not in _MOUNT_AXES for c in code):
+            raise ConfigError(
+                f"mounting {mounting!r}: give three letters from F/B, R/L, D/U (e.g. FLU)"
+            )
+        C = np.zeros((3, 3))
+        for col, c in enumerate(code):
+            row, sign = _MOUNT_AXES[c]
+            C[row, col] = sign
+        if sorted(_MOUNT_AXES[c][0] for c in code) != [0, 1, 2]:
+            raise ConfigError(f"mounting {mounting!r}: two sensor axes point along one body axis")
+        if np.linalg.det(C) < 0:
+            raise ConfigError(
+                f"mounting {mounting!r} is left-handed; flip an axis with a negative scale"
+            )
+        return C
+    try:
+        C = np.asarray(mounting, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"mounting: {mounting!r} is neither a letter code nor a matrix") from None
+    if C.shape != (3, 3) or not np.all(np.isfinite(C)):
+        raise ConfigError(f"mounting matrix: shape {C.shape}, expected 3x3 finite numbers")
+    if not np.allclose(C @ C.T, np.eye(3), atol=1e-6) or np.linalg.det(C) <= 0:
+        raise ConfigError("mounting matrix C_s_b is not a rotation (orthonormal, det +1)")
+    return C
+
+
+def _norm_unit(u: str) -> str:
+    return (
+        u.strip()
+        .lower()
+        .replace(" ", "")
+        .replace("²", "2")
+        .replace("^", "")
+        .replace("·", "*")
+        .replace("/s/s", "/s2")
+    )
+
+
+#: kind -> sensor -> normalised unit -> factor to SI (None = counts, needs a scale)
+_UNITS: dict[str, dict[str, dict[str, float | None]]] = {
+    "rates": {
+        "gyro": {
+            "rad/s": 1.0,
+            "radps": 1.0,
+            "deg/s": _DEG,
+            "dps": _DEG,
+            "deg/h": _DEG / 3600.0,
+            "dph": _DEG / 3600.0,
+            "counts": None,
+        },
+        "accel": {
+            "m/s2": 1.0,
+            "mps2": 1.0,
+            "g": STANDARD_GRAVITY_MPS2,
+            "mg": STANDARD_GRAVITY_MPS2 * 1e-3,
+            "counts": None,
+        },
+    },
+    "increments": {
+        "gyro": {"rad": 1.0, "deg": _DEG, "counts": None},
+        "accel": {"m/s": 1.0, "mps": 1.0, "counts": None},
+    },
+}
+_SI_UNIT = {
+    ("rates", "gyro"): "rad/s",
+    ("rates", "accel"): "m/s^2",
+    ("increments", "gyro"): "rad",
+    ("increments", "accel"): "m/s",
+}
+_TIME_FORMATS = ("gps_tow", "gps_seconds", "unix")
+
+Column = int | str
+
+
+@dataclass
+class ImuMapping:
+    """How to read an IMU text file that is not in the canonical layout.
+
+    Each sensor value is ``(raw × scale + offset)`` in the channel's unit, then converted to SI,
+    then rotated to FRD body axes with the mounting: ``v_b = C_s_b @ v_s``. With unit
+    ``"counts"`` the scale is SI per count (rad/s, m/s² — or rad, m/s for increments) and must be
+    given; the offset is then in SI too. Columns are 0-based indices or, with ``header=True``,
+    header names (case-insensitive).
+
+    Attributes:
+        time: column of the time tag.
+        gyro: columns of the sensor x, y, z gyro channels.
+        accel: columns of the sensor x, y, z accelerometer channels.
+        temp: optional temperature column (°C after ``temp_scale``/``temp_offset``).
+        delimiter: field separator, ``None`` (or ``"whitespace"`` in :meth:`from_dict`) for
+            runs of spaces/tabs.
+        skip_lines: raw lines skipped at the start before anything else.
+        header: a header row (after skipped, blank and comment lines) names the columns.
+        comment: comment marker (rest of a line ignored), ``None`` for none.
+        n_columns: expected fields per row; default: the header's, else the first row's.
+        kind: ``"rates"`` or ``"increments"``.
+        gyro_unit: rates ``rad/s``, ``deg/s``, ``deg/h``, ``counts``; increments ``rad``,
+            ``deg``, ``counts`` (default rad/s or rad).
+        accel_unit: rates ``m/s^2``, ``g`` (9.80665), ``mg``, ``counts``; increments ``m/s``,
+            ``counts`` (default m/s² or m/s).
+        gyro_scale, gyro_offset, accel_scale, accel_offset: one value or one per axis.
+        temp_scale, temp_offset: temperature = raw × scale + offset (°C).
+        mounting: letters (e.g. ``"FLU"``: sensor x forward, y left, z up) or a 3×3 C_s_b.
+        time_format: ``"gps_seconds"`` (GPS seconds since the GPS epoch, or any relative
+            scale), ``"gps_tow"`` (time of week: with ``gps_week`` or ``week_column``, else kept as
+            seconds of week), ``"unix"`` (UTC seconds since 1970, converted with the package's
+            leap-second table).
+        time_scale, time_offset_s: seconds = raw × time_scale + time_offset_s, applied before the
+            time format is interpreted (e.g. ``time_scale = 1e-3`` for milliseconds).
+        gps_week: GPS week for ``gps_tow``.
+        week_column: column with the GPS week for ``gps_tow``.
+    """
+
+    time: Column = 0
+    gyro: tuple[Column, Column, Column] = (1, 2, 3)
+    accel: tuple[Column, Column, Column] = (4, 5, 6)
+    temp: Column | None = None
+    delimiter: str | None = None
+    skip_lines: int = 0
+    header: bool = False
+    comment: str | None = "#"
+    n_columns: int | None = None
+    kind: str = "rates"
+    gyro_unit: str | None = None
+    accel_unit: str | None = None
+    gyro_scale: float | tuple[float, float, float] | None = None
+    gyro_offset: float | tuple[float, float, float] = 0.0
+    accel_scale: float | tuple[float, float, float] | None = None
+    accel_offset: float | tuple[float, float, float] = 0.0
+    temp_scale: float = 1.0
+    temp_offset: float = 0.0
+    mounting: str | tuple[tuple[float, float, float], ...] | np.ndarray = "FRD"
+    time_format: str = "gps_seconds"
+    time_scale: float = 1.0
+    time_offset_s: float = 0.0
+    gps_week: int | None = None
+    week_column: Column | None = None
+    #: C_s_b computed from ``mounting`` (not an input).
+    mounting_C_s_b: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.delimiter == "whitespace":
+            self.delimiter = None
+        if self.delimiter is not None and (
+            not isinstance(self.delimiter, str) or not self.delimiter
+        ):
+            raise ConfigError(f"delimiter: {self.delimiter!r} is not a non-empty string")
+        for name in ("time", "temp", "week_column"):
+            v = getattr(self, name)
+            if v is not None:
+                _check_column(name, v)
+        for name in ("gyro", "accel"):
+            v = getattr(self, name)
+            if isinstance(v, str | bytes) or not isinstance(v, Sequence) or len(v) != 3:
+                raise ConfigError(f"{name}: give three columns (x, y, z), got {v!r}")
+            for c in v:
+                _check_column(name, c)
+            setattr(self, name, tuple(v))
+        if self.time is None:
+            raise ConfigError("time: a time column is required")
+        for name in ("skip_lines",):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise ConfigError(f"{name}: {v!r} is not a non-negative integer")
+        if self.n_columns is not None and (
+            not isinstance(self.n_columns, int)
+            or isinstance(self.n_columns, bool)
+            or self.n_columns < 1
+        ):
+            raise ConfigError(f"n_columns: {self.n_columns!r} is not a positive integer")
+        if not isinstance(self.header, bool):
+            raise ConfigError(f"header: {self.header!r} is not true/false")
+        if self.comment is not None and (not isinstance(self.comment, str) or not self.comment):
+            raise ConfigError(f"comment: {self.comment!r} is not a non-empty string")
+        if self.kind not in ("rates", "increments"):
+            raise ConfigError(f"kind: {self.kind!r} is not one of rates, increments")
+        for sensor in ("gyro", "accel"):
+            unit = getattr(self, f"{sensor}_unit")
+            if unit is None:
+                unit = _SI_UNIT[(self.kind, sensor)]
+                setattr(self, f"{sensor}_unit", unit)
+            if not isinstance(unit, str) or _norm_unit(unit) not in _UNITS[self.kind][sensor]:
+                known = ", ".join(_UNITS[self.kind][sensor])
+                raise ConfigError(f"{sensor}_unit: {unit!r} is not one of {known} for {self.kind}")
+            scale = getattr(self, f"{sensor}_scale")
+            if scale is None and _norm_unit(unit) == "counts":
+                raise ConfigError(f"{sensor}_unit counts needs {sensor}_scale (SI per count)")
+            _triple(f"{sensor}_scale", 1.0 if scale is None else scale)
+            _triple(f"{sensor}_offset", getattr(self, f"{sensor}_offset"))
+        for name in ("temp_scale", "temp_offset", "time_scale", "time_offset_s"):
+            _number(name, getattr(self, name))
+        if not self.time_scale:
+            raise ConfigError("time_scale must not be zero")
+        if self.time_format not in _TIME_FORMATS:
+            raise ConfigError(f"time_format: {self.time_format!r} is not one of {_TIME_FORMATS}")
+        if self.gps_week is not None and (
+            not isinstance(self.gps_week, int)
+            or isinstance(self.gps_week, bool)
+            or self.gps_week < 0
+        ):
+            raise ConfigError(f"gps_week: {self.gps_week!r} is not a non-negative integer")
+        if self.time_format != "gps_tow" and (
+            self.gps_week is not None or self.week_column is not None
+        ):
+            raise ConfigError("gps_week / week_column are only used with time_format = 'gps_tow'")
+        if self.gps_week is not None and self.week_column is not None:
+            raise ConfigError("give gps_week or week_column, not both")
+        if not self.header:
+            for name in ("time", "temp", "week_column", "gyro", "accel"):
+                v = getattr(self, name)
+                vs = v if isinstance(v, tuple) else (v,)
+                if any(isinstance(c, str) for c in vs):
+                    raise ConfigError(f"{name}: column names need header = true")
+        self.mounting_C_s_b = mounting_matrix(self.mounting)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ImuMapping:
+        """Build from a TOML-like table; an unknown key or a bad value raises ConfigError."""
+        if not isinstance(d, Mapping):
+            raise ConfigError(f"imu mapping: expected a table, got {type(d).__name__}")
+        known = [f.name for f in fields(cls) if f.init]
+        for k in d:
+            if k not in known:
+                raise ConfigError(f"imu mapping: unknown key {k!r} (known: {', '.join(known)})")
+        kw = dict(d)
+        for k in ("gyro", "accel", "gyro_scale", "gyro_offset", "accel_scale", "accel_offset"):
+            if isinstance(kw.get(k), list):
+                kw[k] = tuple(kw[k])
+        if isinstance(kw.get("mounting"), list):
+            try:
+                kw["mounting"] = np.asarray(kw["mounting"], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ConfigError(f"mounting: {kw['mounting']!r} is not a 3x3 matrix") from None
+        return cls(**kw)
+
+
+def _check_column(name: str, v: object) -> None:
+    if isinstance(v, bool) or not isinstance(v, int | str):
+        raise ConfigError(f"{name}: column {v!r} is not an index or a header name")
+    if isinstance(v, int) and v < 0:
+        raise ConfigError(f"{name}: column index {v} is negative (indices are 0-based)")
+    if isinstance(v, str) and not v.strip():
+        raise ConfigError(f"{name}: empty column name")
+
+
+def _number(name: str, v: object) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ConfigError(f"{name}: {v!r} is not a finite number")
+    return float(v)
+
+
+def _triple(name: str, v: object) -> np.ndarray:
+    if isinstance(v, Sequence) and not isinstance(v, str):
+        if len(v) != 3:
+            raise ConfigError(f"{name}: give one value or three (x, y, z), got {len(v)}")
+        return np.array([_number(name, x) for x in v])
+    return np.full(3, _number(name, v))
+
+
+def read_imu_mapped(
+    path: str | Path, mapping: ImuMapping, *, gap_factor: float = 3.0
+) -> ImuReadResult:
+    """Read any CSV / whitespace IMU text through ``mapping`` (see :class:`ImuMapping`).
+
+    Returns ``(imu, report)`` in FRD body axes and SI units; the checks of
+    :func:`check_time_tags` apply. Raises InputFileError (file and line) for bad input.
+    """
+    m = mapping
+    data = _read_bytes(path)
+    head = _split_head(path, data, m.delimiter, m.skip_lines, m.header, m.comment)
+    n_fields = m.n_columns or (len(head.header) if head.header is not None else head.first_fields)
+    if head.first_fields != n_fields:
+        raise InputFileError(
+            path, f"{head.first_fields} fields, expected {n_fields}", head.body_line
+        )
+    labels = list(head.header) if head.header is not None else [f"#{i}" for i in range(n_fields)]
+    lower = {h.lower(): i for i, h in enumerate(labels)} if head.header is not None else {}
+
+    def idx(c: Column) -> int:
+        if isinstance(c, str):
+            key = c.strip().lower()
+            if key not in lower:
+                raise InputFileError(
+                    path,
+                    f"no column named {c!r} in the header ({', '.join(labels)})",
+                    head.header_line,
+                )
+            return lower[key]
+        if c >= n_fields:
+            raise InputFileError(
+                path, f"column index {c} but rows have {n_fields} fields (0-based)", head.body_line
+            )
+        return c
+
+    usecols = [idx(m.time)] + [idx(c) for c in m.gyro] + [idx(c) for c in m.accel]
+    has_temp = m.temp is not None
+    has_week = m.week_column is not None
+    if has_temp:
+        usecols.append(idx(m.temp))  # type: ignore[arg-type]
+    if has_week:
+        usecols.append(idx(m.week_column))  # type: ignore[arg-type]
+    vals, lines = _parse_body(path, data, head, m.delimiter, m.comment, n_fields, usecols, labels)
+
+    t_raw = vals[:, 0] * m.time_scale + m.time_offset_s
+    if m.time_format == "unix":
+        t = np.asarray(unix_to_gps(t_raw), dtype=np.float64)
+        ref = "gps"
+    elif m.time_format == "gps_seconds":
+        t = t_raw
+        ref = "gps"
+    elif has_week:
+        t = vals[:, -1] * SECONDS_PER_WEEK + t_raw
+        ref = "gps"
+    elif m.gps_week is not None:
+        t = float(m.gps_week) * SECONDS_PER_WEEK + _add_week_rollovers(t_raw)
+        ref = "gps"
+    else:
+        t = _add_week_rollovers(t_raw)
+        ref = "gps_tow"
+
+    C = m.mounting_C_s_b
+    out = []
+    for k, sensor in enumerate(("gyro", "accel")):
+        unit = _norm_unit(getattr(m, f"{sensor}_unit"))
+        factor = _UNITS[m.kind][sensor][unit]
+        scale_v = getattr(m, f"{sensor}_scale")
+        scale = _triple("scale", 1.0 if scale_v is None else scale_v)
+        offset = _triple("offset", getattr(m, f"{sensor}_offset"))
+        raw = vals[:, 1 + 3 * k : 4 + 3 * k]
+        v_s = (raw * scale + offset) * (1.0 if factor is None else factor)
+        out.append(v_s @ C.T)
+    temp = vals[:, 7] * m.temp_scale + m.temp_offset if has_temp else None
+    columns = {"time": labels[usecols[0]]}
+    for k, sensor in enumerate(("gyro", "accel")):
+        for a, i in zip(_AXES, usecols[1 + 3 * k : 4 + 3 * k], strict=True):
+            columns[f"{sensor}_{a}"] = labels[i]
+    if has_temp:
+        columns["temp"] = labels[usecols[7]]
+    if has_week:
+        columns["week"] = labels[usecols[-1]]
+    ignored = [labels[i] for i in range(n_fields) if i not in usecols] if head.header else []
+    return _finish(
+        path,
+        "mapped",
+        t,
+        out[0],
+        out[1],
+        temp,
+        m.kind,
+        lines,
+        gap_factor,
+        ref,
+        columns,
+        ignored,
+        head.comments,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# KF-GINS
+# --------------------------------------------------------------------------------------------
+
+
+def read_kf_gins(
+    path: str | Path, *, gps_week: int | None = None, gap_factor: float = 3.0
+) -> ImuReadResult:
+    """Read an i2Nav KF-GINS IMU text file (no header).
+
+    Columns: GPS time of week (s), Δθ x y z (rad), Δv x y z (m/s), FRD axes, increments over the
+    interval ending at the time tag. Fields are separated by whitespace or commas (taken from the
+    first data line); at least 7 columns, only the first 7 are used (as KF-GINS ``imudatalen``).
+
+    Args:
+        path: the file.
+        gps_week: GPS week of the first sample; without it the time tags stay seconds of week.
+        gap_factor: see :func:`check_time_tags`.
+    """
+    data = _read_bytes(path)
+    head = _split_head(path, data, None, 0, False, "#")
+    end = data.find(b"\n", head.body_offset)
+    first_line = data[head.body_offset : len(data) if end < 0 else end]
+    delimiter = "," if "," in _strip_comment(first_line.decode("utf-8", "replace"), "#") else None
+    head = _split_head(path, data, delimiter, 0, False, "#")
+    if head.first_fields < 7:
+        raise InputFileError(
+            path,
+            f"{head.first_fields} fields, expected 7 (TOW, dtheta x y z, dvel x y z)",
+            head.body_line,
+        )
+    n_fields = head.first_fields
+    labels = ["tow_s", "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad"]
+    labels += ["dvel_x_mps", "dvel_y_mps", "dvel_z_mps"]
+    labels += [f"#{i}" for i in range(7, n_fields)]
+    vals, lines = _parse_body(path, data, head, delimiter, "#", n_fields, range(7), labels)
+    tow = _add_week_rollovers(vals[:, 0])
+    if gps_week is not None:
+        t = float(gps_week) * SECONDS_PER_WEEK + tow
+        ref = "gps"
+    else:
+        t = tow
+        ref = "gps_tow"
+    columns = {"time": "#0"} | {f"gyro_{a}": f"#{1 + i}" for i, a in enumerate(_AXES)}
+    columns |= {f"accel_{a}": f"#{4 + i}" for i, a in enumerate(_AXES)}
+    return _finish(
+        path,
+        "kf-gins",
+        t,
+        np.ascontiguousarray(vals[:, 1:4]),
+        np.ascontiguousarray(vals[:, 4:7]),
+        None,
+        "increments",
+        lines,
+        gap_factor,
+        ref,
+        columns,
+        labels[7:],
+        head.comments,
+    )

@@ -1,0 +1,557 @@
+"""IMU readers/writer: canonical CSV, mapped layouts, KF-GINS; checks and error messages."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav.errors import ConfigError, InputFileError
+from tightnav.imu.data import ImuData
+from tightnav.imu.io import (
+    STANDARD_GRAVITY_MPS2,
+    ImuMapping,
+    check_time_tags,
+    mounting_matrix,
+    read_imu_csv,
+    read_imu_mapped,
+    read_kf_gins,
+    write_imu_csv,
+)
+
+WEEK_S = 604800.0
+D2R = math.pi / 180.0
+
+
+def _imu(n: int = 500, increments: bool = False, temp: bool = True, seed: int = 1) -> ImuData:
+    rng = np.random.default_rng(seed)
+    t = 2300 * WEEK_S + 345600.0 + 0.01 * np.arange(1, n + 1)
+    w = rng.normal(0.0, 0.5, (n, 3))
+    f = rng.normal(0.0, 3.0, (n, 3)) + [0.0, 0.0, -9.8]
+    tc = 20.0 + rng.normal(0, 0.1, n) if temp else None
+    if increments:
+        return ImuData(t, dtheta_rad=w * 0.01, dvel_mps=f * 0.01, temp_c=tc, nominal_dt_s=0.01)
+    return ImuData(t, w, f, temp_c=tc, nominal_dt_s=0.01)
+
+
+def _write(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _expect_error(p: Path, line: int | None, fragment: str, reader=read_imu_csv, **kw) -> None:
+    with pytest.raises(InputFileError) as ei:
+        reader(p, **kw)
+    e = ei.value
+    assert e.path == str(p)
+    assert e.line == line
+    msg = str(e)
+    assert msg.startswith(f"{p}:{line}:" if line is not None else f"{p}:"), msg
+    assert fragment in msg, msg
+
+
+CANON_HEAD = (
+    "gps_week,gps_tow_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,"
+    "accel_x_mps2,accel_y_mps2,accel_z_mps2\n"
+)
+
+
+def _canon_rows(tows: list[float]) -> str:
+    return "".join(f"2300,{t:.3f},0.1,0.2,0.3,1.0,2.0,-9.8\n" for t in tows)
+
+
+# ------------------------------------------------------------------ canonical round trips
+
+
+@pytest.mark.parametrize("increments", [False, True])
+@pytest.mark.parametrize("suffix", [".csv", ".csv.gz"])
+def test_canonical_round_trip_exact(tmp_path, increments, suffix):
+    imu = _imu(increments=increments)
+    p = tmp_path / f"imu{suffix}"
+    write_imu_csv(p, imu, provenance=["simulated by test", "seed 1"])
+    back, rep = read_imu_csv(p)
+    # time tags via gps_week + gps_tow_s with 9 decimals come back bit-exact at GPS-era magnitudes
+    assert np.array_equal(back.t_gps_s, imu.t_gps_s)
+    assert back.is_increments == increments
+    if increments:
+        assert np.array_equal(back.dtheta_rad, imu.dtheta_rad)
+        assert np.array_equal(back.dvel_mps, imu.dvel_mps)
+    else:
+        assert np.array_equal(back.omega_ib_b_radps, imu.omega_ib_b_radps)
+        assert np.array_equal(back.f_ib_b_mps2, imu.f_ib_b_mps2)
+    assert np.array_equal(back.temp_c, imu.temp_c)
+    assert rep.comments == ["simulated by test", "seed 1"]
+    assert back.meta["provenance"] == "simulated by test\nseed 1"
+    assert rep.n_read == 500 and rep.n_duplicates_dropped == 0 and rep.gaps == []
+    assert rep.rate_hz == pytest.approx(100.0, rel=1e-6)
+    assert back.nominal_dt_s == pytest.approx(0.01, abs=1e-6)
+    assert back.meta["time_reference"] == "gps"
+
+
+@pytest.mark.parametrize("fmt,header", [("time_s", "time_s"), ("tow", "gps_tow_s")])
+def test_canonical_round_trip_other_time_formats(tmp_path, fmt, header):
+    imu = _imu(n=50, temp=False)
+    if fmt == "time_s":
+        imu = ImuData(0.005 * np.arange(50), imu.omega_ib_b_radps, imu.f_ib_b_mps2)
+    p = tmp_path / "imu.csv"
+    write_imu_csv(p, imu, time_format=fmt)
+    assert p.read_text().splitlines()[0].split(",")[0] == header
+    back, rep = read_imu_csv(p)
+    if fmt == "time_s":
+        assert np.array_equal(back.t_gps_s, imu.t_gps_s)
+        assert back.meta["time_reference"] == "time_s"
+    else:
+        # TOW only: seconds of week, to the printed 1e-9 s
+        np.testing.assert_allclose(back.t_gps_s, imu.t_gps_s - 2300 * WEEK_S, rtol=0, atol=1e-9)
+        assert back.meta["time_reference"] == "gps_tow"
+        again, _ = read_imu_csv(p, gps_week=2300)
+        assert np.array_equal(again.t_gps_s, imu.t_gps_s)
+        # and the writer's default follows the time reference of what it is given
+        p2 = tmp_path / "again.csv"
+        write_imu_csv(p2, back)
+        assert p2.read_text().startswith("gps_tow_s,")
+    assert np.array_equal(back.omega_ib_b_radps, imu.omega_ib_b_radps)
+    assert back.temp_c is None
+
+
+def test_canonical_units_dps_g_and_provenance(fixtures):
+    p = fixtures / "imu" / "canonical_units.csv"
+    imu, rep = read_imu_csv(p)
+    assert imu.t_gps_s[0] == 2300 * WEEK_S + 345600.0
+    # float64 GPS seconds near 1.4e9 s resolve 2.4e-7 s: intervals are exact only to that
+    np.testing.assert_allclose(np.diff(imu.t_gps_s), 0.01, atol=3e-7)
+    np.testing.assert_allclose(
+        imu.omega_ib_b_radps[0], [math.pi / 2, -math.pi, 0.5 * D2R], rtol=1e-15
+    )
+    np.testing.assert_allclose(imu.omega_ib_b_radps[3], [2 * math.pi, 0, 0], rtol=1e-15)
+    np.testing.assert_allclose(imu.f_ib_b_mps2[0], [0.0, 4.903325, -9.80665], rtol=1e-15)
+    np.testing.assert_allclose(imu.f_ib_b_mps2[2], [0.0, -4.903325, -19.6133], rtol=1e-15)
+    np.testing.assert_allclose(imu.temp_c, [25.5, 25.5, 25.6, 25.6])
+    assert STANDARD_GRAVITY_MPS2 == 9.80665
+    assert rep.ignored_columns == ["status"]
+    assert rep.columns["gyro_x"] == "gyro_x_dps" and rep.columns["accel_z"] == "accel_z_g"
+    assert rep.comments[0].startswith("provenance: hand-written")
+    assert "4 IMU samples" in rep.summary() and "100 Hz" in rep.summary()
+
+
+def test_canonical_columns_any_order_case_and_mixed_axis_units(tmp_path):
+    text = (
+        "ACCEL_Z_MPS2,time_s,gyro_z_dps,gyro_x_radps,accel_y_g,gyro_y_dps,accel_x_mps2\n"
+        "-9.8,1.0,180,0.5,1,90,0.25\n"
+        "-9.7,2.0,0,0,0,0,0\n"
+    )
+    imu, _ = read_imu_csv(_write(tmp_path, "o.csv", text))
+    np.testing.assert_allclose(imu.omega_ib_b_radps[0], [0.5, math.pi / 2, math.pi])
+    np.testing.assert_allclose(imu.f_ib_b_mps2[0], [0.25, 9.80665, -9.8])
+    np.testing.assert_array_equal(imu.t_gps_s, [1.0, 2.0])
+
+
+def test_tow_week_rollover(tmp_path):
+    tows = [604799.98, 604799.99, 0.0, 0.01]
+    text = "gps_tow_s,dtheta_x_rad,dtheta_y_rad,dtheta_z_rad,dvel_x_mps,dvel_y_mps,dvel_z_mps\n"
+    text += "".join(f"{t:.2f},0,0,0,0,0,0\n" for t in tows)
+    imu, rep = read_imu_csv(_write(tmp_path, "r.csv", text), gps_week=2299)
+    np.testing.assert_allclose(imu.t_gps_s - 2300 * WEEK_S, [-0.02, -0.01, 0.0, 0.01], atol=1e-6)
+    assert rep.gaps == [] and rep.kind == "increments"
+
+
+# ------------------------------------------------------------------ checks and bad input
+
+
+def test_duplicates_dropped_and_counted(tmp_path):
+    tows = [100.00, 100.01, 100.01, 100.02, 100.03, 100.03, 100.03, 100.04]
+    p = _write(tmp_path, "d.csv", "# c\n" + CANON_HEAD + _canon_rows(tows))
+    imu, rep = read_imu_csv(p)
+    assert rep.n_read == 8 and rep.n_duplicates_dropped == 3 and rep.n_samples == 5
+    assert rep.duplicate_lines == [5, 8, 9]  # comment line 1, header line 2, data from line 3
+    np.testing.assert_allclose(imu.t_gps_s - 2300 * WEEK_S, [100.0, 100.01, 100.02, 100.03, 100.04])
+    assert "3 rows with a repeated time tag dropped (lines 5, 8, 9)" in rep.summary()
+
+
+def test_gaps_reported_with_start_and_length(tmp_path):
+    tows = [100.0 + 0.01 * k for k in range(20)] + [100.5 + 0.01 * k for k in range(10)]
+    tows += [101.0 + 0.01 * k for k in range(5)]
+    imu, rep = read_imu_csv(_write(tmp_path, "g.csv", CANON_HEAD + _canon_rows(tows)))
+    assert rep.n_samples == 35 and len(rep.gaps) == 2
+    t0 = 2300 * WEEK_S
+    (s1, l1), (s2, l2) = rep.gaps
+    assert s1 - t0 == pytest.approx(100.19, abs=1e-6) and l1 == pytest.approx(0.31, abs=1e-6)
+    assert s2 - t0 == pytest.approx(100.59, abs=1e-6) and l2 == pytest.approx(0.41, abs=1e-6)
+    assert rep.rate_hz == pytest.approx(100.0, rel=1e-6)
+    assert "2 gaps longer than 3 x the median interval" in rep.summary()
+    # a larger factor hides the first gap (0.31 s = 31 intervals)
+    _, rep2 = read_imu_csv(tmp_path / "g.csv", gap_factor=35.0)
+    assert len(rep2.gaps) == 1
+
+
+def test_non_monotonic_time_names_first_offending_line(tmp_path):
+    tows = [100.00, 100.01, 100.02, 100.015, 100.03, 100.0]
+    p = _write(tmp_path, "m.csv", "# one\n# two\n" + CANON_HEAD + _canon_rows(tows))
+    _expect_error(p, 7, "is earlier than the previous one")
+
+
+def test_line_numbers_with_blank_and_comment_lines_inside_data(tmp_path):
+    body = _canon_rows([1.0, 1.1]) + "\n# note\n" + _canon_rows([1.2]) + "\n\n"
+    body += _canon_rows([1.15])
+    p = _write(tmp_path, "b.csv", CANON_HEAD + body)
+    _expect_error(p, 9, "earlier")  # header 1, rows 2-3, blank 4, comment 5, row 6, blanks 7-8
+
+
+@pytest.mark.parametrize(
+    "bad,fragment",
+    [
+        ("2300,100.03,0.1,nan,0.3,1,2,-9.8\n", "column gyro_y_radps: value"),
+        ("2300,100.03,0.1,0.2,0.3,1,abc,-9.8\n", "column accel_y_mps2: cannot read 'abc'"),
+        ("2300,100.03,0.1,0.2,0.3,1,,-9.8\n", "column accel_y_mps2: cannot read ''"),
+        ("2300,100.03,0.1,0.2,0.3,1,inf,-9.8\n", "not a finite number"),
+        ("2300,100.03,0.1,0.2,0.3,1,2\n", "7 fields, expected 8"),
+        ("2300,100.03,0.1,0.2,0.3,1,2,-9.8,5\n", "9 fields, expected 8"),
+        ("2300;100.03;0.1;0.2;0.3;1;2;-9.8\n", "1 fields, expected 8"),
+    ],
+)
+def test_bad_field_or_column_count_names_line(tmp_path, bad, fragment):
+    text = "# prov\n" + CANON_HEAD + _canon_rows([100.0, 100.01, 100.02]) + bad
+    text += _canon_rows([100.04])
+    _expect_error(_write(tmp_path, "bad.csv", text), 6, fragment)
+
+
+def test_bad_first_data_row_column_count(tmp_path):
+    p = _write(tmp_path, "f.csv", CANON_HEAD + "2300,1,2\n" + _canon_rows([5.0]))
+    _expect_error(p, 2, "3 fields, expected 8 (header)")
+
+
+@pytest.mark.parametrize(
+    "text,line,fragment",
+    [
+        ("", None, "empty file"),
+        ("\n\n# only a comment\n", None, "empty file"),
+        ("# c\n" + CANON_HEAD, 2, "header only"),
+        ("# c\n" + CANON_HEAD + "\n  \n", 2, "header only"),
+        (CANON_HEAD + _canon_rows([1.0]), None, "fewer than two distinct time tags"),
+        (CANON_HEAD + _canon_rows([1.0, 1.0]), None, "fewer than two distinct time tags"),
+    ],
+)
+def test_empty_header_only_or_single_sample(tmp_path, text, line, fragment):
+    _expect_error(_write(tmp_path, "e.csv", text), line, fragment)
+
+
+@pytest.mark.parametrize(
+    "header,fragment",
+    [
+        (
+            "gps_week,gps_tow_s,gyro_x_radps,gyro_y_radps,accel_x_mps2,accel_y_mps2,accel_z_mps2,q",
+            "no column for gyro z",
+        ),
+        (
+            "time_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,dvel_x_mps,dvel_y_mps,dvel_z_mps,q",
+            "mixed rates and increments",
+        ),
+        (
+            "time_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_g,accel_y_g,accel_z_g,gyro_x_dps",
+            "both give gyro x",
+        ),
+        (
+            "time_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_g,accel_y_g,accel_z_g,time_s",
+            "appears twice",
+        ),
+        (
+            "t,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_g,accel_y_g,accel_z_g,q",
+            "no time column",
+        ),
+        (
+            "time_s,gps_tow_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_g,accel_y_g,accel_z_g",
+            "give one time",
+        ),
+    ],
+)
+def test_bad_header(tmp_path, header, fragment):
+    p = _write(tmp_path, "h.csv", "# x\n" + header + "\n" + "1,2,3,4,5,6,7,8\n2,2,3,4,5,6,7,8\n")
+    _expect_error(p, 2, fragment)
+
+
+def test_missing_file_and_directory(tmp_path):
+    _expect_error(tmp_path / "nope.csv", None, "no such file")
+    _expect_error(tmp_path, None, "directory")
+
+
+def test_check_time_tags_direct():
+    chk = check_time_tags("x", np.array([0.0, 1.0, 1.0, 2.0, 10.0, 11.0]), np.arange(10, 16))
+    assert chk.n_duplicates == 1 and chk.duplicate_lines == [12]
+    assert chk.median_dt_s == 1.0 and chk.gaps == [(2.0, 8.0)]
+    with pytest.raises(ConfigError):
+        check_time_tags("x", np.array([0.0, 1.0]), gap_factor=1.0)
+
+
+# ------------------------------------------------------------------ mounting
+
+
+@pytest.mark.parametrize(
+    "code,v_s,v_b",
+    [
+        ("FRD", (1, 2, 3), (1, 2, 3)),
+        ("FLU", (1, 2, 3), (1, -2, -3)),
+        ("RFU", (1, 2, 3), (2, 1, -3)),
+        ("flu", (0, 0, 9.8), (0, 0, -9.8)),  # gravity reaction: up in FLU is minus down in FRD
+        ("BLD", (1, 2, 3), (-1, -2, 3)),
+        ("LFD", (1, 2, 3), (2, -1, 3)),
+        ("DFR", (1, 2, 3), (2, 3, 1)),
+    ],
+)
+def test_mounting_letters(code, v_s, v_b):
+    C = mounting_matrix(code)
+    np.testing.assert_array_equal(C @ np.array(v_s, float), v_b)
+    assert np.linalg.det(C) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("bad", ["FRU", "LBD", "FFD", "XYZ", "FR", [[1, 0], [0, 1]], np.eye(3) * 2])
+def test_mounting_rejects(bad):
+    with pytest.raises(ConfigError):
+        mounting_matrix(bad)
+
+
+# ------------------------------------------------------------------ mapped reader
+
+
+def _mapped_text(rows: np.ndarray, sep: str = " ") -> str:
+    return "".join(sep.join(repr(float(x)) for x in r) + "\n" for r in rows)
+
+
+def test_mapped_units_counts_scale_offset_and_mounting(tmp_path):
+    # raw sensor file, FLU sensor, gyro in deg/s, accel in counts with per-axis scale + offset
+    t = 1000.0 + 0.005 * np.arange(6)
+    gyro_dps = np.array([[10.0, 20.0, 30.0]] * 6)
+    counts = np.array([[100.0, -200.0, 2000.0]] * 6)
+    rows = np.column_stack([t, counts, gyro_dps, np.full(6, 31.0)])  # time, acc, gyro, temp
+    p = _write(tmp_path, "raw.txt", "some vendor header line\n" + _mapped_text(rows, "\t"))
+    scale = (0.01, 0.01, 0.005)
+    m = ImuMapping(
+        time=0,
+        accel=(1, 2, 3),
+        gyro=(4, 5, 6),
+        temp=7,
+        skip_lines=1,
+        gyro_unit="deg/s",
+        accel_unit="counts",
+        accel_scale=scale,
+        accel_offset=(0.1, 0.0, -0.2),
+        temp_scale=0.5,
+        temp_offset=10.0,
+        mounting="FLU",
+    )
+    imu, rep = read_imu_mapped(p, m)
+    f_s = np.array([100 * 0.01 + 0.1, -200 * 0.01, 2000 * 0.005 - 0.2])
+    np.testing.assert_allclose(imu.f_ib_b_mps2[0], [f_s[0], -f_s[1], -f_s[2]], rtol=1e-14)
+    np.testing.assert_allclose(
+        imu.omega_ib_b_radps[2], np.array([10.0, -20.0, -30.0]) * D2R, rtol=1e-14
+    )
+    np.testing.assert_allclose(imu.temp_c, 25.5)
+    np.testing.assert_array_equal(imu.t_gps_s, t)
+    assert rep.format == "mapped" and rep.rate_hz == pytest.approx(200.0)
+    assert rep.columns["accel_x"] == "#1" and rep.columns["temp"] == "#7"
+
+
+def test_mapped_g_units_header_names_matrix_mounting(tmp_path):
+    # header names, comma delimiter, accel in g, gyro in rad/s, a non-numeric unused column
+    yaw = math.radians(30.0)
+    C_s_b = np.array(
+        [[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0, 0, 1]]
+    )
+    text = "Time;Status;ax;ay;az;wx;wy;wz\n".replace(";", ",")
+    text += "10.0,OK,0.5,0.0,-1.0,0.1,0.0,0.0\n10.1,OK,0.5,0.0,-1.0,0.1,0.0,0.0\n"
+    text += "10.2,WARN,0.0,0.5,-1.0,0.0,0.1,0.0\n"
+    m = ImuMapping.from_dict(
+        {
+            "delimiter": ",",
+            "header": True,
+            "time": "time",
+            "gyro": ["WX", "wy", "wz"],
+            "accel": ["ax", "ay", "az"],
+            "accel_unit": "g",
+            "mounting": C_s_b.tolist(),
+        }
+    )
+    imu, rep = read_imu_mapped(_write(tmp_path, "n.csv", text), m)
+    g = STANDARD_GRAVITY_MPS2
+    np.testing.assert_allclose(imu.f_ib_b_mps2[0], C_s_b @ [0.5 * g, 0, -g], rtol=1e-14)
+    np.testing.assert_allclose(
+        imu.f_ib_b_mps2[2], [-0.5 * g * math.sin(yaw), 0.5 * g * math.cos(yaw), -g], rtol=1e-14
+    )
+    np.testing.assert_allclose(
+        imu.omega_ib_b_radps[0], [0.1 * math.cos(yaw), 0.1 * math.sin(yaw), 0]
+    )
+    assert rep.ignored_columns == ["Status"]
+    assert rep.columns["gyro_x"] == "wx"
+
+
+def test_mapped_increments_deg_and_ms_time_with_week_column(tmp_path):
+    rows = [[2345, 1000 * (86400.0 + 0.01 * k), 0.01, 0.02, 0.03, 0.1, 0.2, 0.3] for k in range(4)]
+    p = _write(tmp_path, "inc.txt", _mapped_text(np.array(rows)))
+    m = ImuMapping(
+        time=1,
+        week_column=0,
+        gyro=(2, 3, 4),
+        accel=(5, 6, 7),
+        kind="increments",
+        gyro_unit="deg",
+        time_format="gps_tow",
+        time_scale=1e-3,
+        mounting="RFU",
+    )
+    imu, rep = read_imu_mapped(p, m)
+    assert imu.is_increments and rep.kind == "increments"
+    np.testing.assert_allclose(
+        imu.t_gps_s, 2345 * WEEK_S + 86400.0 + 0.01 * np.arange(4), atol=1e-6
+    )
+    np.testing.assert_allclose(imu.dtheta_rad[0], np.array([0.02, 0.01, -0.03]) * D2R, rtol=1e-14)
+    np.testing.assert_allclose(imu.dvel_mps[0], [0.2, 0.1, -0.3], rtol=1e-14)
+    w, f = imu.rates()  # 100 Hz increments -> rates; dt from GPS seconds is good to ~2.4e-7 s
+    np.testing.assert_allclose(f[1], [20.0, 10.0, -30.0], rtol=3e-5)
+
+
+def test_mapped_unix_time_leap_seconds(tmp_path):
+    # 10 Hz across the leap second at the end of 2016 (GPS - UTC: 17 s -> 18 s)
+    unix = np.concatenate([1483228799.0 + 0.1 * np.arange(10), 1483228800.0 + 0.1 * np.arange(10)])
+    rows = np.column_stack([unix, np.zeros((20, 6))])
+    m = ImuMapping(time_format="unix")
+    imu, rep = read_imu_mapped(_write(tmp_path, "u.txt", _mapped_text(rows)), m)
+    assert imu.t_gps_s[10] == 1167264018.0  # Unix 1483228800.0 = 2017-01-01 00:00:00 UTC
+    assert imu.t_gps_s[0] == 1167264016.0  # 2016-12-31 23:59:59 UTC, 17 leap seconds
+    # the inserted leap second shows as a 1.1 s gap in GPS time
+    assert len(rep.gaps) == 1
+    assert rep.gaps[0][0] == pytest.approx(1167264016.9, abs=1e-6)
+    assert rep.gaps[0][1] == pytest.approx(1.1, abs=1e-6)
+
+
+def test_mapped_gps_tow_without_week_and_with_week(tmp_path):
+    rows = np.column_stack([100.0 + 0.01 * np.arange(5), np.ones((5, 6))])
+    p = _write(tmp_path, "w.txt", _mapped_text(rows))
+    imu, _ = read_imu_mapped(p, ImuMapping(time_format="gps_tow"))
+    assert imu.meta["time_reference"] == "gps_tow" and imu.t_gps_s[0] == 100.0
+    imu, _ = read_imu_mapped(p, ImuMapping(time_format="gps_tow", gps_week=2000))
+    assert imu.t_gps_s[0] == 2000 * WEEK_S + 100.0
+
+
+def test_mapped_bad_inputs_name_file_and_line(tmp_path):
+    text = "hdr\n" + _mapped_text(np.column_stack([np.arange(3.0), np.ones((3, 6))]))
+    text += "3.0 1 1 1 1 1\n"
+    p = _write(tmp_path, "bad.txt", text)
+    _expect_error(p, 5, "6 fields, expected 7", read_imu_mapped, mapping=ImuMapping(skip_lines=1))
+    m = ImuMapping(skip_lines=1, gyro=(1, 2, 9))
+    _expect_error(p, 2, "column index 9", read_imu_mapped, mapping=m)
+    text2 = "time,a,b,c,d,e,f\n0,1,1,1,1,1,1\n"
+    p2 = _write(tmp_path, "bad2.csv", text2)
+    m2 = ImuMapping(header=True, delimiter=",", time="t")
+    _expect_error(p2, 1, "no column named 't'", read_imu_mapped, mapping=m2)
+    p3 = _write(tmp_path, "bad3.txt", "0 1 1 1 1 1 1\n1 1 x 1 1 1 1\n")
+    _expect_error(p3, 2, "column #2: cannot read 'x'", read_imu_mapped, mapping=ImuMapping())
+
+
+def test_mapping_from_dict_and_validation():
+    m = ImuMapping.from_dict(
+        {
+            "delimiter": "whitespace",
+            "gyro_unit": "deg/s",
+            "accel_unit": "m/s²",
+            "gps_week": 1,
+            "time_format": "gps_tow",
+            "gyro_scale": [1, 1, -1],
+        }
+    )
+    assert m.delimiter is None and m.gyro_scale == (1, 1, -1)
+    np.testing.assert_array_equal(m.mounting_C_s_b, np.eye(3))
+    bad = [
+        {"gyro_units": "deg/s"},
+        {"gyro": [1, 2]},
+        {"gyro": [1, 2, -3]},
+        {"gyro_unit": "furlong/s"},
+        {"accel_unit": "counts"},  # counts need a scale
+        {"kind": "increments", "gyro_unit": "deg/s"},
+        {"time_format": "tai"},
+        {"gps_week": 2000},  # only for gps_tow
+        {"time": "t"},  # names need a header
+        {"mounting": "FRU"},
+        {"mounting": [[1, 0, 0], [0, 1, 0]]},
+        {"skip_lines": -1},
+        {"header": "yes"},
+        {"accel_scale": [1, 2]},
+        {"time_scale": 0},
+    ]
+    for d in bad:
+        with pytest.raises(ConfigError):
+            ImuMapping.from_dict(d)
+    with pytest.raises(ConfigError, match="unknown key 'gyro_units'"):
+        ImuMapping.from_dict({"gyro_units": "deg/s"})
+
+
+# ------------------------------------------------------------------ KF-GINS
+
+
+def test_kf_gins(fixtures):
+    p = fixtures / "imu" / "kf_gins.txt"
+    imu, rep = read_kf_gins(p)
+    assert imu.is_increments and rep.format == "kf-gins" and rep.n_read == 5
+    assert imu.meta["time_reference"] == "gps_tow"
+    np.testing.assert_allclose(imu.t_gps_s, 456300.005 + 0.005 * np.arange(5), atol=1e-9)
+    np.testing.assert_array_equal(imu.dtheta_rad[1], [1.1e-05, -2.1e-05, 3.1e-05])
+    np.testing.assert_array_equal(imu.dvel_mps[4], [0.014, -0.024, -0.049037])
+    assert rep.rate_hz == pytest.approx(200.0, rel=1e-6)
+    w, f = imu.rates()
+    np.testing.assert_allclose(f[0, 2], -0.049033 / 0.005, rtol=1e-9)
+    imu2, _ = read_kf_gins(p, gps_week=2200)
+    assert imu2.t_gps_s[0] == 2200 * WEEK_S + 456300.005
+
+
+def test_kf_gins_comma_extra_columns_and_errors(tmp_path):
+    text = "".join(f"{100 + 0.005 * k:.3f},1e-5,0,0,0,0,-0.049,7\n" for k in range(4))
+    imu, rep = read_kf_gins(_write(tmp_path, "k.txt", text))
+    assert imu.n == 4 and rep.ignored_columns == ["#7"]
+    _expect_error(
+        _write(tmp_path, "k2.txt", "1 2 3 4 5 6\n"), 1, "6 fields, expected 7", read_kf_gins
+    )
+    text3 = "1.000 0 0 0 0 0 0\n1.005 0 0 0 0 0 0\n1.003 0 0 0 0 0 0\n"
+    _expect_error(_write(tmp_path, "k3.txt", text3), 3, "earlier", read_kf_gins)
+    _expect_error(_write(tmp_path, "k4.txt", "\n"), None, "empty file", read_kf_gins)
+
+
+# ------------------------------------------------------------------ real file and speed
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_adis16405_real_file_speed(shared_data):
+    """1e6 rows × 7 columns (gzip CSV, time_s, deg/s, g): values and a printed speed figure."""
+    p = shared_data / "adis16405" / "adis16405_imu1.csv.gz"
+    t0 = time.perf_counter()
+    imu, rep = read_imu_csv(p)
+    dt = time.perf_counter() - t0
+    print(f"\nread_imu_csv {p.name}: {rep.n_read} rows x 7 cols in {dt:.2f} s (incl. gunzip)")
+    # independent truth: the file's first row "0.00,-0.05,-0.3,0.7,-0.00666,0,-1.01565"
+    assert rep.n_read == 1_000_000 and rep.n_duplicates_dropped == 0
+    np.testing.assert_allclose(
+        imu.omega_ib_b_radps[0], np.array([-0.05, -0.3, 0.7]) * D2R, rtol=1e-15
+    )
+    np.testing.assert_allclose(
+        imu.f_ib_b_mps2[0], np.array([-0.00666, 0, -1.01565]) * 9.80665, rtol=1e-15
+    )
+    assert imu.t_gps_s[-1] == pytest.approx(9999.99)
+    assert rep.rate_hz == pytest.approx(100.0, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_speed_1e6_rows_write_read(tmp_path):
+    n = 1_000_000
+    imu = _imu(n=n, temp=False)
+    p = tmp_path / "big.csv"
+    t0 = time.perf_counter()
+    write_imu_csv(p, imu)
+    t1 = time.perf_counter()
+    back, rep = read_imu_csv(p)
+    t2 = time.perf_counter()
+    mb = p.stat().st_size / 1e6
+    print(f"\nwrite_imu_csv {n} rows: {t1 - t0:.2f} s; read_imu_csv: {t2 - t1:.2f} s ({mb:.0f} MB)")
+    assert np.array_equal(back.t_gps_s, imu.t_gps_s)
+    assert np.array_equal(back.f_ib_b_mps2, imu.f_ib_b_mps2)
