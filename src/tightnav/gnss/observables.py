@@ -22,7 +22,7 @@ included), so that ``pseudorange_m ≈ ρ + c·dt_rx``; pseudorange rate
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -315,10 +315,10 @@ def line_of_sight(
     ``u · (v_ej_rx_e − (v_ea_e + Ω r_ea_e))`` with :func:`range_rate`.
     """
     d0 = r_ej_e - r_ea_e
-    tau = np.sqrt(np.einsum("...i,...i->...", d0, d0)) / C_MPS
+    tau = np.sqrt(_dot3(d0, d0)) / C_MPS
     r_rot = corrections.sagnac_rotation(r_ej_e, tau)
     d = r_rot - r_ea_e
-    rng = np.sqrt(np.einsum("...i,...i->...", d, d))
+    rng = np.sqrt(_dot3(d, d))
     u = d / np.where(rng > 0, rng, 1.0)[..., None]
     if v_ej_e is None:
         v_rot = np.zeros_like(r_rot)
@@ -333,7 +333,12 @@ def range_rate(los: LineOfSight, r_ea_e: np.ndarray, v_ea_e: np.ndarray) -> np.n
     """Predicted range rate (m/s) of Groves (8.45): u·[C(v_j + Ω r_j) − (v_a + Ω r_a)]."""
     w = np.stack([-r_ea_e[..., 1], r_ea_e[..., 0], np.zeros_like(r_ea_e[..., 0])], axis=-1)
     v_a = v_ea_e + OMEGA_IE_RADPS * w
-    return np.einsum("...i,...i->...", los.u_as_e, los.v_ej_rx_e - v_a)
+    return _dot3(los.u_as_e, los.v_ej_rx_e - v_a)
+
+
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot product over the last axis (length 3), written out (faster than einsum here)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
 def elevation_azimuth_from_los(
@@ -342,10 +347,13 @@ def elevation_azimuth_from_los(
     """Elevation, azimuth (rad) of lines of sight ``u_as_e`` (..., n, 3) from receivers
     ``r_ea_e`` (..., 3); also returns the receivers' latitude, longitude and height."""
     L, lam, h = ecef_to_geodetic(r_ea_e)
-    C = C_e_enu(L, lam)  # (..., 3, 3)
-    enu = np.einsum("...ij,...nj->...ni", C, u_as_e)
-    el = np.arcsin(np.clip(enu[..., 2], -1.0, 1.0))
-    az = np.mod(np.arctan2(enu[..., 0], enu[..., 1]), 2.0 * np.pi)
+    C = C_e_enu(L, lam)[..., None, :, :]  # (..., 1, 3, 3): one per receiver
+    ux, uy, uz = u_as_e[..., 0], u_as_e[..., 1], u_as_e[..., 2]
+    east = C[..., 0, 0] * ux + C[..., 0, 1] * uy + C[..., 0, 2] * uz
+    north = C[..., 1, 0] * ux + C[..., 1, 1] * uy + C[..., 1, 2] * uz
+    up = C[..., 2, 0] * ux + C[..., 2, 1] * uy + C[..., 2, 2] * uz
+    el = np.arcsin(np.clip(up, -1.0, 1.0))
+    az = np.mod(np.arctan2(east, north), 2.0 * np.pi)
     return el, az, np.asarray(L), np.asarray(lam), np.asarray(h)
 
 
@@ -377,13 +385,8 @@ def atmospheric_delays(
     if not near.any():
         return iono, tropo
     sysb = np.broadcast_to(system, shape)
-    Lb = np.broadcast_to(L_b, shape)
-    lb = np.broadcast_to(lambda_b, shape)
-    hb = np.broadcast_to(h_b, shape)
-    el = np.broadcast_to(el_rad, shape)
-    az = np.broadcast_to(az_rad, shape)
-    tb = np.broadcast_to(t_gps_s, shape)
     fb = np.broadcast_to(freq_hz, shape)
+    rx = (np.asarray(L_b), np.asarray(lambda_b), np.asarray(h_b), np.asarray(t_gps_s))
     if options.iono == "klobuchar":
         alpha = nav.iono.get("GPSA")
         beta = nav.iono.get("GPSB")
@@ -392,22 +395,69 @@ def atmospheric_delays(
         use_bds = near & (sysb == "C") & (bds_a is not None) & (bds_b is not None)
         use_gps = near & ~use_bds
         if alpha is not None and beta is not None and use_gps.any():
-            m = use_gps
-            d = corrections.klobuchar_gps(alpha, beta, Lb[m], lb[m], el[m], az[m], tb[m])
-            iono[m] = d * (F_L1_HZ / fb[m]) ** 2
+            iono = _where_evaluated(
+                use_gps,
+                iono,
+                lambda L, lam, h, t, e, a, f: (
+                    corrections.klobuchar_gps(alpha, beta, L, lam, e, a, t) * (F_L1_HZ / f) ** 2
+                ),
+                rx,
+                (el_rad, az_rad, fb),
+            )
         if use_bds.any():
-            m = use_bds
-            d = corrections.klobuchar_bds(bds_a, bds_b, Lb[m], lb[m], el[m], az[m], tb[m])
-            iono[m] = d * (F_B1I_HZ / fb[m]) ** 2
+            iono = _where_evaluated(
+                use_bds,
+                iono,
+                lambda L, lam, h, t, e, a, f: (
+                    corrections.klobuchar_bds(bds_a, bds_b, L, lam, e, a, t) * (F_B1I_HZ / f) ** 2
+                ),
+                rx,
+                (el_rad, az_rad, fb),
+            )
     if options.tropo == "saastamoinen":
-        tropo[near] = corrections.saastamoinen(
-            Lb[near],
-            hb[near],
-            el[near],
-            mapping=options.tropo_mapping,
-            t_gps_s=float(np.min(tb[near])),  # day of year for Niell's seasonal term
+        t_doy = float(np.min(np.broadcast_to(t_gps_s, shape)[near]))  # Niell's seasonal term
+        tropo = _where_evaluated(
+            near,
+            tropo,
+            lambda L, lam, h, t, e, a, f: corrections.saastamoinen(
+                L, h, e, mapping=options.tropo_mapping, t_gps_s=t_doy
+            ),
+            rx,
+            (el_rad, az_rad, fb),
         )
     return iono, tropo
+
+
+#: Stand-in elevation, azimuth and frequency for the elements a dense evaluation does not use.
+_SAFE_SAT_VALUES = (np.pi / 2.0, 0.0, F_L1_HZ)
+
+
+def _where_evaluated(
+    mask: np.ndarray,
+    out: np.ndarray,
+    func: Callable[..., np.ndarray],
+    rx: tuple[np.ndarray, ...],
+    sat: tuple[np.ndarray, ...],
+) -> np.ndarray:
+    """``out`` with ``func(*rx, *sat)`` written where ``mask`` is true.
+
+    The model is evaluated element by element either way (same numbers): when most elements
+    are wanted, on the whole arrays — receiver quantities ``rx`` unbroadcast, so that what
+    depends only on the receiver is computed once per receiver, and stand-in values in the
+    satellite quantities ``sat`` where the mask is false; otherwise on the masked elements.
+    """
+    shape = out.shape
+    if np.count_nonzero(mask) * 4 >= 3 * mask.size:
+        safe = [np.where(mask, x, fill) for x, fill in zip(sat, _SAFE_SAT_VALUES, strict=True)]
+        with np.errstate(all="ignore"):  # receivers far from the Earth, padding
+            val = np.broadcast_to(func(*rx, *safe), shape)
+        return np.where(mask, val, out)
+    res = out.copy()
+    res[mask] = func(
+        *(np.broadcast_to(x, shape)[mask] for x in rx),
+        *(np.broadcast_to(x, shape)[mask] for x in sat),
+    )
+    return res
 
 
 def correct_epoch(

@@ -225,6 +225,13 @@ def _take(b: _Batch, rows: np.ndarray) -> _Batch:
 def _code_variance(
     el: np.ndarray, sysl: np.ndarray, iono: np.ndarray, sv_var: np.ndarray, opt: SppOptions
 ) -> np.ndarray:
+    return _code_variance_f(el, np.where(sysl == "R", 1.5**2, 1.0), iono, sv_var, opt)
+
+
+def _code_variance_f(
+    el: np.ndarray, fact: np.ndarray, iono: np.ndarray, sv_var: np.ndarray, opt: SppOptions
+) -> np.ndarray:
+    """:func:`_code_variance` with the per-system factor (GLONASS 1.5², else 1) given."""
     sin_el = np.clip(np.sin(el), 0.05, 1.0)
     if opt.weighting == "sin2":
         g = 1.0 + 1.0 / sin_el**2
@@ -232,7 +239,6 @@ def _code_variance(
         g = np.where(el < np.radians(30.0), 1.0 / (2.0 * sin_el), 1.0)
     else:
         g = np.ones_like(el)
-    fact = np.where(sysl == "R", 1.5**2, 1.0)
     return (
         fact * opt.pseudorange_sd_m**2 * g
         + sv_var
@@ -264,7 +270,15 @@ def _wls(
     n = 3 + nsys
     x = x0.copy()
     mask_rad = np.radians(opt.observables.elevation_mask_deg)
-    onehot = (b.sys[..., None] == np.arange(nsys)).astype(np.float64)  # (B, S, nsys)
+    in_sys = b.sys[..., None] == np.arange(nsys)  # (B, S, nsys)
+    in_sys_f = in_sys.astype(np.float64)
+    sys0 = np.maximum(b.sys, 0)
+    has_sys = b.sys >= 0
+    fact = np.where(b.sysl == "R", 1.5**2, 1.0)
+    candidate = b.valid & np.isfinite(b.pr)
+    diag = np.arange(3, n)
+    H = np.empty((B, S, n))
+    H[..., 3:] = in_sys_f
     converged = np.zeros(B, dtype=bool)
     eye = np.eye(n)
     for _ in range(opt.max_iterations):
@@ -285,19 +299,21 @@ def _wls(
             az,
             opt.observables,
         )
-        used = b.valid & np.isfinite(b.pr) & ((el >= mask_rad) | ~near[:, None])
-        clk = np.einsum("bsk,bk->bs", onehot, x[:, 3:])
+        used = candidate & ((el >= mask_rad) | ~near[:, None])
+        # receiver clock of each satellite's system (0 for padding)
+        clk = np.where(has_sys, np.take_along_axis(x[:, 3:], sys0, axis=1), 0.0)
         v = np.where(used, b.pr - iono - tropo - (los.range_m + clk), 0.0)
-        var = _code_variance(el, b.sysl, iono, b.sv_var, opt)
+        var = _code_variance_f(el, fact, iono, b.sv_var, opt)
         w = np.where(used, 1.0 / var, 0.0)
-        H = np.concatenate([-los.u_as_e, onehot], axis=2)  # (B, S, n)
-        Hw = H * w[..., None]
-        N = np.einsum("bsi,bsj->bij", Hw, H)
-        rhs = np.einsum("bsi,bs->bi", Hw, v)
-        present = np.einsum("bsk,bs->bk", onehot, used.astype(np.float64)) > 0
+        H[..., :3] = -los.u_as_e
+        HwT = np.swapaxes(H * w[..., None], 1, 2)  # (B, n, S)
+        N = HwT @ H
+        rhs = (HwT @ v[..., None])[..., 0]
+        # systems with satellites in use (a count by matrix product: exact, and fast)
+        present = (used.astype(np.float64)[:, None, :] @ in_sys_f)[:, 0, :] > 0  # (B, nsys)
         # systems without satellites: hold their clock with a unit pseudo-observation
-        N[:, 3:, 3:] += np.einsum("bk,kl->bkl", (~present).astype(np.float64), np.eye(nsys))
-        ok = used.sum(axis=1) >= 3 + present.sum(axis=1)
+        N[:, diag, diag] += ~present
+        ok = np.count_nonzero(used, axis=1) >= 3 + np.count_nonzero(present, axis=1)
         N[~ok] = eye
         rhs[~ok] = 0.0
         dx = np.linalg.solve(N, rhs[..., None])[..., 0]
@@ -310,7 +326,7 @@ def _wls(
     # residuals at the final state
     r = x[:, :3]
     los = line_of_sight(r[:, None, :], b.rs)
-    clk = np.einsum("bsk,bk->bs", onehot, x[:, 3:])
+    clk = np.where(has_sys, np.take_along_axis(x[:, 3:], sys0, axis=1), 0.0)
     v = np.where(used, b.pr - iono - tropo - (los.range_m + clk), 0.0)
     return _Wls(
         x=x,
@@ -335,8 +351,8 @@ def _chi2_test(sol: _Wls, alpha: float) -> tuple[np.ndarray, np.ndarray, np.ndar
 def _dops(u_enu: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, ...]:
     """GDOP, PDOP, HDOP, VDOP from ENU lines of sight (B, S, 3) (single receiver clock)."""
     H = np.concatenate([-u_enu, np.ones(u_enu.shape[:2] + (1,))], axis=2) * used[..., None]
-    N = np.einsum("bsi,bsj->bij", H, H)
-    good = used.sum(axis=1) >= 4
+    N = np.swapaxes(H, 1, 2) @ H
+    good = np.count_nonzero(used, axis=1) >= 4
     N[~good] = np.eye(4)
     Q = np.linalg.inv(N)
     d = np.diagonal(Q, axis1=1, axis2=2)
@@ -412,7 +428,7 @@ def solve_spp(
     r = sol.x[:, :3]
     L, lam, _ = ecef_to_geodetic(r)
     C = C_e_enu(L, lam)  # (E, 3, 3)
-    u_enu = np.einsum("eij,esj->esi", C, sol.u)
+    u_enu = sol.u @ np.swapaxes(C, 1, 2)  # (E, S, 3)
     gdop, pdop, hdop, vdop = _dops(u_enu, sol.used)
     status[gdop > opt.max_gdop] = STATUS_GDOP
     status[~sol.converged] = STATUS_DIVERGED
@@ -468,24 +484,24 @@ def _solve_velocity(
     sin_el = np.clip(np.sin(sol.el), 0.05, 1.0)
     var = opt.doppler_sd_mps**2 * (1.0 + 1.0 / sin_el**2) / 2.0
     H = np.concatenate([-los.u_as_e, np.ones((E, b.valid.shape[1], 1))], axis=2)
+    # predicted range rate without receiver velocity: u · C(v_j + Ω r_j) − u·(Ω r_a)
+    rr0 = range_rate(los, r[:, None, :], np.zeros_like(b.rs))
     v = np.zeros((E, 3))
     drift = np.zeros(E)
     Q = np.tile(np.eye(4), (E, 1, 1))
     for _ in range(opt.max_exclusions + 1):
         w = np.where(use, 1.0 / var, 0.0)
-        Hw = H * w[..., None]
-        N = np.einsum("bsi,bsj->bij", Hw, H)
-        ok = use.sum(axis=1) >= 4
+        HwT = np.swapaxes(H * w[..., None], 1, 2)
+        N = HwT @ H
+        ok = np.count_nonzero(use, axis=1) >= 4
         N[~ok] = np.eye(4)
-        # predicted range rate without receiver velocity: u · C(v_j + Ω r_j) − u·(Ω r_a)
-        rr0 = range_rate(los, r[:, None, :], np.zeros_like(b.rs))
         y = np.where(use, b.rr - rr0, 0.0)
-        rhs = np.einsum("bsi,bs->bi", Hw, y)
+        rhs = (HwT @ y[..., None])[..., 0]
         xv = np.linalg.solve(N, rhs[..., None])[..., 0]
         Q = np.linalg.inv(N)
-        res = np.where(use, y - np.einsum("bsi,bi->bs", H, xv), 0.0)
+        res = np.where(use, y - (H @ xv[..., None])[..., 0], 0.0)
         chi = np.sum(w * res**2, axis=1)
-        dof = use.sum(axis=1) - 4
+        dof = np.count_nonzero(use, axis=1) - 4
         limit = np.where(dof > 0, _chi2_limit(opt.chi2_alpha, dof), np.inf)
         v = np.where(ok[:, None], xv[:, :3], np.nan)
         drift = np.where(ok, xv[:, 3], np.nan)
