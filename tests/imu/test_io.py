@@ -555,3 +555,39 @@ def test_speed_1e6_rows_write_read(tmp_path):
     print(f"\nwrite_imu_csv {n} rows: {t1 - t0:.2f} s; read_imu_csv: {t2 - t1:.2f} s ({mb:.0f} MB)")
     assert np.array_equal(back.t_gps_s, imu.t_gps_s)
     assert np.array_equal(back.f_ib_b_mps2, imu.f_ib_b_mps2)
+
+
+def test_writer_digits_option(tmp_path):
+    imu = _imu(n=100)
+    p = tmp_path / "d.csv"
+    write_imu_csv(p, imu, digits=12)
+    back, _ = read_imu_csv(p)
+    np.testing.assert_allclose(back.omega_ib_b_radps, imu.omega_ib_b_radps, rtol=5e-12, atol=0)
+    assert np.array_equal(back.t_gps_s, imu.t_gps_s)
+    assert not np.array_equal(back.f_ib_b_mps2, imu.f_ib_b_mps2)  # 12 digits are not exact
+    with pytest.raises(ConfigError):
+        write_imu_csv(p, imu, digits=6)
+
+
+def test_canonical_text_column_and_inline_comments(tmp_path):
+    text = "# prov\ntime_s,note,dtheta_x_rad,dtheta_y_rad,dtheta_z_rad,"
+    text += "dvel_x_mps,dvel_y_mps,dvel_z_mps\n"
+    text += "0.01,start,1e-4,0,0,0,0,-0.098  # first\n"
+    text += "# a comment inside the data\n0.02,,2e-4,0,0,0,0,-0.098\n0.03,x,3e-4,0,0,0,0,-0.098\n"
+    imu, rep = read_imu_csv(_write(tmp_path, "t.csv", text))
+    np.testing.assert_array_equal(imu.dtheta_rad[:, 0], [1e-4, 2e-4, 3e-4])
+    assert rep.ignored_columns == ["note"] and rep.comments == ["prov"]
+    bad = text.replace("0.03,x,3e-4", "0.03,x,3e-4x")
+    _expect_error(_write(tmp_path, "t2.csv", bad), 6, "column dtheta_x_rad: cannot read '3e-4x'")
+
+
+@pytest.mark.parametrize("delim", ["ab", "\n", "#", ""])
+def test_mapping_rejects_bad_delimiter(delim):
+    with pytest.raises(ConfigError):
+        ImuMapping(delimiter=delim)
+
+
+def test_mapping_matrix_mounting_is_stored_as_tuples():
+    m = ImuMapping(mounting=np.eye(3))
+    assert m.mounting == ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    assert m == ImuMapping(mounting=np.eye(3))

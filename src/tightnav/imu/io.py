@@ -633,24 +633,32 @@ def write_imu_csv(
     provenance: str | Sequence[str] | None = None,
     *,
     time_format: str | None = None,
+    digits: int | None = None,
 ) -> None:
     """Write ``imu`` as a canonical IMU CSV (gzip-compressed when ``path`` ends in ``.gz``).
 
     Columns: the time, then ``gyro_{x,y,z}_radps`` and ``accel_{x,y,z}_mps2`` for rates or
     ``dtheta_{x,y,z}_rad`` and ``dvel_{x,y,z}_mps`` for increments, then ``temp_c`` if present.
     Sensor values are written with Python's shortest round-trip representation (exact float64
-    round trip). ``provenance`` lines are written first as ``# `` comments.
+    round trip) unless ``digits`` asks for fewer significant digits. ``provenance`` lines are
+    written first as ``# `` comments.
 
     Args:
         path: output file.
         imu: samples (FRD, SI).
         provenance: text (may contain newlines) or lines recorded as comments.
         time_format: ``"week_tow"`` (``gps_week,gps_tow_s``, TOW with 9 decimals: the float64
-            time tags read back exactly for any GPS time after 1980-02), ``"tow"`` (``gps_tow_s``
+            time tags read back bit-exactly for t ≥ 2^24 s, i.e. after July 1980, and to 1e-9 s
+            before), ``"tow"`` (``gps_tow_s``
             only) or ``"time_s"`` (shortest exact repr). Default: from
             ``imu.meta["time_reference"]`` (``gps_tow`` -> ``"tow"``, ``time_s`` -> ``"time_s"``),
             otherwise ``"week_tow"``.
+        digits: significant digits of the sensor values (and of ``time_s``), at least 10;
+            ``None`` (default) writes the shortest exact representation.
     """
+    if digits is not None and (not isinstance(digits, int) or not 10 <= digits <= 17):
+        raise ConfigError(f"digits: {digits!r} is not an integer from 10 to 17")
+    vf = "%r" if digits is None else f"%.{digits}g"
     if time_format is None:
         ref = imu.meta.get("time_reference")
         time_format = {"gps_tow": "tow", "time_s": "time_s"}.get(ref or "", "week_tow")
@@ -677,14 +685,14 @@ def write_imu_csv(
     else:
         cols.append(t.tolist())
         head = ["time_s"]
-        fmt = "%r"
+        fmt = vf
     cols += [a[:, i].tolist() for i in range(3)] + [b[:, i].tolist() for i in range(3)]
     head += names
-    fmt += ",%r" * 6
+    fmt += ("," + vf) * 6
     if imu.temp_c is not None:
         cols.append(np.asarray(imu.temp_c, dtype=np.float64).tolist())
         head.append("temp_c")
-        fmt += ",%r"
+        fmt += "," + vf
     out: list[str] = []
     if provenance is not None:
         plines = provenance.splitlines() if isinstance(provenance, str) else list(provenance)
@@ -878,9 +886,15 @@ class ImuMapping:
         if self.delimiter == "whitespace":
             self.delimiter = None
         if self.delimiter is not None and (
-            not isinstance(self.delimiter, str) or not self.delimiter
+            not isinstance(self.delimiter, str)
+            or len(self.delimiter) != 1
+            or self.delimiter in "\r\n"
+            or self.delimiter == self.comment
         ):
-            raise ConfigError(f"delimiter: {self.delimiter!r} is not a non-empty string")
+            raise ConfigError(
+                f"delimiter: {self.delimiter!r} is not one character (or 'whitespace'), "
+                "other than the comment marker"
+            )
         for name in ("time", "temp", "week_column"):
             v = getattr(self, name)
             if v is not None:
@@ -948,6 +962,8 @@ class ImuMapping:
                 if any(isinstance(c, str) for c in vs):
                     raise ConfigError(f"{name}: column names need header = true")
         self.mounting_C_s_b = mounting_matrix(self.mounting)
+        if not isinstance(self.mounting, str):
+            self.mounting = tuple(tuple(float(x) for x in r) for r in self.mounting_C_s_b)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ImuMapping:
