@@ -16,6 +16,7 @@ from tightnav.imu.io import (
     ImuMapping,
     check_time_tags,
     mounting_matrix,
+    read_imu,
     read_imu_csv,
     read_imu_mapped,
     read_kf_gins,
@@ -591,3 +592,17 @@ def test_mapping_matrix_mounting_is_stored_as_tuples():
     m = ImuMapping(mounting=np.eye(3))
     assert m.mounting == ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
     assert m == ImuMapping(mounting=np.eye(3))
+
+
+def test_read_imu_detects_layout(tmp_path, fixtures):
+    imu, rep = read_imu(fixtures / "imu" / "kf_gins.txt", gps_week=2200)
+    assert rep.format == "kf-gins" and imu.t_gps_s[0] == 2200 * WEEK_S + 456300.005
+    imu, rep = read_imu(fixtures / "imu" / "canonical_units.csv")
+    assert rep.format == "canonical" and imu.n == 4
+    rows = np.column_stack([np.arange(4.0), np.ones((4, 6))])
+    p = _write(tmp_path, "m.txt", _mapped_text(rows))
+    _, rep = read_imu(p, mapping=ImuMapping(gyro_unit="deg/s"))
+    assert rep.format == "mapped"
+    _expect_error(_write(tmp_path, "s.txt", "# c\n1 2 3\n"), 2, "3 numbers and no header", read_imu)
+    with pytest.raises(ConfigError):
+        read_imu(p, fmt="xsens")

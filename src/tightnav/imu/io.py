@@ -9,7 +9,7 @@ Every reader returns an :class:`ImuReadResult` ``(imu, report)`` — a named tup
   sampling rate, the column mapping used and the file's ``#`` comment lines; ``summary()`` gives
   a short text for the command line.
 
-Readers:
+Readers (:func:`read_imu` picks one):
 
 - :func:`read_imu_csv` — the canonical IMU CSV of DESIGN.md (header row; columns recognised by
   name and unit suffix).
@@ -71,6 +71,7 @@ __all__ = [
     "TimeTagCheck",
     "check_time_tags",
     "mounting_matrix",
+    "read_imu",
     "read_imu_csv",
     "read_imu_mapped",
     "read_kf_gins",
@@ -1168,3 +1169,55 @@ def read_kf_gins(
         labels[7:],
         head.comments,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# one entry point
+# --------------------------------------------------------------------------------------------
+
+_FORMATS = ("canonical", "kf-gins")
+
+
+def read_imu(
+    path: str | Path,
+    *,
+    mapping: ImuMapping | None = None,
+    fmt: str | None = None,
+    gps_week: int | None = None,
+    gap_factor: float = 3.0,
+) -> ImuReadResult:
+    """Read an IMU file in any supported layout (for the command line).
+
+    With ``mapping``: :func:`read_imu_mapped`. Otherwise ``fmt`` (``"canonical"`` or
+    ``"kf-gins"``) or, when ``fmt`` is None, the layout is detected from the first line that is
+    neither blank nor a ``#`` comment: a header row (any field not a number) means the canonical
+    IMU CSV, at least 7 numbers mean KF-GINS. ``gps_week`` is passed to readers of time of week.
+    """
+    if mapping is not None:
+        if fmt is not None:
+            raise ConfigError("give either an IMU mapping or a format, not both")
+        return read_imu_mapped(path, mapping, gap_factor=gap_factor)
+    if fmt is None:
+        data = _read_bytes(path)
+        head = _split_head(path, data, None, 0, False, "#")
+        end = data.find(b"\n", head.body_offset)
+        first = data[head.body_offset : len(data) if end < 0 else end].decode("utf-8", "replace")
+        parts = _strip_comment(first, "#").replace(",", " ").split()
+        try:
+            [float(x) for x in parts]
+        except ValueError:
+            fmt = "canonical"
+        else:
+            if len(parts) < 7:
+                raise InputFileError(
+                    path,
+                    f"{len(parts)} numbers and no header: not a canonical IMU CSV nor KF-GINS "
+                    "(7 columns); describe the layout with an IMU mapping",
+                    head.body_line,
+                )
+            fmt = "kf-gins"
+    if fmt == "canonical":
+        return read_imu_csv(path, gps_week=gps_week, gap_factor=gap_factor)
+    if fmt == "kf-gins":
+        return read_kf_gins(path, gps_week=gps_week, gap_factor=gap_factor)
+    raise ConfigError(f"IMU format {fmt!r} is not one of {', '.join(_FORMATS)}")
