@@ -163,6 +163,29 @@ def test_sample_file_round_trip(tmp_path: Path) -> None:
     assert sum(int(np.isfinite(v).sum()) for v in b.values.values()) > 40000
 
 
+def test_field_text_is_pythons_format(tmp_path: Path) -> None:
+    """The vectorised F14.3 text equals Python's '{:14.3f}' (correct rounding, incl. exact ties
+    such as 1.0625 and near-ties), over 11 orders of magnitude and both signs."""
+    rng = np.random.default_rng(3)
+    mag = 10.0 ** rng.uniform(-4, 9.99, 20000)
+    v = mag * np.where(rng.random(mag.size) < 0.3, -1.0, 1.0)
+    v = v[v > -999_999_999.9995]
+    ties = np.arange(-4000, 4000) / 16.0  # k/16: exact binary values, many exact 0.0005 ties
+    near = np.arange(1, 2000) * 0.001 + 0.0005  # the nearest doubles of x.xxx5
+    v = np.concatenate([v, ties, near, [0.0, -0.0, 9_999_999_999.999, -999_999_999.999]])
+    t = T0 + np.arange(float(v.size))
+    path = write_rinex3_obs(
+        tmp_path / "f.obs", t, {"G": ["G01"]}, {"G": ["C1C"]}, {"G": v[:, None, None]}
+    )
+    recs = [ln for ln in path.read_text().split("\n") if ln.startswith("G01")]
+    got = [ln[3:17] for ln in recs]
+    zero = f"{0.0:14.3f}"  # '-0.000' and '0.000' read back alike
+    want = [f"{x:14.3f}" for x in v]
+    want = [w if w.strip() != "-0.000" else zero for w in want]
+    got = [g if g.strip() != "-0.000" else zero for g in got]
+    assert got == want
+
+
 def test_ssi_from_cn0() -> None:
     got = ssi_from_cn0(np.array([5.0, 12.0, 17.9, 18.0, 47.9, 48.0, 53.9, 54.0, 70.0, np.nan]))
     np.testing.assert_array_equal(got, [1, 2, 2, 3, 7, 8, 8, 9, 9, 0])
@@ -171,8 +194,10 @@ def test_ssi_from_cn0() -> None:
 def test_bad_input(tmp_path: Path) -> None:
     t = T0 + np.arange(3.0)
     v = np.zeros((3, 1, 1))
-    with pytest.raises(ValueError, match="too large"):
+    with pytest.raises(ValueError, match="do not fit F14.3"):
         write_rinex3_obs(tmp_path / "a.obs", t, {"G": ["G01"]}, {"G": ["C1C"]}, {"G": v + 1e10})
+    with pytest.raises(ValueError, match="do not fit F14.3"):
+        write_rinex3_obs(tmp_path / "a.obs", t, {"G": ["G01"]}, {"G": ["C1C"]}, {"G": v - 1e9})
     with pytest.raises(ValueError, match="shape"):
         write_rinex3_obs(tmp_path / "a.obs", t, {"G": ["G01", "G02"]}, {"G": ["C1C"]}, {"G": v})
     with pytest.raises(ValueError, match="epoch_flag"):

@@ -444,6 +444,35 @@ def _geometry(
     )
 
 
+_COARSE_S = 30.0
+_COARSE_MARGIN_RAD = np.radians(3.0)
+
+
+def _coarse_candidates(
+    nav: NavData, sats: np.ndarray, t: np.ndarray, r: np.ndarray, mask_rad: float
+) -> np.ndarray:
+    """(E, S) bool: pairs whose elevation at the neighbouring points of a ~30 s grid is within
+    3° of the mask (a GNSS satellite moves by < 0.5°/min in elevation)."""
+    n_ep, n_s = t.size, sats.size
+    grid = np.unique(
+        np.concatenate([np.searchsorted(t, np.arange(t[0], t[-1], _COARSE_S)), [n_ep - 1]])
+    )
+    grid = grid[grid < n_ep]
+    ep = np.repeat(grid, n_s)
+    col = np.tile(np.arange(n_s), grid.size)
+    st = ephemeris.satellite_states(nav, sats[col], t[ep] - 0.075)
+    d = np.nan_to_num(st.r_ej_e) - r[ep]
+    u = d / np.linalg.norm(d, axis=1)[:, None]
+    el, *_ = elevation_azimuth_from_los(r[ep], u[:, None, :])
+    el = np.where(np.asarray(st.valid, dtype=bool), el[:, 0], -np.pi).reshape(grid.size, n_s)
+    ok = el >= mask_rad - _COARSE_MARGIN_RAD
+    # epoch k lies between grid points i-1 and i (i = first grid index >= k)
+    i = np.searchsorted(grid, np.arange(n_ep))
+    lo = np.maximum(i - 1, 0)
+    hi = np.minimum(i, grid.size - 1)
+    return ok[lo] | ok[hi]
+
+
 def simulate_gnss(
     nav: NavData,
     t_gps_s: np.ndarray,
@@ -483,6 +512,12 @@ def simulate_gnss(
     if n_s == 0:
         raise ConfigError(f"the navigation data has no satellite of systems {cfg.systems}")
 
+    # coarse visibility (every ~30 s, 3° margin) so that the light-time iteration runs only on
+    # (epoch, satellite) pairs that can be above the mask
+    cand = _coarse_candidates(nav, sats, t_true, r_true, np.radians(cfg.elevation_mask_deg))
+    keep_cols = np.flatnonzero(cand.any(axis=0))
+    sats, freq, cand = sats[keep_cols], freq[keep_cols], cand[:, keep_cols]
+    n_s = sats.size
     shape = (n_ep, n_s)
     out = {
         k: np.full(shape, np.nan)
@@ -490,11 +525,10 @@ def simulate_gnss(
     }
     u_all = np.full(shape + (3,), np.nan)
     valid = np.zeros(shape, dtype=bool)
-    step = max(1, _MAX_ROWS // n_s)
-    for a in range(0, n_ep, step):
-        b = min(n_ep, a + step)
-        ep = np.repeat(np.arange(a, b), n_s)
-        col = np.tile(np.arange(n_s), b - a)
+    ep_all, col_all = np.nonzero(cand)
+    for a in range(0, ep_all.size, _MAX_ROWS):
+        ep = ep_all[a : a + _MAX_ROWS]
+        col = col_all[a : a + _MAX_ROWS]
         g = _geometry(nav, sats[col], freq[col], t_true[ep], r_true[ep], v[ep], opt)
         for key, val in (
             ("tau", g.tau),
@@ -511,6 +545,8 @@ def simulate_gnss(
             out[key][ep, col] = val
         u_all[ep, col] = g.u
         valid[ep, col] = g.valid
+    if n_s == 0:
+        raise ConfigError("no satellite above the elevation mask during the simulation")
     above = valid & (out["el"] >= np.radians(cfg.elevation_mask_deg))
 
     # outages: keep nobody, or the n highest

@@ -15,8 +15,9 @@ Format (RINEX 3.04, §5 and tables A1–A3):
   blanks are removed (allowed by the format, and what most writers do).
 
 Values are rounded by the F14.3 format (0.001 m, cycle, Hz or dB-Hz): reading the file back gives
-``float(f"{v:.3f}")`` exactly. A value that does not fit F14.3 (|v| ≥ 1e10 − 0.0005) raises
-``ValueError`` rather than writing a broken field.
+``float(f"{v:.3f}")`` exactly (the text is the same as Python's ``%14.3f``, built with NumPy). A
+value that does not fit F14.3 (v ≥ 1e10 − 0.0005 or v ≤ −1e9 + 0.0005) raises ``ValueError``
+rather than writing a broken field.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ __all__ = ["ObsFileInfo", "ssi_from_cn0", "write_obs_data", "write_rinex3_obs"]
 
 _VERSION = 3.04
 _MAX_F14_3 = 9_999_999_999.9995
+_MIN_F14_3 = -999_999_999.9995  # the sign takes one of the 14 columns
+_SP = 32
 _TYPES_PER_LINE = 13
 _SYSTEM_TEXT = {
     "M": "MIXED",
@@ -116,36 +119,66 @@ def _calendar_7(t_gps_s: float) -> tuple[int, int, int, int, int, int, int]:
     return y, mo, d, h, mi, int(round(s)), n7
 
 
-def _format_fields(
-    values: np.ndarray, lli: np.ndarray | None, ssi: np.ndarray | None, where: str
-) -> np.ndarray:
-    """(..., k) values -> (...,) strings of k 16-character fields (trailing blanks kept)."""
-    v = np.asarray(values, dtype=np.float64)
-    finite = np.isfinite(v)
-    big = finite & (np.abs(v) >= _MAX_F14_3)
+def _f14_3_ints(v: np.ndarray) -> np.ndarray:
+    """Values rounded to 0.001 as integers (thousandths), exactly as ``f"{v:.3f}"`` rounds.
+
+    ``rint(v·1000)`` is exact except where v·1000 lies within a few ulps of a half-integer
+    (the product is rounded); those few values go through Python's correctly rounded format.
+    """
+    x = v * 1000.0
+    m = np.rint(x)
+    near = np.abs(np.abs(x - m) - 0.5) <= 4.0 * np.spacing(np.abs(x))
+    for i in np.flatnonzero(near):
+        m[i] = float(int(f"{v[i]:.3f}".replace(".", "")))
+    return m.astype(np.int64)
+
+
+def _records(
+    ids: np.ndarray, values: np.ndarray, lli: np.ndarray, ssi: np.ndarray, where: str
+) -> list[bytes]:
+    """Satellite records (ids (n,) 'G05', values/indicators (n, k)) as bytes, trailing blanks
+    removed: ``A1,I2.2`` then ``k × (F14.3, I1, I1)``, blank where NaN or 0."""
+    n, k = values.shape
+    if n == 0:
+        return []
+    fin = np.isfinite(values)
+    v = np.where(fin, values, 0.0)
+    big = fin & ((v >= _MAX_F14_3) | (v <= _MIN_F14_3))
     if big.any():
-        raise ValueError(
-            f"{where}: {int(big.sum())} value(s) too large for F14.3, e.g. {v[big][0]}"
-        )
-    txt = np.char.mod("%14.3f", np.where(finite, v, 0.0))
-    txt = np.where(finite, txt, " " * 14)
-
-    def ind(a: np.ndarray | None) -> np.ndarray:
-        if a is None:
-            return np.full(v.shape, " ", dtype="U1")
-        a = np.asarray(a)
-        if a.shape != v.shape:
-            raise ValueError(f"{where}: indicator array shape {a.shape}, expected {v.shape}")
-        if np.any((a < 0) | (a > 9)):
-            raise ValueError(f"{where}: LLI/SSI indicators must be 0..9")
-        return np.where(a > 0, a.astype(np.int64).astype("U1"), " ")
-
-    f = np.char.add(np.char.add(txt.astype("U14"), ind(lli)), ind(ssi))
-    # join the k fields of each record
-    out = f[..., 0]
-    for j in range(1, v.shape[-1]):
-        out = np.char.add(out, f[..., j])
-    return out
+        raise ValueError(f"{where}: {int(big.sum())} value(s) do not fit F14.3, e.g. {v[big][0]}")
+    if np.any((lli < 0) | (lli > 9)) or np.any((ssi < 0) | (ssi > 9)):
+        raise ValueError(f"{where}: LLI/SSI indicators must be 0..9")
+    m = _f14_3_ints(v.ravel()).reshape(n, k)
+    a = np.abs(m)
+    ip = a // 1000
+    fp = a % 1000
+    f = np.full((n, k, 16), _SP, dtype=np.uint8)
+    f[:, :, 13] = 48 + fp % 10
+    f[:, :, 12] = 48 + (fp // 10) % 10
+    f[:, :, 11] = 48 + fp // 100
+    f[:, :, 10] = 46  # '.'
+    nd = np.ones((n, k), dtype=np.int64)
+    for j in range(10):
+        col = 9 - j
+        put = (ip >= 10**j) | (j == 0)
+        if j:
+            nd += put
+        f[:, :, col] = np.where(put, 48 + (ip // 10**j) % 10, f[:, :, col])
+    neg = m < 0
+    if neg.any():
+        ni, nk = np.nonzero(neg)
+        f[ni, nk, 9 - nd[neg]] = 45  # '-'
+    f[:, :, :14][~fin] = _SP
+    f[:, :, 14] = np.where(lli > 0, 48 + lli, _SP)
+    f[:, :, 15] = np.where(ssi > 0, 48 + ssi, _SP)
+    w = 3 + 16 * k
+    mat = np.empty((n, w), dtype=np.uint8)
+    mat[:, :3] = np.frombuffer("".join(ids.tolist()).encode("ascii"), dtype=np.uint8).reshape(n, 3)
+    mat[:, 3:] = f.reshape(n, 16 * k)
+    nonsp = mat != _SP
+    length = w - np.argmax(nonsp[:, ::-1], axis=1)
+    buf = mat.tobytes()
+    return [buf[i * w : i * w + int(ln)] for i, ln in enumerate(length.tolist())]
 
 
 def write_rinex3_obs(
@@ -210,35 +243,44 @@ def write_rinex3_obs(
 
     header = _header(t, systems, obs_types, values, info)
 
-    # formatted satellite records per system: (E, n_sat) strings, and presence masks
-    recs: dict[str, np.ndarray] = {}
-    present: dict[str, np.ndarray] = {}
+    # satellite records of each system, in (epoch, satellite) order, and their epoch offsets
+    recs: dict[str, list[bytes]] = {}
+    start: dict[str, np.ndarray] = {}
     for s in systems:
         v = np.asarray(values[s], dtype=np.float64)
-        ll = None if lli is None or s not in lli else lli[s]
-        ss = None if ssi is None or s not in ssi else ssi[s]
-        fields = _format_fields(v, ll, ss, f"system {s}")
+        shape = v.shape
+        pres = np.isfinite(v).any(axis=2)
+        ei, si = np.nonzero(pres)
+        ll = np.zeros(shape, np.int64) if lli is None or s not in lli else np.asarray(lli[s])
+        ss = np.zeros(shape, np.int64) if ssi is None or s not in ssi else np.asarray(ssi[s])
+        for name, arr in (("lli", ll), ("ssi", ss)):
+            if arr.shape != shape:
+                raise ValueError(f"{name}[{s!r}] has shape {arr.shape}, expected {shape}")
         ids = np.asarray([f"{x[0]}{int(x[1:]):02d}" for x in sats[s]], dtype="U3")
-        if ids.size:
-            recs[s] = np.char.rstrip(np.char.add(ids[None, :], fields))
-        else:
-            recs[s] = np.zeros((n_ep, 0), dtype="U3")
-        present[s] = np.isfinite(v).any(axis=2)
+        recs[s] = _records(
+            ids[si],
+            v[ei, si],
+            ll[ei, si].astype(np.int64),
+            ss[ei, si].astype(np.int64),
+            f"system {s}",
+        )
+        start[s] = np.concatenate([[0], np.cumsum(np.bincount(ei, minlength=n_ep))])
 
-    out: list[str] = header
+    out: list[bytes] = [("\n".join(header) + "\n").encode("ascii")]
     for k in range(n_ep):
         y, mo, d, h, mi, sec, n7 = _calendar_7(float(t[k]))
-        lines = []
+        lines: list[bytes] = []
         for s in systems:
-            lines.extend(recs[s][k, present[s][k]].tolist())
+            lines.extend(recs[s][start[s][k] : start[s][k + 1]])
         ep = f"> {y:4d} {mo:02d} {d:02d} {h:02d} {mi:02d}{sec:3d}.{n7:07d}  {int(flags[k]):1d}"
         ep += f"{len(lines):3d}"
         if clk is not None and np.isfinite(clk[k]):
             ep += f"      {clk[k]:15.12f}"
-        out.append(ep)
-        out.extend(lines)
+        out.append(ep.encode("ascii") + b"\n")
+        if lines:
+            out.append(b"\n".join(lines) + b"\n")
     p = Path(path)
-    p.write_text("\n".join(out) + "\n", encoding="ascii")
+    p.write_bytes(b"".join(out))
     return p
 
 
