@@ -354,6 +354,25 @@ def _parse_body(
             lines = head.body_line + np.arange(arr.shape[0], dtype=np.int64)
         if lines.shape[0] == arr.shape[0]:
             values = arr[:, list(usecols)]
+    if values is None and len(usecols) < n_fields:
+        # unused columns may hold text: read only the used ones, check field counts separately
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                arr = np.loadtxt(
+                    io.BytesIO(body),
+                    dtype=np.float64,
+                    delimiter=delimiter,
+                    comments=comment,
+                    usecols=list(usecols),
+                    ndmin=2,
+                )
+        except (ValueError, UserWarning):
+            arr = None
+        if arr is not None:
+            lines = _checked_line_numbers(path, body, head.body_line, delimiter, comment, n_fields)
+            if lines.shape[0] == arr.shape[0]:
+                values = arr
     if values is None:
         values, lines = _parse_body_slow(
             path, body, head, delimiter, comment, n_fields, usecols, labels
@@ -369,6 +388,32 @@ def _parse_body(
             int(lines[row]),
         )
     return values, lines
+
+
+def _checked_line_numbers(
+    path: str | Path,
+    body: bytes,
+    first_line: int,
+    delimiter: str | None,
+    comment: str | None,
+    n_fields: int,
+) -> np.ndarray:
+    """Line numbers of the data lines; every one must have ``n_fields`` fields."""
+    cm = comment.encode() if comment else None
+    dl = delimiter.encode() if delimiter is not None else None
+    out = []
+    for i, raw in enumerate(body.split(b"\n")):
+        if cm:
+            j = raw.find(cm)
+            if j >= 0:
+                raw = raw[:j]
+        if not raw.strip():
+            continue
+        n = raw.count(dl) + 1 if dl is not None else len(raw.split())
+        if n != n_fields:
+            raise InputFileError(path, f"{n} fields, expected {n_fields}", first_line + i)
+        out.append(first_line + i)
+    return np.asarray(out, dtype=np.int64)
 
 
 def _parse_body_slow(
@@ -1081,7 +1126,7 @@ def read_imu_mapped(
         offset = _triple("offset", getattr(m, f"{sensor}_offset"))
         raw = vals[:, 1 + 3 * k : 4 + 3 * k]
         v_s = (raw * scale + offset) * (1.0 if factor is None else factor)
-        out.append(v_s @ C.T)
+        out.append(np.einsum("ij,nj->ni", C, v_s))  # v_b = C_s_b v_s (faster than @ here)
     temp = vals[:, 7] * m.temp_scale + m.temp_offset if has_temp else None
     columns = {"time": labels[usecols[0]]}
     for k, sensor in enumerate(("gyro", "accel")):
