@@ -173,6 +173,11 @@ def test_compiled_loop_matches_numpy_reference(precise, cs_input):
     for k in range(n):
         rr, vv, CC = nav_equations_ecef(DT, rr, CC, vv, f[k], w[k], precise=precise)
         if k in (0, 99, n - 1):
+            print(
+                f"step {k + 1}: |dr| {np.linalg.norm(tr.r_eb_e[k + 1] - rr):.1e} m, "
+                f"|dv| {np.linalg.norm(tr.v_eb_e[k + 1] - vv):.1e} m/s, "
+                f"|dC| {np.abs(tr.C_b_e[k + 1] - CC).max():.1e}"
+            )
             # relative: position to its displacement scale, velocity to speed, DCM entries
             dr = np.linalg.norm(tr.r_eb_e[k + 1] - rr)
             assert dr <= 1e-9 * np.linalg.norm(rr - r[0]) + 1e-9
@@ -317,6 +322,11 @@ def test_run_ins_starts_inside_an_interval_and_outputs_attitude():
     L1, _, h1 = tr.geodetic()
     np.testing.assert_allclose(L1, L, atol=1e-12)
     np.testing.assert_allclose(h1, h, atol=1e-4)
+    with pytest.raises(ValueError, match="before the IMU data start"):
+        run_ins(imu, r, np.zeros(3), C_b_e, imu.t_gps_s[0] - 1.0)
+    # a state time after the data: nothing to integrate, only the initial row
+    tr = run_ins(imu, r, np.zeros(3), C_b_e, imu.t_gps_s[-1] + 1.0)
+    assert tr.t_gps_s.shape == (1,)
 
 
 def test_truth_generator_is_self_consistent():

@@ -453,7 +453,8 @@ class Strapdown:
     Holds the nominal state ``r_eb_e`` (m), ``v_eb_e`` (m/s), ``C_b_e`` at time ``t_gps_s`` and the
     previous interval's increments (for coning/sculling). ``coning_sculling`` and ``precise`` are
     the options of the module docstring (with both on, the 600 s / 100 Hz test trajectories are
-    reproduced to < 0.2 mm; with Groves' plain form to ~1-2 cm). Methods:
+    reproduced to < 0.2 mm; with Groves' plain form to 5 mm for a level turn and 8 cm with 10 deg
+    roll / 5 deg pitch oscillations). Methods:
 
     - :meth:`step` one interval (Python call overhead ~µs; for occasional use);
     - :meth:`propagate_block` many intervals in one compiled call (final state only);
@@ -559,14 +560,19 @@ class Strapdown:
         Sample k covers ``(t[k] - dt[k], t[k]]``; the part of it inside
         ``(t_gps_s, t_end_gps_s]`` is used (linear split). If the IMU data end before
         ``t_end_gps_s`` the state stops at the last covered time. With ``record`` the states at
-        the end of each (partial) interval are returned (without the initial row).
+        the end of each (partial) interval are returned (without the initial row). A current
+        time before the start of the IMU data raises ValueError (nothing to integrate there).
         """
         t = imu.t_gps_s
         dtk = imu.dt_s
         t_a = self.t_gps_s
         t_b = float(t_end_gps_s)
-        i0 = int(np.searchsorted(t, t_a, side="right"))  # first sample ending after t_a
         n = t.shape[0]
+        if n and t_a < t[0] - dtk[0] - 1e-9:
+            raise ValueError(
+                f"state time {t_a:.6f} s is before the IMU data start {t[0] - dtk[0]:.6f} s"
+            )
+        i0 = int(np.searchsorted(t, t_a, side="right"))  # first sample ending after t_a
         if i0 >= n or t_b <= t_a:
             return _empty_traj() if record else None
         i1 = int(np.searchsorted(t, t_b, side="left"))  # first sample ending at/after t_b
@@ -626,7 +632,8 @@ def integrate(
     )
     t_end = float(imu.t_gps_s[-1]) if t_end_gps_s is None else float(t_end_gps_s)
     tr = sd.propagate_to(imu, t_end, record=True)
-    assert tr is not None
+    if tr is None:  # pragma: no cover - record=True always returns a Trajectory
+        tr = _empty_traj()
     return Trajectory(
         np.concatenate([[state0.t_gps_s], tr.t_gps_s]),
         np.concatenate([state0.r_eb_e[None], tr.r_eb_e]),
