@@ -347,3 +347,20 @@ def test_truth_generator_is_self_consistent():
     r_m, v_m, _, _, _ = T.pva(t - h)
     np.testing.assert_allclose((r_p - r_m) / (2 * h), v, atol=1e-5)
     np.testing.assert_allclose((v_p - v_m) / (2 * h), a, atol=1e-5)
+
+
+def test_coning_motion_compensation():
+    """Roll and pitch oscillating at 1 Hz, 3 deg, 0.3 rad out of phase (elliptical coning), 60 s.
+
+    Uncompensated, the non-commuting rotations drift the attitude (~1e-4 rad) and the position
+    (~5 cm); the two-sample coning/sculling correction removes > 99.9% of both.
+    """
+    T = CircleTruth(
+        roll_amp_rad=np.radians(3.0), roll_hz=1.0, pitch_amp_rad=np.radians(3.0), pitch_hz=1.0
+    )
+    er0, _, ea0 = _dynamic_run(T, cs=False, precise=True, n=6000)
+    er1, _, ea1 = _dynamic_run(T, cs=True, precise=True, n=6000)
+    print(f"coning: att {ea0[-1]:.1e} -> {ea1[-1]:.1e} rad, pos {er0[-1]:.1e} -> {er1[-1]:.1e} m")
+    assert ea0[-1] > 3e-5
+    assert ea1[-1] < 1e-3 * ea0[-1]
+    assert er1[-1] < 1e-3 and er1[-1] < 0.01 * er0[-1]
