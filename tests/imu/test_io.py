@@ -606,3 +606,9 @@ def test_read_imu_detects_layout(tmp_path, fixtures):
     _expect_error(_write(tmp_path, "s.txt", "# c\n1 2 3\n"), 2, "3 numbers and no header", read_imu)
     with pytest.raises(ConfigError):
         read_imu(p, fmt="xsens")
+
+
+def test_writer_unwritable_path(tmp_path):
+    p = tmp_path / "no_such_dir" / "imu.csv"
+    with pytest.raises(InputFileError, match="cannot write"):
+        write_imu_csv(p, _imu(n=5))

@@ -36,8 +36,12 @@ half a week, adds one week). A canonical ``time_s`` column is copied unchanged
 file's own relative scale).
 
 Parsing speed: the numeric block is read with :func:`numpy.loadtxt` (NumPy's C parser) after the
-header lines have been split off in Python; only when that fails is the file re-read line by line
-in Python to name the first bad line (and to read files with non-numeric unused columns).
+header lines have been split off in Python (about 0.6–0.8 s per 1e6 rows × 7 columns of
+typical IMU text on this project's machine). Files with text in unused columns are read with
+``usecols`` and a separate field-count pass; only when NumPy cannot parse a used column is the
+file re-read line by line in Python, to name the first bad line.
+
+Line numbers are 1-based file lines; for gzip files they are lines of the decompressed text.
 """
 
 from __future__ import annotations
@@ -695,12 +699,15 @@ def write_imu_csv(
         provenance: text (may contain newlines) or lines recorded as comments.
         time_format: ``"week_tow"`` (``gps_week,gps_tow_s``, TOW with 9 decimals: the float64
             time tags read back bit-exactly for t ≥ 2^24 s, i.e. after July 1980, and to 1e-9 s
-            before), ``"tow"`` (``gps_tow_s``
-            only) or ``"time_s"`` (shortest exact repr). Default: from
+            before), ``"tow"`` (``gps_tow_s`` only, 9 decimals) or ``"time_s"`` (shortest exact
+            representation). Default: from
             ``imu.meta["time_reference"]`` (``gps_tow`` -> ``"tow"``, ``time_s`` -> ``"time_s"``),
             otherwise ``"week_tow"``.
-        digits: significant digits of the sensor values (and of ``time_s``), at least 10;
-            ``None`` (default) writes the shortest exact representation.
+        digits: significant digits of the sensor values and temperature (10 to 17); ``None``
+            (default) writes the shortest exact representation. Time tags are always exact.
+
+    Raises:
+        InputFileError: the file cannot be written.
     """
     if digits is not None and (not isinstance(digits, int) or not 10 <= digits <= 17):
         raise ConfigError(f"digits: {digits!r} is not an integer from 10 to 17")
@@ -731,7 +738,7 @@ def write_imu_csv(
     else:
         cols.append(t.tolist())
         head = ["time_s"]
-        fmt = vf
+        fmt = "%r"
     cols += [a[:, i].tolist() for i in range(3)] + [b[:, i].tolist() for i in range(3)]
     head += names
     fmt += ("," + vf) * 6
@@ -746,7 +753,10 @@ def write_imu_csv(
     out.append(",".join(head))
     rows = zip(*cols, strict=True)
     p = Path(path)
-    raw = p.open("wb")
+    try:
+        raw = p.open("wb")
+    except OSError as exc:
+        raise InputFileError(path, f"cannot write: {exc.strerror or exc}") from None
     fh = gzip.GzipFile(fileobj=raw, mode="wb", compresslevel=6) if p.suffix == ".gz" else raw
     try:
         fh.write(("\n".join(out) + "\n").encode())
