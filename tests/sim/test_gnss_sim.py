@@ -391,3 +391,51 @@ def test_config_errors() -> None:
         GnssSimConfig(outages=((10.0, 5.0, 0),))
     with pytest.raises(ConfigError, match="outlier_fraction"):
         GnssSimConfig(outlier_fraction=2.0)
+
+
+def test_clock_offset_in_epoch_lines(nav, tmp_path: Path) -> None:
+    t, r, v = trajectory(False)
+    sim = simulate_gnss(nav, t[:20], r[:20], v[:20], GnssSimConfig(seed=1))
+    obs = read_obs(write_rinex(tmp_path / "clk.obs", sim, clock_offset=True))
+    np.testing.assert_allclose(obs.clock_offset_s, sim.clock_bias_s, rtol=0, atol=5.1e-13)
+    obs = read_obs(write_rinex(tmp_path / "noclk.obs", sim))
+    assert np.isnan(obs.clock_offset_s).all()
+
+
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.shared
+@pytest.mark.parametrize(
+    "systems", [("G", "E", "C", "J", "R"), ("C",), ("R",), ("G", "J")], ids="".join
+)
+def test_multi_gnss_noise_free(shared_data: Path, tmp_path: Path, systems) -> None:
+    """All five systems of a real mixed navigation file (MatRTKLIB, Nagoya, 2024-06-24):
+    BeiDou GEO/IGSO/MEO with B1I codes, GLONASS FDMA channels, QZSS on the GPS clock —
+    noise-free SPP on the written RINEX within 1 cm, clock within 5 mm."""
+    nav_m = read_nav(shared_data / "matrtklib-static" / "base.nav")
+    L, lam = np.radians(35.13469901), np.radians(136.97757549)
+    r0 = np.asarray(geodetic_to_ecef(L, lam, 104.8626))
+    t = float(calendar_to_gps_seconds(2024, 6, 24, 8, 30, 0.0)) + np.arange(300.0)
+    cfg = GnssSimConfig(
+        systems=systems,
+        pseudorange_sd_m=0.0,
+        doppler_sd_mps=0.0,
+        carrier_phase_sd_cycles=0.0,
+        cn0_sd_dbhz=0.0,
+    )
+    sim = simulate_gnss(nav_m, t, r0, None, cfg)
+    path = write_rinex(tmp_path / "multi.obs", sim)
+    obs = read_obs(path)
+    if "C" in systems:
+        assert obs.header.obs_types["C"] == ["C2I", "L2I", "D2I", "S2I"]
+    if "R" in systems:
+        assert set(obs.header.glonass_slots) == set(obs.sats["R"])
+    oo = ObservableOptions(systems=systems, elevation_mask_deg=5.0)
+    gobs = build_observables(obs, nav_m, oo)
+    assert gobs.skipped == {}
+    res = solve_spp(
+        gobs, nav_m, SppOptions(observables=oo, fde=False), obs.header.approx_position_m
+    )
+    assert np.all(res.valid) and np.all(res.num_sats == sim.tracked.sum(axis=1))
+    err = np.linalg.norm(res.r_ea_e - sim.r_ea_e, axis=1)
+    assert err.max() < 0.01
+    assert np.max(np.abs(res.clock_m - sim.clock_bias_m)) < 0.005
