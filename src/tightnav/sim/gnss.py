@@ -30,12 +30,16 @@ Geometry
     Ionosphere (Klobuchar, with BeiDou's own coefficients when present) and troposphere
     (Saastamoinen, Niell mapping) are the package's own models
     (:func:`tightnav.gnss.observables.atmospheric_delays`), so that a receiver applying the same
-    corrections removes them exactly; carrier phase is ``(ρ + c·(dt_rx − dt_sv) − I + T)/λ + N``.
+    corrections removes them exactly. Carrier phase (cycles) is
+    ``(ρ + c·(dt_rx − dt_sv_s) − I + T)/λ + N + ε_Φ`` (satellite clock without the code group
+    delay; N an integer per continuous tracking arc).
 
 Receiver clock
     Two-state model (bias b, drift d, in seconds and s/s) driven by white noise with the
-    phase and frequency PSDs S_φ (m²/s) and S_f (m²/s³) of Groves §9.4.2.2 (defaults: a
-    typical TCXO, S_φ = 0.01 m²/s, S_f = 0.04 m²/s³), discretised exactly::
+    phase and frequency PSDs S_φ (m²/s) and S_f (m²/s³) — the seed's and Groves'
+    ``clock_phase_PSD`` / ``clock_freq_PSD``. Defaults: a typical TCXO, from the Allan-variance
+    coefficients h₀ ≈ 2e-19 s, h₋₂ ≈ 2e-20 /s: S_φ ≈ c²h₀/2 ≈ 0.01 m²/s,
+    S_f ≈ 2π²c²h₋₂ ≈ 0.04 m²/s³. Discretised exactly::
 
         Φ = [[1, τ], [0, 1]],   Q = [[S_φ τ + S_f τ³/3, S_f τ²/2], [S_f τ²/2, S_f τ]] / c²
 
@@ -397,7 +401,6 @@ def _geometry(
     atm = np.zeros(m)
     iono = np.zeros(m)
     tropo = np.zeros(m)
-    el = az = np.zeros(m)
 
     def solve(tau: np.ndarray, atm: np.ndarray) -> tuple:
         for _ in range(10):
