@@ -439,3 +439,15 @@ def test_multi_gnss_noise_free(shared_data: Path, tmp_path: Path, systems) -> No
     err = np.linalg.norm(res.r_ea_e - sim.r_ea_e, axis=1)
     assert err.max() < 0.01
     assert np.max(np.abs(res.clock_m - sim.clock_bias_m)) < 0.005
+
+
+def test_without_carrier_phase(nav, tmp_path: Path) -> None:
+    t, r, v = trajectory(False)
+    sim = simulate_gnss(nav, t[:10], r[:10], v[:10], GnssSimConfig(carrier_phase=False))
+    obs = read_obs(write_rinex(tmp_path / "nophase.obs", sim))
+    assert obs.header.obs_types == {"G": ["C1C", "D1C", "S1C"], "E": ["C1C", "D1C", "S1C"]}
+    # signal strength indicator from C/N0 (RINEX: 6 dB steps, 9 from 54 dB-Hz)
+    cn0 = obs.get("G", "S1C")
+    j = obs.header.obs_types["G"].index("S1C")
+    ok = np.isfinite(cn0)
+    np.testing.assert_array_equal(obs.ssi["G"][:, :, j][ok], np.clip(cn0[ok] // 6, 1, 9))
