@@ -3,7 +3,9 @@
 Convention (DESIGN.md, Groves): sample ``k`` covers the interval ``(t[k-1], t[k]]`` that ends at
 its time tag; rates are the mean over that interval, so ``dtheta[k] = omega[k] · (t[k] − t[k-1])``
 and ``dvel[k] = f[k] · (t[k] − t[k-1])``. The first sample's interval length is taken equal to
-the second's (``dt_s[0] = dt_s[1]``), or to ``nominal_dt_s`` when there is a single sample.
+the second's (``dt_s[0] = dt_s[1]``), or to ``nominal_dt_s`` when it is known. With
+``nominal_dt_s`` set, interval lengths within 1 µs of it are taken as exactly nominal (float64 GPS
+seconds near 1.4e9 s resolve only ~0.24 µs).
 """
 
 from __future__ import annotations
@@ -64,6 +66,10 @@ class ImuData:
         if n == 1:
             return np.array([self.nominal_dt_s or 0.0])
         d = np.diff(self.t_gps_s)
+        if self.nominal_dt_s:
+            # GPS seconds near 1.4e9 resolve only ~2.4e-7 s: differences within 1 µs of the
+            # nominal interval are that rounding, not jitter, and take the nominal value
+            d = np.where(np.abs(d - self.nominal_dt_s) < 1e-6, self.nominal_dt_s, d)
         first = self.nominal_dt_s if self.nominal_dt_s else d[0]
         return np.concatenate([[first], d])
 
