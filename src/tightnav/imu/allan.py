@@ -1,0 +1,845 @@
+"""Allan variance noise analysis of IMU rate data (IEEE Std 952-1997 / 1554-2005 noise terms).
+
+Estimator
+    The overlapping Allan variance of a rate series ``y`` (rad/s or m/s²) sampled at ``rate_hz`` is
+    computed from the integrated series ``x = [0, cumsum(y − mean(y)) / rate_hz]`` (angle or
+    velocity, N + 1 points)::
+
+        σ²(τ = m/rate) = Σ_{i=0}^{N−2m} (x[i+2m] − 2·x[i+m] + x[i])² / (2 · (N + 1 − 2m) · τ²)
+
+    — the same estimator as allantools' ``oadev(..., data_type="freq")`` — in one pass per τ
+    (O(N) per τ, a Numba loop over all axes at once). Default τ grid: about 100 log-spaced integer
+    averaging factors ``m`` from 1 to a tenth of the record (duplicates removed).
+
+Confidence intervals
+    From the equivalent degrees of freedom of NIST SP 1065 table 5 (Howe, Allan & Barnes' simple
+    approximations for the overlapping ADEV, per power-law noise type α of the rate PSD ∝ f^α) and
+    chi-square quantiles: ``σ·sqrt(edf / χ²_{1−p/2}(edf)) ≤ σ ≤ σ·sqrt(edf / χ²_{p/2}(edf))``.
+    :func:`overlapping_adev` uses white rate noise (α = 0) unless told otherwise;
+    :func:`allan_analysis` takes, at each τ, the noise type of the dominant term of the fitted
+    model.
+
+Noise model (IEEE Std 952 appendix C)::
+
+    σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)·B² + K²·τ/3 + R²·τ²/2
+
+    Q  quantisation noise            ADEV slope −1     gyro rad,     accel m/s
+    N  angle / velocity random walk  slope −1/2        rad/√s,       m/s/√s   (= white-noise PSD^½)
+    B  bias instability (flicker)    slope  0          rad/s,        m/s²
+    K  rate random walk              slope +1/2        rad/s/√s,     m/s²/√s  (= bias-RW PSD^½)
+    R  rate ramp                     slope +1          rad/s²,       m/s³
+
+    The model is linear in (Q², N², B², K², R²) ≥ 0. It is fitted to the whole AVAR curve (every τ
+    at once, not single points) by non-negative least squares, solved exactly by enumerating the
+    2⁵ − 1 active sets, with iteratively re-weighted residuals: the standard deviation of each AVAR
+    point is taken as ``model(τ)·sqrt(2/edf(τ) + model_error²)`` (chi-square scatter of the
+    estimate plus a relative model-error floor, default 5 %, so that the thousands of degrees of
+    freedom at short τ cannot force the fit through a small systematic misfit). Weights from the
+    model rather than the data avoid the downward bias of weighting by the measured values
+    (quasi-likelihood of a Gamma-distributed estimate). A term that does not help on the fitted
+    τ range comes out as exactly 0.
+
+    Bias instability: flicker rate noise with one-sided PSD S(f) = h₋₁/f gives the flat
+    σ² = 2 ln2 · h₋₁, so B = sqrt(π·h₋₁) and the flat ADEV level is sqrt(2 ln2/π)·B ≈ 0.664·B.
+
+Continuous-time PSDs for a Kalman filter (SI, two-sided as in Groves' Q matrix):
+    white-noise PSD = N² (gyro rad²/s, accel m²/s³), bias random-walk PSD = K² (rad²/s³, m²/s⁵).
+
+Datasheet units (I/O only): gyro Q arcsec, N °/√h, B °/h, K °/h/√h, R °/h²; accelerometer Q m/s,
+N m/s/√h, B mg (g₀ = 9.80665 m/s²), K m/s²/√h, R m/s³.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tightnav.imu.data import ImuData
+
+__all__ = [
+    "AdevCurve",
+    "AllanResult",
+    "AxisResult",
+    "NoiseFit",
+    "allan_analysis",
+    "averaging_factors",
+    "equivalent_dof",
+    "fit_noise_model",
+    "format_table",
+    "noise_type_alpha",
+    "overlapping_adev",
+    "plot",
+    "run_allan",
+]
+
+G0_MPS2 = 9.80665  #: standard gravity, for mg
+_DEG = 180.0 / math.pi
+TERMS = ("Q", "N", "B", "K", "R")
+#: power-law exponent α of the rate PSD (∝ f^α) of each term, for the EDF of its τ region
+_TERM_ALPHA = {"Q": 2, "N": 0, "B": -1, "K": -2, "R": -2}
+_FLICKER = 2.0 * math.log(2.0) / math.pi
+AXES = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
+
+
+# --------------------------------------------------------------------------------------------
+# Allan deviation
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AdevCurve:
+    """Overlapping Allan deviation of one or more axes.
+
+    Iterating gives ``(tau_s, adev, edf, ci_low, ci_high)``. Arrays are (n_tau,) for a 1-D input and
+    (n_tau, n_axes) for a 2-D input; ``adev``, ``ci_low``, ``ci_high`` in the unit of the input
+    rate (rad/s, m/s², …).
+    """
+
+    tau_s: np.ndarray  #: (n_tau,) averaging times m / rate_hz (s)
+    adev: np.ndarray  #: Allan deviation
+    edf: np.ndarray  #: equivalent degrees of freedom used for the confidence interval
+    ci_low: np.ndarray  #: lower confidence limit of the ADEV
+    ci_high: np.ndarray  #: upper confidence limit of the ADEV
+    m: np.ndarray  #: (n_tau,) integer averaging factors
+    n_terms: np.ndarray  #: (n_tau,) number of overlapping second differences, N + 1 − 2m
+    n_samples: int  #: N, number of rate samples
+    rate_hz: float  #: sample rate (Hz)
+    confidence: float  #: two-sided confidence level of ci_low / ci_high
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return iter((self.tau_s, self.adev, self.edf, self.ci_low, self.ci_high))
+
+    @property
+    def avar(self) -> np.ndarray:
+        """Allan variance (input unit squared)."""
+        return self.adev**2
+
+
+def averaging_factors(
+    n_samples: int, n_taus: int = 100, max_fraction: float = 0.1, m_max: int | None = None
+) -> np.ndarray:
+    """About ``n_taus`` unique log-spaced integer averaging factors from 1 to ``m_max``.
+
+    ``m_max`` defaults to ``max(1, floor(max_fraction · n_samples))`` (a tenth of the record).
+    Fewer than ``n_taus`` come out only when fewer integers exist in the range.
+    """
+    if m_max is None:
+        m_max = max(1, int(math.floor(max_fraction * n_samples)))
+    m_max = max(1, min(int(m_max), n_samples // 2))
+    if m_max <= n_taus:
+        return np.arange(1, m_max + 1, dtype=np.int64)
+    k = n_taus
+    m = np.unique(np.round(np.logspace(0.0, math.log10(m_max), k)).astype(np.int64))
+    while m.size < n_taus:  # duplicates at small m: ask for more points until n_taus remain
+        k += max(1, n_taus - m.size)
+        m = np.unique(np.round(np.logspace(0.0, math.log10(m_max), k)).astype(np.int64))
+    return m
+
+
+def _adev_kernel_py(x: np.ndarray, ms: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """out[j, a] = Σ_i (x[a, i+2m] − 2·x[a, i+m] + x[a, i])², m = ms[j] (compiled by Numba)."""
+    n_axes, n_pts = x.shape
+    for a in range(n_axes):
+        xa = x[a]
+        for j in range(ms.shape[0]):
+            m = ms[j]
+            n_terms = n_pts - 2 * m
+            x0 = xa[:n_terms]
+            x1 = xa[m : m + n_terms]
+            x2 = xa[2 * m : 2 * m + n_terms]
+            s = 0.0
+            for i in range(n_terms):
+                d = x2[i] - 2.0 * x1[i] + x0[i]
+                s += d * d
+            out[j, a] = s
+
+
+_KERNEL: Any = None
+
+
+def _kernel() -> Any:
+    """The compiled sum-of-squared-second-differences loop (compiled once, cached on disk)."""
+    global _KERNEL
+    if _KERNEL is None:
+        from numba import njit
+
+        _KERNEL = njit(cache=True, fastmath=True, nogil=True)(_adev_kernel_py)
+    return _KERNEL
+
+
+def equivalent_dof(n_samples: int, m: np.ndarray | int, alpha: np.ndarray | int = 0) -> np.ndarray:
+    """Equivalent degrees of freedom of the overlapping AVAR (NIST SP 1065 table 5).
+
+    ``n_samples`` is the number of *rate* samples N (the formulas take the N + 1 phase points);
+    ``alpha`` the exponent of the rate PSD ∝ f^α: +2 white phase (quantisation), +1 flicker phase,
+    0 white rate (ARW/VRW), −1 flicker rate (bias instability), −2 random-walk rate (RRW).
+    Scalars or arrays broadcast; results are clipped to ≥ 1.
+    """
+    n = float(n_samples + 1)  # phase points
+    m_arr = np.asarray(m, dtype=np.float64)
+    a_arr = np.asarray(alpha)
+    m_b, a_b = np.broadcast_arrays(m_arr, a_arr)
+    edf = np.full(m_b.shape, np.nan)
+    with np.errstate(all="ignore"):
+        wp = (n + 1.0) * (n - 2.0 * m_b) / (2.0 * (n - m_b))
+        fp = np.exp(
+            np.sqrt(
+                np.log(np.maximum((n - 1.0) / (2.0 * m_b), 1.0))
+                * np.log(np.maximum((2.0 * m_b + 1.0) * (n - 1.0) / 4.0, 1.0))
+            )
+        )
+        wf = (3.0 * (n - 1.0) / (2.0 * m_b) - 2.0 * (n - 2.0) / n) * (
+            4.0 * m_b**2 / (4.0 * m_b**2 + 5.0)
+        )
+        ff = np.where(
+            m_b == 1.0,
+            2.0 * (n - 2.0) / (2.3 * n - 4.9),
+            5.0 * n**2 / (4.0 * m_b * (n + 3.0 * m_b)),
+        )
+        rf = (
+            (n - 2.0)
+            / (m_b * (n - 3.0) ** 2)
+            * ((n - 1.0) ** 2 - 3.0 * m_b * (n - 1.0) + 4.0 * m_b**2)
+        )
+    for val, arr in ((2, wp), (1, fp), (0, wf), (-1, ff), (-2, rf)):
+        edf = np.where(a_b == val, arr, edf)
+    if np.isnan(edf).any():
+        raise ValueError("alpha must be one of 2, 1, 0, -1, -2")
+    return np.maximum(edf, 1.0)
+
+
+def _chi2_ppf(p: float, dof: np.ndarray) -> np.ndarray:
+    """Chi-square quantile (scipy.special, which imports much faster than scipy.stats)."""
+    from scipy.special import chdtri
+
+    return chdtri(dof, 1.0 - p)
+
+
+def _ci(adev: np.ndarray, edf: np.ndarray, confidence: float) -> tuple[np.ndarray, np.ndarray]:
+    p = 0.5 * (1.0 - confidence)
+    lo = adev * np.sqrt(edf / _chi2_ppf(1.0 - p, edf))
+    hi = adev * np.sqrt(edf / _chi2_ppf(p, edf))
+    return lo, hi
+
+
+def overlapping_adev(
+    y: np.ndarray,
+    rate_hz: float,
+    taus: Sequence[float] | np.ndarray | None = None,
+    n_taus: int = 100,
+    *,
+    alpha: np.ndarray | int = 0,
+    confidence: float = 0.682689492137,
+) -> AdevCurve:
+    """Overlapping Allan deviation of a uniformly sampled rate series.
+
+    ``y``: (N,) or (N, n_axes) rates (any unit: rad/s, m/s², …); ``rate_hz``: sample rate (Hz).
+    ``taus`` (s) are rounded to integer averaging factors m = round(τ·rate) (as allantools does;
+    duplicates and m outside 1 … N/2 dropped); by default :func:`averaging_factors` gives about
+    ``n_taus`` log-spaced m from 1 to N/10. ``alpha`` (scalar or per τ): noise type for the EDF
+    (see :func:`equivalent_dof`); ``confidence``: two-sided level of the interval (default 1σ).
+    """
+    y = np.asarray(y, dtype=np.float64)
+    one_d = y.ndim == 1
+    y2 = y[:, None] if one_d else y
+    if y2.ndim != 2:
+        raise ValueError(f"y must be 1-D or 2-D, got shape {y.shape}")
+    n = y2.shape[0]
+    if n < 2:
+        raise ValueError("need at least 2 samples")
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+    if not np.isfinite(y2).all():
+        raise ValueError("y contains NaN or infinite values")
+    if taus is None:
+        m = averaging_factors(n, n_taus)
+    else:
+        m = np.round(np.asarray(taus, dtype=np.float64) * rate_hz)
+        m = np.unique(m[(m >= 1) & (m <= n // 2)]).astype(np.int64)
+        if m.size == 0:
+            raise ValueError("no averaging time in 1/rate … N/(2·rate)")
+    dt = 1.0 / rate_hz
+    # integrated series with the mean removed (exact for the AVAR, better conditioned)
+    x = np.zeros((y2.shape[1], n + 1))
+    np.cumsum((y2 - y2.mean(axis=0)).T, axis=1, out=x[:, 1:])
+    x *= dt
+    ssq = np.empty((m.size, y2.shape[1]))
+    _kernel()(x, m, ssq)
+    n_terms = (n + 1 - 2 * m).astype(np.int64)
+    tau = m * dt
+    avar = ssq / (2.0 * n_terms[:, None] * tau[:, None] ** 2)
+    adev = np.sqrt(avar)
+    a = np.asarray(alpha)
+    if a.ndim == 1 and not one_d:
+        a = a[:, None]
+    edf = equivalent_dof(n, m[:, None], a) * np.ones_like(adev)
+    lo, hi = _ci(adev, edf, confidence)
+    if one_d:
+        adev, edf, lo, hi = adev[:, 0], edf[:, 0], lo[:, 0], hi[:, 0]
+    return AdevCurve(tau, adev, edf, lo, hi, m, n_terms, n, float(rate_hz), confidence)
+
+
+# --------------------------------------------------------------------------------------------
+# Noise model fit
+# --------------------------------------------------------------------------------------------
+
+
+def _basis(tau: np.ndarray) -> np.ndarray:
+    """(n, 5) AVAR per unit squared coefficient of Q, N, B, K, R."""
+    tau = np.asarray(tau, dtype=np.float64)
+    return np.stack(
+        [3.0 / tau**2, 1.0 / tau, np.full_like(tau, _FLICKER), tau / 3.0, tau**2 / 2.0], axis=-1
+    )
+
+
+def _nnls_exact(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """min ‖a·c − b‖ subject to c ≥ 0, exactly, by trying every active set (few columns only).
+
+    The optimum is the unconstrained least-squares solution on its set of positive
+    coefficients, so the best strictly positive subset solution is the NNLS solution.
+    """
+    p = a.shape[1]
+    scale = np.linalg.norm(a, axis=0)
+    scale[scale == 0] = 1.0
+    a_s = a / scale
+    gram = a_s.T @ a_s
+    rhs = a_s.T @ b
+    bb = float(b @ b)
+    best = np.zeros(p)
+    best_cost = bb
+    for k in range(1, p + 1):
+        for cols in itertools.combinations(range(p), k):
+            idx = list(cols)
+            g = gram[np.ix_(idx, idx)]
+            try:
+                c = np.linalg.solve(g, rhs[idx])
+            except np.linalg.LinAlgError:
+                continue
+            if np.all(c > 0):
+                cost = bb - float(c @ rhs[idx])  # ‖a c − b‖² at the subset optimum
+                if cost < best_cost:
+                    best_cost = cost
+                    best = np.zeros(p)
+                    best[idx] = c
+    return best / scale
+
+
+@dataclass(frozen=True)
+class NoiseFit:
+    """Fitted IEEE noise coefficients of one axis, SI units.
+
+    Gyro: q rad, n rad/√s, b rad/s, k rad/s/√s, r rad/s². Accelerometer: q m/s, n m/s/√s,
+    b m/s², k m/s²/√s, r m/s³. A coefficient of 0 means the term was not needed on the fitted
+    τ range (not identified).
+    """
+
+    q: float
+    n: float
+    b: float
+    k: float
+    r: float
+    tau_range_s: tuple[float, float]  #: τ range the fit used (s)
+    n_points: int  #: number of τ points fitted
+    rms_rel_residual: float  #: RMS of (ADEV_meas − ADEV_model)/ADEV_model over the fitted points
+    terms: tuple[str, ...] = TERMS  #: the terms that were allowed
+
+    @property
+    def coefficients(self) -> dict[str, float]:
+        """{'Q': q, 'N': n, 'B': b, 'K': k, 'R': r} (SI)."""
+        return dict(zip(TERMS, (self.q, self.n, self.b, self.k, self.r), strict=True))
+
+    def term_avar(self, tau_s: np.ndarray | float) -> np.ndarray:
+        """(…, 5) AVAR of each term (Q, N, B, K, R) at ``tau_s``."""
+        c2 = np.array([self.q, self.n, self.b, self.k, self.r]) ** 2
+        return _basis(np.asarray(tau_s, dtype=np.float64)) * c2
+
+    def model_avar(self, tau_s: np.ndarray | float) -> np.ndarray:
+        """Model Allan variance at ``tau_s`` (s)."""
+        return self.term_avar(tau_s).sum(axis=-1)
+
+    def model_adev(self, tau_s: np.ndarray | float) -> np.ndarray:
+        """Model Allan deviation at ``tau_s`` (s)."""
+        return np.sqrt(self.model_avar(tau_s))
+
+    def dominant_alpha(self, tau_s: np.ndarray) -> np.ndarray:
+        """Noise type α (rate PSD ∝ f^α) of the term that dominates the model at each τ."""
+        alphas = np.array([_TERM_ALPHA[t] for t in TERMS])
+        return alphas[np.argmax(self.term_avar(tau_s), axis=-1)]
+
+
+def fit_noise_model(
+    tau_s: np.ndarray,
+    adev: np.ndarray,
+    edf: np.ndarray | None = None,
+    *,
+    terms: Sequence[str] | str = TERMS,
+    tau_range_s: tuple[float | None, float | None] | None = None,
+    model_error: float = 0.05,
+    n_iter: int = 8,
+    loss: str = "relative",
+) -> NoiseFit:
+    """Fit σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)B² + K²τ/3 + R²τ²/2 to an Allan deviation curve.
+
+    ``tau_s`` (s) and ``adev`` (any rate unit u: result in u·s, u·√s, u, u/√s, u/s) of one axis;
+    ``edf`` the equivalent degrees of freedom per point (None: equal relative weights, i.e. a
+    fit of relative residuals); ``terms``: subset of "QNBKR" allowed; ``tau_range_s``: (min, max)
+    τ to fit (None = open); ``model_error``: relative model-error floor added to the chi-square
+    scatter 2/edf in the weights. Non-negative least squares on the AVAR with model-based
+    iteratively re-weighted residuals (see the module docstring).
+
+    ``loss="log"`` then refines the coefficients (still ≥ 0, scipy.optimize) to minimise
+    Σ (ln σ²_model − ln σ²_meas)² with the same weights — the criterion imu_utils uses (unweighted
+    there, i.e. ``edf=None, model_error=0``); it is scale-free but not the statistically
+    weighted estimate, so it is an option for comparisons only.
+    """
+    if loss not in ("relative", "log"):
+        raise ValueError(f"loss must be 'relative' or 'log', got {loss!r}")
+    tau = np.asarray(tau_s, dtype=np.float64).ravel()
+    avar = np.asarray(adev, dtype=np.float64).ravel() ** 2
+    rel_var_stat = np.zeros_like(tau) if edf is None else 2.0 / np.asarray(edf, float).ravel()
+    ok = np.isfinite(tau) & np.isfinite(avar) & (tau > 0) & (avar > 0)
+    if tau_range_s is not None:
+        lo, hi = tau_range_s
+        if lo is not None:
+            ok &= tau >= lo
+        if hi is not None:
+            ok &= tau <= hi
+    allowed = [t for t in TERMS if t in set(terms)]
+    if not allowed:
+        raise ValueError(f"terms must name some of {TERMS}")
+    if ok.sum() < len(allowed):
+        raise ValueError(f"{int(ok.sum())} usable points for {len(allowed)} terms")
+    tau, avar, rel_var_stat = tau[ok], avar[ok], rel_var_stat[ok]
+    cols = [TERMS.index(t) for t in allowed]
+    a = _basis(tau)[:, cols]
+    rel_sd = np.sqrt(rel_var_stat + model_error**2)
+    if edf is None and model_error == 0:
+        rel_sd = np.ones_like(tau)
+    model = avar.copy()
+    c = np.zeros(len(cols))
+    for _ in range(n_iter):
+        w = 1.0 / (rel_sd * model)
+        c_new = _nnls_exact(a * w[:, None], avar * w)
+        new_model = a @ c_new
+        if not np.all(new_model > 0):  # cannot happen with a non-empty fit, but stay finite
+            new_model = np.maximum(new_model, 1e-300)
+        done = np.allclose(c_new, c, rtol=1e-10, atol=0.0)
+        c, model = c_new, new_model
+        if done:
+            break
+    if loss == "log":
+        c = _refine_log(a, avar, 1.0 / rel_sd, c)
+        model = np.maximum(a @ c, 1e-300)
+    full = np.zeros(5)
+    full[cols] = np.sqrt(np.maximum(c, 0.0))
+    rms = float(np.sqrt(np.mean((np.sqrt(avar / model) - 1.0) ** 2)))
+    return NoiseFit(
+        *map(float, full),
+        tau_range_s=(float(tau.min()), float(tau.max())),
+        n_points=int(tau.size),
+        rms_rel_residual=rms,
+        terms=tuple(allowed),
+    )
+
+
+def _refine_log(a: np.ndarray, avar: np.ndarray, w: np.ndarray, c0: np.ndarray) -> np.ndarray:
+    """Non-negative c minimising Σ w²(ln(a·c) − ln avar)², started from ``c0``."""
+    from scipy.optimize import least_squares
+
+    # scale each coefficient so that its term reaches the mean AVAR level at its largest
+    scale = np.where(c0 > 0, c0, np.mean(avar) / np.max(a, axis=0))
+    a_s = a * scale
+    target = np.log(avar)
+
+    def fun(p: np.ndarray) -> np.ndarray:
+        return w * (np.log(np.maximum(a_s @ p, 1e-300)) - target)
+
+    def jac(p: np.ndarray) -> np.ndarray:
+        return (w / np.maximum(a_s @ p, 1e-300))[:, None] * a_s
+
+    p0 = np.where(c0 > 0, 1.0, 1e-6)
+    sol = least_squares(fun, p0, jac=jac, bounds=(0.0, np.inf), method="trf", x_scale=1.0,
+                        xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=2000)  # fmt: skip
+    return sol.x * scale
+
+
+def noise_type_alpha(fit: NoiseFit, tau_s: np.ndarray) -> np.ndarray:
+    """α of the dominant model term at each τ (for the EDF); see :meth:`NoiseFit.dominant_alpha`."""
+    return fit.dominant_alpha(np.asarray(tau_s, dtype=np.float64))
+
+
+# --------------------------------------------------------------------------------------------
+# Units
+# --------------------------------------------------------------------------------------------
+
+# (key, SI → datasheet factor, table label, table unit) per term and sensor
+_GYRO_UNITS = {
+    "Q": ("quantization_arcsec", _DEG * 3600.0, "arcsec"),
+    "N": ("arw_deg_sqrt_h", _DEG * 60.0, "°/√h"),
+    "B": ("bias_instability_deg_h", _DEG * 3600.0, "°/h"),
+    "K": ("rrw_deg_h_sqrt_h", _DEG * 3600.0 * 60.0, "°/h/√h"),
+    "R": ("rate_ramp_deg_h2", _DEG * 3600.0**2, "°/h²"),
+}
+_ACCEL_UNITS = {
+    "Q": ("quantization_mps", 1.0, "m/s"),
+    "N": ("vrw_mps_sqrt_h", 60.0, "m/s/√h"),
+    "B": ("bias_instability_mg", 1000.0 / G0_MPS2, "mg"),
+    "K": ("rrw_mps2_sqrt_h", 60.0, "m/s²/√h"),
+    "R": ("rate_ramp_mps3", 1.0, "m/s³"),
+}
+_GYRO_SI = {
+    "Q": "quantization_rad",
+    "N": "arw_rad_sqrt_s",
+    "B": "bias_instability_radps",
+    "K": "rrw_radps_sqrt_s",
+    "R": "rate_ramp_radps2",
+}
+_ACCEL_SI = {
+    "Q": "quantization_mps",
+    "N": "vrw_mps_sqrt_s",
+    "B": "bias_instability_mps2",
+    "K": "rrw_mps2_sqrt_s",
+    "R": "rate_ramp_mps3",
+}
+_ROW_NAMES = {
+    "Q": "Quantization",
+    "N": "Random Walk",
+    "B": "Bias Instability",
+    "K": "Rate Random Walk",
+    "R": "Rate Ramp",
+}
+
+
+def _units(sensor: str) -> dict[str, tuple[str, float, str]]:
+    return _GYRO_UNITS if sensor == "gyro" else _ACCEL_UNITS
+
+
+# --------------------------------------------------------------------------------------------
+# Result
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AxisResult:
+    """Allan deviation curve and fitted noise terms of one sensor axis."""
+
+    name: str  #: "gyro_x" … "accel_z"
+    sensor: str  #: "gyro" (curve in rad/s) or "accel" (m/s²)
+    curve: AdevCurve
+    fit: NoiseFit
+
+    def datasheet(self) -> dict[str, float]:
+        """Fitted terms in datasheet units, keyed by unit-suffixed name."""
+        return {
+            key: getattr(self.fit, t.lower()) * f for t, (key, f, _) in _units(self.sensor).items()
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict: datasheet and SI values, PSDs, ADEV minimum, fit quality."""
+        d: dict[str, Any] = dict(self.datasheet())
+        si = _GYRO_SI if self.sensor == "gyro" else _ACCEL_SI
+        for t, key in si.items():
+            if key not in d:
+                d[key] = getattr(self.fit, t.lower())
+        i_min = int(np.argmin(self.curve.adev))
+        if self.sensor == "gyro":
+            d["noise_psd_rad2ps"] = self.fit.n**2
+            d["bias_psd_rad2ps3"] = self.fit.k**2
+            d["adev_min_deg_h"] = float(self.curve.adev[i_min]) * _DEG * 3600.0
+        else:
+            d["noise_psd_m2ps3"] = self.fit.n**2
+            d["bias_psd_m2ps5"] = self.fit.k**2
+            d["adev_min_mg"] = float(self.curve.adev[i_min]) * 1000.0 / G0_MPS2
+        d["tau_adev_min_s"] = float(self.curve.tau_s[i_min])
+        d["fit_tau_range_s"] = list(self.fit.tau_range_s)
+        d["fit_rms_rel_residual"] = self.fit.rms_rel_residual
+        return d
+
+
+def _mean_over(axes: list[AxisResult], attr: str, power: int = 1) -> float:
+    vals = np.array([getattr(a.fit, attr) for a in axes])
+    return float(np.mean(vals**power)) if vals.size else float("nan")
+
+
+@dataclass
+class AllanResult:
+    """Allan analysis of every axis of an IMU record."""
+
+    axes: dict[str, AxisResult]  #: by name, "gyro_x" … "accel_z" (only those analysed)
+    rate_hz: float
+    n_samples: int
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        """Record length N / rate (s)."""
+        return self.n_samples / self.rate_hz
+
+    def sensor_axes(self, sensor: str) -> list[AxisResult]:
+        """The analysed axes of one sensor ("gyro" or "accel"), x, y, z order."""
+        return [a for a in self.axes.values() if a.sensor == sensor]
+
+    def filter_config(self) -> dict[str, float]:
+        """Keys for a run config, averaged over the axes of each sensor.
+
+        ARW/VRW and RRW are RMS over the axes (i.e. the mean PSD), bias instability the mean;
+        ``*_noise_psd_*`` = N², ``*_bias_psd_*`` = K² (SI, the random-walk bias model).
+        """
+        cfg: dict[str, float] = {}
+        g, a = self.sensor_axes("gyro"), self.sensor_axes("accel")
+        if g:
+            n2, k2 = _mean_over(g, "n", 2), _mean_over(g, "k", 2)
+            cfg["gyro_arw_deg_sqrt_h"] = math.sqrt(n2) * _DEG * 60.0
+            cfg["gyro_bias_instability_deg_h"] = _mean_over(g, "b") * _DEG * 3600.0
+            cfg["gyro_rrw_deg_h_sqrt_h"] = math.sqrt(k2) * _DEG * 3600.0 * 60.0
+            cfg["gyro_noise_psd_rad2ps"] = n2
+            cfg["gyro_bias_psd_rad2ps3"] = k2
+        if a:
+            n2, k2 = _mean_over(a, "n", 2), _mean_over(a, "k", 2)
+            cfg["accel_vrw_mps_sqrt_h"] = math.sqrt(n2) * 60.0
+            cfg["accel_bias_instability_mg"] = _mean_over(a, "b") * 1000.0 / G0_MPS2
+            cfg["accel_rrw_mps2_sqrt_h"] = math.sqrt(k2) * 60.0
+            cfg["accel_noise_psd_m2ps3"] = n2
+            cfg["accel_bias_psd_m2ps5"] = k2
+        return cfg
+
+    def to_dict(self, curves: bool = True) -> dict[str, Any]:
+        """JSON-ready dict (per-axis unit-suffixed values, ``filter_config``, optional curves)."""
+        out: dict[str, Any] = {
+            "rate_hz": self.rate_hz,
+            "n_samples": self.n_samples,
+            "duration_s": self.duration_s,
+            "model": "avar = 3Q^2/tau^2 + N^2/tau + (2ln2/pi)B^2 + K^2 tau/3 + R^2 tau^2/2",
+            "fit": "non-negative weighted least squares on AVAR over all taus (IEEE Std 952)",
+            "axes": {name: ax.to_dict() for name, ax in self.axes.items()},
+            "filter_config": self.filter_config(),
+        }
+        if self.meta:
+            out["meta"] = self.meta
+        if curves and self.axes:
+            first = next(iter(self.axes.values()))
+            cur: dict[str, Any] = {"tau_s": first.curve.tau_s.tolist()}
+            for name, ax in self.axes.items():
+                unit = "radps" if ax.sensor == "gyro" else "mps2"
+                cur[f"{name}_adev_{unit}"] = ax.curve.adev.tolist()
+                cur[f"{name}_ci_low_{unit}"] = ax.curve.ci_low.tolist()
+                cur[f"{name}_ci_high_{unit}"] = ax.curve.ci_high.tolist()
+                cur[f"{name}_edf"] = ax.curve.edf.tolist()
+            out["curves"] = cur
+        return out
+
+    def to_json(self, indent: int | None = 2, curves: bool = True) -> str:
+        """:meth:`to_dict` as a JSON string."""
+        return json.dumps(self.to_dict(curves=curves), indent=indent)
+
+
+# --------------------------------------------------------------------------------------------
+# Analysis
+# --------------------------------------------------------------------------------------------
+
+
+def _split_input(
+    data: ImuData | np.ndarray | tuple[np.ndarray | None, np.ndarray | None],
+    rate_hz: float | None,
+) -> tuple[np.ndarray, list[str], float, dict[str, Any]]:
+    meta: dict[str, Any] = {}
+    if isinstance(data, ImuData):
+        w, f = data.rates()
+        cols = np.hstack([w, f])
+        names = list(AXES)
+        if rate_hz is None:
+            if data.n < 3:
+                raise ValueError("too few samples to infer the sample rate")
+            dt = np.diff(data.t_gps_s)
+            med = float(np.median(dt))
+            if not med > 0:
+                raise ValueError("time tags are not increasing")
+            rate_hz = 1.0 / med
+            irregular = int(np.count_nonzero(np.abs(dt - med) > 0.1 * med))
+            meta["n_irregular_intervals"] = irregular
+    elif isinstance(data, tuple):
+        parts, names = [], []
+        for sensor, arr in zip(("gyro", "accel"), data, strict=True):
+            if arr is not None:
+                arr = np.asarray(arr, dtype=np.float64)
+                if arr.ndim != 2 or arr.shape[1] != 3:
+                    raise ValueError(f"{sensor} array must be (N, 3), got {arr.shape}")
+                parts.append(arr)
+                names += [f"{sensor}_{c}" for c in "xyz"]
+        if not parts:
+            raise ValueError("no gyro or accel data")
+        cols = np.hstack(parts)
+    else:
+        cols = np.asarray(data, dtype=np.float64)
+        if cols.ndim != 2 or cols.shape[1] != 6:
+            raise ValueError(
+                f"array input must be (N, 6) gyro rad/s + accel m/s², got {cols.shape}"
+            )
+        names = list(AXES)
+    if rate_hz is None:
+        raise ValueError("rate_hz is required for array input")
+    return cols, names, float(rate_hz), meta
+
+
+def allan_analysis(
+    data: ImuData | np.ndarray | tuple[np.ndarray | None, np.ndarray | None],
+    rate_hz: float | None = None,
+    *,
+    n_taus: int = 100,
+    taus: Sequence[float] | np.ndarray | None = None,
+    terms: Sequence[str] | str = TERMS,
+    tau_range_s: tuple[float | None, float | None] | None = None,
+    confidence: float = 0.682689492137,
+    model_error: float = 0.05,
+) -> AllanResult:
+    """Allan deviation and noise-term fit of every gyro and accelerometer axis.
+
+    ``data``: an :class:`~tightnav.imu.data.ImuData` (rates taken from it; ``rate_hz`` defaults
+    to 1/median interval), an (N, 6) array of [gyro rad/s, accel m/s²] or a tuple
+    ``(omega (N, 3) rad/s | None, f (N, 3) m/s² | None)``. The CIs use, per τ, the EDF of the
+    noise type that dominates the fitted model; the fit is then repeated with those EDFs.
+    """
+    cols, names, rate, meta = _split_input(data, rate_hz)
+    curve_all = overlapping_adev(cols, rate, taus, n_taus, alpha=0, confidence=confidence)
+    axes: dict[str, AxisResult] = {}
+    for j, name in enumerate(names):
+        tau = curve_all.tau_s
+        adev = curve_all.adev[:, j]
+        edf = curve_all.edf[:, j]
+        fit = fit_noise_model(
+            tau, adev, edf, terms=terms, tau_range_s=tau_range_s, model_error=model_error
+        )
+        for _ in range(2):  # EDF from the identified noise type, then refit
+            alpha = fit.dominant_alpha(tau)
+            edf = equivalent_dof(curve_all.n_samples, curve_all.m, alpha)
+            fit = fit_noise_model(
+                tau, adev, edf, terms=terms, tau_range_s=tau_range_s, model_error=model_error
+            )
+        lo, hi = _ci(adev, edf, confidence)
+        curve = AdevCurve(
+            tau,
+            adev,
+            edf,
+            lo,
+            hi,
+            curve_all.m,
+            curve_all.n_terms,
+            curve_all.n_samples,
+            rate,
+            confidence,
+        )
+        axes[name] = AxisResult(name, name.split("_")[0], curve, fit)
+    return AllanResult(axes, rate, curve_all.n_samples, meta)
+
+
+def _fmt(v: float) -> str:
+    if v == 0.0:
+        return "0"
+    return f"{v:.4g}"
+
+
+def format_table(result: AllanResult) -> str:
+    """The fitted terms as text tables like the seed's CMG-100 table (one per sensor)."""
+    lines: list[str] = []
+    for sensor, title in (("gyro", "Gyroscope"), ("accel", "Accelerometer")):
+        axes = result.sensor_axes(sensor)
+        if not axes:
+            continue
+        lines.append(
+            f"{title} (Allan variance fit, {result.duration_s:.0f} s at {result.rate_hz:g} Hz)"
+        )
+        lines.append(
+            f"{'Noise':<18}" + "".join(f"{'XYZ'[i]:>12}" for i in range(len(axes))) + "  Unit"
+        )
+        for t in TERMS:
+            key, factor, unit = _units(sensor)[t]
+            vals = [getattr(a.fit, t.lower()) * factor for a in axes]
+            label = f"{_ROW_NAMES[t]}"
+            lines.append(f"{label:<18}" + "".join(f"{_fmt(v):>12}" for v in vals) + f"  {t}/{unit}")
+        lines.append("")
+    cfg = result.filter_config()
+    if cfg:
+        lines.append("filter_config:")
+        lines += [f"  {k} = {v:.6g}" for k, v in cfg.items()]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def plot(result: AllanResult, path: str | Path) -> Path:
+    """Log-log PNG of every axis' ADEV with CIs, the fitted model and its term asymptotes.
+
+    Needs matplotlib (the ``plot`` extra), imported here only. Returns the written path.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    sensors = [s for s in ("gyro", "accel") if result.sensor_axes(s)]
+    fig = Figure(figsize=(8.0, 4.2 * len(sensors)))
+    FigureCanvasAgg(fig)
+    colours = ("tab:red", "tab:green", "tab:blue")
+    for row, sensor in enumerate(sensors):
+        axp = fig.add_subplot(len(sensors), 1, row + 1)
+        scale, unit = (_DEG * 3600.0, "°/h") if sensor == "gyro" else (1000.0 / G0_MPS2, "mg")
+        for i, ax in enumerate(result.sensor_axes(sensor)):
+            c = colours[i % 3]
+            cur = ax.curve
+            yerr = np.vstack([cur.adev - cur.ci_low, cur.ci_high - cur.adev]) * scale
+            axp.errorbar(
+                cur.tau_s, cur.adev * scale, yerr=yerr, fmt="o", ms=2.5, color=c, lw=0.6,
+                label=ax.name,
+            )  # fmt: skip
+            tt = np.geomspace(cur.tau_s[0], cur.tau_s[-1], 200)
+            axp.plot(tt, ax.fit.model_adev(tt) * scale, "-", color=c, lw=1.2)
+            parts = np.sqrt(ax.fit.term_avar(tt)) * scale
+            for j, t in enumerate(TERMS):
+                if parts[:, j].max() > 0:
+                    axp.plot(tt, parts[:, j], ":", color=c, lw=0.8)
+                    if i == 0:
+                        k = int(np.argmax(parts[:, j] / np.maximum(ax.fit.model_adev(tt), 1e-300)))
+                        axp.annotate(t, (tt[k], parts[k, j]), fontsize=8, color="0.3")
+        axp.set_xscale("log")
+        axp.set_yscale("log")
+        axp.set_xlabel("τ (s)")
+        axp.set_ylabel(f"Allan deviation ({unit})")
+        axp.grid(True, which="both", lw=0.3)
+        axp.legend(fontsize=8)
+        axp.set_title(f"{sensor}: points ±CI, model (solid), terms Q N B K R (dotted)", fontsize=9)
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def run_allan(
+    data: ImuData | np.ndarray | tuple[np.ndarray | None, np.ndarray | None],
+    rate_hz: float | None = None,
+    *,
+    json_path: str | Path | None = None,
+    plot_path: str | Path | None = None,
+    n_taus: int = 100,
+    tau_range_s: tuple[float | None, float | None] | None = None,
+    terms: Sequence[str] | str = TERMS,
+) -> str:
+    """Everything ``tightnav allan IMU_FILE [--rate HZ] --json OUT.json [--plot OUT.png]`` does
+    after reading the file: analysis, JSON file, optional PNG; returns the text to print."""
+    result = allan_analysis(data, rate_hz, n_taus=n_taus, tau_range_s=tau_range_s, terms=terms)
+    text = format_table(result)
+    irregular = result.meta.get("n_irregular_intervals", 0)
+    if irregular:
+        text += (
+            f"warning: {irregular} sample intervals differ from 1/{result.rate_hz:g} Hz by more "
+            "than 10 %; the Allan variance assumes uniform sampling\n"
+        )
+    if json_path is not None:
+        Path(json_path).write_text(result.to_json() + "\n")
+        text += f"wrote {json_path}\n"
+    if plot_path is not None:
+        plot(result, plot_path)
+        text += f"wrote {plot_path}\n"
+    return text
