@@ -329,6 +329,37 @@ def line_of_sight(
     return LineOfSight(range_m=rng, u_as_e=u, r_ej_rx_e=r_rot, v_ej_rx_e=v_rot)
 
 
+def _los_components(
+    r_ea_e: np.ndarray, sx: np.ndarray, sy: np.ndarray, sz: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Range and unit line of sight (x, y, z components) of :func:`line_of_sight`, the same
+    arithmetic for receivers ``r_ea_e`` (B, 3) and satellite coordinates given as separate
+    (B, S) arrays (contiguous components are much faster than (B, S, 3) for the solver)."""
+    rx, ry, rz = r_ea_e[:, 0:1], r_ea_e[:, 1:2], r_ea_e[:, 2:3]
+    dx, dy, dz = sx - rx, sy - ry, sz - rz
+    tau = np.sqrt(dx * dx + dy * dy + dz * dz) / C_MPS
+    th = OMEGA_IE_RADPS * tau  # Sagnac rotation as corrections.sagnac_rotation
+    c, s = np.cos(th), np.sin(th)
+    dx = c * sx + s * sy - rx
+    dy = -s * sx + c * sy - ry
+    rng = np.sqrt(dx * dx + dy * dy + dz * dz)
+    den = np.where(rng > 0, rng, 1.0)
+    return rng, dx / den, dy / den, dz / den
+
+
+def _enu_el_az(
+    C: np.ndarray, ux: np.ndarray, uy: np.ndarray, uz: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Elevation and azimuth (rad) of unit vectors (components ``ux``, ``uy``, ``uz``) with the
+    ECEF-to-ENU matrices ``C`` (..., 1, 3, 3) that broadcast against them."""
+    east = C[..., 0, 0] * ux + C[..., 0, 1] * uy + C[..., 0, 2] * uz
+    north = C[..., 1, 0] * ux + C[..., 1, 1] * uy + C[..., 1, 2] * uz
+    up = C[..., 2, 0] * ux + C[..., 2, 1] * uy + C[..., 2, 2] * uz
+    el = np.arcsin(np.clip(up, -1.0, 1.0))
+    az = np.mod(np.arctan2(east, north), 2.0 * np.pi)
+    return el, az
+
+
 def range_rate(los: LineOfSight, r_ea_e: np.ndarray, v_ea_e: np.ndarray) -> np.ndarray:
     """Predicted range rate (m/s) of Groves (8.45): u·[C(v_j + Ω r_j) − (v_a + Ω r_a)]."""
     w = np.stack([-r_ea_e[..., 1], r_ea_e[..., 0], np.zeros_like(r_ea_e[..., 0])], axis=-1)
@@ -348,12 +379,7 @@ def elevation_azimuth_from_los(
     ``r_ea_e`` (..., 3); also returns the receivers' latitude, longitude and height."""
     L, lam, h = ecef_to_geodetic(r_ea_e)
     C = C_e_enu(L, lam)[..., None, :, :]  # (..., 1, 3, 3): one per receiver
-    ux, uy, uz = u_as_e[..., 0], u_as_e[..., 1], u_as_e[..., 2]
-    east = C[..., 0, 0] * ux + C[..., 0, 1] * uy + C[..., 0, 2] * uz
-    north = C[..., 1, 0] * ux + C[..., 1, 1] * uy + C[..., 1, 2] * uz
-    up = C[..., 2, 0] * ux + C[..., 2, 1] * uy + C[..., 2, 2] * uz
-    el = np.arcsin(np.clip(up, -1.0, 1.0))
-    az = np.mod(np.arctan2(east, north), 2.0 * np.pi)
+    el, az = _enu_el_az(C, u_as_e[..., 0], u_as_e[..., 1], u_as_e[..., 2])
     return el, az, np.asarray(L), np.asarray(lam), np.asarray(h)
 
 

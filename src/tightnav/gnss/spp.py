@@ -39,8 +39,9 @@ from ..frames import C_e_enu, ecef_to_geodetic
 from .observables import (
     GnssObservables,
     ObservableOptions,
+    _enu_el_az,
+    _los_components,
     atmospheric_delays,
-    elevation_azimuth_from_los,
     line_of_sight,
     range_rate,
 )
@@ -218,8 +219,18 @@ def _make_batch(gobs: GnssObservables, systems: tuple[str, ...]) -> _Batch:
     )
 
 
-def _take(b: _Batch, rows: np.ndarray) -> _Batch:
-    return _Batch(**{k: getattr(b, k)[rows] for k in b.__dataclass_fields__})
+#: The fields of :class:`_Batch` that :func:`_wls` reads.
+_WLS_FIELDS = ("t", "rs", "pr", "sys", "sysl", "freq", "sv_var", "valid")
+
+
+def _take(b: _Batch, rows: np.ndarray, fields: Sequence[str] | None = None) -> _Batch:
+    """The problems ``rows`` of ``b``; with ``fields``, only those are copied (the others are
+    left empty)."""
+    keep = b.__dataclass_fields__ if fields is None else fields
+    empty = np.zeros(0)
+    return _Batch(
+        **{k: getattr(b, k)[rows] if k in keep else empty for k in b.__dataclass_fields__}
+    )
 
 
 def _code_variance(
@@ -261,10 +272,51 @@ class _Wls:
     nsys: np.ndarray  # (B,) systems present
 
 
+def _geometry(
+    x: np.ndarray,
+    planes: tuple[np.ndarray, np.ndarray, np.ndarray],
+    b: _Batch,
+    nav: NavData,
+    opt: SppOptions,
+) -> tuple[np.ndarray, ...]:
+    """Range, line of sight (3 components), elevation, ionosphere, troposphere (all (B, S))
+    and the receivers' 'near the Earth' flag (B,) at the states ``x``; ``planes`` are the
+    satellite x, y, z coordinates (B, S) each."""
+    r = x[:, :3]
+    rng, ux, uy, uz = _los_components(r, *planes)
+    near = np.linalg.norm(r, axis=1) > 1e6
+    L, lam, h = ecef_to_geodetic(r)
+    el, az = _enu_el_az(C_e_enu(L, lam)[:, None, :, :], ux, uy, uz)
+    el = np.where(near[:, None], el, np.pi / 2)
+    iono, tropo = atmospheric_delays(
+        nav,
+        b.sysl,
+        b.freq,
+        b.t[:, None],
+        L[:, None],
+        lam[:, None],
+        h[:, None],
+        el,
+        az,
+        opt.observables,
+    )
+    return rng, ux, uy, uz, el, iono, tropo, near
+
+
 def _wls(
-    b: _Batch, x0: np.ndarray, nav: NavData, systems: tuple[str, ...], opt: SppOptions
+    b: _Batch,
+    x0: np.ndarray,
+    nav: NavData,
+    systems: tuple[str, ...],
+    opt: SppOptions,
+    template: np.ndarray | None = None,
 ) -> _Wls:
-    """Batched iterative weighted least squares on the pseudoranges."""
+    """Batched iterative weighted least squares on the pseudoranges.
+
+    ``template`` (B,), optional: problem ``i`` starts from the same state and sees the same
+    satellites as problem ``template[i]`` (FDE trials of one epoch), so that the geometry and
+    atmosphere of the first iteration are computed once per template and shared.
+    """
     B, S = b.valid.shape
     nsys = len(systems)
     n = 3 + nsys
@@ -279,33 +331,30 @@ def _wls(
     diag = np.arange(3, n)
     H = np.empty((B, S, n))
     H[..., 3:] = in_sys_f
+    planes = (
+        np.ascontiguousarray(b.rs[..., 0]),
+        np.ascontiguousarray(b.rs[..., 1]),
+        np.ascontiguousarray(b.rs[..., 2]),
+    )
     converged = np.zeros(B, dtype=bool)
     eye = np.eye(n)
-    for _ in range(opt.max_iterations):
-        r = x[:, :3]
-        los = line_of_sight(r[:, None, :], b.rs)
-        near = np.linalg.norm(r, axis=1) > 1e6
-        el, az, L, lam, h = elevation_azimuth_from_los(r, los.u_as_e)
-        el = np.where(near[:, None], el, np.pi / 2)
-        iono, tropo = atmospheric_delays(
-            nav,
-            b.sysl,
-            b.freq,
-            b.t[:, None],
-            L[:, None],
-            lam[:, None],
-            h[:, None],
-            el,
-            az,
-            opt.observables,
-        )
+    for it in range(opt.max_iterations):
+        if it == 0 and template is not None:
+            reps, inv = np.unique(template, return_inverse=True)
+            rep_planes = (planes[0][reps], planes[1][reps], planes[2][reps])
+            g = _geometry(x[reps], rep_planes, _take(b, reps, _WLS_FIELDS), nav, opt)
+            rng, ux, uy, uz, el, iono, tropo, near = (a[inv] for a in g)
+        else:
+            rng, ux, uy, uz, el, iono, tropo, near = _geometry(x, planes, b, nav, opt)
         used = candidate & ((el >= mask_rad) | ~near[:, None])
         # receiver clock of each satellite's system (0 for padding)
         clk = np.where(has_sys, np.take_along_axis(x[:, 3:], sys0, axis=1), 0.0)
-        v = np.where(used, b.pr - iono - tropo - (los.range_m + clk), 0.0)
+        v = np.where(used, b.pr - iono - tropo - (rng + clk), 0.0)
         var = _code_variance_f(el, fact, iono, b.sv_var, opt)
         w = np.where(used, 1.0 / var, 0.0)
-        H[..., :3] = -los.u_as_e
+        H[..., 0] = -ux
+        H[..., 1] = -uy
+        H[..., 2] = -uz
         HwT = np.swapaxes(H * w[..., None], 1, 2)  # (B, n, S)
         N = HwT @ H
         rhs = (HwT @ v[..., None])[..., 0]
@@ -324,20 +373,19 @@ def _wls(
             break
     Q = np.linalg.inv(N)
     # residuals at the final state
-    r = x[:, :3]
-    los = line_of_sight(r[:, None, :], b.rs)
+    rng, ux, uy, uz = _los_components(x[:, :3], *planes)
     clk = np.where(has_sys, np.take_along_axis(x[:, 3:], sys0, axis=1), 0.0)
-    v = np.where(used, b.pr - iono - tropo - (los.range_m + clk), 0.0)
+    v = np.where(used, b.pr - iono - tropo - (rng + clk), 0.0)
     return _Wls(
         x=x,
         Q=Q,
         v=v,
         w=w,
         used=used,
-        u=los.u_as_e,
+        u=np.stack([ux, uy, uz], axis=-1),
         el=el,
         converged=converged,
-        nsys=present.sum(axis=1),
+        nsys=np.count_nonzero(present, axis=1),
     )
 
 
@@ -397,31 +445,33 @@ def solve_spp(
             rows, cand = np.nonzero(sol.used[todo])
             if rows.size == 0:
                 break
-            sub = _take(b, todo[rows])
+            sub = _take(b, todo[rows], _WLS_FIELDS)
             sub.valid = sub.valid & sol.used[todo[rows]]
             sub.valid[np.arange(rows.size), cand] = False
-            trial = _wls(sub, sol.x[todo[rows]], nav, systems, opt)
+            # the trials of one epoch share their first-iteration geometry (rows is sorted)
+            template = np.searchsorted(rows, rows, side="left")
+            trial = _wls(sub, sol.x[todo[rows]], nav, systems, opt, template=template)
             tchi, tdof, tpass = _chi2_test(trial, opt.chi2_alpha)
             tchi = np.where(trial.converged & (tdof >= 0), tchi, np.inf)
-            still: list[int] = []
-            for j, e in enumerate(todo):
-                mine = np.nonzero(rows == j)[0]
-                if mine.size == 0:
-                    continue
-                best = mine[np.argmin(tchi[mine])]
-                if not np.isfinite(tchi[best]):
-                    continue
-                excluded[e].append(str(b.sat[e, cand[best]]))
-                b.valid[e, cand[best]] = False
-                for name in ("x", "Q", "v", "w", "used", "u", "el", "converged", "nsys"):
-                    getattr(sol, name)[e] = getattr(trial, name)[best]
-                chi[e], dof[e] = tchi[best], tdof[best]
-                if tpass[best]:
-                    passed[e] = True
-                    status[e] = STATUS_FDE
-                elif tdof[best] > 0:
-                    still.append(e)
-            todo = np.asarray(still, dtype=np.int64)
+            # best trial per epoch: smallest χ² (first one on ties; NaN wins, as np.argmin)
+            key = np.where(np.isnan(tchi), -np.inf, tchi)
+            order = np.lexsort((np.arange(rows.size), key, rows))
+            head = np.ones(rows.size, dtype=bool)
+            head[1:] = rows[order][1:] != rows[order][:-1]
+            best = order[head]
+            best = best[np.isfinite(tchi[best])]
+            ep_sel = todo[rows[best]]
+            sat_sel = cand[best]
+            for e, c in zip(ep_sel.tolist(), sat_sel.tolist(), strict=True):
+                excluded[e].append(str(b.sat[e, c]))
+            b.valid[ep_sel, sat_sel] = False
+            for name in ("x", "Q", "v", "w", "used", "u", "el", "converged", "nsys"):
+                getattr(sol, name)[ep_sel] = getattr(trial, name)[best]
+            chi[ep_sel], dof[ep_sel] = tchi[best], tdof[best]
+            ok_sel = tpass[best]
+            passed[ep_sel[ok_sel]] = True
+            status[ep_sel[ok_sel]] = STATUS_FDE
+            todo = ep_sel[~ok_sel & (tdof[best] > 0)].astype(np.int64)
 
     status[~passed] = STATUS_CHI2
     nused = sol.used.sum(axis=1)
