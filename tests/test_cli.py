@@ -175,3 +175,95 @@ def test_console_script_help() -> None:
     )
     for cmd in ("spp", "evaluate", "demo"):
         assert cmd in r.stdout
+
+
+def _static_imu_file(path: Path, lat_deg: float, lon_deg: float, rpy_deg, seconds: float = 120.0):
+    """Error-free IMU of a body at rest (gravity and Earth rate exactly, FRD body axes)."""
+    from tightnav.earth import OMEGA_IE_E, gravity_ecef
+    from tightnav.frames import C_e_n, geodetic_to_ecef
+    from tightnav.imu.data import ImuData
+    from tightnav.imu.io import write_imu_csv
+    from tightnav.rotation import euler321_to_dcm
+
+    L, lam = np.radians(lat_deg), np.radians(lon_deg)
+    r = geodetic_to_ecef(L, lam, 100.0)
+    C_b_e = C_e_n(L, lam).T @ euler321_to_dcm(*np.radians(rpy_deg))
+    f_b = C_b_e.T @ (-gravity_ecef(r))
+    w_b = C_b_e.T @ OMEGA_IE_E
+    t = 1357639200.0 + np.arange(1, int(seconds * 100) + 1) / 100.0
+    n = t.size
+    imu = ImuData(t, np.tile(w_b, (n, 1)), np.tile(f_b, (n, 1)), nominal_dt_s=0.01)
+    write_imu_csv(path, imu)
+    return r
+
+
+def test_ins_dead_reckoning_static(tmp_path: Path, capsys) -> None:
+    """`tightnav ins` on an error-free static IMU: a static alignment recovers the attitude and
+    the position stays put."""
+    imu = tmp_path / "imu.csv"
+    r0 = _static_imu_file(imu, 48.78, 9.18, (2.0, -3.0, 120.0))
+    sol = tmp_path / "ins.csv"
+    code, out, _ = _run(
+        [
+            "ins",
+            str(imu),
+            "--out",
+            str(sol),
+            "--init-llh",
+            "48.78,9.18,100",
+            "--align",
+            "static",
+            "--align-s",
+            "30",
+        ],
+        capsys,
+    )
+    assert code == 0, out
+    assert "yaw 120.000" in out
+    s = read_solution_csv(sol)
+    assert set(s.mode) == {"ins"} and len(s) == 91
+    assert np.abs(s.r_eb_e - r0).max() < 1e-3
+    np.testing.assert_allclose(np.degrees(s.rpy_rad[-1]), [2.0, -3.0, 120.0], atol=1e-6)
+
+
+def test_ins_given_state_and_errors(tmp_path: Path, capsys) -> None:
+    imu = tmp_path / "imu.csv"
+    _static_imu_file(imu, 30.0, 95.0, (0.0, 0.0, 0.0), seconds=20.0)
+    sol = tmp_path / "ins.csv"
+    code, _, _ = _run(
+        [
+            "ins",
+            str(imu),
+            "--out",
+            str(sol),
+            "--init-llh",
+            "30,95,100",
+            "--init-att-deg",
+            "0,0,0",
+            "--out-rate-hz",
+            "0",
+        ],
+        capsys,
+    )
+    assert code == 0
+    assert len(read_solution_csv(sol)) == 2001  # the initial state and every sample
+    code, _, err = _run(["ins", str(imu), "--out", str(sol), "--init-att-deg", "0,0,0"], capsys)
+    _assert_clean_error(code, err, "--init-llh")
+    code, _, err = _run(["ins", str(imu), "--out", str(sol), "--init-llh", "30,95,100"], capsys)
+    _assert_clean_error(code, err, "--init-att-deg")
+    code, _, err = _run(
+        [
+            "ins",
+            str(imu),
+            "--out",
+            str(sol),
+            "--init-llh",
+            "30,95,100",
+            "--init-att-deg",
+            "0,0,0",
+            "--init-tow",
+            "1.0",
+        ],
+        capsys,
+    )
+    _assert_clean_error(code, err, "outside the IMU data")

@@ -169,6 +169,85 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ins(args: argparse.Namespace) -> int:
+    """INS-only dead reckoning of an IMU file from a given or statically aligned initial state."""
+    import numpy as np
+
+    from .frames import C_e_n, ecef_to_geodetic, geodetic_to_ecef
+    from .imu.io import read_imu
+    from .ins.alignment import align_static
+    from .ins.mechanization import run_ins
+    from .io.solution import Solution, make_provenance, write_solution_csv
+    from .rotation import euler321_to_dcm
+    from .time import SECONDS_PER_WEEK
+
+    if (args.init_llh is None) == (args.init_ecef is None):
+        raise ConfigError("give the initial position with exactly one of --init-llh or --init-ecef")
+    if args.align == "given" and args.init_att_deg is None:
+        raise ConfigError("--init-att-deg ROLL,PITCH,YAW is needed unless --align static")
+    if args.align == "static" and args.init_att_deg is not None:
+        raise ConfigError("--init-att-deg and --align static exclude each other")
+    imu, report = read_imu(args.imu)
+    print(report.summary())
+    if args.init_llh is not None:
+        lat, lon, h = args.init_llh
+        r0 = geodetic_to_ecef(np.radians(lat), np.radians(lon), h)
+    else:
+        r0 = np.asarray(args.init_ecef, dtype=float)
+    L, lam, h0 = ecef_to_geodetic(r0)
+    t_first = float(imu.t_gps_s[0] - imu.dt_s[0])
+    if args.init_tow is not None:
+        week = np.floor(t_first / SECONDS_PER_WEEK) if t_first > SECONDS_PER_WEEK else 0.0
+        t0 = float(week * SECONDS_PER_WEEK + args.init_tow)
+    else:
+        t0 = t_first
+    if args.align == "static":
+        al = align_static(imu, L, h0, t_start=t0, duration_s=args.align_s)
+        C_b_n = al.C_b_n
+        t0 = t0 + args.align_s
+        print(
+            f"static alignment over {args.align_s:g} s: roll {np.degrees(al.roll):.3f}, "
+            f"pitch {np.degrees(al.pitch):.3f}, yaw {np.degrees(al.yaw):.3f} deg"
+        )
+    else:
+        roll, pitch, yaw = np.radians(args.init_att_deg)
+        C_b_n = euler321_to_dcm(roll, pitch, yaw)
+    v_n = np.asarray(args.init_vel_ned if args.init_vel_ned is not None else (0.0, 0.0, 0.0))
+    C_n_e = C_e_n(L, lam).T
+    if not imu.t_gps_s[0] - imu.dt_s[0] - 1e-9 <= t0 < imu.t_gps_s[-1]:
+        raise ConfigError(
+            f"start time {t0:.3f} s is outside the IMU data "
+            f"({t_first:.3f} to {imu.t_gps_s[-1]:.3f} s)"
+        )
+    traj = run_ins(imu, r0, C_n_e @ v_n, C_n_e @ C_b_n, t0, coning_sculling=imu.is_increments)
+    keep = np.arange(traj.t_gps_s.size)
+    if args.out_rate_hz > 0:
+        # the IMU sample nearest to each output time t0 + k / rate (within half an interval)
+        t = traj.t_gps_s
+        grid = t[0] + np.arange(0.0, (t[-1] - t[0]) * args.out_rate_hz + 1e-9) / args.out_rate_hz
+        j = np.clip(np.searchsorted(t, grid), 1, t.size - 1)
+        j = np.where(np.abs(t[j - 1] - grid) <= np.abs(t[j] - grid), j - 1, j)
+        keep = np.unique(j[np.abs(t[j] - grid) <= 0.5 * float(np.median(imu.dt_s))])
+    roll, pitch, yaw = traj.rpy()
+    sol = Solution.from_t_gps_s(
+        traj.t_gps_s[keep],
+        traj.r_eb_e[keep],
+        v_eb_e=traj.v_eb_e[keep],
+        num_sats=0,
+        mode="ins",
+        rpy_rad=np.stack([roll, pitch, yaw], axis=1)[keep],
+    )
+    write_solution_csv(
+        args.out, sol, make_provenance(" ".join(["tightnav", *sys.argv[1:]]), [args.imu])
+    )
+    dur = traj.t_gps_s[-1] - traj.t_gps_s[0]
+    print(
+        f"integrated {traj.t_gps_s.size - 1} IMU samples ({dur:.1f} s); "
+        f"wrote {len(sol)} epochs to {args.out}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tightnav`` command."""
     p = argparse.ArgumentParser(
@@ -209,6 +288,61 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--json", metavar="OUT.json", help="also write the figures as JSON")
     ev.set_defaults(func=cmd_evaluate)
+
+    ins = sub.add_parser(
+        "ins",
+        help="INS-only dead reckoning of an IMU file",
+        description="Strapdown ECEF mechanization (Groves) of an IMU file from a given initial "
+        "state or a static alignment; writes a solution CSV with attitude (mode 'ins').",
+    )
+    ins.add_argument("imu", help="IMU file: canonical IMU CSV or KF-GINS text")
+    ins.add_argument("--out", required=True, metavar="SOL.csv", help="solution CSV to write")
+    ins.add_argument(
+        "--init-tow",
+        type=float,
+        metavar="S",
+        help="start time, GPS time of week (default: the first IMU sample)",
+    )
+    ins.add_argument(
+        "--init-llh",
+        type=_floats3,
+        metavar="LAT,LON,H",
+        help="initial position: latitude, longitude (deg), height (m)",
+    )
+    ins.add_argument("--init-ecef", type=_floats3, metavar="X,Y,Z", help="initial ECEF position")
+    ins.add_argument(
+        "--init-vel-ned",
+        type=_floats3,
+        metavar="VN,VE,VD",
+        help="initial velocity north/east/down (m/s, default 0)",
+    )
+    ins.add_argument(
+        "--init-att-deg",
+        type=_floats3,
+        metavar="ROLL,PITCH,YAW",
+        help="initial attitude, Euler 3-2-1 of FRD body w.r.t. NED (deg)",
+    )
+    ins.add_argument(
+        "--align",
+        choices=("given", "static"),
+        default="given",
+        help="static: levelling + gyrocompassing over the first --align-s seconds",
+    )
+    ins.add_argument(
+        "--align-s",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="static alignment window (default 60 s)",
+    )
+    ins.add_argument(
+        "--out-rate-hz",
+        type=float,
+        default=1.0,
+        metavar="HZ",
+        help="output rate (default 1 Hz; 0 = every IMU sample)",
+    )
+    ins.set_defaults(func=cmd_ins)
 
     dm = sub.add_parser(
         "demo",

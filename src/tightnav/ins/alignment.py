@@ -32,9 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..constants import OMEGA_IE_RADPS
-from ..earth import gravity_ned
+from ..earth import gravity_ecef, gravity_ned
+from ..frames import C_e_n, geodetic_to_ecef
 from ..imu.data import ImuData
-from ..rotation import dcm_to_euler321, euler321_to_dcm, log_so3, orthonormalize
+from ..rotation import dcm_to_euler321, euler321_to_dcm, exp_so3, log_so3, orthonormalize
 
 __all__ = [
     "AlignmentResult",
@@ -201,7 +202,11 @@ def align_static(
 
     roll, pitch = levelling(f_mean)
     yaw = gyrocompass(w_mean, roll, pitch)
-    C_lev = euler321_to_dcm(roll, pitch, yaw)
+    # levelling takes gravity along the ellipsoid normal; the mechanization's J2 gravity model
+    # (earth.gravity_ecef) is off the normal by up to ~6e-6 rad: tilt the levelled frame onto
+    # the model's gravity direction so that an error-free IMU at rest stays at rest
+    C_lev = _model_gravity_tilt(L_b, h_b) @ euler321_to_dcm(roll, pitch, yaw)
+    roll, pitch, yaw = (float(x) for x in dcm_to_euler321(C_lev))
     C_seed = static_coarse_alignment(f_mean, w_mean, L_b, h_b)
     if method == "levelling":
         C = C_lev
@@ -223,6 +228,18 @@ def align_static(
         seed_vs_levelling_rad=float(np.linalg.norm(log_so3(C_seed.T @ C_lev))),
     )
     return AlignmentResult(float(roll), float(pitch), float(yaw), C, stats, method)
+
+
+def _model_gravity_tilt(L_b: float, h_b: float) -> np.ndarray:
+    """Rotation taking the NED down axis onto the direction of the ECEF gravity model's vector
+    at latitude ``L_b`` and height ``h_b`` (the J2 model is axisymmetric: longitude is free)."""
+    g_n = C_e_n(L_b, 0.0) @ gravity_ecef(geodetic_to_ecef(L_b, 0.0, h_b))
+    d = g_n / np.linalg.norm(g_n)
+    axis = np.cross(np.array([0.0, 0.0, 1.0]), d)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-15:
+        return np.eye(3)
+    return exp_so3(axis / s * math.asin(min(s, 1.0)))
 
 
 def align_moving(
