@@ -440,3 +440,27 @@ def test_imu_utils_published_figures(shared_data: Path):
     assert len(rows) == 36 and n_same >= 5
     # typical agreement of the white-noise figure with the same criterion
     assert np.median(np.abs([r[4] for r in rows])) < 0.05
+
+
+def test_run_allan_from_file_and_increments(tmp_path: Path):
+    from tightnav.imu.io import write_imu_csv
+
+    rate, n = 100.0, 100_000
+    y = np.column_stack([simulate(s, n, rate, arw=3e-4, rrw=1e-5) for s in range(6)])
+    imu = ImuData(1.4e9 + np.arange(1, n + 1) / rate, y[:, :3], y[:, 3:] + [0, 0, -9.8])
+    path = tmp_path / "imu.csv"
+    write_imu_csv(path, imu)
+    out_json = tmp_path / "a.json"
+    text = run_allan(path, json_path=out_json)
+    assert "100000 IMU samples" in text and "Rate Random Walk" in text
+    d = json.loads(out_json.read_text())
+    ref = allan_analysis(imu)
+    inc = allan_analysis(imu.as_increments())  # increments give the same rates, same result
+    for name in AXES:
+        assert d["axes"][name]["fit_rms_rel_residual"] == pytest.approx(
+            ref.axes[name].fit.rms_rel_residual, rel=1e-9
+        )
+        np.testing.assert_allclose(inc.axes[name].curve.adev, ref.axes[name].curve.adev, rtol=1e-12)
+    assert d["rate_hz"] == pytest.approx(rate, rel=1e-9)
+    # an explicit rate overrides the time tags (and the intervals then count as irregular)
+    assert allan_analysis(imu, 50.0).meta["n_irregular_intervals"] == n - 1

@@ -654,16 +654,19 @@ def _split_input(
         w, f = data.rates()
         cols = np.hstack([w, f])
         names = list(AXES)
+        if data.n < 3:
+            raise ValueError("too few samples for an Allan analysis")
+        dt = np.diff(data.t_gps_s)
+        med = float(np.median(dt))
+        if not med > 0:
+            raise ValueError("time tags are not increasing")
         if rate_hz is None:
-            if data.n < 3:
-                raise ValueError("too few samples to infer the sample rate")
-            dt = np.diff(data.t_gps_s)
-            med = float(np.median(dt))
-            if not med > 0:
-                raise ValueError("time tags are not increasing")
-            rate_hz = 1.0 / med
-            irregular = int(np.count_nonzero(np.abs(dt - med) > 0.1 * med))
-            meta["n_irregular_intervals"] = irregular
+            # mean of the regular intervals: the median alone is quantised by the float64
+            # resolution of large time tags (2.4e-7 s at GPS seconds ~1.4e9)
+            regular = np.abs(dt - med) <= 0.1 * med
+            rate_hz = 1.0 / float(np.mean(dt[regular]))
+        nominal = 1.0 / rate_hz
+        meta["n_irregular_intervals"] = int(np.count_nonzero(np.abs(dt - nominal) > 0.1 * nominal))
     elif isinstance(data, tuple):
         parts, names = [], []
         for sensor, arr in zip(("gyro", "accel"), data, strict=True):
@@ -702,9 +705,10 @@ def allan_analysis(
     """Allan deviation and noise-term fit of every gyro and accelerometer axis.
 
     ``data``: an :class:`~tightnav.imu.data.ImuData` (rates taken from it; ``rate_hz`` defaults
-    to 1/median interval), an (N, 6) array of [gyro rad/s, accel m/s²] or a tuple
-    ``(omega (N, 3) rad/s | None, f (N, 3) m/s² | None)``. The CIs use, per τ, the EDF of the
-    noise type that dominates the fitted model; the fit is then repeated with those EDFs.
+    to 1/mean of the intervals within 10 % of the median), an (N, 6) array of [gyro rad/s,
+    accel m/s²] or a tuple ``(omega (N, 3) rad/s | None, f (N, 3) m/s² | None)``. The CIs use,
+    per τ, the EDF of the noise type that dominates the fitted model; the fit is then repeated
+    with those EDFs.
     """
     cols, names, rate, meta = _split_input(data, rate_hz)
     curve_all = overlapping_adev(cols, rate, taus, n_taus, alpha=0, confidence=confidence)
@@ -817,7 +821,7 @@ def plot(result: AllanResult, path: str | Path) -> Path:
 
 
 def run_allan(
-    data: ImuData | np.ndarray | tuple[np.ndarray | None, np.ndarray | None],
+    data: str | Path | ImuData | np.ndarray | tuple[np.ndarray | None, np.ndarray | None],
     rate_hz: float | None = None,
     *,
     json_path: str | Path | None = None,
@@ -826,10 +830,23 @@ def run_allan(
     tau_range_s: tuple[float | None, float | None] | None = None,
     terms: Sequence[str] | str = TERMS,
 ) -> str:
-    """Everything ``tightnav allan IMU_FILE [--rate HZ] --json OUT.json [--plot OUT.png]`` does
-    after reading the file: analysis, JSON file, optional PNG; returns the text to print."""
+    """Everything ``tightnav allan IMU_FILE [--rate HZ] --json OUT.json [--plot OUT.png]`` does;
+    returns the text to print.
+
+    ``data``: an IMU file path (read with :func:`tightnav.imu.io.read_imu`, whose errors are
+    :class:`~tightnav.errors.InputFileError`), or anything :func:`allan_analysis` takes.
+    ``rate_hz`` overrides the rate from the time tags (1/median interval). Writes the JSON
+    (:meth:`AllanResult.to_json`) and the PNG (:func:`plot`) when their paths are given.
+    """
+    header = ""
+    if isinstance(data, (str, Path)):
+        from tightnav.imu.io import read_imu
+
+        read = read_imu(data)
+        header = read.report.summary().rstrip() + "\n\n"
+        data = read.imu
     result = allan_analysis(data, rate_hz, n_taus=n_taus, tau_range_s=tau_range_s, terms=terms)
-    text = format_table(result)
+    text = header + format_table(result)
     irregular = result.meta.get("n_irregular_intervals", 0)
     if irregular:
         text += (
