@@ -118,6 +118,14 @@ def test_edf_matches_allantools_simple():
             assert equivalent_dof(n, m, alpha) == pytest.approx(max(ref, 1.0), rel=1e-12)
     with pytest.raises(ValueError):
         equivalent_dof(n, 3, 5)
+    # a noise type per τ, for 1-D and 2-D input
+    y = np.random.default_rng(2).normal(size=(n, 2))
+    alphas = np.array([2, 0, -1, -2])
+    c1 = overlapping_adev(y[:, 0], 1.0, taus=[1, 10, 100, 1000], alpha=alphas)
+    c2 = overlapping_adev(y, 1.0, taus=[1, 10, 100, 1000], alpha=alphas)
+    ref = [equivalent_dof(n, m, a) for m, a in zip(c1.m, alphas, strict=True)]
+    np.testing.assert_allclose(c1.edf, ref, rtol=1e-15)
+    np.testing.assert_allclose(c2.edf, np.column_stack([ref, ref]), rtol=1e-15)
 
 
 def test_confidence_interval_quantiles_and_coverage():

@@ -277,7 +277,9 @@ def overlapping_adev(
     avar = ssq / (2.0 * n_terms[:, None] * tau[:, None] ** 2)
     adev = np.sqrt(avar)
     a = np.asarray(alpha)
-    if a.ndim == 1 and not one_d:
+    if a.ndim == 1:
+        if a.size != m.size:
+            raise ValueError(f"alpha has {a.size} values for {m.size} averaging times")
         a = a[:, None]
     edf = equivalent_dof(n, m[:, None], a) * np.ones_like(adev)
     lo, hi = _ci(adev, edf, confidence)
@@ -790,6 +792,7 @@ def plot(result: AllanResult, path: str | Path) -> Path:
     for row, sensor in enumerate(sensors):
         axp = fig.add_subplot(len(sensors), 1, row + 1)
         scale, unit = (_DEG * 3600.0, "°/h") if sensor == "gyro" else (1000.0 / G0_MPS2, "mg")
+        y_lo, y_hi = np.inf, 0.0
         for i, ax in enumerate(result.sensor_axes(sensor)):
             c = colours[i % 3]
             cur = ax.curve
@@ -798,15 +801,19 @@ def plot(result: AllanResult, path: str | Path) -> Path:
                 cur.tau_s, cur.adev * scale, yerr=yerr, fmt="o", ms=2.5, color=c, lw=0.6,
                 label=ax.name,
             )  # fmt: skip
+            y_lo = min(y_lo, float(np.min(cur.ci_low)) * scale)
+            y_hi = max(y_hi, float(np.max(cur.ci_high)) * scale)
             tt = np.geomspace(cur.tau_s[0], cur.tau_s[-1], 200)
             axp.plot(tt, ax.fit.model_adev(tt) * scale, "-", color=c, lw=1.2)
             parts = np.sqrt(ax.fit.term_avar(tt)) * scale
             for j, t in enumerate(TERMS):
                 if parts[:, j].max() > 0:
-                    axp.plot(tt, parts[:, j], ":", color=c, lw=0.8)
-                    if i == 0:
-                        k = int(np.argmax(parts[:, j] / np.maximum(ax.fit.model_adev(tt), 1e-300)))
-                        axp.annotate(t, (tt[k], parts[k, j]), fontsize=8, color="0.3")
+                    axp.plot(tt, parts[:, j], ":", color=c, lw=0.9)
+                    # label each asymptote where its term dominates the most
+                    k = int(np.argmax(parts[:, j] / (ax.fit.model_adev(tt) * scale)))
+                    axp.annotate(t, (tt[k], parts[k, j]), fontsize=7, color=c,
+                                 xytext=(2, 2), textcoords="offset points")  # fmt: skip
+        axp.set_ylim(y_lo / 3.0, y_hi * 3.0)
         axp.set_xscale("log")
         axp.set_yscale("log")
         axp.set_xlabel("τ (s)")
