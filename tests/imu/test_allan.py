@@ -207,7 +207,9 @@ def test_sim_white_and_flicker_bias_instability():
 
 
 def test_sim_arw_bias_instability_and_rrw_together():
-    # 2e6 samples at 10 Hz (55.6 h): white → flicker at τ ≈ 1 s, flicker → RRW at τ ≈ 300 s
+    # 2e6 samples at 10 Hz (55.6 h): white → flicker at τ ≈ 1 s, flicker → RRW at τ ≈ 300 s.
+    # Over seeds 100…119: N and B always within 2 %, K within 10 % for 17 of 20 (RMS 5.5 %): the
+    # RRW region has few degrees of freedom; the two-term simulations above are tighter (≤ 3.6 %).
     arw, bi, rrw, rate = 1e-3, 1.5e-3, 1e-4, 10.0
     y = simulate(2, 2_000_000, rate, arw=arw, bias_inst=bi, rrw=rrw)
     res = allan_analysis((np.column_stack([y, y, y]), None), rate)
