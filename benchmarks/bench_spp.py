@@ -14,8 +14,10 @@ Prints (best of N runs each, default 3; wall-clock times):
     run as the console script runs it, with cached byte code (as an installed package runs; the
     sources are compiled once into a temporary ``PYTHONPYCACHEPREFIX``) and with
     ``PYTHONDONTWRITEBYTECODE=1`` (a checkout without ``__pycache__``: every module of the
-    package compiled on each start); also interpreter start-up and the command's imports alone,
-    and which heavy modules (SciPy, Numba) the command imports;
+    package compiled on each start) and with ``OPENBLAS_NUM_THREADS=1`` (NumPy's BLAS threads
+    are started at import and cost time on a busy machine; the solver does not use them); also
+    interpreter start-up and the command's imports alone, and which heavy modules (SciPy,
+    Numba) the command imports;
 (b) ``rnx2rtkp -x 0 -k spp.conf -o out.pos rover.obs base.nav`` with the matching options
     (skipped with a message when ``rnx2rtkp`` is not installed);
 (c) the in-process split of tightnav: read obs, read nav, observables, solve, write;
@@ -165,9 +167,11 @@ def run(tmp: Path, runs: int) -> None:
     env_n = python_env(tmp, cached=False)
     rtk = shutil.which("rnx2rtkp")
     pos = tmp / "out.pos"
+    env_1 = dict(env_c, OPENBLAS_NUM_THREADS="1")
     cmds = [
         (cmd, env_c),
         (cmd, env_n),
+        (cmd, env_1),
         ([py, "-c", "pass"], env_c),
         ([py, "-c", "import numpy"], env_c),
         ([py, "-c", IMPORTS], env_c),
@@ -178,8 +182,8 @@ def run(tmp: Path, runs: int) -> None:
         cmds.append(([rtk, "-x", "0", "-k", str(conf), "-o", str(pos), str(OBS), str(NAV)], env_c))
     best_walls(cmds[:1], 1)  # compile the byte code once (an installed package has it)
     times = best_walls(cmds, runs)
-    t_cmd, t_cmd_nocache, t_start, t_numpy, t_imports = times[:5]
-    t_rtk = times[5] if rtk is not None else None
+    t_cmd, t_cmd_nocache, t_cmd_1thread, t_start, t_numpy, t_imports = times[:6]
+    t_rtk = times[6] if rtk is not None else None
     heavy = (
         subprocess.run(
             [py, "-c", HEAVY, "spp", str(OBS), str(NAV), "--out", str(tmp / "sol_h.csv")],
@@ -193,6 +197,8 @@ def run(tmp: Path, runs: int) -> None:
     print("(a) tightnav spp rover.obs base.nav --out sol.csv   (fresh interpreter)")
     print(f"    whole command, cached byte code:        {t_cmd * 1e3:7.1f} ms")
     print(f"    whole command, PYTHONDONTWRITEBYTECODE: {t_cmd_nocache * 1e3:7.1f} ms")
+    t1 = t_cmd_1thread * 1e3
+    print(f"    whole command, OPENBLAS_NUM_THREADS=1:  {t1:7.1f} ms  (cached byte code)")
     print(
         f"    of which: python start-up {t_start * 1e3:5.1f} ms, + numpy import "
         f"{(t_numpy - t_start) * 1e3:5.1f} ms, + tightnav imports "
