@@ -267,3 +267,28 @@ def test_ins_given_state_and_errors(tmp_path: Path, capsys) -> None:
         capsys,
     )
     _assert_clean_error(code, err, "outside the IMU data")
+
+
+def test_allan_command(tmp_path: Path, capsys) -> None:
+    """`tightnav allan` on white noise of known density: the table, JSON and plot."""
+    import json
+
+    from tightnav.imu.data import ImuData
+    from tightnav.imu.io import write_imu_csv
+
+    rng = np.random.default_rng(5)
+    n, rate = 200_000, 100.0
+    arw_deg_sqrt_h = 0.5  # N (rad/√s) = ARW·π/180/60; per-sample sd = N·√rate
+    sd = arw_deg_sqrt_h * np.pi / 180 / 60 * np.sqrt(rate)
+    t = 1357639200.0 + np.arange(1, n + 1) / rate
+    w = rng.normal(0.0, sd, (n, 3))
+    f = rng.normal(0.0, 1e-3, (n, 3)) + [0.0, 0.0, -9.8]
+    path = tmp_path / "imu.csv"
+    write_imu_csv(path, ImuData(t, w, f, nominal_dt_s=1 / rate), digits=12)
+    js = tmp_path / "allan.json"
+    code, out, _ = _run(["allan", str(path), "--json", str(js)], capsys)
+    assert code == 0
+    assert "Random Walk" in out and "Bias Instability" in out
+    d = json.loads(js.read_text())
+    arw = [d["axes"][f"gyro_{ax}"]["arw_deg_sqrt_h"] for ax in ("x", "y", "z")]
+    np.testing.assert_allclose(arw, arw_deg_sqrt_h, rtol=0.1)

@@ -248,6 +248,22 @@ def cmd_ins(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_allan(args: argparse.Namespace) -> int:
+    """Allan deviation and noise identification of every gyro and accelerometer axis."""
+    from .imu.allan import run_allan
+
+    if args.plot:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise ConfigError("--plot needs matplotlib: pip install 'tightnav[plot]'") from None
+    print(run_allan(args.imu, args.rate, json_path=args.json, plot_path=args.plot))
+    for p in (args.json, args.plot):
+        if p:
+            print(f"wrote {p}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tightnav`` command."""
     p = argparse.ArgumentParser(
@@ -343,6 +359,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="output rate (default 1 Hz; 0 = every IMU sample)",
     )
     ins.set_defaults(func=cmd_ins)
+
+    al = sub.add_parser(
+        "allan",
+        help="Allan deviation noise analysis of an IMU file",
+        description="Overlapping Allan deviation of every axis and a least-squares fit of "
+        "quantisation, random walk, bias instability, rate random walk and rate ramp; prints the "
+        "seed's table and the values to paste into a run configuration.",
+    )
+    al.add_argument("imu", help="IMU file (canonical IMU CSV or KF-GINS text; .gz allowed)")
+    al.add_argument(
+        "--rate", type=float, metavar="HZ", help="sample rate (default: from time tags)"
+    )
+    al.add_argument("--json", metavar="OUT.json", help="write the figures as JSON")
+    al.add_argument("--plot", metavar="OUT.png", help="log-log plot (needs matplotlib)")
+    al.set_defaults(func=cmd_allan)
 
     dm = sub.add_parser(
         "demo",
