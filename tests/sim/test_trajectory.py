@@ -135,7 +135,7 @@ def all_axes():
 
 def test_interpolant_derivatives_are_consistent(all_axes):
     tr, _ = all_axes
-    tau = tr.t_gps_s[:-1:7] - tr.t_gps_s[0] + 0.0037
+    tau = tr.t_rel_s[:-1:7] + 0.0037
     h = 1e-3  # all stencil points stay inside one node interval (polynomial pieces)
     r, v, a, C, w = tr.evaluate_rel(tau)
     ev = [tr.evaluate_rel(tau + k * h) for k in (-2, -1, 1, 2)]
@@ -148,8 +148,21 @@ def test_interpolant_derivatives_are_consistent(all_axes):
     assert np.abs(d5(1) - a).max() < 1e-10
     w_fd = log_so3(np.swapaxes(ev[1][3], -1, -2) @ ev[2][3]) / (2 * h)
     assert np.abs(w_fd - w).max() < 1e-6  # second-order difference: |w"| h^2 / 6
+    # smooth between nodes: the acceleration a quarter into each interval agrees with the cubic
+    # through the four neighbouring node accelerations (wiggles from inconsistent nodes, e.g.
+    # node times rounded to 0.2 us at 25 m/s, would show up here at 0.3 m/s^2; the floor is the
+    # 1e-9 m rounding of ECEF positions, ~4e-5 m/s^2)
+    i = np.arange(1, tr.n - 2)
+    aq = tr.evaluate_rel(tr.t_rel_s[i] + 0.0025)[2]
+    x = 0.25
+    lag = [-x * (x - 1) * (x - 2) / 6, (x + 1) * (x - 1) * (x - 2) / 2]
+    lag += [-(x + 1) * x * (x - 2) / 2, (x + 1) * x * (x - 1) / 6]
+    A = tr.a_eb_e
+    ai = lag[0] * A[i - 1] + lag[1] * A[i] + lag[2] * A[i + 1] + lag[3] * A[i + 2]
+    assert np.abs(aq - ai).max() < 5e-4
+    assert np.median(np.abs(aq - ai)) < 1e-4
     # exact at the nodes
-    r0, v0, a0, C0, w0 = tr.evaluate_rel(tr.t_gps_s[::97] - tr.t_gps_s[0])
+    r0, v0, a0, C0, w0 = tr.evaluate_rel(tr.t_rel_s[::97])
     assert np.abs(r0 - tr.r_eb_e[::97]).max() < 1e-8
     assert np.abs(C0 - tr.C_b_e[::97]).max() < 1e-14
     assert np.abs(w0 - tr.omega_eb_b[::97]).max() < 1e-14
@@ -253,7 +266,7 @@ def test_exact_imu_level_turn_physics():
 
 def test_quadrature_converged(all_axes):
     tr, imu = all_axes
-    sub = tr.resample(tr.t_gps_s[:2001])
+    sub = tr.resample(tr.t_rel_s[:2001])
     a = exact_imu(sub, 100.0)
     b = exact_imu(sub, 100.0, n_gauss=12)
     assert np.abs(a.dtheta_rad - b.dtheta_rad).max() < 1e-16
@@ -322,7 +335,7 @@ def test_spirent_pva_trajectory(shared_data):
     pos, _ = integrate_local(
         tr.r_eb_e[0], tr.v_eb_e[0], tr.C_b_e[0], imu.dtheta_rad, imu.dvel_mps, 0.01
     )
-    ref = tr.evaluate_rel(imu.t_gps_s - tr.t_gps_s[0])[0]
+    ref = tr.evaluate_rel(0.01 * np.arange(1, imu.n + 1))[0]
     err = np.linalg.norm(pos[1:] - ref, axis=1)
     print(f"Spirent PVA, 600 s: integrated back within {err.max():.2e} m")
     assert err.max() < 0.01

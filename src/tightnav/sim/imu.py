@@ -238,7 +238,7 @@ def simulate_from_config(
     truth_rate = float(ocfg.get("truth_rate_hz", 10.0))
     step = 1.0 / truth_rate
     n = int(np.floor(traj.duration_s / step + 1e-6))
-    truth = traj.resample(traj.t_gps_s[0] + step * np.arange(n + 1))
+    truth = traj.resample(step * np.arange(n + 1))
     truth_path = out / str(ocfg.get("truth_file", "truth.csv"))
     prov = make_provenance("simulate")
     prov["imu_error_model"] = model.name

@@ -34,6 +34,7 @@ say (``_deg``, ``_s``, ``_mps``). Body axes FRD; attitude w.r.t. local NED as Eu
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,20 +119,30 @@ def _matTvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
 class Trajectory:
     """Truth trajectory: nodes plus the Hermite interpolant between them (module docstring)."""
 
-    t_gps_s: np.ndarray  #: (N,) node times, GPS seconds, strictly increasing
+    t_gps_s: np.ndarray  #: (N,) node times, GPS seconds (rounded to ~0.2 µs by float64)
     r_eb_e: np.ndarray  #: (N, 3) ECEF position (m)
     v_eb_e: np.ndarray  #: (N, 3) ECEF velocity (m/s)
     a_eb_e: np.ndarray  #: (N, 3) ECEF acceleration dv_eb_e/dt (m/s²)
     C_b_e: np.ndarray  #: (N, 3, 3) body (FRD) to ECEF DCM
     omega_eb_b: np.ndarray  #: (N, 3) body angular rate w.r.t. ECEF, body axes (rad/s)
     meta: dict[str, str] = field(default_factory=dict)
+    #: (N,) exact node times in seconds since the first node (default ``t_gps_s − t_gps_s[0]``).
+    #: The interpolant uses these: absolute GPS seconds near 1.4e9 s carry ±0.12 µs of rounding,
+    #: which at 25 m/s is 3 µm of position and would put 0.3 m/s² wiggles into the acceleration
+    #: between 100 Hz nodes if the states were computed at the exact times.
+    t_rel_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t_gps_s = np.asarray(self.t_gps_s, dtype=np.float64)
         n = self.t_gps_s.shape[0]
         if n < 2:
             raise ValueError("a Trajectory needs at least two nodes")
-        if not np.all(np.diff(self.t_gps_s) > 0.0):
+        if self.t_rel_s is None:
+            self.t_rel_s = self.t_gps_s - self.t_gps_s[0]
+        self.t_rel_s = np.asarray(self.t_rel_s, dtype=np.float64)
+        if self.t_rel_s.shape != (n,) or self.t_rel_s[0] != 0.0:
+            raise ValueError("Trajectory.t_rel_s: shape (N,) starting at 0 expected")
+        if not np.all(np.diff(self.t_rel_s) > 0.0):
             raise ValueError("Trajectory node times must be strictly increasing")
         for name, shape in (
             ("r_eb_e", (n, 3)),
@@ -156,7 +167,7 @@ class Trajectory:
     @property
     def duration_s(self) -> float:
         """Time from the first to the last node (s)."""
-        return float(self.t_gps_s[-1] - self.t_gps_s[0])
+        return float(self.t_rel_s[-1])
 
     def llh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Latitude, longitude (rad) and ellipsoidal height (m) at the nodes."""
@@ -182,7 +193,7 @@ class Trajectory:
 
     def _coefficients(self) -> tuple[np.ndarray, ...]:
         if self._coef is None:
-            h = np.diff(self.t_gps_s)[:, None]
+            h = np.diff(self.t_rel_s)[:, None]
             dP = self.r_eb_e[1:] - self.r_eb_e[:-1]
             V0 = h * self.v_eb_e[:-1]
             V1 = h * self.v_eb_e[1:]
@@ -214,7 +225,7 @@ class Trajectory:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """As :meth:`evaluate`, with times ``tau_s`` in seconds since the first node."""
         t = np.atleast_1d(np.asarray(tau_s, dtype=np.float64))
-        tn = self.t_gps_s - self.t_gps_s[0]  # exact (Sterbenz)
+        tn = self.t_rel_s
         tol = 1e-9 * max(1.0, tn[-1])
         if t.size and (t.min() < -tol or t.max() > tn[-1] + tol):
             raise ValueError("evaluate: time outside the trajectory's span")
@@ -236,15 +247,18 @@ class Trajectory:
         w = _matvec(_jr(phi), dphi) / hh
         return r, v, a, C, w
 
-    def resample(self, t_gps_s: np.ndarray) -> Trajectory:
-        """A new trajectory with nodes at ``t_gps_s`` taken from this interpolant.
+    def resample(self, t_rel_s: np.ndarray) -> Trajectory:
+        """A new trajectory with nodes at ``t_rel_s`` (s since the first node, starting at 0)
+        taken from this interpolant.
 
         The new interpolant equals this one at the new nodes; between them the position is the
         same where the new nodes subdivide the old ones, the attitude differs at the 1e-12 rad
         level. Generate the IMU from the original trajectory for exactness.
         """
-        r, v, a, C, w = self.evaluate(t_gps_s)
-        return Trajectory(np.asarray(t_gps_s, float), r, v, a, C, w, dict(self.meta))
+        tau = np.asarray(t_rel_s, dtype=np.float64)
+        r, v, a, C, w = self.evaluate_rel(tau)
+        t = self.t_gps_s[0] + tau
+        return Trajectory(t, r, v, a, C, w, dict(self.meta), t_rel_s=tau)
 
     def kinematics(
         self, t_gps_s: np.ndarray | float
@@ -311,7 +325,7 @@ def exact_imu(
     if rate_hz <= 0.0:
         raise ValueError("rate_hz must be positive")
     dt = 1.0 / rate_hz
-    tn = traj.t_gps_s - traj.t_gps_s[0]  # relative node times (exact)
+    tn = traj.t_rel_s  # exact relative node times
     off = 0.0 if t_start_gps_s is None else float(t_start_gps_s) - float(traj.t_gps_s[0])
     n = int(np.floor((tn[-1] - off) / dt + 1e-6))
     if n < 1 or off < 0.0:
@@ -647,8 +661,9 @@ def build_trajectory(
     w_nb_b = _omega_nb_b(roll, pitch, droll, dpitch, dyaw)
     w_eb_b = w_nb_b + _matTvec(C_b_n, w_en_n)
     t = start.t_gps_s + tau[sel]
+    t_rel = tau[sel] - tau[0]
     meta = {"source": "tightnav.sim.build_trajectory", "node_rate_hz": repr(float(rate_hz))}
-    return Trajectory(t, r, v, a, C_n_e @ C_b_n, w_eb_b, meta)
+    return Trajectory(t, r, v, a, C_n_e @ C_b_n, w_eb_b, meta, t_rel_s=t_rel)
 
 
 def figure_eight(
@@ -679,7 +694,7 @@ def _node_rates(C: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def trajectory_from_solution(
     sol: object,
-    t_gps_s: np.ndarray | None = None,
+    t_rel_s: np.ndarray | None = None,
     position_knot_spacing_s: float | None = 10.0,
 ) -> Trajectory:
     """Trajectory through a truth :class:`tightnav.io.solution.Solution` with velocity and
@@ -695,22 +710,27 @@ def trajectory_from_solution(
     residual before and after (``max_position_residual_raw_m``, ``max_position_residual_m``)
     and the largest velocity change (``max_velocity_correction_mps``).
     Attitude nodes are the file's; body rates at them are centred rotation-vector differences.
-    Nodes are the file's epochs, or ``t_gps_s`` (must lie inside the file's span; the attitude
-    is then resampled from the file-rate SO(3) Hermite interpolant).
+    Nodes are the file's epochs, or ``t_rel_s`` (seconds since the first epoch, inside the
+    file's span; the attitude is then resampled from the file-rate SO(3) Hermite interpolant).
+    Relative times come from week and time-of-week differences, so they are exact.
     """
     from scipy.interpolate import CubicSpline
 
     from ..time import SECONDS_PER_WEEK
 
-    t_file = np.asarray(sol.gps_week, float) * SECONDS_PER_WEEK + np.asarray(sol.gps_tow_s, float)
+    week = np.asarray(sol.gps_week, dtype=np.int64)
+    tow = np.asarray(sol.gps_tow_s, dtype=np.float64)
+    t_file = week * SECONDS_PER_WEEK + tow
+    rel_file = (week - week[0]) * SECONDS_PER_WEEK + (tow - tow[0])
     if sol.v_eb_e is None or sol.rpy_rad is None:
         raise ValueError("trajectory_from_solution needs velocity and attitude")
-    keep = np.concatenate([[True], np.diff(t_file) > 0.0])
+    keep = np.concatenate([[True], np.diff(rel_file) > 0.0])
     t_file = t_file[keep]
+    rel_file = rel_file[keep]
     r_file = np.asarray(sol.r_eb_e)[keep]
     v_file = np.asarray(sol.v_eb_e)[keep]
     rpy = np.asarray(sol.rpy_rad)[keep]
-    tr = t_file - t_file[0]
+    tr = rel_file
     spl = CubicSpline(tr, v_file, axis=0, bc_type="not-a-knot")
     pos = spl.antiderivative()
     r_int = r_file[0] + pos(tr)
@@ -745,13 +765,12 @@ def trajectory_from_solution(
         "max_velocity_correction_mps": f"{dv_max:.3e}",
     }
     meta.update({k: str(v) for k, v in getattr(sol, "meta", {}).items() if k == "source_file"})
-    base = Trajectory(t_file, r_n, v_n, a_n, C_be_file, w_file, meta)
-    if t_gps_s is None:
+    base = Trajectory(t_file, r_n, v_n, a_n, C_be_file, w_file, meta, t_rel_s=tr)
+    if t_rel_s is None:
         return base
-    t = np.asarray(t_gps_s, dtype=np.float64)
-    tt = t - t_file[0]
+    tt = np.asarray(t_rel_s, dtype=np.float64)
     _, _, _, C, w = base.evaluate_rel(tt)
-    return Trajectory(t, *path(tt), C, w, meta)
+    return Trajectory(t_file[0] + tt, *path(tt), C, w, meta, t_rel_s=tt)
 
 
 def read_groves_profile(path: str | Path, t0_gps_s: float = DEFAULT_T0_GPS_S) -> object:
@@ -787,14 +806,15 @@ def read_groves_profile(path: str | Path, t0_gps_s: float = DEFAULT_T0_GPS_S) ->
     L, lam = np.deg2rad(a[:, 1]), np.deg2rad(a[:, 2])
     r = geodetic_to_ecef(L, lam, a[:, 3])
     v = _matTvec(C_e_n(L, lam), a[:, 4:7])
-    t = t0_gps_s + a[:, 0]
-    week = np.floor(t / SECONDS_PER_WEEK).astype(np.int64)
+    week0 = math.floor(t0_gps_s / SECONDS_PER_WEEK)
+    tow = (t0_gps_s - week0 * SECONDS_PER_WEEK) + a[:, 0]  # small numbers: exact differences
+    wk = np.floor(tow / SECONDS_PER_WEEK).astype(np.int64)
     return Solution(
-        gps_week=week,
-        gps_tow_s=t - week * SECONDS_PER_WEEK,
+        gps_week=week0 + wk,
+        gps_tow_s=tow - wk * SECONDS_PER_WEEK,
         r_eb_e=r,
         v_eb_e=v,
-        num_sats=np.full(len(t), -1),
+        num_sats=np.full(len(tow), -1),
         mode="truth",
         rpy_rad=np.deg2rad(a[:, 7:10]),
         meta={"source_file": str(p)},
@@ -829,7 +849,7 @@ def trajectory_from_file(
         return base
     dt = 1.0 / rate_hz
     n = int(np.floor(base.duration_s / dt + 1e-6))
-    return trajectory_from_solution(sol, base.t_gps_s[0] + dt * np.arange(n + 1))
+    return trajectory_from_solution(sol, dt * np.arange(n + 1))
 
 
 def _is_float(s: str) -> bool:
