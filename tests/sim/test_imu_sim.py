@@ -146,3 +146,35 @@ def test_config_errors(tmp_path):
         simulate_from_config(cfg, tmp_path)
     with pytest.raises(ConfigError, match="pva_file"):
         simulate_from_config({"trajectory": {"pva_file": "nope.csv"}}, tmp_path)
+
+
+def test_simulate_from_toml(tmp_path):
+    pytest.importorskip("tightnav.imu.io")
+    from tightnav.errors import InputFileError
+    from tightnav.sim.imu import simulate_from_toml
+
+    cfg = tmp_path / "sim.toml"
+    cfg.write_text(
+        """seed = 4
+[trajectory]
+rate_hz = 50
+segments = [
+  { type = "straight", duration_s = 4 },
+  { type = "climb", duration_s = 6, angle_deg = 3 },
+]
+[trajectory.start]
+lat_deg = 48.0
+lon_deg = 11.0
+height_m = 500.0
+speed_mps = 15.0
+[imu]
+preset = "navigation"
+"""
+    )
+    paths = simulate_from_toml(cfg, tmp_path / "o")
+    assert paths["imu"].exists() and paths["truth"].exists()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("seed = 1\n[trajectory\n")
+    with pytest.raises(InputFileError) as e:
+        simulate_from_toml(bad, tmp_path / "o2")
+    assert e.value.line == 2

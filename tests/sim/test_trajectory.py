@@ -99,6 +99,19 @@ def integrate_local(r0, v0, C0, dtheta, dvel, dt):
     return out, C
 
 
+def integrate_fast(tr, imu):
+    """Positions at the IMU time tags: the project's compiled run_ins when importable (fast),
+    else the test-local integrator."""
+    try:
+        from tightnav.ins.mechanization import run_ins
+    except ImportError:
+        return integrate_local(
+            tr.r_eb_e[0], tr.v_eb_e[0], tr.C_b_e[0], imu.dtheta_rad, imu.dvel_mps, 0.01
+        )[0]
+    out = run_ins(imu, tr.r_eb_e[0], tr.v_eb_e[0], tr.C_b_e[0], tr.t_gps_s[0], coning_sculling=True)
+    return out.r_eb_e
+
+
 # --- trajectories used below ---------------------------------------------------------------------
 
 START = Start(lat_deg=45.0, lon_deg=7.0, height_m=300.0, heading_deg=30.0)
@@ -332,9 +345,7 @@ def test_spirent_pva_trajectory(shared_data):
     dyaw = np.angle(np.exp(1j * (tr.rpy_rad()[:, 2] - sol.rpy_rad[:, 2])))
     assert np.abs(dyaw).max() < 1e-9
     imu = exact_imu(tr, 100.0)
-    pos, _ = integrate_local(
-        tr.r_eb_e[0], tr.v_eb_e[0], tr.C_b_e[0], imu.dtheta_rad, imu.dvel_mps, 0.01
-    )
+    pos = integrate_fast(tr, imu)
     ref = tr.evaluate_rel(0.01 * np.arange(1, imu.n + 1))[0]
     err = np.linalg.norm(pos[1:] - ref, axis=1)
     print(f"Spirent PVA, 600 s: integrated back within {err.max():.2e} m")
@@ -353,9 +364,7 @@ def test_groves_profile_trajectory(shared_data):
     v_n = np.einsum("nij,nj->ni", C_e_n(L, lam), tr.v_eb_e)
     assert np.abs(v_n - raw[:, 4:7]).max() < 1e-3
     imu = exact_imu(tr, 100.0)
-    pos, _ = integrate_local(
-        tr.r_eb_e[0], tr.v_eb_e[0], tr.C_b_e[0], imu.dtheta_rad, imu.dvel_mps, 0.01
-    )
+    pos = integrate_fast(tr, imu)
     err = np.linalg.norm(pos - tr.r_eb_e, axis=1)
     print(f"Groves profile 3 (aircraft, 418 s): integrated back within {err.max():.2e} m")
     assert err.max() < 0.01

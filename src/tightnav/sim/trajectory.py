@@ -19,9 +19,16 @@ them that is the truth between nodes:
 (the inverse of Groves' ECEF mechanization, with :func:`tightnav.earth.gravity_ecef`), over each
 IMU interval by Gauss–Legendre quadrature on every piece between node times and IMU edges. The
 increments ``dtheta = ∫ omega_ib_b dt`` and ``dvel = ∫ f_ib_b dt`` are the exact outputs of an
-ideal integrating IMU (the integrand is smooth on each piece; with the default 6 points the
-quadrature error is below 1e-15 rad and 1e-13 m/s per sample for vehicle dynamics, i.e. at the
-rounding level).
+ideal integrating IMU (physical increments, not coning-corrected rotation vectors).
+
+Accuracy (measured in the tests): the integrand is smooth on each piece, and 6 and 12 Gauss
+points agree to 1e-18 rad and 1e-16 m/s per sample; a strapdown integrator with two-sample
+coning/sculling compensation integrates 600 s of 100 Hz all-axes motion (banked circles,
+figure-eights, climbs, 3/2/1.5 deg attitude wobble) back to the nodes within 0.5 mm (without
+coning/sculling compensation the same record drifts by ~2.6 m: the wobble is real coning).
+The instantaneous kinematics between nodes (:meth:`Trajectory.kinematics`) carry a floor of
+~4e-5 m/s² of zero-mean wiggle from the 1e-9 m rounding of ECEF node positions; it averages out
+of the increments.
 
 Trajectories come from motion **segments** (:func:`build_trajectory` with :class:`Straight`,
 :class:`Turn`, :class:`Climb`, :class:`Accelerate`, :class:`Stop`, :class:`Static` and an optional
