@@ -376,3 +376,21 @@ def test_groves_profile_bad_line(tmp_path):
     with pytest.raises(InputFileError) as e:
         read_groves_profile(p)
     assert e.value.line == 2
+
+
+def test_coordinated_turn_has_no_side_force():
+    """Bank = atan(v psi_dot / g) to the right in a right turn: the specific force stays in the
+    body x-z plane (f_y ~ 0) and |f| = sqrt(g² + (v psi_dot)²)."""
+    spd, rate = 30.0, math.radians(5.0)
+    T, ramp = 40.0, 4.0
+    from tightnav.earth import gravity_ned
+
+    g = float(gravity_ned(math.radians(10.0), 0.0)[2])
+    bank = math.degrees(math.atan(spd * rate / g))
+    segs = [Turn(T, math.degrees(rate) * (T - ramp), bank_deg=bank, ramp_s=ramp)]
+    tr = build_trajectory(segs, Start(10.0, 20.0, 0.0, 0.0, spd), 100.0)
+    f = exact_imu(tr, 100.0).dvel_mps / 0.01
+    mid = slice(800, 3200)
+    assert np.abs(f[mid, 1]).max() < 1e-3  # Coriolis (2 Omega v ~ 4e-3 m/s², mostly vertical)
+    assert np.linalg.norm(f[mid], axis=1) == pytest.approx(math.hypot(g, spd * rate), abs=5e-3)
+    assert np.rad2deg(tr.rpy_rad()[2000, 0]) == pytest.approx(bank, abs=1e-9)
