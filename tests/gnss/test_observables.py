@@ -135,3 +135,18 @@ def test_spirent_record_against_simulator_truth(shared_data: Path, spirent_sat_d
     assert worst["pr"] < 1e-3
     assert worst["rr"] < 0.01  # Doppler printed to 1 mHz = 0.2 mm/s; (8.45) omits light-time rate
     assert worst["el"] < 0.005 and worst["az"] < 0.005
+
+
+def test_broadcast_variance_is_the_ura_of_the_ephemeris_used() -> None:
+    obs = read_obs(ROSE / "rover.obs")
+    nav = read_nav([ROSE / "RINEX_GN_Spirent.23N", ROSE / "RINEX_EN_Spirent.23L"])
+    gobs = build_observables(obs, nav, ObservableOptions(systems=("G", "E")))
+    from tightnav.gnss.ephemeris import select_ephemeris
+
+    k = 7
+    sl = gobs.rows(k)
+    idx = select_ephemeris(nav, list(gobs.sat[sl]), float(gobs.t_tx_gps_s[sl][0]))
+    for s, i, var in zip(gobs.sat[sl], idx, gobs.sv_var_m2[sl], strict=True):
+        acc = nav.kepler[s[0]].sv_accuracy_m[i]
+        assert var == pytest.approx(acc**2)
+    assert np.all(gobs.sv_var_m2 > 0)

@@ -197,6 +197,29 @@ def _carrier_frequency(system: str, sats: np.ndarray, obs: ObsData, nav: NavData
     return F_G1_BASE_HZ + k * F_G1_STEP_HZ
 
 
+#: Orbit/clock variance (m²) assumed for GLONASS, whose messages carry no accuracy in RINEX
+#: (RTKLIB's ERREPH_GLO = 5 m).
+GLONASS_EPH_VAR_M2 = 5.0**2
+
+
+def broadcast_variance(nav: NavData, sat: np.ndarray, eph_index: np.ndarray) -> np.ndarray:
+    """Variance (m²) of the broadcast orbit and clock per row: the URA (GPS, QZSS, BeiDou) or
+    SISA (Galileo) of the ephemeris used, squared; GLONASS gets :data:`GLONASS_EPH_VAR_M2`."""
+    var = np.zeros(sat.shape)
+    system = sat.astype("U1")
+    for s in np.unique(system):
+        rows = (system == s) & (eph_index >= 0)
+        if s == "R":
+            var[rows] = GLONASS_EPH_VAR_M2
+            continue
+        eph = nav.kepler.get(str(s))
+        if eph is None or not rows.any():
+            continue
+        acc = np.asarray(eph.sv_accuracy_m, dtype=np.float64)[eph_index[rows]]
+        var[rows] = np.where(np.isfinite(acc) & (acc > 0) & (acc < 1e3), acc, 0.0) ** 2
+    return var
+
+
 def build_observables(
     obs: ObsData, nav: NavData, options: ObservableOptions | None = None
 ) -> GnssObservables:
@@ -269,9 +292,7 @@ def build_observables(
     n_nofreq = int(np.count_nonzero(np.asarray(st.valid, dtype=bool) & ~np.isfinite(freq)))
     if n_nofreq:
         skipped["GLONASS without frequency channel"] = n_nofreq
-    sv_var = getattr(st, "sv_var_m2", None)
-    if sv_var is None:
-        sv_var = np.zeros(sat.shape)
+    sv_var = broadcast_variance(nav, sat, np.asarray(st.eph_index))
     counts = np.bincount(ep[keep], minlength=obs.n_epochs)
     start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     return GnssObservables(

@@ -13,11 +13,12 @@ pseudo-observation of the normal matrix and does not count as an unknown.
 
 Measurement variance (m²) of a pseudorange, after RTKLIB's error budget::
 
-    σ² = σ_code² · g(el) + σ_eph² + (0.5·I)² + (0.3 / (sin el + 0.1))² + σ_bias²
+    σ² = σ_code² · g(el) [+ σ_eph²] + (0.5·I)² + (0.3 / (sin el + 0.1))² + σ_bias²
 
 with ``g(el) = 1 + 1/sin²el`` for ``weighting="sin2"`` (RTKLIB's a² + b²/sin²el with a = b),
 the seed's rule ``g(el) = 1/(2 sin el)`` below 30° and 1 above for ``weighting="seed"``, and
-``g = 1`` for ``"equal"``; ``σ_eph`` from the broadcast URA/SISA, I the ionospheric delay, and
+``g = 1`` for ``"equal"``; ``σ_eph`` from the broadcast URA/SISA (only with
+``use_broadcast_accuracy``), I the ionospheric delay, and
 ``σ_bias`` = 0.3 m for code biases (GLONASS code variance × 1.5², as RTKLIB).
 
 Fault detection and exclusion: after convergence the weighted residual sum of squares is tested
@@ -120,6 +121,10 @@ class SppOptions:
     pseudorange_sd_m: float = 0.3
     doppler_sd_mps: float = 0.1
     code_bias_sd_m: float = 0.3
+    #: add the broadcast URA/SISA² to the variances (RTKLIB does). Off by default: on the
+    #: MatRTKLIB receiver data it raises the G+E+C+J horizontal RMS from 2.35 to 2.47 m (the
+    #: conservative Galileo SISA down-weights Galileo, whose broadcast orbits are the best)
+    use_broadcast_accuracy: bool = False
     fde: bool = True
     chi2_alpha: float = 1e-3
     max_exclusions: int = 3
@@ -425,6 +430,8 @@ def solve_spp(
     """
     opt = options or SppOptions()
     b = _make_batch(gobs, tuple(opt.observables.systems))
+    if not opt.use_broadcast_accuracy:
+        b.sv_var = np.zeros_like(b.sv_var)
     systems = clock_systems(tuple(opt.observables.systems))
     nsys = len(systems)
     E = b.valid.shape[0]
