@@ -227,3 +227,16 @@ def test_same_seed_same_output():
     c = apply(zeros_imu(1000), m, np.random.default_rng(43))
     assert np.array_equal(a.dtheta_rad, b.dtheta_rad) and np.array_equal(a.dvel_mps, b.dvel_mps)
     assert not np.array_equal(a.dtheta_rad, c.dtheta_rad)
+
+
+def test_gauss_markov_irregular_sampling():
+    """Jittered intervals take the per-sample recursion; the steady state is still sigma."""
+    rng = np.random.default_rng(8)
+    n = 200_000
+    dt = 0.01 * (1.0 + 0.05 * rng.uniform(-1, 1, n))
+    t = np.cumsum(dt)
+    imu = ImuData(t, dtheta_rad=np.zeros((n, 3)), dvel_mps=np.zeros((n, 3)), nominal_dt_s=dt[0])
+    model = ImuErrorModel(accel_bias_instability_mg=2.0, accel_bias_corr_time_s=2.0)
+    out = apply(imu, model, rng)
+    b = out.dvel_mps / imu.dt_s[:, None] / 9.80665e-3
+    assert np.std(b, axis=0) == pytest.approx(np.full(3, 2.0), rel=0.1)
