@@ -292,3 +292,71 @@ def test_allan_command(tmp_path: Path, capsys) -> None:
     d = json.loads(js.read_text())
     arw = [d["axes"][f"gyro_{ax}"]["arw_deg_sqrt_h"] for ax in ("x", "y", "z")]
     np.testing.assert_allclose(arw, arw_deg_sqrt_h, rtol=0.1)
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_simulate_example_then_spp_and_ins(tmp_path: Path, capsys) -> None:
+    """The shipped example simulation: its files feed `spp` and `ins` back, with errors
+    consistent with what was put in."""
+    code, out, _ = _run(
+        ["simulate", str(EXAMPLES / "simulate_drive.toml"), "--out", str(tmp_path)], capsys
+    )
+    assert code == 0, out
+    for name in ("truth.csv", "imu.csv", "gnss.obs"):
+        assert (tmp_path / name).exists()
+    sol = tmp_path / "spp.csv"
+    navs = [str(NAV_G), str(NAV_E)]
+    code, out, _ = _run(
+        [
+            "spp",
+            str(tmp_path / "gnss.obs"),
+            *navs,
+            "--systems",
+            "G,E",
+            "--out",
+            str(sol),
+            "--pseudorange-sd",
+            "3",
+        ],
+        capsys,
+    )
+    assert code == 0
+    import json
+
+    js = tmp_path / "e.json"
+    # the antenna is 1.3 m from the IMU (truth = IMU position): metre-level SPP errors
+    assert (
+        main(["evaluate", str(sol), "--truth", str(tmp_path / "truth.csv"), "--json", str(js)]) == 0
+    )
+    d = json.loads(js.read_text())
+    assert d["n_evaluated"] >= 590 and 0.5 < d["rms_h_m"] < 10.0
+    truth = read_solution_csv(tmp_path / "truth.csv")
+    r0 = truth.r_eb_e[0]
+    att = np.degrees(truth.rpy_rad[0])
+    code, out, _ = _run(
+        [
+            "ins",
+            str(tmp_path / "imu.csv"),
+            "--out",
+            str(tmp_path / "ins.csv"),
+            "--init-ecef",
+            ",".join(map(str, r0)),
+            "--init-att-deg",
+            ",".join(map(str, att)),
+        ],
+        capsys,
+    )
+    assert code == 0, out
+    ins = read_solution_csv(tmp_path / "ins.csv")
+    # industrial-MEMS preset, free inertial for 60 s at rest from the true state: the error
+    # budget 0.5·|b_a|·t² + g·|b_g,horizontal|·t³/6 + 0.5·g·(scale + misalignment)·t²
+    # (2 mg per axis, 50 °/h per axis, 500 ppm, 1 mrad) is about 210 m
+    t = 60.0
+    b_a = np.sqrt(3) * 2e-3 * 9.80665
+    b_g = np.sqrt(2) * np.radians(50.0) / 3600.0
+    budget = 0.5 * b_a * t**2 + 9.81 * b_g * t**3 / 6 + 0.5 * 9.81 * (5e-4 + 2e-3) * t**2
+    k = np.searchsorted(ins.t_gps_s, truth.t_gps_s[0] + t)
+    err = np.linalg.norm(ins.r_eb_e[k] - r0)
+    assert 0.1 * budget < err < budget

@@ -70,6 +70,14 @@ def _add_gnss_options(p: argparse.ArgumentParser) -> None:
         "seed = 1/(2 sin el) below 30°, equal",
     )
     p.add_argument(
+        "--pseudorange-sd",
+        type=float,
+        default=0.3,
+        metavar="M",
+        help="pseudorange standard deviation at zenith for weighting and the chi-square test "
+        "(default 0.3 m, RTKLIB's)",
+    )
+    p.add_argument(
         "--no-fde", action="store_true", help="no chi-square fault detection and exclusion"
     )
 
@@ -85,7 +93,12 @@ def _spp_options(args: argparse.Namespace):  # noqa: ANN202 - lazy import of the
         iono=args.iono,
         tropo=args.tropo,
     )
-    return SppOptions(observables=obs_opt, weighting=args.weighting, fde=not args.no_fde)
+    return SppOptions(
+        observables=obs_opt,
+        weighting=args.weighting,
+        fde=not args.no_fde,
+        pseudorange_sd_m=args.pseudorange_sd,
+    )
 
 
 def _report_skips(label: str, items: dict[str, int] | list[str]) -> None:
@@ -264,6 +277,18 @@ def cmd_allan(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Simulate a trajectory, its IMU and (optionally) its GNSS observations from a TOML file."""
+    from .sim.imu import simulate_from_toml
+
+    t0 = time.perf_counter()
+    paths = simulate_from_toml(args.config, args.out)
+    for kind, path in paths.items():
+        print(f"wrote {kind}: {path}")
+    print(f"simulation done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tightnav`` command."""
     p = argparse.ArgumentParser(
@@ -374,6 +399,17 @@ def build_parser() -> argparse.ArgumentParser:
     al.add_argument("--json", metavar="OUT.json", help="write the figures as JSON")
     al.add_argument("--plot", metavar="OUT.png", help="log-log plot (needs matplotlib)")
     al.set_defaults(func=cmd_allan)
+
+    sm = sub.add_parser(
+        "simulate",
+        help="simulate truth, IMU and GNSS files from a TOML description",
+        description="Reference trajectory (segments or a PVA file), IMU with an error model "
+        "(presets consumer-mems, industrial-mems, tactical, navigation) and optionally RINEX 3 "
+        "GNSS observations from broadcast ephemerides; see examples/simulate_drive.toml.",
+    )
+    sm.add_argument("config", help="simulation TOML file")
+    sm.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    sm.set_defaults(func=cmd_simulate)
 
     dm = sub.add_parser(
         "demo",

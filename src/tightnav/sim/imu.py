@@ -245,7 +245,53 @@ def simulate_from_config(
     prov["imu_error_model"] = model.name
     prov["seed"] = str(seed)
     write_solution_csv(truth_path, truth.to_solution("truth"), prov)
-    return {"imu": imu_path, "truth": truth_path}
+    paths = {"imu": imu_path, "truth": truth_path}
+    if "gnss" in config:
+        paths["obs"] = _simulate_gnss_from_config(_table(config, "gnss", ""), traj, out, base, seed)
+    return paths
+
+
+def _simulate_gnss_from_config(
+    gcfg: dict[str, Any], traj: Trajectory, out: Path, base: Path, seed: int
+) -> Path:
+    """The ``[gnss]`` table: ``nav`` (file or list, relative to the config), ``rate_hz``
+    (default 1), ``lever_arm_m`` (IMU → antenna, body FRD, default 0), ``obs_file`` (default
+    ``gnss.obs``); every other key is a :class:`~tightnav.sim.gnss.GnssSimConfig` field."""
+    import dataclasses
+
+    from ..gnss.rinex.nav import read_nav
+    from .gnss import GnssSimConfig, simulate_gnss, write_rinex
+
+    own = {"nav", "rate_hz", "lever_arm_m", "obs_file"}
+    fields = {f.name for f in dataclasses.fields(GnssSimConfig)}
+    for k in gcfg:
+        if k not in own | fields:
+            raise ConfigError(f"gnss: unknown key {k!r}")
+    if "nav" not in gcfg:
+        raise ConfigError("gnss: missing key 'nav' (broadcast navigation file(s))")
+    navs = gcfg["nav"] if isinstance(gcfg["nav"], list) else [gcfg["nav"]]
+    nav = read_nav([base / str(n) for n in navs])
+    kwargs: dict[str, Any] = {
+        k: (tuple(tuple(x) if isinstance(x, list) else x for x in v) if isinstance(v, list) else v)
+        for k, v in gcfg.items()
+        if k in fields
+    }
+    kwargs.setdefault("seed", seed)
+    try:
+        cfg = GnssSimConfig(**kwargs)
+    except TypeError as e:
+        raise ConfigError(f"gnss: {e}") from None
+    rate = float(gcfg.get("rate_hz", 1.0))
+    lever = np.asarray(gcfg.get("lever_arm_m", [0.0, 0.0, 0.0]), dtype=np.float64)
+    if lever.shape != (3,):
+        raise ConfigError("gnss.lever_arm_m: expected three numbers (body FRD, m)")
+    n = int(np.floor(traj.duration_s * rate + 1e-6))
+    tau = np.arange(n + 1) / rate
+    r, v, _, C_b_e, w_eb_b = traj.evaluate_rel(tau)
+    r_a = r + np.einsum("nij,j->ni", C_b_e, lever)
+    v_a = v + np.einsum("nij,nj->ni", C_b_e, np.cross(w_eb_b, lever))
+    sim = simulate_gnss(nav, traj.t_gps_s[0] + tau, r_a, v_a, cfg)
+    return write_rinex(out / str(gcfg.get("obs_file", "gnss.obs")), sim)
 
 
 def simulate_from_toml(path: str | Path, out_dir: str | Path) -> dict[str, Path]:
