@@ -1,0 +1,310 @@
+"""State layout, filter configuration and time propagation of the tightly coupled filter.
+
+The error-state vector (the seed's 17 states, Groves' ``TC_KF_Epoch``) with inter-system biases
+appended (0-based indices)::
+
+    0:3    ATT   attitude error δψ (rad), ECEF axes:  Ĉ_b^e = (I + [δψ×]) C_b^e
+    3:6    VEL   velocity error δv = v̂ − v (m/s), ECEF
+    6:9    POS   position error δr = r̂ − r (m), ECEF
+    9:12   BA    accelerometer bias correction (m/s²): b_a = b̂_a + x[BA]
+    12:15  BG    gyro bias correction (rad/s):          b_g = b̂_g + x[BG]
+    15     CLK   receiver clock offset c·dt_rx of the reference clock system (m), a total value
+    16     CLKD  receiver clock drift c·ddt_rx (m/s), a total value
+    17+i   ISB   inter-system bias of the (i+1)-th clock system w.r.t. the reference (m), total
+
+The clock systems are :func:`tightnav.gnss.spp.clock_systems` of the configured systems (QZSS
+shares the GPS clock); the first one is the reference and gets no ISB state. As in the seed the
+navigation and bias parts are *errors* that are fed back after every update (closed loop:
+``C ← (I − [δψ×]) C``, ``v ← v − δv``, ``r ← r − δr``, ``b ← b + x_b``) and are zero after it;
+the clock and ISB parts are the estimates themselves (``x⁻[CLK] = x⁺[CLK] + τ·x⁺[CLKD]``).
+
+Propagation (the seed's sections 6.1, 6.2, 6.4): the first-order transition matrix
+``Φ ≈ I + F τ`` with
+
+- ``Φ[ATT, ATT] = I − Ω_ie τ``, ``Φ[ATT, BG] = Ĉ_b^e τ``,
+- ``Φ[VEL, ATT] = −τ [Ĉ_b^e f̂_ib^b ×]`` (F21), ``Φ[VEL, VEL] = I − 2 Ω_ie τ``,
+  ``Φ[VEL, POS] = −τ · 2 ĝ / r_eS^e · r̂ᵀ / |r̂|`` (F23, gravity gradient with the geocentric
+  radius of the ellipsoid at the latitude), ``Φ[VEL, BA] = Ĉ_b^e τ``,
+- ``Φ[POS, VEL] = I τ``, ``Φ[CLK, CLKD] = τ``;
+
+the process noise ``Q' = diag(S_g τ I, S_a τ I, 0, S_ba τ I, S_bg τ I, S_φ τ, S_f τ, S_isb τ)``
+and the covariance propagation ``P⁻ = Φ (P⁺ + Q'/2) Φᵀ + Q'/2``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..earth import OMEGA_IE_SKEW, gravity_ecef
+from ..errors import ConfigError
+from ..frames import ecef_to_geodetic, geocentric_radius
+from ..imu.errors import (
+    accel_bias_psd_m2ps5,
+    accel_noise_psd_m2ps3,
+    accel_rrw_psd_m2ps5,
+    deg_h_to_radps,
+    gyro_bias_psd_rad2ps3,
+    gyro_noise_psd_rad2ps,
+    gyro_rrw_psd_rad2ps3,
+    mg_to_mps2,
+)
+from ..rotation import skew
+
+__all__ = [
+    "ATT",
+    "BA",
+    "BG",
+    "CLK",
+    "CLKD",
+    "ELEVATION_WEIGHTINGS",
+    "METHODS",
+    "N_BASE",
+    "POS",
+    "VEL",
+    "FilterConfig",
+    "initial_covariance",
+    "isb_index",
+    "n_states",
+    "propagate_covariance",
+    "psds_from_datasheet",
+    "q_prime",
+    "transition_matrix",
+]
+
+ATT = slice(0, 3)
+VEL = slice(3, 6)
+POS = slice(6, 9)
+BA = slice(9, 12)
+BG = slice(12, 15)
+CLK = 15
+CLKD = 16
+#: Number of states without inter-system biases (the seed's 17).
+N_BASE = 17
+
+METHODS = ("kf", "iae", "mls")
+ELEVATION_WEIGHTINGS = ("seed", "equal")
+
+
+def n_states(n_clock_systems: int) -> int:
+    """Number of states for ``n_clock_systems`` receiver clocks (one reference + ISBs)."""
+    return N_BASE + max(int(n_clock_systems) - 1, 0)
+
+
+def isb_index(i_system: int) -> int:
+    """State index of the inter-system bias of clock system ``i_system`` (≥ 1)."""
+    if i_system < 1:
+        raise ValueError("the reference clock system (index 0) has no ISB state")
+    return N_BASE + i_system - 1
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Options of the tightly coupled filter (SI units; names carry them).
+
+    Noise densities (PSDs) are those of the seed's ``TC_KF_config``; :func:`psds_from_datasheet`
+    converts datasheet values. Defaults are Groves' example values for a tactical-grade IMU and
+    a TCXO clock (``gyro_noise_psd`` = (0.02 deg/√h)², ``accel_noise_psd`` = (200 µg/√Hz)², …),
+    except that the measurement sigmas follow the issue (3 m, 0.1 m/s).
+    """
+
+    # process noise
+    gyro_noise_psd_rad2ps: float = (0.02 * math.pi / 180.0 / 60.0) ** 2
+    accel_noise_psd_m2ps3: float = (200e-6 * 9.80665) ** 2
+    accel_bias_psd_m2ps5: float = 1.0e-7
+    gyro_bias_psd_rad2ps3: float = 2.0e-12
+    clock_phase_psd_m2ps: float = 1.0
+    clock_freq_psd_m2ps3: float = 1.0
+    isb_psd_m2ps: float = 1.0e-4
+    # initial uncertainties (1 sigma)
+    init_att_sd_rad: tuple[float, float, float] = tuple(np.radians([1.0, 1.0, 1.0]))  # type: ignore[assignment]
+    init_vel_sd_mps: float = 0.1
+    init_pos_sd_m: float = 10.0
+    init_accel_bias_sd_mps2: float = 1000e-6 * 9.80665
+    init_gyro_bias_sd_radps: float = 10.0 * math.pi / 180.0 / 3600.0
+    init_clock_sd_m: float = 10.0
+    init_clock_drift_sd_mps: float = 0.1
+    init_isb_sd_m: float = 10.0
+    # measurements
+    pseudorange_sd_m: float = 3.0
+    range_rate_sd_mps: float = 0.1
+    elevation_weighting: str = "seed"  #: "seed": σ² · 1/(2 sin el) below 30°; "equal"
+    cn0_weighting: bool = False  #: σ² · 10^((cn0_ref − C/N0)/10) where C/N0 < cn0_ref
+    cn0_ref_dbhz: float = 45.0
+    use_range_rate: bool = True
+    #: lever arm from the IMU to the antenna, body FRD (m)
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # robust estimation
+    method: str = "kf"  #: "kf" | "iae" | "mls"
+    k0: float = 1.5  #: IGG-III: full weight up to k0 (standardised)
+    k1: float = 4.0  #: IGG-III: zero weight beyond k1
+    mls_iterations: int = 3
+    #: classic KF: reject a measurement whose z²/(HPHᵀ+R) exceeds this (χ²₁ quantile);
+    #: None = no gate (the seed's classic KF)
+    chi2_gate: float | None = None
+    # receiver clock jumps
+    clock_jump_repair: bool = True
+    #: a common pseudorange innovation larger than this (m) is a clock jump candidate
+    clock_jump_threshold_m: float = 1000.0
+    #: time between covariance propagations (s); the GNSS interval is cut into steps this long
+    propagation_interval_s: float = 0.1
+    coning_sculling: bool = True
+    systems: tuple[str, ...] = field(default=("G",))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "systems", tuple(self.systems))
+        object.__setattr__(
+            self,
+            "init_att_sd_rad",
+            tuple(float(x) for x in np.broadcast_to(self.init_att_sd_rad, 3)),
+        )
+        object.__setattr__(self, "lever_arm_m", tuple(float(x) for x in self.lever_arm_m))
+        if len(self.lever_arm_m) != 3:
+            raise ConfigError("lever_arm_m: expected 3 values (body FRD, m)")
+        if self.method not in METHODS:
+            raise ConfigError(f"method: {self.method!r} is not one of {', '.join(METHODS)}")
+        if self.elevation_weighting not in ELEVATION_WEIGHTINGS:
+            raise ConfigError(
+                f"elevation_weighting: {self.elevation_weighting!r} is not one of "
+                + ", ".join(ELEVATION_WEIGHTINGS)
+            )
+        if not 0.0 < self.k0 < self.k1:
+            raise ConfigError(f"k0 ({self.k0}) and k1 ({self.k1}) need 0 < k0 < k1")
+        if self.pseudorange_sd_m <= 0 or self.range_rate_sd_mps <= 0:
+            raise ConfigError("pseudorange_sd_m and range_rate_sd_mps must be positive")
+        if self.chi2_gate is not None and self.chi2_gate <= 0:
+            raise ConfigError("chi2_gate must be positive (or None)")
+        if self.propagation_interval_s <= 0:
+            raise ConfigError("propagation_interval_s must be positive")
+        for name in (
+            "gyro_noise_psd_rad2ps",
+            "accel_noise_psd_m2ps3",
+            "accel_bias_psd_m2ps5",
+            "gyro_bias_psd_rad2ps3",
+            "clock_phase_psd_m2ps",
+            "clock_freq_psd_m2ps3",
+            "isb_psd_m2ps",
+        ):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must not be negative")
+
+    @property
+    def lever_arm(self) -> np.ndarray:
+        """Lever arm IMU → antenna, body FRD (m), as an array."""
+        return np.array(self.lever_arm_m, dtype=np.float64)
+
+
+def psds_from_datasheet(
+    gyro_arw_deg_sqrt_h: float,
+    accel_vrw_mps_sqrt_h: float,
+    gyro_bias_instability_deg_h: float = 0.0,
+    accel_bias_instability_mg: float = 0.0,
+    bias_corr_time_s: float = 300.0,
+    gyro_rrw_deg_h_sqrt_h: float = 0.0,
+    accel_rrw_mps2_sqrt_h: float = 0.0,
+) -> dict[str, float]:
+    """Filter PSDs (the :class:`FilterConfig` field names) from datasheet values.
+
+    White noise from ARW/VRW; the bias random walks from the Gauss–Markov bias instability
+    (``2σ²/T`` with correlation time ``bias_corr_time_s``) plus the rate random walk.
+    """
+    return {
+        "gyro_noise_psd_rad2ps": float(gyro_noise_psd_rad2ps(gyro_arw_deg_sqrt_h)),
+        "accel_noise_psd_m2ps3": float(accel_noise_psd_m2ps3(accel_vrw_mps_sqrt_h)),
+        "gyro_bias_psd_rad2ps3": float(
+            gyro_bias_psd_rad2ps3(gyro_bias_instability_deg_h, bias_corr_time_s)
+            + gyro_rrw_psd_rad2ps3(gyro_rrw_deg_h_sqrt_h)
+        ),
+        "accel_bias_psd_m2ps5": float(
+            accel_bias_psd_m2ps5(accel_bias_instability_mg, bias_corr_time_s)
+            + accel_rrw_psd_m2ps5(accel_rrw_mps2_sqrt_h)
+        ),
+    }
+
+
+def bias_sd_si(gyro_bias_sd_deg_h: float, accel_bias_sd_mg: float) -> dict[str, float]:
+    """Initial bias sigmas in the :class:`FilterConfig` field names from deg/h and mg."""
+    return {
+        "init_gyro_bias_sd_radps": float(deg_h_to_radps(gyro_bias_sd_deg_h)),
+        "init_accel_bias_sd_mps2": float(mg_to_mps2(accel_bias_sd_mg)),
+    }
+
+
+def initial_covariance(config: FilterConfig, n_clock_systems: int) -> np.ndarray:
+    """Diagonal initial covariance P₀ from the configured sigmas."""
+    n = n_states(n_clock_systems)
+    sd = np.zeros(n)
+    sd[ATT] = config.init_att_sd_rad
+    sd[VEL] = config.init_vel_sd_mps
+    sd[POS] = config.init_pos_sd_m
+    sd[BA] = config.init_accel_bias_sd_mps2
+    sd[BG] = config.init_gyro_bias_sd_radps
+    sd[CLK] = config.init_clock_sd_m
+    sd[CLKD] = config.init_clock_drift_sd_mps
+    sd[N_BASE:] = config.init_isb_sd_m
+    return np.diag(sd**2)
+
+
+def transition_matrix(
+    tau_s: float,
+    C_b_e: np.ndarray,
+    f_ib_b: np.ndarray,
+    r_eb_e: np.ndarray,
+    n: int = N_BASE,
+) -> np.ndarray:
+    """The seed's first-order transition matrix Φ (n × n) over ``tau_s`` (s).
+
+    ``C_b_e`` (3, 3) and ``r_eb_e`` (m) are the estimates at the start of the interval,
+    ``f_ib_b`` (m/s², FRD) the bias-corrected specific force over it (module docstring).
+    """
+    r = np.asarray(r_eb_e, dtype=np.float64)
+    C = np.asarray(C_b_e, dtype=np.float64)
+    Phi = np.eye(n)
+    Ct = C * tau_s
+    Phi[ATT, ATT] -= OMEGA_IE_SKEW * tau_s
+    Phi[ATT, BG] = Ct
+    Phi[VEL, ATT] = -tau_s * skew(C @ np.asarray(f_ib_b, dtype=np.float64))
+    Phi[VEL, VEL] -= 2.0 * OMEGA_IE_SKEW * tau_s
+    L_b, _, _ = ecef_to_geodetic(r)
+    r_eS = float(geocentric_radius(L_b))
+    rn = math.sqrt(float(r @ r))
+    Phi[VEL, POS] = -tau_s * 2.0 * np.outer(gravity_ecef(r), r) / (r_eS * rn)
+    Phi[VEL, BA] = Ct
+    Phi[POS, VEL] = np.eye(3) * tau_s
+    Phi[CLK, CLKD] = tau_s
+    return Phi
+
+
+def q_prime(config: FilterConfig, tau_s: float, n: int = N_BASE) -> np.ndarray:
+    """The seed's process noise Q' (n × n, diagonal) over ``tau_s`` (s)."""
+    q = np.zeros(n)
+    q[ATT] = config.gyro_noise_psd_rad2ps * tau_s
+    q[VEL] = config.accel_noise_psd_m2ps3 * tau_s
+    q[BA] = config.accel_bias_psd_m2ps5 * tau_s
+    q[BG] = config.gyro_bias_psd_rad2ps3 * tau_s
+    q[CLK] = config.clock_phase_psd_m2ps * tau_s
+    q[CLKD] = config.clock_freq_psd_m2ps3 * tau_s
+    q[N_BASE:] = config.isb_psd_m2ps * tau_s
+    return np.diag(q)
+
+
+def propagate_covariance(P: np.ndarray, Phi: np.ndarray, Q_prime: np.ndarray) -> np.ndarray:
+    """``P⁻ = Φ (P + Q'/2) Φᵀ + Q'/2`` (the seed's 4.1), symmetrised."""
+    half = 0.5 * Q_prime
+    Pm = Phi @ (P + half) @ Phi.T + half
+    return 0.5 * (Pm + Pm.T)
+
+
+def propagate_clock(x: np.ndarray, tau_s: float) -> None:
+    """Clock part of the state prediction in place: ``clk += τ · drift`` (the seed's 6.3)."""
+    x[CLK] += tau_s * x[CLKD]
+
+
+def systems_order(systems: Sequence[str]) -> tuple[str, ...]:
+    """Clock systems in state order (reference first); QZSS shares the GPS clock."""
+    from ..gnss.spp import clock_systems
+
+    return clock_systems(tuple(systems))
