@@ -1,0 +1,151 @@
+"""TC measurement model: H against finite differences of the predicted pseudoranges and
+range rates (lever arm included), the lever-arm kinematics and the seed's R."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tightnav.constants import C_MPS
+from tightnav.frames import C_e_enu, geodetic_to_ecef
+from tightnav.fusion import states as st
+from tightnav.fusion.tc import (
+    KIND_PSEUDORANGE,
+    KIND_RANGE_RATE,
+    antenna_state,
+    elevation_gain,
+    tc_measurements,
+)
+from tightnav.gnss.observables import EpochMeasurements
+from tightnav.rotation import exp_so3, skew
+
+L_B, LAM_B = np.radians(48.78), np.radians(9.18)
+R0 = np.asarray(geodetic_to_ecef(L_B, LAM_B, 320.0), dtype=np.float64)
+C0 = exp_so3(np.array([0.1, -0.2, 2.0]))
+V0 = np.array([10.0, -15.0, 2.0])
+W0 = np.array([0.05, -0.1, 0.4])
+LEVER = np.array([1.2, -0.4, -1.5])
+
+
+def _epoch(n_sat: int = 6) -> EpochMeasurements:
+    rng = np.random.default_rng(5)
+    C = C_e_enu(L_B, LAM_B)
+    el = np.radians(rng.uniform(15, 80, n_sat))
+    az = rng.uniform(0, 2 * np.pi, n_sat)
+    u_enu = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=1)
+    r_sat = R0 + 2.2e7 * (u_enu @ C)
+    v_sat = rng.normal(0, 2000.0, (n_sat, 3))
+    z = np.zeros(n_sat)
+    return EpochMeasurements(
+        t_rx_gps_s=0.0,
+        sat=np.array([f"G{i + 1:02d}" for i in range(n_sat - 2)] + ["E01", "E02"]),
+        system=np.array(["G"] * (n_sat - 2) + ["E", "E"]),
+        pseudorange_m=z.copy(),
+        range_rate_mps=z.copy(),
+        r_ej_e=r_sat,
+        v_ej_e=v_sat,
+        dt_sv_s=z,
+        ddt_sv_sps=z,
+        el_rad=el,
+        az_rad=az,
+        cn0_dbhz=np.full(n_sat, 40.0),
+        iono_m=z,
+        tropo_m=z,
+        sv_var_m2=z,
+    )
+
+
+def _predict(meas, r, v, C, w, x, isb_col, cfg):
+    """Predicted pseudoranges and range rates (measurements set to 0: dz = −prediction)."""
+    ms = tc_measurements(meas, r, v, C, w, x, isb_col, cfg)
+    return -ms.dz, ms
+
+
+def test_H_matches_finite_differences_with_lever_arm() -> None:
+    meas = _epoch()
+    cfg = st.FilterConfig(lever_arm_m=tuple(LEVER), systems=("G", "E"))
+    n = st.n_states(2)
+    isb_col = np.where(meas.system == "E", st.isb_index(1), -1)
+    x0 = np.zeros(n)
+    x0[st.CLK], x0[st.CLKD], x0[17] = 3000.0, 50.0, 7.0
+    h0, ms = _predict(meas, R0, V0, C0, W0, x0, isb_col, cfg)
+    H = ms.H
+    assert ms.m == 2 * meas.n
+    steps = np.array([1e-3] * 3 + [1e-1] * 3 + [10.0] * 3 + [0.0] * 3 + [1e-3] * 3 + [1.0] * 3)
+    for j in range(n):
+        if steps[j] == 0.0:  # accelerometer biases do not enter the measurements
+            assert np.all(H[:, j] == 0.0)
+            continue
+
+        def truth(s: float, j=j):
+            x = np.zeros(n)
+            x[j] = s
+            r = R0 - x[st.POS]
+            v = V0 - x[st.VEL]
+            C = exp_so3(-x[st.ATT]) @ C0
+            w = W0 - x[st.BG]
+            xc = x0.copy()
+            xc[st.CLK :] += x[st.CLK :]
+            return _predict(meas, r, v, C, w, xc, isb_col, cfg)[0]
+
+        num = (truth(steps[j]) - truth(-steps[j])) / (2 * steps[j])
+        pr, rr = ms.kind == KIND_PSEUDORANGE, ms.kind == KIND_RANGE_RATE
+        # pseudorange rows exact to linearisation; range-rate rows neglect the position
+        # dependence of the line of sight (~|v_rel|/ρ ≈ 1e-4 per metre)
+        np.testing.assert_allclose(H[pr, j], num[pr], atol=1e-5, err_msg=f"pr col {j}")
+        tol = 5e-4 if j in range(0, 9) else 1e-5  # ATT moves the antenna too
+        np.testing.assert_allclose(H[rr, j], num[rr], atol=tol, err_msg=f"rr col {j}")
+    # the lever arm really enters: attitude columns are non-zero
+    assert np.abs(H[:, st.ATT]).max() > 0.5
+    assert np.all(H[: meas.n][meas.system == "E", 17] == 1.0)
+    assert np.all(H[: meas.n - 2, 17] == 0.0)
+
+
+def test_prediction_without_lever_arm_is_range_plus_clock() -> None:
+    meas = _epoch()
+    cfg = st.FilterConfig()
+    x = np.zeros(17)
+    x[st.CLK] = 100.0
+    h, ms = _predict(meas, R0, V0, C0, W0, x, np.full(meas.n, -1), cfg)
+    # exact Sagnac: rotate the satellite by ω τ
+    d = meas.r_ej_e - R0
+    rho0 = np.linalg.norm(d, axis=1)
+    th = 7.2921151467e-5 * rho0 / C_MPS
+    rs = meas.r_ej_e.copy()
+    rs[:, 0] = np.cos(th) * meas.r_ej_e[:, 0] + np.sin(th) * meas.r_ej_e[:, 1]
+    rs[:, 1] = -np.sin(th) * meas.r_ej_e[:, 0] + np.cos(th) * meas.r_ej_e[:, 1]
+    rho = np.linalg.norm(rs - R0, axis=1)
+    np.testing.assert_allclose(h[: meas.n], rho + 100.0, atol=1e-3)
+    assert np.abs(rho - rho0).max() > 1.0  # Sagnac is metres, so the check means something
+
+
+def test_antenna_state_lever_arm_kinematics() -> None:
+    r_a, v_a = antenna_state(R0, V0, C0, W0, LEVER)
+    np.testing.assert_allclose(r_a, R0 + C0 @ LEVER)
+    # numerical: antenna position over a short time with the body rotating at W0 (inertial)
+    om = 7.2921151467e-5
+    Cdot = C0 @ skew(W0) - skew(np.array([0, 0, om])) @ C0
+    v_num = V0 + Cdot @ LEVER
+    np.testing.assert_allclose(v_a, v_num, atol=1e-10)
+
+
+def test_seed_elevation_rule_in_R() -> None:
+    el = np.radians([10.0, 29.0, 30.0, 60.0])
+    g = elevation_gain(el)
+    np.testing.assert_allclose(
+        g, [1 / (2 * np.sin(np.radians(10))), 1 / (2 * np.sin(np.radians(29))), 1, 1]
+    )
+    meas = _epoch()
+    meas.el_rad = el[np.array([0, 1, 2, 3, 3, 0])]
+    cfg = st.FilterConfig(pseudorange_sd_m=2.0, range_rate_sd_mps=0.2)
+    _, ms = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
+    gs = elevation_gain(meas.el_rad)
+    np.testing.assert_allclose(np.diag(ms.R)[: meas.n], 4.0 * gs)
+    np.testing.assert_allclose(np.diag(ms.R)[meas.n :], 0.04 * gs**2)
+    cn = st.FilterConfig(cn0_weighting=True, cn0_ref_dbhz=45.0, elevation_weighting="equal")
+    _, ms2 = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cn)
+    np.testing.assert_allclose(np.diag(ms2.R)[: meas.n], 9.0 * 10**0.5)
+    # missing Doppler: no range-rate row
+    meas.range_rate_mps[2] = np.nan
+    _, ms3 = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
+    assert ms3.m == 2 * meas.n - 1
+    assert ms3.select(ms3.kind == KIND_PSEUDORANGE).m == meas.n
