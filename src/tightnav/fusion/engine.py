@@ -1,0 +1,555 @@
+"""The tightly coupled time loop: strapdown INS + pseudorange/range-rate Kalman filter.
+
+:func:`run_tc` (or :class:`TcFilter` step by step) processes an IMU record and a GNSS file's
+observables (:class:`tightnav.gnss.observables.GnssObservables`):
+
+1. **Initialisation** (:func:`initial_state_from_spp`): position, velocity and receiver
+   clock(s) from SPP at the first epoch with a valid solution and IMU data; the antenna position
+   is moved to the IMU by the lever arm; attitude given, or from a moving alignment (GNSS track
+   and levelled accelerometers) when the speed exceeds 2 m/s, else from a static alignment over
+   the IMU data before the start.
+2. **Prediction** to the next epoch: the IMU increments, corrected by the current bias estimates,
+   are integrated by :class:`tightnav.ins.mechanization.Strapdown` up to the signal reception
+   time ``t_tag − ĉlk/c`` (the straddling IMU sample is split there). The covariance is
+   propagated with the seed's Φ and Q' every ``propagation_interval_s`` (default 0.1 s; Φ from
+   the state at the start of each step and the mean specific force over it); the clock with its
+   drift.
+3. **Clock-jump repair** (the seed's ``Clock_Reset_Flag``): when the median pseudorange
+   innovation is larger than ``clock_jump_threshold_m`` and 6σ of its prediction, and the
+   innovations agree with it (median absolute deviation below a quarter of the threshold),
+   the receiver clock jumped (1 ms steering). The clock state is shifted by the median (rounded
+   to a whole number of c·1 ms when within the threshold of one), the repaired clock keeps its
+   covariance (the seed: "the residual clock error that has not been repaired is 0"), and the
+   measurements are re-predicted. The jump never reaches the position states.
+4. **Update** with the method of :class:`~tightnav.fusion.states.FilterConfig`: ``kf`` (optional
+   χ² gate), ``iae`` or ``mls`` (:mod:`tightnav.fusion.robust`), ``K = P Hᵀ (H P Hᵀ + R)⁻¹``,
+   ``x⁺ = x⁻ + K δz``, ``P⁺ = (I − K H) P⁻``. Any number of satellites (one is enough) updates.
+5. **Closed-loop correction** (the seed's 6.11): ``C ← (I − [δψ×]) C`` (re-orthonormalised),
+   ``v ← v − δv``, ``r ← r − δr``, biases ``+= x[BA], x[BG]``; navigation states reset to 0.
+
+Output (:class:`TcSolution`) per GNSS epoch, memory O(epochs): time, IMU position/velocity,
+antenna position, roll/pitch/yaw, biases, clock, drift, ISBs, ENU sigmas of position/velocity,
+NED attitude sigmas, satellites used and rejected, status; optionally the 9×9 navigation
+covariance per epoch (for consistency tests).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..constants import C_MPS
+from ..frames import C_e_enu, C_e_n, ecef_to_geodetic
+from ..gnss.observables import GnssObservables, ObservableOptions, correct_epoch
+from ..gnss.rinex.nav import NavData
+from ..gnss.spp import SppOptions, SppResult, solve_spp
+from ..imu.data import ImuData
+from ..ins.alignment import align_moving, align_static
+from ..ins.mechanization import Strapdown
+from ..rotation import dcm_to_euler321, euler321_to_dcm, orthonormalize, skew
+from . import robust
+from .states import (
+    ATT,
+    BA,
+    BG,
+    CLK,
+    CLKD,
+    N_BASE,
+    POS,
+    VEL,
+    FilterConfig,
+    initial_covariance,
+    isb_index,
+    n_states,
+    propagate_covariance,
+    q_prime,
+    systems_order,
+    transition_matrix,
+)
+from .tc import KIND_PSEUDORANGE, MeasurementSet, antenna_state, tc_measurements
+
+__all__ = [
+    "STATUS_IMU_END",
+    "STATUS_INS",
+    "STATUS_TC",
+    "InitialState",
+    "TcFilter",
+    "TcSolution",
+    "initial_state_from_spp",
+    "run_tc",
+]
+
+STATUS_TC = "tc"  #: updated with GNSS measurements
+STATUS_INS = "ins"  #: no usable measurement: INS only
+STATUS_IMU_END = "imu-end"  #: IMU data ended before the epoch (not output)
+
+#: One millisecond of receiver clock, in metres.
+MS_M = C_MPS * 1e-3
+
+
+@dataclass
+class InitialState:
+    """Filter start: time (GPS s), IMU position (m), velocity (m/s), attitude, clocks."""
+
+    t_gps_s: float
+    r_eb_e: np.ndarray
+    v_eb_e: np.ndarray
+    C_b_e: np.ndarray
+    clock_m: float = 0.0
+    clock_drift_mps: float = 0.0
+    isb_m: dict[str, float] = field(default_factory=dict)
+    accel_bias_mps2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gyro_bias_radps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    t_rx_gps_s: float | None = None  #: receiver tag of the start epoch (not re-processed)
+
+
+@dataclass
+class TcSolution:
+    """Per-epoch output of the filter (arrays of length E)."""
+
+    t_gps_s: np.ndarray  #: time of the state (signal reception time), GPS s
+    t_rx_gps_s: np.ndarray  #: receiver time tag of the epoch
+    r_eb_e: np.ndarray  #: (E, 3) IMU position (m)
+    v_eb_e: np.ndarray  #: (E, 3) IMU velocity (m/s)
+    r_ea_e: np.ndarray  #: (E, 3) antenna position (m)
+    rpy_rad: np.ndarray  #: (E, 3) roll, pitch, yaw w.r.t. NED
+    accel_bias_mps2: np.ndarray  #: (E, 3)
+    gyro_bias_radps: np.ndarray  #: (E, 3)
+    clock_m: np.ndarray  #: (E,) receiver clock of the reference system (m)
+    clock_drift_mps: np.ndarray  #: (E,)
+    isb_m: np.ndarray  #: (E, n_sys − 1) ISBs of the other clock systems (m)
+    sd_enu_m: np.ndarray  #: (E, 3) position sigmas east, north, up
+    sd_v_enu_mps: np.ndarray  #: (E, 3)
+    sd_att_ned_rad: np.ndarray  #: (E, 3) attitude-error sigmas about north, east, down
+    num_sats: np.ndarray  #: (E,) satellites with an accepted pseudorange
+    num_rejected: np.ndarray  #: (E,) measurement rows rejected (gate / zero weight)
+    status: np.ndarray  #: (E,) STATUS_TC or STATUS_INS
+    clock_systems: tuple[str, ...] = ()
+    clock_jumps: list[tuple[float, float]] = field(default_factory=list)  #: (t_rx, shift m)
+    P_nav: np.ndarray | None = None  #: (E, 9, 9) covariance of ATT, VEL, POS errors (ECEF)
+
+    @property
+    def n(self) -> int:
+        """Number of output epochs."""
+        return int(self.t_gps_s.shape[0])
+
+
+def initial_state_from_spp(
+    gobs: GnssObservables,
+    nav: NavData,
+    imu: ImuData,
+    config: FilterConfig,
+    options: ObservableOptions | None = None,
+    rpy_rad: np.ndarray | None = None,
+    spp: SppResult | None = None,
+    static_window_s: float = 60.0,
+) -> InitialState:
+    """Start state from SPP at the first epoch with a valid position and velocity inside the
+    IMU record (module docstring). ``rpy_rad``: attitude w.r.t. NED when known (rad)."""
+    opt = options or ObservableOptions(systems=config.systems)
+    res = spp if spp is not None else solve_spp(gobs, nav, SppOptions(observables=opt))
+    t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
+    ok = res.valid & np.all(np.isfinite(res.v_ea_e), axis=1) & (res.t_gps_s > t_imu0 + 1.0)
+    ok &= res.t_gps_s < imu.t_gps_s[-1]
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        raise ValueError("no epoch with a valid SPP position and velocity inside the IMU data")
+    k = int(idx[0])
+    t0 = float(res.t_gps_s[k])
+    r_a = np.asarray(res.r_ea_e[k], dtype=np.float64)
+    v_a = np.asarray(res.v_ea_e[k], dtype=np.float64)
+    L, lam, h = (float(a) for a in ecef_to_geodetic(r_a))
+    Cen = C_e_n(L, lam)
+    if rpy_rad is not None:
+        C_b_n = euler321_to_dcm(*np.asarray(rpy_rad, dtype=np.float64))
+    else:
+        v_n = Cen @ v_a
+        if math.hypot(v_n[0], v_n[1]) > 2.0:
+            win = (imu.t_gps_s > t0 - 1.0) & (imu.t_gps_s <= t0)
+            _, u = imu.increments()
+            f_mean = u[win].sum(axis=0) / imu.dt_s[win].sum()
+            C_b_n = euler321_to_dcm(*align_moving(f_mean, v_n))
+        else:
+            dur = min(static_window_s, t0 - t_imu0)
+            al = align_static(imu, L, h, t_start=t0 - dur, duration_s=dur)
+            C_b_n = al.C_b_n
+    C_b_e = Cen.T @ C_b_n
+    r_b = r_a - C_b_e @ config.lever_arm
+    systems = systems_order(config.systems)
+    isb = {
+        s: float(res.isb_m[s][k])
+        for s in systems[1:]
+        if s in res.isb_m and np.isfinite(res.isb_m[s][k])
+    }
+    return InitialState(
+        t_gps_s=t0,
+        r_eb_e=r_b,
+        v_eb_e=v_a,
+        C_b_e=C_b_e,
+        clock_m=float(res.clock_m[k]),
+        clock_drift_mps=float(res.clock_drift_mps[k]),
+        isb_m=isb,
+        t_rx_gps_s=float(res.t_rx_gps_s[k]),
+    )
+
+
+class TcFilter:
+    """The filter state and its steps (:meth:`predict_to`, :meth:`update_epoch`).
+
+    Holds the strapdown nominal state, the bias estimates, the state vector ``x`` (only clock,
+    drift and ISB non-zero between epochs) and the covariance ``P``.
+    """
+
+    def __init__(self, config: FilterConfig, init: InitialState, imu: ImuData) -> None:
+        self.config = config
+        self.systems = systems_order(config.systems)
+        self.n = n_states(len(self.systems))
+        self.sd = Strapdown(
+            init.r_eb_e,
+            init.v_eb_e,
+            init.C_b_e,
+            init.t_gps_s,
+            coning_sculling=config.coning_sculling,
+            precise=True,
+        )
+        self.b_a = np.array(init.accel_bias_mps2, dtype=np.float64)
+        self.b_g = np.array(init.gyro_bias_radps, dtype=np.float64)
+        self.x = np.zeros(self.n)
+        self.x[CLK] = init.clock_m
+        self.x[CLKD] = init.clock_drift_mps
+        for i, s in enumerate(self.systems[1:], start=1):
+            self.x[isb_index(i)] = init.isb_m.get(s, 0.0)
+        self.P = initial_covariance(config, len(self.systems))
+        self.imu = imu
+        a, u = imu.increments()
+        self._a = np.asarray(a, dtype=np.float64)
+        self._u = np.asarray(u, dtype=np.float64)
+        self._t = np.asarray(imu.t_gps_s, dtype=np.float64)
+        self._dt = np.asarray(imu.dt_s, dtype=np.float64)
+        self._isb_of = {s: isb_index(i) for i, s in enumerate(self.systems[1:], start=1)}
+        self._sys_map = {s: s for s in self.systems}
+        from ..gnss.spp import SHARED_CLOCK
+
+        for s, ref in SHARED_CLOCK.items():
+            if ref in self.systems and s not in self.systems:
+                self._sys_map[s] = ref
+        self.t_rx_last: float | None = init.t_rx_gps_s
+
+    # -- prediction ------------------------------------------------------------------------
+
+    @property
+    def t_gps_s(self) -> float:
+        """Time of the nominal state (GPS s)."""
+        return self.sd.t_gps_s
+
+    @property
+    def imu_end_gps_s(self) -> float:
+        """End of the IMU record (GPS s)."""
+        return float(self._t[-1])
+
+    def _corrected_imu(self, t_a: float, t_b: float) -> ImuData:
+        """Bias-corrected increments of the samples covering (t_a, t_b], plus the one before."""
+        i0 = int(np.searchsorted(self._t, t_a, side="right"))
+        i1 = int(np.searchsorted(self._t, t_b, side="left"))
+        lo = max(i0 - 1, 0)
+        hi = min(i1 + 1, self._t.shape[0])
+        d = self._dt[lo:hi, None]
+        return ImuData(
+            self._t[lo:hi],
+            dtheta_rad=self._a[lo:hi] - self.b_g * d,
+            dvel_mps=self._u[lo:hi] - self.b_a * d,
+            nominal_dt_s=self.imu.nominal_dt_s,
+        )
+
+    def _mean_rates(self, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
+        """Bias-corrected mean (f_ib_b, omega_ib_b) of the samples ending in (t_a, t_b]."""
+        i0 = int(np.searchsorted(self._t, t_a, side="right"))
+        i1 = int(np.searchsorted(self._t, t_b, side="right"))
+        i0 = min(i0, self._t.shape[0] - 1)
+        i1 = max(i1, i0 + 1)
+        T = float(self._dt[i0:i1].sum())
+        f = self._u[i0:i1].sum(axis=0) / T - self.b_a
+        w = self._a[i0:i1].sum(axis=0) / T - self.b_g
+        return f, w
+
+    def predict_to(self, t_end_gps_s: float) -> bool:
+        """Propagate the nominal state, clock and covariance to ``t_end_gps_s`` (GPS s).
+
+        Returns False (and stops at the end of the data) when the IMU record ends before.
+        """
+        t_end = float(t_end_gps_s)
+        if t_end <= self.sd.t_gps_s:
+            return True
+        imu = self._corrected_imu(self.sd.t_gps_s, t_end)
+        step = self.config.propagation_interval_s
+        while self.sd.t_gps_s < t_end - 1e-9:
+            t_a = self.sd.t_gps_s
+            t_b = min(t_a + step, t_end)
+            if t_end - t_b < 0.25 * step:
+                t_b = t_end
+            f_b, _ = self._mean_rates(t_a, t_b)
+            C0 = self.sd.C_b_e.copy()
+            r0 = self.sd.r_eb_e.copy()
+            self.sd.propagate_to(imu, t_b)
+            tau = self.sd.t_gps_s - t_a
+            if tau <= 0.0:
+                return False
+            Phi = transition_matrix(tau, C0, f_b, r0, self.n)
+            self.P = propagate_covariance(self.P, Phi, q_prime(self.config, tau, self.n))
+            self.x[CLK] += tau * self.x[CLKD]
+            if self.sd.t_gps_s < t_b - 1e-9:
+                return False
+        return True
+
+    # -- update ------------------------------------------------------------------------------
+
+    def isb_columns(self, system: np.ndarray) -> np.ndarray:
+        """ISB state index per satellite system letter (−1: reference clock system)."""
+        out = np.full(system.shape, -1, dtype=np.int64)
+        for s, col in self._isb_of.items():
+            out[system == s] = col
+        for s, ref in self._sys_map.items():
+            if s != ref and ref in self._isb_of:
+                out[system == s] = self._isb_of[ref]
+        return out
+
+    def measurements(self, meas: object, t_rx_gps_s: float) -> MeasurementSet:
+        """The TC measurement set for the current nominal state (reception time from the
+        current clock estimate)."""
+        _, w = self._mean_rates(self.sd.t_gps_s - 1e-6, self.sd.t_gps_s)
+        t_true = t_rx_gps_s - self.x[CLK] / C_MPS
+        return tc_measurements(
+            meas,  # type: ignore[arg-type]
+            self.sd.r_eb_e,
+            self.sd.v_eb_e,
+            self.sd.C_b_e,
+            w,
+            self.x,
+            self.isb_columns(meas.system),  # type: ignore[attr-defined]
+            self.config,
+            dt_s=self.sd.t_gps_s - t_true,
+        )
+
+    def repair_clock_jump(self, ms: MeasurementSet) -> float:
+        """Detect a receiver clock jump in the pseudorange innovations; shift the clock state.
+
+        Returns the shift applied (m), 0 when no jump was detected.
+        """
+        cfg = self.config
+        if not cfg.clock_jump_repair:
+            return 0.0
+        pr = ms.kind == KIND_PSEUDORANGE
+        if pr.sum() < 2:
+            return 0.0
+        dz = ms.dz[pr]
+        common = float(np.median(dz))
+        sig = math.sqrt(self.P[CLK, CLK] + float(np.median(np.diag(ms.R)[pr])))
+        if abs(common) <= max(cfg.clock_jump_threshold_m, 6.0 * sig):
+            return 0.0
+        spread = float(np.median(np.abs(dz - common)))
+        if spread > 0.25 * cfg.clock_jump_threshold_m:
+            return 0.0
+        n_ms = round(common / MS_M)
+        shift = (
+            n_ms * MS_M
+            if n_ms != 0 and abs(common - n_ms * MS_M) < cfg.clock_jump_threshold_m
+            else common
+        )
+        self.x[CLK] += shift
+        return shift
+
+    def _solve(self, ms: MeasurementSet, gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Kalman update of the prior (self.x, self.P) with R·gains; returns (x⁺, P⁺)."""
+        use = gains < robust.REJECTED_GAIN
+        H = ms.H[use]
+        dz = ms.dz[use]
+        R = np.diag(np.diag(ms.R)[use] * gains[use])
+        if H.shape[0] == 0:
+            return self.x.copy(), self.P.copy()
+        PHt = self.P @ H.T
+        S = H @ PHt + R
+        K = np.linalg.solve(S, PHt.T).T
+        x = self.x + K @ dz
+        IKH = np.eye(self.n) - K @ H
+        P = IKH @ self.P
+        return x, 0.5 * (P + P.T)
+
+    def update(self, ms: MeasurementSet) -> np.ndarray:
+        """Measurement update with the configured method; returns the accepted-row mask."""
+        cfg = self.config
+        m = ms.m
+        gains = np.ones(m)
+        if cfg.method == "kf":
+            if cfg.chi2_gate is not None:
+                ok = robust.chi2_gate(ms.dz, ms.H, self.P, ms.R, cfg.chi2_gate)
+                gains[~ok] = robust.REJECTED_GAIN
+            x, P = self._solve(ms, gains)
+        elif cfg.method == "iae":
+            gains = robust.iae_gain(ms.dz, ms.H, self.P, ms.R, cfg.k0, cfg.k1)
+            x, P = self._solve(ms, gains)
+        else:  # mls
+            x, P = self._solve(ms, gains)
+            for _ in range(cfg.mls_iterations):
+                use = gains < robust.REJECTED_GAIN
+                if use.sum() == 0:
+                    break
+                R_used = np.diag(np.diag(ms.R)[use] * gains[use])
+                v, _ = robust.mls_standardised_residuals(ms.dz[use], ms.H[use], self.P, R_used)
+                new = gains.copy()
+                new[use] = gains[use] * robust.igg3_gain(v, cfg.k0, cfg.k1)
+                new = np.minimum(new, robust.REJECTED_GAIN)
+                if np.allclose(new, gains):
+                    break
+                gains = new
+                x, P = self._solve(ms, gains)
+        self.x, self.P = x, P
+        self._feedback()
+        return gains < robust.REJECTED_GAIN
+
+    def _feedback(self) -> None:
+        """Closed-loop correction of the nominal state and biases; navigation errors → 0."""
+        x = self.x
+        C = (np.eye(3) - skew(x[ATT])) @ self.sd.C_b_e
+        self.sd.set_state(
+            r_eb_e=self.sd.r_eb_e - x[POS],
+            v_eb_e=self.sd.v_eb_e - x[VEL],
+            C_b_e=orthonormalize(C),
+        )
+        self.b_a = self.b_a + x[BA]
+        self.b_g = self.b_g + x[BG]
+        x[:CLK] = 0.0
+
+
+def _out_arrays(E: int, n_isb: int, store_cov: bool) -> dict[str, np.ndarray]:
+    nan3 = lambda: np.full((E, 3), np.nan)  # noqa: E731
+    d = {
+        "t_gps_s": np.full(E, np.nan),
+        "t_rx_gps_s": np.full(E, np.nan),
+        "r_eb_e": nan3(),
+        "v_eb_e": nan3(),
+        "r_ea_e": nan3(),
+        "rpy_rad": nan3(),
+        "accel_bias_mps2": nan3(),
+        "gyro_bias_radps": nan3(),
+        "clock_m": np.full(E, np.nan),
+        "clock_drift_mps": np.full(E, np.nan),
+        "isb_m": np.full((E, n_isb), np.nan),
+        "sd_enu_m": nan3(),
+        "sd_v_enu_mps": nan3(),
+        "sd_att_ned_rad": nan3(),
+        "num_sats": np.zeros(E, dtype=np.int64),
+        "num_rejected": np.zeros(E, dtype=np.int64),
+        "status": np.full(E, "", dtype="U8"),
+    }
+    if store_cov:
+        d["P_nav"] = np.full((E, 9, 9), np.nan)
+    return d
+
+
+def run_tc(
+    gobs: GnssObservables,
+    nav: NavData,
+    imu: ImuData,
+    config: FilterConfig,
+    init: InitialState | None = None,
+    options: ObservableOptions | None = None,
+    store_covariance: bool = False,
+) -> TcSolution:
+    """Tightly coupled GNSS/INS over the whole record (module docstring).
+
+    ``gobs``/``nav``: GNSS observables and navigation data; ``imu``: FRD IMU record in GPS time;
+    ``init``: start state (default :func:`initial_state_from_spp`); ``options``: the observable
+    options (elevation mask, atmosphere) used for the per-epoch corrections.
+    """
+    opt = options or ObservableOptions(systems=config.systems)
+    if init is None:
+        init = initial_state_from_spp(gobs, nav, imu, config, opt)
+    flt = TcFilter(config, init, imu)
+    t_tags = gobs.t_rx_gps_s
+    start = 0
+    if init.t_rx_gps_s is not None:
+        start = int(np.searchsorted(t_tags, init.t_rx_gps_s, side="right"))
+    else:
+        start = int(np.searchsorted(t_tags, init.t_gps_s, side="right"))
+    E = max(t_tags.shape[0] - start, 0)
+    n_isb = len(flt.systems) - 1
+    out = _out_arrays(E, n_isb, store_covariance)
+    jumps: list[tuple[float, float]] = []
+    t_prev_tag = init.t_rx_gps_s if init.t_rx_gps_s is not None else init.t_gps_s
+    j = 0
+    for k in range(start, t_tags.shape[0]):
+        t_tag = float(t_tags[k])
+        clk_pred = flt.x[CLK] + flt.x[CLKD] * (t_tag - t_prev_tag)
+        t_target = t_tag - clk_pred / C_MPS
+        if t_target > flt.imu_end_gps_s:
+            break
+        if not flt.predict_to(t_target):
+            break
+        t_prev_tag = t_tag
+        n_used = 0
+        n_rej = 0
+        status = STATUS_INS
+        if gobs.epoch_start[k + 1] > gobs.epoch_start[k]:
+            _, w = flt._mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
+            r_a, _ = antenna_state(flt.sd.r_eb_e, flt.sd.v_eb_e, flt.sd.C_b_e, w, config.lever_arm)
+            meas = correct_epoch(gobs, k, nav, r_a, opt)
+            if meas.n > 0:
+                ms = flt.measurements(meas, t_tag)
+                shift = flt.repair_clock_jump(ms)
+                if shift != 0.0:
+                    jumps.append((t_tag, shift))
+                    ms = flt.measurements(meas, t_tag)
+                ok = flt.update(ms)
+                pr_ok = ok & (ms.kind == KIND_PSEUDORANGE)
+                n_used = int(np.unique(ms.sat[pr_ok]).size)
+                n_rej = int((~ok).sum())
+                status = STATUS_TC if ok.any() else STATUS_INS
+        _store(out, j, flt, t_tag, n_used, n_rej, status, store_covariance)
+        j += 1
+    sol = {k: v[:j] for k, v in out.items()}
+    return TcSolution(
+        **sol,  # type: ignore[arg-type]
+        clock_systems=flt.systems,
+        clock_jumps=jumps,
+    )
+
+
+def _store(
+    out: dict[str, np.ndarray],
+    j: int,
+    flt: TcFilter,
+    t_tag: float,
+    n_used: int,
+    n_rej: int,
+    status: str,
+    store_cov: bool,
+) -> None:
+    sd = flt.sd
+    r, v, C = sd.r_eb_e, sd.v_eb_e, sd.C_b_e
+    L, lam, _ = (float(a) for a in ecef_to_geodetic(r))
+    Cen = C_e_n(L, lam)
+    Cenu = C_e_enu(L, lam)
+    _, w = flt._mean_rates(sd.t_gps_s - 1e-6, sd.t_gps_s)
+    r_a, _ = antenna_state(r, v, C, w, flt.config.lever_arm)
+    out["t_gps_s"][j] = sd.t_gps_s
+    out["t_rx_gps_s"][j] = t_tag
+    out["r_eb_e"][j] = r
+    out["v_eb_e"][j] = v
+    out["r_ea_e"][j] = r_a
+    out["rpy_rad"][j] = dcm_to_euler321(Cen @ C)
+    out["accel_bias_mps2"][j] = flt.b_a
+    out["gyro_bias_radps"][j] = flt.b_g
+    out["clock_m"][j] = flt.x[CLK]
+    out["clock_drift_mps"][j] = flt.x[CLKD]
+    out["isb_m"][j] = flt.x[N_BASE:]
+    P = flt.P
+    out["sd_enu_m"][j] = np.sqrt(np.diag(Cenu @ P[POS, POS] @ Cenu.T))
+    out["sd_v_enu_mps"][j] = np.sqrt(np.diag(Cenu @ P[VEL, VEL] @ Cenu.T))
+    out["sd_att_ned_rad"][j] = np.sqrt(np.diag(Cen @ P[ATT, ATT] @ Cen.T))
+    out["num_sats"][j] = n_used
+    out["num_rejected"][j] = n_rej
+    out["status"][j] = status
+    if store_cov:
+        out["P_nav"][j] = P[:9, :9]

@@ -1,0 +1,267 @@
+"""End-to-end tightly coupled runs on simulated data (exact truth).
+
+A 5-minute drive (turns, bank, speed changes, 15–20 m/s) near Stuttgart on the real Spirent
+broadcast ephemerides (GPS + Galileo, 2023-01-08 10:00 GPS), an industrial-MEMS IMU at 100 Hz
+(:func:`tightnav.sim.imu.simulate_imu`), a 1.2 m lever arm, 1 Hz GNSS with 3 m pseudorange and
+0.1 m/s range-rate noise written to RINEX and read back. Asserted:
+
+- TC horizontal RMS well below SPP's on the same data (measured ≈ 0.2 × SPP);
+- consistency where the filter models the IMU errors (biases and noise; the preset's scale
+  factors and misalignments removed): NEES of position, velocity and attitude near their 3
+  degrees of freedom and rarely above χ²₃(0.999);
+- 5 % outliers of 20–100 m: IAE and M-LS halve the classic KF's maximum error and stay within
+  20 % of the clean RMS;
+- 1 ms receiver clock jumps: detected, repaired, no visible jump in the trajectory;
+- 60 s with only 2 satellites: the TC solution keeps updating and stays within 10 m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav.constants import C_MPS
+from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
+from tightnav.fusion.engine import STATUS_TC, initial_state_from_spp, run_tc
+from tightnav.fusion.states import FilterConfig
+from tightnav.gnss.observables import ObservableOptions, build_observables
+from tightnav.gnss.rinex.nav import read_nav
+from tightnav.gnss.rinex.obs import read_obs
+from tightnav.gnss.spp import SppOptions, solve_spp
+from tightnav.imu.errors import filter_psds, preset
+from tightnav.rotation import euler321_to_dcm, log_so3
+from tightnav.sim.gnss import GnssSimConfig, Outage, simulate_gnss, write_rinex
+from tightnav.sim.imu import simulate_imu
+from tightnav.sim.trajectory import Accelerate, Start, Straight, Turn, build_trajectory
+from tightnav.time import calendar_to_gps_seconds
+
+SAMPLE = (
+    Path(__file__).resolve().parents[2] / "src" / "tightnav" / "data" / "sample" / "spirent_rose"
+)
+T0 = float(calendar_to_gps_seconds(2023, 1, 8, 10, 0, 0.0))
+LEVER = np.array([0.5, 0.2, -1.0])
+SYSTEMS = ("G", "E")
+OO = ObservableOptions(systems=SYSTEMS)
+CHI2_3_999 = 16.266
+
+
+@cache
+def _nav():
+    return read_nav([SAMPLE / "RINEX_GN_Spirent.23N", SAMPLE / "RINEX_EN_Spirent.23L"])
+
+
+@cache
+def _trajectory():
+    segs = [
+        Straight(40),
+        Turn(20, 90, bank_deg=5),
+        Straight(40),
+        Accelerate(10, 5),
+        Turn(30, -180, bank_deg=-5),
+        Straight(60),
+        Turn(20, 90),
+        Straight(40),
+        Accelerate(10, -5),
+        Straight(30),
+    ]
+    start = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=T0)
+    return build_trajectory(segs, start, rate_hz=100.0)
+
+
+def _model(full: bool):
+    m = preset("industrial-mems")
+    if full:
+        return m
+    return replace(
+        m,
+        gyro_scale_ppm=0.0,
+        accel_scale_ppm=0.0,
+        gyro_misalignment_rad=0.0,
+        accel_misalignment_rad=0.0,
+    )
+
+
+@cache
+def _imu(full: bool):
+    return simulate_imu(_trajectory(), _model(full), seed=3, rate_hz=100.0)
+
+
+@cache
+def _gnss(outliers: float = 0.0, jumps: bool = False, outage: bool = False):
+    """Simulated RINEX read back: (gobs, spp, sim)."""
+    import tempfile
+
+    traj = _trajectory()
+    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
+    r, v, _, C, w = traj.evaluate(tg)
+    r_a = r + np.einsum("nij,j->ni", C, LEVER)
+    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
+    cfg = GnssSimConfig(
+        systems=SYSTEMS,
+        pseudorange_sd_m=3.0,
+        doppler_sd_mps=0.1,
+        noise_elevation_model="none",
+        carrier_phase=False,
+        outlier_fraction=outliers,
+        clock_jumps=((T0 + 100.0, 1e-3), (T0 + 200.5, -1e-3)) if jumps else (),
+        outages=(Outage(T0 + 150.0, T0 + 209.0, 2),) if outage else (),
+        seed=4,
+    )
+    sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
+    with tempfile.TemporaryDirectory() as d:
+        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
+    gobs = build_observables(obs, _nav(), OO)
+    spp = solve_spp(gobs, _nav(), SppOptions(observables=OO, weighting="equal"))
+    return gobs, spp, sim
+
+
+def _config(method: str = "kf", **kw) -> FilterConfig:
+    psd = filter_psds(_model(False))
+    base = dict(
+        gyro_noise_psd_rad2ps=float(psd["gyro_noise_psd_rad2ps"][0]),
+        accel_noise_psd_m2ps3=float(psd["accel_noise_psd_m2ps3"][0]),
+        gyro_bias_psd_rad2ps3=float(psd["gyro_bias_psd_rad2ps3"][0]),
+        accel_bias_psd_m2ps5=float(psd["accel_bias_psd_m2ps5"][0]),
+        init_gyro_bias_sd_radps=np.radians(100.0 / 3600.0),
+        init_accel_bias_sd_mps2=5e-3 * 9.80665,
+        init_att_sd_rad=(np.radians(1.0), np.radians(1.0), np.radians(2.0)),
+        init_pos_sd_m=5.0,
+        init_vel_sd_mps=0.2,
+        clock_phase_psd_m2ps=0.1,
+        clock_freq_psd_m2ps3=0.1,
+        pseudorange_sd_m=3.0,
+        range_rate_sd_mps=0.1,
+        elevation_weighting="equal",
+        lever_arm_m=tuple(LEVER),
+        systems=SYSTEMS,
+        method=method,
+    )
+    base.update(kw)
+    return FilterConfig(**base)
+
+
+@cache
+def _run(method: str = "kf", full: bool = False, **gnss_kw):
+    gobs, _, _ = _gnss(**gnss_kw)
+    return run_tc(gobs, _nav(), _imu(full), _config(method), options=OO, store_covariance=True)
+
+
+def _enu():
+    r0 = _trajectory().r_eb_e[0]
+    L, lam, _ = ecef_to_geodetic(r0)
+    return C_e_enu(L, lam)
+
+
+def _errors(sol):
+    """ECEF position, velocity, attitude errors (estimate − truth) at the solution times."""
+    rt, vt, _, Ct, _ = _trajectory().evaluate(sol.t_gps_s)
+    L, lam, _ = ecef_to_geodetic(sol.r_eb_e)
+    C_est = np.swapaxes(C_e_n(L, lam), 1, 2) @ euler321_to_dcm(*sol.rpy_rad.T)
+    e_att = log_so3(C_est @ np.swapaxes(Ct, 1, 2))
+    return sol.r_eb_e - rt, sol.v_eb_e - vt, e_att
+
+
+def _horizontal(e_pos):
+    e = e_pos @ _enu().T
+    return np.hypot(e[:, 0], e[:, 1])
+
+
+def _spp_horizontal(**gnss_kw):
+    _, spp, sim = _gnss(**gnss_kw)
+    ok = spp.valid
+    return _horizontal(spp.r_ea_e[ok] - sim.r_ea_e[ok])
+
+
+def _rms(x):
+    return float(np.sqrt(np.mean(x**2)))
+
+
+def test_initial_state_from_spp_moving_alignment() -> None:
+    gobs, spp, _ = _gnss()
+    init = initial_state_from_spp(gobs, _nav(), _imu(False), _config(), OO, spp=spp)
+    rt, vt, _, Ct, _ = _trajectory().evaluate(init.t_gps_s)
+    assert np.linalg.norm(init.r_eb_e - rt[0]) < 15.0
+    assert np.linalg.norm(init.v_eb_e - vt[0]) < 1.0
+    # moving alignment: heading from the GNSS track, tilt from the accelerometers
+    assert np.degrees(np.linalg.norm(log_so3(init.C_b_e @ Ct[0].T))) < 3.0
+    assert init.clock_m == pytest.approx(float(spp.clock_m[0]))
+
+
+def test_tc_beats_spp_and_is_consistent() -> None:
+    sol = _run("kf")
+    assert np.all(sol.status == STATUS_TC) and sol.n > 290
+    e_pos, e_vel, e_att = _errors(sol)
+    h_tc = _rms(_horizontal(e_pos))
+    h_spp = _rms(_spp_horizontal())
+    assert h_tc < 0.4 * h_spp, (h_tc, h_spp)  # measured 0.52 m vs 2.66 m
+    # NEES after the first 30 s (attitude converging)
+    skip = slice(30, None)
+    for err, blk in ((e_pos, slice(6, 9)), (e_vel, slice(3, 6)), (e_att, slice(0, 3))):
+        P = sol.P_nav[skip, blk, blk]
+        e = err[skip]
+        nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(P), e)
+        assert 1.0 < nees.mean() < 7.0, (blk, nees.mean())  # measured 2.5, 3.1, 5.0
+        assert np.mean(nees > CHI2_3_999) < 0.05
+    # stated sigmas: horizontal position errors within 3σ almost always
+    e = e_pos @ _enu().T
+    assert np.mean(np.abs(e[:, :2]) < 3 * sol.sd_enu_m[:, :2]) > 0.95
+    # gyro biases estimated to well within the 50 deg/h turn-on bias
+    b_deg_h = np.degrees(sol.gyro_bias_radps[-1]) * 3600.0
+    np.testing.assert_allclose(b_deg_h, [50.0, -50.0, 50.0], atol=15.0)
+
+
+def test_tc_with_full_mems_error_model() -> None:
+    """Scale factors and misalignments unmodelled: still far better than SPP."""
+    sol = _run("kf", full=True)
+    e_pos, _, e_att = _errors(sol)
+    assert _rms(_horizontal(e_pos)) < 0.4 * _rms(_spp_horizontal())
+    assert np.degrees(np.abs(e_att[30:]).max()) < 1.5
+
+
+def test_robust_methods_cut_outliers() -> None:
+    clean = {m: _rms(_horizontal(_errors(_run(m))[0])) for m in ("kf", "iae", "mls")}
+    h = {m: _horizontal(_errors(_run(m, outliers=0.05))[0]) for m in ("kf", "iae", "mls")}
+    _, _, sim = _gnss(outliers=0.05)
+    assert np.count_nonzero(sim.outlier_m) > 100
+    for m in ("iae", "mls"):
+        assert h[m].max() < 0.5 * h["kf"].max(), (m, h[m].max(), h["kf"].max())
+        assert _rms(h[m]) < 1.2 * clean["kf"], (m, _rms(h[m]), clean)
+    # the rejected rows are counted
+    assert _run("iae", outliers=0.05).num_rejected.sum() > 100
+
+
+def test_chi2_gate_rejects_outliers_in_classic_kf() -> None:
+    gobs, _, _ = _gnss(outliers=0.05)
+    sol = run_tc(gobs, _nav(), _imu(False), _config("kf", chi2_gate=16.0), options=OO)
+    h = _horizontal(_errors(sol)[0])
+    h_kf = _horizontal(_errors(_run("kf", outliers=0.05))[0])
+    assert h.max() < 0.6 * h_kf.max()
+    assert sol.num_rejected.sum() > 100
+
+
+def test_clock_jumps_are_repaired() -> None:
+    sol = _run("kf", jumps=True)
+    ref = _run("kf")
+    assert len(sol.clock_jumps) == 2
+    np.testing.assert_allclose(
+        [s for _, s in sol.clock_jumps], [C_MPS * 1e-3, -C_MPS * 1e-3], rtol=0, atol=1e-6
+    )
+    # the trajectory does not see the jumps: same as the run without them
+    d = _horizontal(sol.r_eb_e - ref.r_eb_e)
+    assert d.max() < 0.05, d.max()
+    # and the clock estimate follows the simulated clock (1 ms steps included)
+    _, _, sim = _gnss(jumps=True)
+    k = np.searchsorted(sim.t_gps_s, sol.t_rx_gps_s)
+    assert np.abs(sol.clock_m - sim.clock_bias_m[k]).max() < 20.0
+
+
+def test_two_satellites_keep_updating() -> None:
+    sol = _run("kf", outage=True)
+    w = (sol.t_rx_gps_s >= T0 + 150.0) & (sol.t_rx_gps_s <= T0 + 209.0)
+    assert np.all(sol.num_sats[w] == 2) and np.all(sol.status[w] == STATUS_TC)
+    h = _horizontal(_errors(sol)[0])
+    assert h[w].max() < 10.0, h[w].max()
