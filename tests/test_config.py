@@ -1,0 +1,128 @@
+"""Run configuration: the documented schema is accepted; every kind of mistake is a one-line
+error naming the key or the file."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from tightnav.config import load_config
+from tightnav.errors import ConfigError, InputFileError
+
+FULL = """
+[gnss]
+obs = "rover.obs"
+nav = ["rover.nav"]
+systems = ["G", "E"]
+elevation_mask_deg = 10.0
+[imu]
+file = "imu.csv"
+lever_arm_m = [0.0, 0.0, -0.5]
+gyro_arw_deg_sqrt_h = 0.3
+accel_vrw_mps_sqrt_h = 0.1
+gyro_bias_instability_deg_h = 10.0
+accel_bias_instability_mg = 0.1
+gyro_bias_sd_deg_h = 50.0
+accel_bias_sd_mg = 3.0
+[init]
+alignment = "moving"
+[filter]
+mode = "tc"
+method = "mls"
+pseudorange_sd_m = 3.0
+range_rate_sd_mps = 0.1
+smoother = false
+[output]
+file = "solution.csv"
+rate_hz = 1.0
+"""
+
+
+@pytest.fixture
+def folder(tmp_path: Path) -> Path:
+    for name in ("rover.obs", "rover.nav", "imu.csv"):
+        (tmp_path / name).write_text("x\n")
+    return tmp_path
+
+
+def _write(folder: Path, text: str) -> Path:
+    p = folder / "run.toml"
+    p.write_text(text)
+    return p
+
+
+def test_issue_example_is_valid(folder: Path) -> None:
+    cfg = load_config(_write(folder, FULL))
+    assert cfg.gnss.obs == folder / "rover.obs"
+    assert cfg.gnss.nav == (folder / "rover.nav",)
+    assert cfg.gnss.systems == ("G", "E")
+    assert cfg.imu.lever_arm_m == (0.0, 0.0, -0.5)
+    # 0.3 °/√h = 0.3·π/180/60 rad/√s → PSD in rad²/s
+    assert cfg.imu.gyro_noise_psd_rad2ps == pytest.approx((0.3 * math.pi / 180 / 60) ** 2)
+    assert cfg.imu.accel_noise_psd_m2ps3 == pytest.approx((0.1 / 60) ** 2)
+    assert cfg.imu.gyro_bias_sd_radps == pytest.approx(50 * math.pi / 180 / 3600)
+    assert cfg.imu.accel_bias_sd_mps2 == pytest.approx(3e-3 * 9.80665)
+    assert cfg.filter.mode == "tc" and cfg.filter.method == "mls"
+    assert cfg.output.file == folder / "solution.csv" and cfg.output.rate_hz == 1.0
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (("[filter]", "[filter]\nfoo = 1"), "filter: unknown key 'foo'"),
+        (("[output]", "[outptu]"), "unknown section or key 'outptu'"),
+        (('method = "mls"', 'method = "robust"'), "filter.method: 'robust' is not one of"),
+        (("pseudorange_sd_m = 3.0", 'pseudorange_sd_m = "3"'), "pseudorange_sd_m: expected a"),
+        (("pseudorange_sd_m = 3.0", "pseudorange_sd_m = -3.0"), "must be positive"),
+        (('obs = "rover.obs"', 'obs = "missing.obs"'), "gnss.obs: file not found"),
+        (('file = "imu.csv"', 'file = "nope.csv"'), "imu.file: file not found"),
+        (('systems = ["G", "E"]', 'systems = ["G", "X"]'), "unknown system 'X'"),
+        (("lever_arm_m = [0.0, 0.0, -0.5]", "lever_arm_m = [0.0, 0.5]"), "imu.lever_arm_m"),
+        (('alignment = "moving"', 'alignment = "given"'), "init.attitude_deg: required"),
+        (("smoother = false", "smoother = 1"), "filter.smoother: expected true or false"),
+        (("rate_hz = 1.0", 'rate_hz = "fast"'), "output.rate_hz: expected a number"),
+        (
+            (
+                "gyro_arw_deg_sqrt_h = 0.3",
+                "gyro_arw_deg_sqrt_h = 0.3\ngyro_noise_psd_rad2ps = 1e-8",
+            ),
+            "not both",
+        ),
+    ],
+)
+def test_mistakes_name_the_key(folder: Path, change, message: str) -> None:
+    old, new = change
+    assert old in FULL
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace("[", r"\[")):
+        load_config(_write(folder, FULL.replace(old, new, 1)))
+
+
+def test_spp_mode_needs_no_imu(folder: Path) -> None:
+    text = FULL.replace('mode = "tc"', 'mode = "spp"').replace('method = "mls"', 'method = "kf"')
+    text = text.replace('file = "imu.csv"\n', "")
+    cfg = load_config(_write(folder, text))
+    assert cfg.imu.file is None
+    with pytest.raises(ConfigError, match="imu.file: missing"):
+        load_config(_write(folder, text.replace('mode = "spp"', 'mode = "lc"')))
+
+
+def test_inconsistent_choices(folder: Path) -> None:
+    with pytest.raises(ConfigError, match="filter.k1: must exceed"):
+        load_config(_write(folder, FULL.replace("[filter]", "[filter]\nk0 = 3.0\nk1 = 2.0")))
+    text = FULL.replace('mode = "tc"', 'mode = "spp"')
+    with pytest.raises(ConfigError, match="robust methods need mode lc or tc"):
+        load_config(_write(folder, text))
+
+
+def test_file_problems(tmp_path: Path) -> None:
+    with pytest.raises(InputFileError, match="file not found"):
+        load_config(tmp_path / "none.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[gnss]\nobs = "a"\nnav = ["b" "c"]\n')
+    with pytest.raises(InputFileError, match="TOML syntax error") as exc:
+        load_config(bad)
+    assert exc.value.line == 3
+    with pytest.raises(ConfigError, match=r"gnss: missing section \[gnss\]"):
+        load_config(_write(tmp_path, '[filter]\nmode = "tc"\n'))
