@@ -60,6 +60,7 @@ from .states import (
     POS,
     VEL,
     FilterConfig,
+    gravity_gradient_terms,
     initial_covariance,
     isb_index,
     n_states,
@@ -284,6 +285,7 @@ class TcFilter:
             return True
         imu = self._corrected_imu(self.sd.t_gps_s, t_end)
         step = self.config.propagation_interval_s
+        grav = gravity_gradient_terms(self.sd.r_eb_e)
         while self.sd.t_gps_s < t_end - 1e-9:
             t_a = self.sd.t_gps_s
             t_b = min(t_a + step, t_end)
@@ -296,7 +298,7 @@ class TcFilter:
             tau = self.sd.t_gps_s - t_a
             if tau <= 0.0:
                 return False
-            Phi = transition_matrix(tau, C0, f_b, r0, self.n)
+            Phi = transition_matrix(tau, C0, f_b, r0, self.n, grav)
             self.P = propagate_covariance(self.P, Phi, q_prime(self.config, tau, self.n))
             self.x[CLK] += tau * self.x[CLKD]
             if self.sd.t_gps_s < t_b - 1e-9:

@@ -52,7 +52,6 @@ from ..imu.errors import (
     gyro_rrw_psd_rad2ps3,
     mg_to_mps2,
 )
-from ..rotation import skew
 
 __all__ = [
     "ATT",
@@ -72,6 +71,7 @@ __all__ = [
     "propagate_covariance",
     "psds_from_datasheet",
     "q_prime",
+    "gravity_gradient_terms",
     "transition_matrix",
 ]
 
@@ -248,30 +248,46 @@ def initial_covariance(config: FilterConfig, n_clock_systems: int) -> np.ndarray
     return np.diag(sd**2)
 
 
+def gravity_gradient_terms(r_eb_e: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(g_e (3,) m/s², r_eS^e m)``: gravity and geocentric radius at ``r_eb_e`` (m) for F23.
+
+    Both change negligibly over a GNSS interval (1e-6 relative per 10 m), so a filter may
+    evaluate them once per interval and pass them to :func:`transition_matrix`.
+    """
+    r = np.asarray(r_eb_e, dtype=np.float64)
+    L_b, _, _ = ecef_to_geodetic(r)
+    return gravity_ecef(r), float(geocentric_radius(L_b))
+
+
+def _skew3(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def transition_matrix(
     tau_s: float,
     C_b_e: np.ndarray,
     f_ib_b: np.ndarray,
     r_eb_e: np.ndarray,
     n: int = N_BASE,
+    gravity_terms: tuple[np.ndarray, float] | None = None,
 ) -> np.ndarray:
     """The seed's first-order transition matrix Φ (n × n) over ``tau_s`` (s).
 
     ``C_b_e`` (3, 3) and ``r_eb_e`` (m) are the estimates at the start of the interval,
     ``f_ib_b`` (m/s², FRD) the bias-corrected specific force over it (module docstring).
+    ``gravity_terms``: :func:`gravity_gradient_terms` precomputed (default: at ``r_eb_e``).
     """
     r = np.asarray(r_eb_e, dtype=np.float64)
     C = np.asarray(C_b_e, dtype=np.float64)
+    g, r_eS = gravity_gradient_terms(r) if gravity_terms is None else gravity_terms
     Phi = np.eye(n)
     Ct = C * tau_s
     Phi[ATT, ATT] -= OMEGA_IE_SKEW * tau_s
     Phi[ATT, BG] = Ct
-    Phi[VEL, ATT] = -tau_s * skew(C @ np.asarray(f_ib_b, dtype=np.float64))
+    Phi[VEL, ATT] = -tau_s * _skew3(C @ np.asarray(f_ib_b, dtype=np.float64))
     Phi[VEL, VEL] -= 2.0 * OMEGA_IE_SKEW * tau_s
-    L_b, _, _ = ecef_to_geodetic(r)
-    r_eS = float(geocentric_radius(L_b))
     rn = math.sqrt(float(r @ r))
-    Phi[VEL, POS] = -tau_s * 2.0 * np.outer(gravity_ecef(r), r) / (r_eS * rn)
+    Phi[VEL, POS] = (-2.0 * tau_s / (r_eS * rn)) * np.outer(g, r)
     Phi[VEL, BA] = Ct
     Phi[POS, VEL] = np.eye(3) * tau_s
     Phi[CLK, CLKD] = tau_s
