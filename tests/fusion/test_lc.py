@@ -1,0 +1,56 @@
+"""Loosely coupled rows: H against finite differences of the antenna model (lever arm)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tightnav.fusion.lc import lc_measurements
+from tightnav.fusion.states import ATT, BG, POS, VEL
+from tightnav.fusion.tc import antenna_state
+from tightnav.rotation import euler321_to_dcm, skew
+
+
+def test_h_matches_finite_differences() -> None:
+    """Perturb the true state by a small error x (estimate = truth + x, Ĉ = (I + [ψ×]) C):
+    dz = truth-measurement − prediction from the estimate equals H x to second order."""
+    rng = np.random.default_rng(3)
+    r = np.array([4157161.1, 671329.2, 4774767.0])
+    v = np.array([-3.9, -0.6, 3.4])
+    C = euler321_to_dcm(0.1, -0.05, 1.2)
+    w = np.array([0.02, -0.01, 0.3])
+    lever = np.array([0.8, -0.3, -1.5])
+    r_a, v_a = antenna_state(r, v, C, w, lever)
+    n = 17
+    for _ in range(5):
+        x = np.zeros(n)
+        x[ATT] = rng.normal(0, 1e-4, 3)
+        x[VEL] = rng.normal(0, 1e-2, 3)
+        x[POS] = rng.normal(0, 1e-1, 3)
+        x[BG] = rng.normal(0, 1e-5, 3)
+        C_hat = (np.eye(3) + skew(x[ATT])) @ C
+        # bias states are corrections (b = b̂ + x[BG]), so the bias-corrected rate of the
+        # estimate is ω̂ = ω_meas − b̂ = ω + x[BG]
+        ms = lc_measurements(
+            r + x[POS], v + x[VEL], C_hat, w + x[BG], lever, r_a, np.eye(3), n, v_a, np.eye(3)
+        )
+        pred = ms.H @ x
+        np.testing.assert_allclose(ms.dz, pred, atol=3e-6)  # second-order terms ~ |ψ|²·|l|
+
+
+def test_position_only_when_no_velocity() -> None:
+    r = np.array([4157161.1, 671329.2, 4774767.0])
+    ms = lc_measurements(
+        r,
+        np.zeros(3),
+        np.eye(3),
+        np.zeros(3),
+        np.zeros(3),
+        r + 1.0,
+        4.0 * np.eye(3),
+        17,
+        np.array([np.nan] * 3),
+        np.eye(3),
+    )
+    assert ms.m == 3
+    np.testing.assert_allclose(ms.dz, 1.0)
+    np.testing.assert_allclose(ms.R, 4.0 * np.eye(3))
