@@ -26,7 +26,7 @@ import pytest
 
 from tightnav.constants import C_MPS
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
-from tightnav.fusion.engine import STATUS_TC, initial_state_from_spp, run_tc
+from tightnav.fusion.engine import STATUS_INS, STATUS_TC, initial_state_from_spp, run_tc
 from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
@@ -91,7 +91,7 @@ def _imu(full: bool):
 
 
 @cache
-def _gnss(outliers: float = 0.0, jumps: bool = False, outage: bool = False):
+def _gnss(outliers: float = 0.0, jumps: bool = False, outage: bool = False, isb: float = 0.0):
     """Simulated RINEX read back: (gobs, spp, sim)."""
     import tempfile
 
@@ -108,7 +108,10 @@ def _gnss(outliers: float = 0.0, jumps: bool = False, outage: bool = False):
         carrier_phase=False,
         outlier_fraction=outliers,
         clock_jumps=((T0 + 100.0, 1e-3), (T0 + 200.5, -1e-3)) if jumps else (),
-        outages=(Outage(T0 + 150.0, T0 + 209.0, 2),) if outage else (),
+        outages=(Outage(T0 + 150.0, T0 + 209.0, 2), Outage(T0 + 240.0, T0 + 249.0, 0))
+        if outage
+        else (),
+        isb_m={"E": isb} if isb else {},
         seed=4,
     )
     sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
@@ -265,3 +268,15 @@ def test_two_satellites_keep_updating() -> None:
     assert np.all(sol.num_sats[w] == 2) and np.all(sol.status[w] == STATUS_TC)
     h = _horizontal(_errors(sol)[0])
     assert h[w].max() < 10.0, h[w].max()
+    # 10 s without any satellite: INS only, still output
+    w0 = (sol.t_rx_gps_s >= T0 + 240.0) & (sol.t_rx_gps_s <= T0 + 249.0)
+    assert np.all(sol.status[w0] == STATUS_INS) and np.all(sol.num_sats[w0] == 0)
+    assert h[w0].max() < 10.0, h[w0].max()
+
+
+def test_inter_system_bias_is_estimated() -> None:
+    sol = _run("kf", isb=25.0)
+    assert sol.clock_systems == ("G", "E") and sol.isb_m.shape == (sol.n, 1)
+    # the simulated ISB (+ the Galileo/GPS broadcast clock offset difference, ~0)
+    assert abs(float(np.median(sol.isb_m[60:, 0])) - 25.0) < 1.5
+    assert _rms(_horizontal(_errors(sol)[0])) < 1.0
