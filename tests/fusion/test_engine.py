@@ -280,3 +280,22 @@ def test_inter_system_bias_is_estimated() -> None:
     # the simulated ISB (+ the Galileo/GPS broadcast clock offset difference, ~0)
     assert abs(float(np.median(sol.isb_m[60:, 0])) - 25.0) < 1.5
     assert _rms(_horizontal(_errors(sol)[0])) < 1.0
+
+
+def test_solution_table_and_csv(tmp_path: Path) -> None:
+    from tightnav.io.solution import read_solution_csv, write_solution_csv
+
+    sol = _run("kf")
+    s = sol.to_solution()
+    assert len(s) == sol.n and set(s.mode) == {"tc"}
+    # near-level body: yaw sigma = the down component of the attitude-error sigma
+    np.testing.assert_allclose(sol.sd_rpy_rad[:, 2], sol.sd_att_ned_rad[:, 2], rtol=0.02)
+    path = tmp_path / "tc.csv"
+    write_solution_csv(path, s)
+    back = read_solution_csv(path)
+    np.testing.assert_allclose(back.r_eb_e, sol.r_eb_e, atol=1e-3)
+    np.testing.assert_allclose(back.extra["clock_m"], sol.clock_m, atol=1e-3)
+    ant = sol.to_solution("antenna")
+    np.testing.assert_allclose(
+        np.linalg.norm(ant.r_eb_e - s.r_eb_e, axis=1), np.linalg.norm(LEVER), atol=1e-6
+    )

@@ -48,7 +48,7 @@ from ..gnss.spp import SppOptions, SppResult, solve_spp
 from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static
 from ..ins.mechanization import Strapdown
-from ..rotation import dcm_to_euler321, euler321_to_dcm, orthonormalize, skew
+from ..rotation import dcm_to_euler321, euler321_to_dcm, exp_so3, orthonormalize, skew
 from . import robust
 from .states import (
     ATT,
@@ -124,6 +124,7 @@ class TcSolution:
     sd_enu_m: np.ndarray  #: (E, 3) position sigmas east, north, up
     sd_v_enu_mps: np.ndarray  #: (E, 3)
     sd_att_ned_rad: np.ndarray  #: (E, 3) attitude-error sigmas about north, east, down
+    sd_rpy_rad: np.ndarray  #: (E, 3) sigmas of roll, pitch, yaw (first order)
     num_sats: np.ndarray  #: (E,) satellites with an accepted pseudorange
     num_rejected: np.ndarray  #: (E,) measurement rows rejected (gate / zero weight)
     status: np.ndarray  #: (E,) STATUS_TC or STATUS_INS
@@ -135,6 +136,40 @@ class TcSolution:
     def n(self) -> int:
         """Number of output epochs."""
         return int(self.t_gps_s.shape[0])
+
+    def to_solution(self, point: str = "imu") -> object:
+        """The epochs as a :class:`tightnav.io.solution.Solution` (the solution-CSV contract):
+        position of the IMU (``point="imu"``) or of the antenna (``"antenna"``), velocity of
+        the IMU, attitude, sigmas, satellites used, ``mode`` = ``tc`` or ``ins``, and the clock,
+        drift, biases and ISBs as extra columns."""
+        from ..io.solution import Solution
+        from ..time import SECONDS_PER_WEEK
+
+        if point not in ("imu", "antenna"):
+            raise ValueError(f"point must be 'imu' or 'antenna', got {point!r}")
+        week = np.floor(self.t_gps_s / SECONDS_PER_WEEK).astype(np.int64)
+        extra: dict[str, np.ndarray] = {
+            "clock_m": self.clock_m,
+            "clock_drift_mps": self.clock_drift_mps,
+        }
+        for i, ax in enumerate("xyz"):
+            extra[f"accel_bias_{ax}_mps2"] = self.accel_bias_mps2[:, i]
+            extra[f"gyro_bias_{ax}_radps"] = self.gyro_bias_radps[:, i]
+        for i, s in enumerate(self.clock_systems[1:]):
+            extra[f"isb_{s}_m"] = self.isb_m[:, i]
+        return Solution(
+            gps_week=week,
+            gps_tow_s=self.t_gps_s - week * SECONDS_PER_WEEK,
+            r_eb_e=self.r_eb_e if point == "imu" else self.r_ea_e,
+            v_eb_e=self.v_eb_e,
+            num_sats=self.num_sats,
+            mode=np.where(self.status == STATUS_TC, "tc", "ins"),
+            rpy_rad=self.rpy_rad,
+            sd_enu_m=self.sd_enu_m,
+            sd_v_enu_mps=self.sd_v_enu_mps,
+            sd_rpy_rad=self.sd_rpy_rad,
+            extra=extra,
+        )
 
 
 def initial_state_from_spp(
@@ -441,6 +476,7 @@ def _out_arrays(E: int, n_isb: int, store_cov: bool) -> dict[str, np.ndarray]:
         "sd_enu_m": nan3(),
         "sd_v_enu_mps": nan3(),
         "sd_att_ned_rad": nan3(),
+        "sd_rpy_rad": nan3(),
         "num_sats": np.zeros(E, dtype=np.int64),
         "num_rejected": np.zeros(E, dtype=np.int64),
         "status": np.full(E, "", dtype="U8"),
@@ -540,7 +576,9 @@ def _store(
     out["r_eb_e"][j] = r
     out["v_eb_e"][j] = v
     out["r_ea_e"][j] = r_a
-    out["rpy_rad"][j] = dcm_to_euler321(Cen @ C)
+    C_b_n = Cen @ C
+    rpy = np.array(dcm_to_euler321(C_b_n))
+    out["rpy_rad"][j] = rpy
     out["accel_bias_mps2"][j] = flt.b_a
     out["gyro_bias_radps"][j] = flt.b_g
     out["clock_m"][j] = flt.x[CLK]
@@ -549,9 +587,24 @@ def _store(
     P = flt.P
     out["sd_enu_m"][j] = np.sqrt(np.diag(Cenu @ P[POS, POS] @ Cenu.T))
     out["sd_v_enu_mps"][j] = np.sqrt(np.diag(Cenu @ P[VEL, VEL] @ Cenu.T))
-    out["sd_att_ned_rad"][j] = np.sqrt(np.diag(Cen @ P[ATT, ATT] @ Cen.T))
+    P_att_n = Cen @ P[ATT, ATT] @ Cen.T
+    out["sd_att_ned_rad"][j] = np.sqrt(np.diag(P_att_n))
+    J = _euler_jacobian(C_b_n)
+    out["sd_rpy_rad"][j] = np.sqrt(np.abs(np.diag(J @ P_att_n @ J.T)))
     out["num_sats"][j] = n_used
     out["num_rejected"][j] = n_rej
     out["status"][j] = status
     if store_cov:
         out["P_nav"][j] = P[:9, :9]
+
+
+def _euler_jacobian(C_b_n: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """∂(roll, pitch, yaw)/∂δψ^n at ``C_b_n`` for ``C → (I + [δψ×]) C`` (central differences)."""
+    J = np.empty((3, 3))
+    for i in range(3):
+        d = np.zeros(3)
+        d[i] = eps
+        p = np.array(dcm_to_euler321(exp_so3(d) @ C_b_n))
+        m = np.array(dcm_to_euler321(exp_so3(-d) @ C_b_n))
+        J[:, i] = (np.mod(p - m + np.pi, 2 * np.pi) - np.pi) / (2 * eps)
+    return J
