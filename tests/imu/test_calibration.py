@@ -10,7 +10,7 @@ import pytest
 
 from tightnav.constants import OMEGA_IE_RADPS
 from tightnav.earth import normal_gravity_magnitude
-from tightnav.errors import InputFileError, TightnavError
+from tightnav.errors import ConfigError, InputFileError, TightnavError
 from tightnav.imu.calibration import (
     CalibrationError,
     CalibrationResult,
@@ -23,6 +23,7 @@ from tightnav.imu.calibration import (
     six_position,
 )
 from tightnav.imu.data import ImuData
+from tightnav.imu.io import write_imu_csv
 from tightnav.rotation import exp_so3
 
 LAT = math.radians(45.5)
@@ -270,18 +271,54 @@ def test_bad_calibration_file(tmp_path):
         CalibrationResult.load(tmp_path / "missing.json")
 
 
+def test_adjacent_bias_mode(sim_result):
+    """Bias interpolated between the poses around each motion: same accuracy class (the pose
+    means add their noise, 8.7e-4/sqrt(400) rad/s over 1-2 s motions)."""
+    imu, res_initial = sim_result
+    res = calibrate(imu, lat_rad=LAT, h_m=H, gyro_bias_mode="adjacent")
+    assert np.max(np.abs(res.gyro.K / TRUE_GYRO.K - 1.0)) < 1e-4
+    assert np.max(np.abs(res.gyro.S - TRUE_GYRO.S)) < 1e-4
+    assert res.settings["gyro_bias_mode"] == "adjacent"
+    with pytest.raises(ConfigError, match="bias_mode"):
+        calibrate(imu, lat_rad=LAT, gyro_bias_mode="moving")
+
+
+def test_run_calibration_files(tmp_path):
+    """One canonical IMU CSV (SI units), and imu_tk-style one-triad files in counts."""
+    imu, _ = simulate(seed=6, n_poses=24)
+    p = tmp_path / "imu.csv"
+    write_imu_csv(p, imu)
+    res, report = run_calibration(p, lat_deg=math.degrees(LAT), height_m=H)
+    assert res.raw_unit == "si" and res.n_poses == 24
+    assert np.max(np.abs(res.accel.K / TRUE_ACC.K - 1.0)) < 2e-4
+    assert "24 static poses" in report
+    acc_file, gyr_file = tmp_path / "acc.txt", tmp_path / "gyro.txt"
+    t = imu.t_gps_s - imu.t_gps_s[0]
+    np.savetxt(acc_file, np.column_stack([t, imu.f_ib_b_mps2 * 415.0 + 32768.0]))
+    np.savetxt(gyr_file, np.column_stack([t, imu.omega_ib_b_radps * 4770.0 + 32768.0]))
+    res2, _ = run_calibration(acc_file, gyro_path=gyr_file, lat_deg=math.degrees(LAT), height_m=H)
+    assert res2.raw_unit == "counts"
+    assert np.allclose(res2.accel.K, res.accel.K * 415.0, rtol=1e-6)
+    assert np.allclose(res2.gyro.K, res.gyro.K * 4770.0, rtol=1e-6)
+    np.savetxt(gyr_file, np.column_stack([t[:-5], imu.omega_ib_b_radps[:-5]]))
+    with pytest.raises(InputFileError, match="time tags differ"):
+        run_calibration(acc_file, gyro_path=gyr_file, lat_deg=45.0)
+
+
 @pytest.mark.shared
 def test_imu_tk_xsens(shared_data):
     """imu_tk's example: raw counts, 100 Hz, first 50 s static, g = 9.81744 m/s^2."""
     d = shared_data / "imu-tk-xsens"
-    res, report = run_calibration(
-        d / "xsens_acc.mat",
-        gyro_path=d / "xsens_gyro.mat",
-        lat_deg=45.4,
-        g_mps2=9.81744,
-        init_static_s=50.0,
-        accel_bias_guess=[32768.0] * 3,
+    # latitude of Padova (imu_tk's authors) for the Earth-rate terms; gravity as in imu_tk
+    kw = dict(lat_deg=45.4, g_mps2=9.81744, init_static_s=50.0, accel_bias_guess=[32768.0] * 3)
+    res, report = run_calibration(d / "xsens_acc.mat", gyro_path=d / "xsens_gyro.mat", **kw)
+    adj, _ = run_calibration(
+        d / "xsens_acc.mat", gyro_path=d / "xsens_gyro.mat", gyro_bias_mode="adjacent", **kw
     )
+    print("\nadjacent-pose gyro bias: residual", adj.gyro_residual_rms_after_rad, "K", adj.gyro.K)
+    # the gyro bias drifts between poses (up to 16 counts): interpolating it helps
+    assert adj.gyro_residual_rms_after_rad < 0.7 * res.gyro_residual_rms_after_rad
+    assert np.all(np.abs(adj.gyro.K - res.gyro.K) < 20.0)
     print("\n" + report)
     assert res.n_poses >= 35
     assert res.accel_norm_error_rms_mps2 < 2e-3  # the folder notes: accel residual ~1e-3

@@ -31,16 +31,28 @@ residual per degree of freedom is kept (imu_tk keeps the smallest total cost, wh
 thresholds that find fewer poses). Unlike imu_tk the pose residuals are weighted by the square
 root of the pose's sample count (white noise of a mean of n samples has variance ∝ 1/n).
 
-Gyroscopes: the bias is the mean over the initial static period, minus the Earth-rate component
-along the local vertical, which is known from the latitude and the measured gravity direction (the
-horizontal component, at most ``Omega_ie cos(L)`` = 15 °/h · cos L, stays in the bias: it needs the
-unknown heading). Scale factors and the full misalignment ``S_g`` (6 parameters, relative to the
-accelerometer-defined body frame), ``theta_gyro = [S_gxy, S_gxz, S_gyx, S_gyz, S_gzx, S_gzy,
-K_gx, K_gy, K_gz]``, are found by integrating the calibrated rates between consecutive static poses
-(exact per-sample Rodrigues increments composed in order) and matching the rotated gravity
-direction: residual ``u_{k+1} − C^T u_k`` (3 per pair of poses, unit vectors of the calibrated pose
-specific forces), again by LM. As in imu_tk, the Earth rotation during the motions is ignored
-(≤ 2·Omega_ie times the motion time: about 1e-4 rad per 1 s of motion).
+Gyroscopes: the bias is the mean over the initial static period. Scale factors and the full
+misalignment ``S_g`` (6 parameters, relative to the accelerometer-defined body frame),
+``theta_gyro = [S_gxy, S_gxz, S_gyx, S_gyz, S_gzx, S_gzy, K_gx, K_gy, K_gz]``, are found by
+integrating the calibrated rates between consecutive static poses (per-sample Rodrigues increments
+``exp(omega dt)`` composed in order) and matching the rotated gravity direction: residual
+``u_{k+1} − C^T u_k`` (3 per pair of poses; ``u`` = unit vector of a pose's calibrated specific
+force, ``C`` = rotation of the body from the end of pose k to the start of pose k+1), by LM.
+
+The initial mean contains the Earth rate of the initial pose, and the Earth rate in body axes
+changes as the IMU turns (up to 2·Omega_ie ≈ 1.5e-4 rad/s; imu_tk ignores it, which costs ~1e-4
+rad per second of motion). With the latitude a second LM pass models it: attitudes along the
+motions come from the first pass and the initial level frame (from the initial gravity direction,
+heading unknown); the heading of the initial pose is a 10th parameter when its formal sd is below
+0.3 rad, otherwise only the vertical Earth rate (heading-free) is modelled. The reported bias is the
+initial mean minus the Earth rate of the initial pose (its vertical part when the heading is not
+determined: the horizontal part, at most ``Omega_ie cos L``, then stays in it).
+
+``gyro_bias_mode="adjacent"`` instead subtracts, during each motion, a bias linear in time between
+the gyro means of the poses before and after it: that follows a bias that drifts or depends on the
+orientation (on imu_tk's Xsens record the pose means differ from the initial one by up to 16
+counts = 3e-3 rad/s, and the gravity-direction residual drops from 9.0e-3 to 5.3e-3 rad) and
+includes each pose's Earth rate, at the cost of the noise of the pose means.
 
 Initial guesses: for the accelerometers a sphere fit of the pose means (``|A − c|² = r²``,
 linear least squares) gives ``b0 = c`` and ``K0 = r/g`` unless ``accel_bias_guess`` /
@@ -65,7 +77,7 @@ from scipy.optimize import least_squares
 
 from ..constants import OMEGA_IE_RADPS
 from ..earth import normal_gravity_magnitude
-from ..errors import InputFileError, TightnavError
+from ..errors import ConfigError, InputFileError, TightnavError
 from ..rotation import exp_so3
 from .data import ImuData
 from .io import ImuMapping, read_imu, read_imu_mapped
@@ -438,6 +450,7 @@ def calibrate_gyro(
     lat_rad: float | None = None,
     init_up_b: np.ndarray | None = None,
     scale_guess: Sequence[float] | float | None = None,
+    bias_mode: str = "initial",
 ) -> GyroFit:
     """Gyro calibration by matching the gravity direction between consecutive static poses.
 
@@ -452,6 +465,11 @@ def calibrate_gyro(
             component along that vertical, ``Omega_ie sin(L) up``, is removed from the bias (after
             the fit: the rotations are integrated with the raw initial mean).
         scale_guess: initial scale (raw per rad/s); default from a 1-D grid search.
+        bias_mode: bias subtracted during the motions: ``"initial"`` (imu_tk: the initial
+            static mean, with the Earth-rate second pass) or ``"adjacent"`` (linear in time
+            between the gyro means of the two poses around each motion: follows a bias that
+            drifts or depends on the orientation, and the Earth rate of each pose, at the cost
+            of the noise of the pose means). The reported bias is the initial one in both modes.
     """
     t = np.asarray(t_s, dtype=np.float64)
     w = np.asarray(gyro_raw, dtype=np.float64)
@@ -470,12 +488,23 @@ def calibrate_gyro(
     for i, (s, e) in enumerate(segs):
         idx[i, : e - s] = np.arange(s, e)
         mask[i, : e - s] = 1.0
-    W = w[idx]  # (m, L, 3)
     DT = (dts[idx] * mask)[..., None]
     u0, u1 = u[:-1], u[1:]
+    if bias_mode == "initial":
+        W = w[idx] - b  # (m, L, 3)
+    elif bias_mode == "adjacent":
+        # bias linear in time between the gyro means of the poses before and after the motion
+        pm = np.array([w[s:e].mean(axis=0) for s, e in intervals])
+        ta = np.array([t[e - 1] for _, e in intervals[:-1]])[:, None]
+        tb = np.array([t[s] for s, _ in intervals[1:]])[:, None]
+        fr = np.clip((t[idx] - ta) / (tb - ta), 0.0, 1.0)[..., None]
+        W = w[idx] - (pm[:-1, None, :] + (pm[1:] - pm[:-1])[:, None, :] * fr)
+    else:
+        raise ConfigError(f"gyro bias_mode {bias_mode!r} is not one of initial, adjacent")
+    zero = np.zeros(3)
 
     def seg_increments(theta: np.ndarray, corr: np.ndarray | None) -> np.ndarray:
-        omega = _gyro_triad(theta, b).correct(W)
+        omega = _gyro_triad(theta, zero).correct(W)
         if corr is not None:
             omega = omega - corr
         return exp_so3(omega * DT)  # (m, L, 3, 3)
@@ -484,7 +513,7 @@ def calibrate_gyro(
         C = _product(seg_increments(theta, corr))
         return (u1 - np.einsum("mji,mj->mi", C, u0)).ravel()
 
-    raw_angle = np.sum(np.linalg.norm(W - b, axis=2) * DT[..., 0], axis=1)
+    raw_angle = np.sum(np.linalg.norm(W, axis=2) * DT[..., 0], axis=1)
     if scale_guess is None:
         grav_angle = np.arccos(np.clip(np.sum(u0 * u1, axis=1), -1.0, 1.0))
         ok = grav_angle > 0.1
@@ -503,7 +532,7 @@ def calibrate_gyro(
         raise CalibrationError(f"gyro calibration did not converge: {res.message}")
     theta, heading = res.x, None
     earth_b0 = np.zeros(3)
-    if lat_rad is not None and init_up_b is not None:
+    if lat_rad is not None and init_up_b is not None and bias_mode == "initial":
         # second pass with the Earth rotation during the motions (module docstring)
         basis, C0 = _earth_rate_basis(theta, seg_increments, segs, intervals, init_up_b, lat_rad)
         res2, heading = _fit_with_earth_rate(residual_scaled, theta, basis)
@@ -774,6 +803,7 @@ def calibrate(
     accel_scale_guess: Sequence[float] | float | None = None,
     gyro_scale_guess: Sequence[float] | float | None = None,
     calibrate_gyros: bool = True,
+    gyro_bias_mode: str = "initial",
     raw_unit: str = "counts",
 ) -> CalibrationResult:
     """Multi-position calibration of the raw IMU record ``imu_raw`` (its "SI" arrays hold the
@@ -811,6 +841,7 @@ def calibrate(
             lat_rad=lat_rad,
             init_up_b=up,
             scale_guess=gyro_scale_guess,
+            bias_mode=gyro_bias_mode,
         )
     settings: dict[str, Any] = {
         "lat_deg": math.degrees(lat_rad),
@@ -829,6 +860,10 @@ def calibrate(
         "gyro_scale_guess": gyro_scale_guess
         if gyro_scale_guess is None or np.ndim(gyro_scale_guess) == 0
         else list(gyro_scale_guess),
+        "gyro_bias_mode": gyro_bias_mode,
+        "gyro_initial_heading_deg": None
+        if gyro_fit is None or gyro_fit.heading_rad is None
+        else math.degrees(gyro_fit.heading_rad),
         "threshold_trials": acc.trials,
     }
     return CalibrationResult(
