@@ -36,7 +36,7 @@ from tightnav.imu.errors import filter_psds, preset
 from tightnav.rotation import euler321_to_dcm, log_so3
 from tightnav.sim.gnss import GnssSimConfig, Outage, simulate_gnss, write_rinex
 from tightnav.sim.imu import simulate_imu
-from tightnav.sim.trajectory import Accelerate, Start, Straight, Turn, build_trajectory
+from tightnav.sim.trajectory import Accelerate, Start, Static, Straight, Turn, build_trajectory
 from tightnav.time import calendar_to_gps_seconds
 
 SAMPLE = (
@@ -299,3 +299,35 @@ def test_solution_table_and_csv(tmp_path: Path) -> None:
     np.testing.assert_allclose(
         np.linalg.norm(ant.r_eb_e - s.r_eb_e, axis=1), np.linalg.norm(LEVER), atol=1e-6
     )
+
+
+def test_start_at_rest_waits_for_motion() -> None:
+    """alignment="moving" on a drive that starts at rest: the filter starts during the
+    acceleration (tilt corrected with the GNSS acceleration) and beats SPP."""
+    import tempfile
+
+    segs = [Static(20), Accelerate(10, 15.0), Straight(30), Turn(20, 90, bank_deg=5), Straight(40)]
+    traj = build_trajectory(segs, Start(48.78, 9.18, 320.0, heading_deg=-30.0, t_gps_s=T0))
+    imu = simulate_imu(traj, _model(False), seed=8, rate_hz=100.0)
+    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
+    r, v, _, C, w = traj.evaluate(tg)
+    r_a = r + np.einsum("nij,j->ni", C, LEVER)
+    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
+    cfg = GnssSimConfig(systems=SYSTEMS, pseudorange_sd_m=3.0, doppler_sd_mps=0.1, seed=9)
+    sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
+    with tempfile.TemporaryDirectory() as d:
+        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
+    gobs = build_observables(obs, _nav(), OO)
+    init = initial_state_from_spp(gobs, _nav(), imu, _config(), OO, alignment="moving")
+    assert T0 + 21.0 < init.t_gps_s < T0 + 26.0  # first epoch above 2 m/s
+    _, _, _, Ct, _ = traj.evaluate(init.t_gps_s)
+    assert np.degrees(np.linalg.norm(log_so3(init.C_b_e @ Ct[0].T))) < 2.0
+    sol = run_tc(gobs, _nav(), imu, _config(), init=init, options=OO)
+    rt = traj.evaluate(sol.t_gps_s)[0]
+    spp = solve_spp(gobs, _nav(), SppOptions(observables=OO, weighting="equal"))
+    ok = spp.valid
+    assert _rms(_horizontal(sol.r_eb_e - rt)) < 0.5 * _rms(
+        _horizontal(spp.r_ea_e[ok] - sim.r_ea_e[ok])
+    )
+    with pytest.raises(ValueError, match="alignment"):
+        initial_state_from_spp(gobs, _nav(), imu, _config(), OO, alignment="wrong")

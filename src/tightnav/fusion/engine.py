@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..constants import C_MPS
+from ..constants import C_MPS, OMEGA_IE_RADPS
 from ..frames import C_e_enu, C_e_n, ecef_to_geodetic
 from ..gnss.observables import GnssObservables, ObservableOptions, correct_epoch
 from ..gnss.rinex.nav import NavData
@@ -72,6 +72,7 @@ from .states import (
 from .tc import KIND_PSEUDORANGE, MeasurementSet, antenna_state, tc_measurements
 
 __all__ = [
+    "ALIGNMENTS",
     "STATUS_IMU_END",
     "STATUS_INS",
     "STATUS_TC",
@@ -172,6 +173,12 @@ class TcSolution:
         )
 
 
+#: Alignment choices of :func:`initial_state_from_spp`.
+ALIGNMENTS = ("auto", "moving", "static")
+#: Horizontal speed (m/s) above which the GNSS track gives the heading.
+MOVING_ALIGNMENT_SPEED_MPS = 2.0
+
+
 def initial_state_from_spp(
     gobs: GnssObservables,
     nav: NavData,
@@ -180,39 +187,72 @@ def initial_state_from_spp(
     options: ObservableOptions | None = None,
     rpy_rad: np.ndarray | None = None,
     spp: SppResult | None = None,
+    alignment: str = "auto",
     static_window_s: float = 60.0,
 ) -> InitialState:
-    """Start state from SPP at the first epoch with a valid position and velocity inside the
-    IMU record (module docstring). ``rpy_rad``: attitude w.r.t. NED when known (rad)."""
+    """Start state from SPP at the first suitable epoch inside the IMU record.
+
+    ``rpy_rad``: attitude w.r.t. NED when known (rad); the start is then the first epoch with a
+    valid SPP position and velocity. Otherwise ``alignment``:
+
+    - ``"moving"``: the first such epoch with a horizontal speed above
+      :data:`MOVING_ALIGNMENT_SPEED_MPS`; heading from the GNSS track, roll and pitch from the
+      accelerometers over the last second less the GNSS acceleration (differenced SPP
+      velocities; :func:`tightnav.ins.alignment.align_moving`);
+    - ``"static"``: levelling and gyrocompassing over up to ``static_window_s`` of IMU data
+      before the first epoch (:func:`tightnav.ins.alignment.align_static`) — only meaningful
+      for gyros that resolve the Earth rate (tactical grade and better; a MEMS gyro's bias
+      makes the heading arbitrary);
+    - ``"auto"``: moving when the first epoch is moving, else static.
+
+    The IMU velocity is the antenna's minus the lever-arm rotation term ``C (ω × l)``.
+    """
+    if alignment not in ALIGNMENTS:
+        raise ValueError(f"alignment must be one of {', '.join(ALIGNMENTS)}, got {alignment!r}")
     opt = options or ObservableOptions(systems=config.systems)
     res = spp if spp is not None else solve_spp(gobs, nav, SppOptions(observables=opt))
     t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
     ok = res.valid & np.all(np.isfinite(res.v_ea_e), axis=1) & (res.t_gps_s > t_imu0 + 1.0)
     ok &= res.t_gps_s < imu.t_gps_s[-1]
+    r_all = np.where(ok[:, None], res.r_ea_e, 0.0)
+    if rpy_rad is None and alignment == "moving":
+        L_all, lam_all, _ = ecef_to_geodetic(np.where(ok[:, None], r_all, 6.4e6))
+        v_n = np.einsum("eij,ej->ei", C_e_n(L_all, lam_all), np.nan_to_num(res.v_ea_e))
+        ok &= np.hypot(v_n[:, 0], v_n[:, 1]) > MOVING_ALIGNMENT_SPEED_MPS
     idx = np.flatnonzero(ok)
     if idx.size == 0:
-        raise ValueError("no epoch with a valid SPP position and velocity inside the IMU data")
+        raise ValueError(
+            "no epoch with a valid SPP position and velocity inside the IMU data"
+            + (" while moving" if alignment == "moving" else "")
+        )
     k = int(idx[0])
     t0 = float(res.t_gps_s[k])
     r_a = np.asarray(res.r_ea_e[k], dtype=np.float64)
     v_a = np.asarray(res.v_ea_e[k], dtype=np.float64)
     L, lam, h = (float(a) for a in ecef_to_geodetic(r_a))
     Cen = C_e_n(L, lam)
+    win = (imu.t_gps_s > t0 - 1.0) & (imu.t_gps_s <= t0)
+    if not win.any():
+        win = np.zeros(imu.n, dtype=bool)
+        win[int(np.clip(np.searchsorted(imu.t_gps_s, t0), 0, imu.n - 1))] = True
+    a_inc, u_inc = imu.increments()
+    T_win = float(imu.dt_s[win].sum())
+    f_mean = u_inc[win].sum(axis=0) / T_win
+    w_mean = a_inc[win].sum(axis=0) / T_win
     if rpy_rad is not None:
         C_b_n = euler321_to_dcm(*np.asarray(rpy_rad, dtype=np.float64))
     else:
         v_n = Cen @ v_a
-        if math.hypot(v_n[0], v_n[1]) > 2.0:
-            win = (imu.t_gps_s > t0 - 1.0) & (imu.t_gps_s <= t0)
-            _, u = imu.increments()
-            f_mean = u[win].sum(axis=0) / imu.dt_s[win].sum()
-            C_b_n = euler321_to_dcm(*align_moving(f_mean, v_n))
+        moving = math.hypot(v_n[0], v_n[1]) > MOVING_ALIGNMENT_SPEED_MPS
+        if alignment == "moving" or (alignment == "auto" and moving):
+            C_b_n = euler321_to_dcm(*align_moving(f_mean, v_n, _gnss_acceleration(res, k, Cen)))
         else:
             dur = min(static_window_s, t0 - t_imu0)
-            al = align_static(imu, L, h, t_start=t0 - dur, duration_s=dur)
-            C_b_n = al.C_b_n
+            C_b_n = align_static(imu, L, h, t_start=t0 - dur, duration_s=dur).C_b_n
     C_b_e = Cen.T @ C_b_n
-    r_b = r_a - C_b_e @ config.lever_arm
+    lev = config.lever_arm
+    r_b = r_a - C_b_e @ lev
+    v_b = v_a - C_b_e @ np.cross(w_mean - C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS]), lev)
     systems = systems_order(config.systems)
     isb = {
         s: float(res.isb_m[s][k])
@@ -222,13 +262,27 @@ def initial_state_from_spp(
     return InitialState(
         t_gps_s=t0,
         r_eb_e=r_b,
-        v_eb_e=v_a,
+        v_eb_e=v_b,
         C_b_e=C_b_e,
         clock_m=float(res.clock_m[k]),
         clock_drift_mps=float(res.clock_drift_mps[k]),
         isb_m=isb,
         t_rx_gps_s=float(res.t_rx_gps_s[k]),
     )
+
+
+def _gnss_acceleration(res: SppResult, k: int, C_e_n_k: np.ndarray) -> np.ndarray | None:
+    """NED acceleration (m/s²) at SPP epoch ``k`` from the velocities of the neighbouring
+    epochs (central, or one-sided at the ends); None when they are missing or > 2 s apart."""
+    E = res.t_gps_s.shape[0]
+    i0, i1 = max(k - 1, 0), min(k + 1, E - 1)
+    if i1 == i0:
+        return None
+    dt = float(res.t_gps_s[i1] - res.t_gps_s[i0])
+    dv = res.v_ea_e[i1] - res.v_ea_e[i0]
+    if not (0.0 < dt <= 2.0 * (i1 - i0)) or not np.all(np.isfinite(dv)):
+        return None
+    return C_e_n_k @ (dv / dt)
 
 
 class TcFilter:
