@@ -12,18 +12,22 @@ from tightnav.constants import OMEGA_IE_RADPS
 from tightnav.earth import normal_gravity_magnitude
 from tightnav.errors import ConfigError, InputFileError, TightnavError
 from tightnav.imu.calibration import (
+    TRIAD_FILE_MAPPING,
     CalibrationError,
     CalibrationResult,
     TriadCalibration,
     apply_calibration,
     calibrate,
+    calibrate_accel,
     detect_static_intervals,
     moving_variance_norm,
     run_calibration,
     six_position,
+    six_position_from_poses,
 )
 from tightnav.imu.data import ImuData
-from tightnav.imu.io import write_imu_csv
+from tightnav.imu.errors import ImuErrorModel, apply
+from tightnav.imu.io import read_imu_mapped, write_imu_csv
 from tightnav.rotation import exp_so3
 
 LAT = math.radians(45.5)
@@ -225,6 +229,36 @@ def test_raw_counts_and_apply(tmp_path):
     assert np.allclose(inc.rates()[1], f, atol=1e-12)
 
 
+def test_cross_check_with_error_model():
+    """Errors put on by the shared error model (tightnav.imu.errors.apply, on increments) are
+    recovered, and to_error_model() gives them back in its units."""
+    exact, _ = simulate(
+        seed=11, acc=TriadCalibration.identity(), gyro=TriadCalibration.identity(), noise=0.0
+    )
+    truth = ImuErrorModel(
+        gyro_bias_deg_h=[800.0, -500.0, 300.0],
+        accel_bias_mg=[4.0, -6.0, 2.5],
+        gyro_scale_ppm=[1500.0, -2500.0, 800.0],
+        accel_scale_ppm=[-1200.0, 2000.0, 3000.0],
+        gyro_misalignment_rad=[[0.0, 1e-3, -2e-3], [1.5e-3, 0.0, 2.5e-3], [-1e-3, 3e-3, 0.0]],
+        accel_misalignment_rad=[[0.0, 0.0, 0.0], [1e-3, 0.0, 0.0], [2e-3, -1.5e-3, 0.0]],
+        gyro_arw_deg_sqrt_h=0.3,
+        accel_vrw_mps_sqrt_h=0.03,
+    )
+    raw = apply(exact.as_increments(), truth, np.random.default_rng(12))
+    res = calibrate(raw, lat_rad=LAT, h_m=H, raw_unit="si")
+    est = res.to_error_model()
+    assert np.max(np.abs(est.accel_scale_ppm - truth.accel_scale_ppm)) < 100.0
+    assert np.max(np.abs(est.gyro_scale_ppm - truth.gyro_scale_ppm)) < 100.0
+    assert np.max(np.abs(est.accel_misalignment_rad - truth.accel_misalignment_rad)) < 1e-4
+    assert np.max(np.abs(est.gyro_misalignment_rad - truth.gyro_misalignment_rad)) < 1e-4
+    assert np.max(np.abs(est.accel_bias_mg - truth.accel_bias_mg)) < 0.05  # 50 ug
+    # gyro bias: the horizontal Earth rate (<= 10.5 deg/h at 45.5 deg) + noise of the mean
+    assert np.max(np.abs(est.gyro_bias_deg_h - truth.gyro_bias_deg_h)) < 12.0
+    with pytest.raises(ValueError, match="raw_unit"):
+        CalibrationResult(accel=TRUE_ACC, gyro=None, g_mps2=9.8, n_poses=0).to_error_model()
+
+
 def test_apply_inverts_model():
     cal = CalibrationResult(accel=TRUE_ACC, gyro=TRUE_GYRO, g_mps2=9.8, n_poses=0)
     rng = np.random.default_rng(0)
@@ -328,3 +362,14 @@ def test_imu_tk_xsens(shared_data):
     assert np.all(np.abs(res.gyro.b - 32768.0) < 500.0)
     assert np.max(np.abs(res.accel.S)) < 0.05 and np.max(np.abs(res.gyro.S)) < 0.05
     assert res.gyro_residual_rms_after_rad < 0.2 * res.gyro_residual_rms_before_rad
+    # six-position method on the poses nearest to each axis up/down: the record has no pose
+    # within 10 deg of +x and -z (hand placed), so only the y axis (both poses within 1.5 deg)
+    # is comparable; its scale agrees with the multi-position fit to 1e-3
+    acc = read_imu_mapped(d / "xsens_acc.mat", TRIAD_FILE_MAPPING).imu
+    fit = calibrate_accel(acc.t_gps_s, acc.f_ib_b_mps2, 9.81744)
+    assert np.allclose(fit.calibration.K, res.accel.K, rtol=1e-6)
+    u = fit.calibration.correct(fit.pose_means)
+    six, tilt = six_position_from_poses(fit.pose_means, 9.81744, u)
+    print("six-position tilts (deg)", np.round(np.degrees(tilt), 2), "K", six.K)
+    assert np.all(np.degrees(tilt[2:4]) < 1.5)
+    assert abs(six.K[1] / res.accel.K[1] - 1.0) < 1e-3

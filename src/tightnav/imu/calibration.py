@@ -80,6 +80,7 @@ from ..earth import normal_gravity_magnitude
 from ..errors import ConfigError, InputFileError, TightnavError
 from ..rotation import exp_so3
 from .data import ImuData
+from .errors import G0_MPS2, ImuErrorModel
 from .io import ImuMapping, read_imu, read_imu_mapped
 
 __all__ = [
@@ -94,6 +95,7 @@ __all__ = [
     "moving_variance_norm",
     "run_calibration",
     "six_position",
+    "six_position_from_poses",
 ]
 
 #: Parameter names of the accelerometer and gyro fits, in the order of the parameter vectors.
@@ -757,6 +759,25 @@ class CalibrationResult:
             raise InputFileError(path, f"cannot read: {e.strerror or e}") from None
         return cls.from_json(text, path)
 
+    def to_error_model(self, name: str = "calibrated") -> ImuErrorModel:
+        """The deterministic errors as an :class:`~tightnav.imu.errors.ImuErrorModel` (biases,
+        scale factors, misalignments; no noise terms), for a calibration of SI data
+        (``raw_unit == "si"``: raw = m/s² and rad/s). ValueError otherwise."""
+        if self.raw_unit != "si":
+            raise ValueError(
+                "to_error_model: only for raw_unit 'si' (the scale of counts is not ppm)"
+            )
+        gyro = self.gyro or TriadCalibration.identity()
+        return ImuErrorModel(
+            gyro_bias_deg_h=np.degrees(gyro.b) * 3600.0,
+            accel_bias_mg=self.accel.b / (1e-3 * G0_MPS2),
+            gyro_scale_ppm=(gyro.K - 1.0) * 1e6,
+            accel_scale_ppm=(self.accel.K - 1.0) * 1e6,
+            gyro_misalignment_rad=gyro.S,
+            accel_misalignment_rad=self.accel.S,
+            name=name,
+        )
+
     def report(self) -> str:
         """Human-readable summary (poses, residuals, parameters)."""
         lines = [
@@ -933,6 +954,38 @@ def six_position(readings: np.ndarray, g_mps2: float) -> TriadCalibration:
     S = M / K[:, None] - np.eye(3)
     np.fill_diagonal(S, 0.0)
     return TriadCalibration(K, S, b)
+
+
+def six_position_from_poses(
+    pose_means: np.ndarray, g_mps2: float, directions: np.ndarray | None = None
+) -> tuple[TriadCalibration, np.ndarray]:
+    """Six-position calibration from a multi-position record: for each body axis up and down,
+    the pose whose gravity direction is closest to it.
+
+    Args:
+        pose_means: (n, 3) raw mean of each static pose.
+        g_mps2: local gravity (m/s²).
+        directions: (n, 3) specific-force directions of the poses (e.g. from a multi-position
+            calibration); default: the raw means minus their sphere-fit centre.
+    Returns:
+        ``(calibration, tilt_rad)``: :func:`six_position` on the chosen poses and the (6,) angle
+        between each chosen pose's direction and its axis (the method assumes 0: a tilt ``e``
+        gives scale errors of order ``e²/2`` and misalignment errors of order ``e``).
+    """
+    A = np.asarray(pose_means, dtype=np.float64)
+    if directions is None:
+        c, _ = _sphere_fit(A)
+        directions = A - c
+    u = np.asarray(directions, dtype=np.float64)
+    u = u / np.linalg.norm(u, axis=1)[:, None]
+    rows, tilt = [], []
+    for i in range(3):
+        for sign in (1.0, -1.0):
+            cosang = sign * u[:, i]
+            k = int(np.argmax(cosang))
+            rows.append(A[k])
+            tilt.append(math.acos(min(1.0, float(cosang[k]))))
+    return six_position(np.array(rows), g_mps2), np.array(tilt)
 
 
 # --------------------------------------------------------------------------------------------
