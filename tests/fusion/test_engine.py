@@ -331,3 +331,18 @@ def test_start_at_rest_waits_for_motion() -> None:
     )
     with pytest.raises(ValueError, match="alignment"):
         initial_state_from_spp(gobs, _nav(), imu, _config(), OO, alignment="wrong")
+
+
+def test_imu_gap_is_bridged_and_reported() -> None:
+    imu = _imu(False)
+    t = imu.t_gps_s
+    keep = ~((t > T0 + 100.0) & (t <= T0 + 100.5))  # 50 samples lost
+    gap_imu = imu.slice(keep)
+    gobs, _, _ = _gnss()
+    sol = run_tc(gobs, _nav(), gap_imu, _config(), options=OO)
+    assert len(sol.imu_gaps) == 1
+    a, b = sol.imu_gaps[0]
+    assert a == pytest.approx(T0 + 100.0, abs=1e-6) and b == pytest.approx(T0 + 100.51, abs=1e-6)
+    h = _horizontal(_errors(sol)[0])
+    h_ref = _horizontal(_errors(_run("kf"))[0])
+    assert h.max() < h_ref.max() + 1.0

@@ -131,6 +131,10 @@ class TcSolution:
     status: np.ndarray  #: (E,) STATUS_TC or STATUS_INS
     clock_systems: tuple[str, ...] = ()
     clock_jumps: list[tuple[float, float]] = field(default_factory=list)  #: (t_rx, shift m)
+    #: IMU gaps (start, end GPS s) inside the processed span: intervals longer than 1.5 times
+    #: the nominal (or median) sample interval, bridged at the rates of the sample that ends
+    #: the gap (for increments, those over its nominal interval: the samples were lost)
+    imu_gaps: list[tuple[float, float]] = field(default_factory=list)
     P_nav: np.ndarray | None = None  #: (E, 9, 9) covariance of ATT, VEL, POS errors (ECEF)
 
     @property
@@ -319,6 +323,18 @@ class TcFilter:
         self._t = np.asarray(imu.t_gps_s, dtype=np.float64)
         self._dt = np.asarray(imu.dt_s, dtype=np.float64)
         self._isb_of = {s: isb_index(i) for i, s in enumerate(self.systems[1:], start=1)}
+        nominal = imu.nominal_dt_s or (float(np.median(self._dt)) if self._dt.size else 0.0)
+        gap = np.flatnonzero(self._dt > 1.5 * nominal) if nominal > 0 else np.zeros(0, int)
+        #: (start, end) GPS s of every IMU gap of the record (see :attr:`TcSolution.imu_gaps`)
+        self.imu_gaps = [(float(self._t[i] - self._dt[i]), float(self._t[i])) for i in gap]
+        if gap.size and imu.is_increments:
+            # lost samples: the increments of the sample ending a gap cover its nominal interval;
+            # bridge the gap at that sample's rates
+            scale = (self._dt[gap] / nominal)[:, None]
+            self._a = self._a.copy()
+            self._u = self._u.copy()
+            self._a[gap] *= scale
+            self._u[gap] *= scale
         self._sys_map = {s: s for s in self.systems}
         from ..gnss.spp import SHARED_CLOCK
 
@@ -605,6 +621,9 @@ def run_tc(
         **sol,  # type: ignore[arg-type]
         clock_systems=flt.systems,
         clock_jumps=jumps,
+        imu_gaps=[
+            g for g in flt.imu_gaps if j and g[1] > init.t_gps_s and g[0] < sol["t_gps_s"][-1]
+        ],
     )
 
 
