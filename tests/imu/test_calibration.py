@@ -62,6 +62,7 @@ def simulate(
     acc: TriadCalibration = TRUE_ACC,
     gyro: TriadCalibration = TRUE_GYRO,
     noise: float = 1.0,
+    g_sensitivity: np.ndarray | None = None,
 ) -> tuple[ImuData, np.ndarray]:
     """Hand-placed static poses (3-5 s) joined by 1-2 s rotations about a body-fixed axis.
 
@@ -99,6 +100,8 @@ def simulate(
     w = np.concatenate(omegas)
     f = np.concatenate(fs)
     W = gyro.distort(w)
+    if g_sensitivity is not None:  # gyro bias that depends on the specific force (rad/s per m/s^2)
+        W = W + f @ np.asarray(g_sensitivity).T * gyro.K
     A = acc.distort(f)
     W = W + rng.standard_normal(W.shape) * (noise * SIGMA_G) * gyro.K
     A = A + rng.standard_normal(A.shape) * (noise * SIGMA_A) * acc.K
@@ -315,6 +318,25 @@ def test_adjacent_bias_mode(sim_result):
     assert res.settings["gyro_bias_mode"] == "adjacent"
     with pytest.raises(ConfigError, match="bias_mode"):
         calibrate(imu, lat_rad=LAT, gyro_bias_mode="moving")
+
+
+def test_adjacent_mode_follows_g_sensitive_bias():
+    """A gyro bias that changes with the orientation (g-sensitivity 0.05 deg/s/g, consumer MEMS
+    gyros: 0.01-0.1 deg/s/g): the initial-bias method is biased by the bias change between
+    poses, the adjacent-pose bias follows it."""
+    G = np.radians(0.05) / 9.81 * np.array([[1.0, -0.5, 0.3], [0.4, 1.0, -0.6], [-0.2, 0.7, 1.0]])
+    imu, _ = simulate(seed=1, g_sensitivity=G)
+    ini = calibrate(imu, lat_rad=LAT, h_m=H)
+    adj = calibrate(imu, lat_rad=LAT, h_m=H, gyro_bias_mode="adjacent")
+    err_ini = max(
+        np.max(np.abs(ini.gyro.K / TRUE_GYRO.K - 1)), np.max(np.abs(ini.gyro.S - TRUE_GYRO.S))
+    )
+    err_adj = max(
+        np.max(np.abs(adj.gyro.K / TRUE_GYRO.K - 1)), np.max(np.abs(adj.gyro.S - TRUE_GYRO.S))
+    )
+    print(f"\ng-sensitive gyro bias: max error initial {err_ini:.2e}, adjacent {err_adj:.2e}")
+    # (linear-in-time interpolation does not follow the bias exactly during a motion: 1.3e-4)
+    assert err_adj < 2e-4 and err_ini > 4 * err_adj
 
 
 def test_run_calibration_files(tmp_path):

@@ -249,13 +249,14 @@ def _check_init_static(f: np.ndarray, init: np.ndarray, var_norm: np.ndarray) ->
     vw = vw[np.isfinite(vw)]
     if vw.size == 0:
         raise CalibrationError("the initial static period is shorter than the variance window")
-    med = float(np.median(vw))
+    ref = max(float(np.median(vw)), float(np.mean(vw)) / 10.0)  # quantised output: median 0
     if not v_init > 0.0:
         raise CalibrationError("the accelerometer output is constant over the initial period")
-    if v_init > 10.0 * med:
+    if v_init > 10.0 * ref:
+        ratio = f"{v_init / ref:.0f} ×" if ref > 0.0 else "more than"
         raise CalibrationError(
-            f"no initial static period: the accelerometer variance over the first samples "
-            f"({v_init:.3g}) is {v_init / med:.0f} × the windowed variance (motion in the "
+            f"no initial static period: the accelerometer variance over the first "
+            f"{n_init} samples ({v_init:.3g}) is {ratio} the windowed variance (motion in the "
             "initial period, or init_static_s too long)"
         )
     return v_init
