@@ -42,7 +42,12 @@ import numpy as np
 
 from ..constants import C_MPS, OMEGA_IE_RADPS
 from ..frames import C_e_enu, C_e_n, ecef_to_geodetic
-from ..gnss.observables import GnssObservables, ObservableOptions, correct_epoch
+from ..gnss.observables import (
+    EpochMeasurements,
+    GnssObservables,
+    ObservableOptions,
+    correct_epoch,
+)
 from ..gnss.rinex.nav import NavData
 from ..gnss.spp import SppOptions, SppResult, solve_spp
 from ..imu.data import ImuData
@@ -341,7 +346,6 @@ class TcFilter:
         for s, ref in SHARED_CLOCK.items():
             if ref in self.systems and s not in self.systems:
                 self._sys_map[s] = ref
-        self.t_rx_last: float | None = init.t_rx_gps_s
 
     # -- prediction ------------------------------------------------------------------------
 
@@ -422,19 +426,19 @@ class TcFilter:
                 out[system == s] = self._isb_of[ref]
         return out
 
-    def measurements(self, meas: object, t_rx_gps_s: float) -> MeasurementSet:
+    def measurements(self, meas: EpochMeasurements, t_rx_gps_s: float) -> MeasurementSet:
         """The TC measurement set for the current nominal state (reception time from the
         current clock estimate)."""
         _, w = self._mean_rates(self.sd.t_gps_s - 1e-6, self.sd.t_gps_s)
         t_true = t_rx_gps_s - self.x[CLK] / C_MPS
         return tc_measurements(
-            meas,  # type: ignore[arg-type]
+            meas,
             self.sd.r_eb_e,
             self.sd.v_eb_e,
             self.sd.C_b_e,
             w,
             self.x,
-            self.isb_columns(meas.system),  # type: ignore[attr-defined]
+            self.isb_columns(meas.system),
             self.config,
             dt_s=self.sd.t_gps_s - t_true,
         )
@@ -484,7 +488,15 @@ class TcFilter:
         return x, 0.5 * (P + P.T)
 
     def update(self, ms: MeasurementSet) -> np.ndarray:
-        """Measurement update with the configured method; returns the accepted-row mask."""
+        """Measurement update with the configured method; returns the accepted-row mask.
+
+        ``kf``: one update (rows failing the optional χ² gate removed). ``iae``: variances
+        inflated by the IGG-III gain of the standardised innovations, one update. ``mls``:
+        update, standardised post-fit residuals (with the variances of that update), gains
+        multiplied by their IGG-III gain, re-update from the same prior; until the gains stop
+        changing or ``mls_iterations`` re-updates. Rows at :data:`robust.REJECTED_GAIN` are
+        dropped. The state is fed back (:meth:`_feedback`) afterwards.
+        """
         cfg = self.config
         m = ms.m
         gains = np.ones(m)
