@@ -3,6 +3,7 @@ imu_tk's Xsens raw record."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -348,6 +349,7 @@ def test_run_calibration_files(tmp_path):
     assert res.raw_unit == "si" and res.n_poses == 24
     assert np.max(np.abs(res.accel.K / TRUE_ACC.K - 1.0)) < 2e-4
     assert "24 static poses" in report
+    assert res.settings["accel_file_sha256"] == hashlib.sha256(p.read_bytes()).hexdigest()
     acc_file, gyr_file = tmp_path / "acc.txt", tmp_path / "gyro.txt"
     t = imu.t_gps_s - imu.t_gps_s[0]
     np.savetxt(acc_file, np.column_stack([t, imu.f_ib_b_mps2 * 415.0 + 32768.0]))

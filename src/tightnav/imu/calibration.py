@@ -65,6 +65,7 @@ and the residual variance: ``cov = s² (J^T J)^-1``, ``s² = |r|²/(m − n)``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections.abc import Sequence
@@ -1005,6 +1006,14 @@ TRIAD_FILE_MAPPING = ImuMapping(
 )
 
 
+def _sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def run_calibration(
     imu_path: str | Path,
     *,
@@ -1054,5 +1063,7 @@ def run_calibration(
         **options,
     )
     res.settings["accel_file"] = str(imu_path)
+    res.settings["accel_file_sha256"] = _sha256(imu_path)
     res.settings["gyro_file"] = None if gyro_path is None else str(gyro_path)
+    res.settings["gyro_file_sha256"] = None if gyro_path is None else _sha256(gyro_path)
     return res, res.report()
