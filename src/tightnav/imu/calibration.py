@@ -85,8 +85,13 @@ from .errors import G0_MPS2, ImuErrorModel
 from .io import ImuMapping, read_imu, read_imu_mapped
 
 __all__ = [
+    "ACCEL_PARAMS",
+    "GYRO_PARAMS",
+    "TRIAD_FILE_MAPPING",
+    "AccelFit",
     "CalibrationError",
     "CalibrationResult",
+    "GyroFit",
     "TriadCalibration",
     "apply_calibration",
     "calibrate",
@@ -178,19 +183,11 @@ def _accel_triad(theta: np.ndarray) -> TriadCalibration:
     return TriadCalibration(theta[3:6], S, theta[6:9])
 
 
-def _accel_theta(c: TriadCalibration) -> np.ndarray:
-    return np.concatenate([[c.S[i, j] for i, j in _LOWER], c.K, c.b])
-
-
 def _gyro_triad(theta: np.ndarray, b: np.ndarray) -> TriadCalibration:
     S = np.zeros((3, 3))
     for v, (i, j) in zip(theta[:6], _OFFDIAG, strict=True):
         S[i, j] = v
     return TriadCalibration(theta[6:9], S, b)
-
-
-def _gyro_theta(c: TriadCalibration) -> np.ndarray:
-    return np.concatenate([[c.S[i, j] for i, j in _OFFDIAG], c.K])
 
 
 # --------------------------------------------------------------------------------------------
