@@ -346,3 +346,18 @@ def test_imu_gap_is_bridged_and_reported() -> None:
     h = _horizontal(_errors(sol)[0])
     h_ref = _horizontal(_errors(_run("kf"))[0])
     assert h.max() < h_ref.max() + 1.0
+
+
+def test_euler_jacobian_matches_finite_differences() -> None:
+    from tightnav.fusion.engine import _euler_jacobian
+    from tightnav.rotation import dcm_to_euler321, exp_so3
+
+    rpy = np.array([0.3, -0.5, 2.0])
+    C = euler321_to_dcm(*rpy)
+    J = _euler_jacobian(rpy)
+    for i in range(3):
+        d = np.zeros(3)
+        d[i] = 1e-6
+        p = np.array(dcm_to_euler321(exp_so3(d) @ C))
+        m = np.array(dcm_to_euler321(exp_so3(-d) @ C))
+        np.testing.assert_allclose(J[:, i], (p - m) / 2e-6, atol=1e-6)

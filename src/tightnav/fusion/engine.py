@@ -53,7 +53,7 @@ from ..gnss.spp import SppOptions, SppResult, solve_spp
 from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static
 from ..ins.mechanization import Strapdown
-from ..rotation import dcm_to_euler321, euler321_to_dcm, exp_so3, orthonormalize, skew
+from ..rotation import dcm_to_euler321, euler321_to_dcm, orthonormalize, skew
 from . import robust
 from .states import (
     ATT,
@@ -674,7 +674,7 @@ def _store(
     out["sd_v_enu_mps"][j] = np.sqrt(np.diag(Cenu @ P[VEL, VEL] @ Cenu.T))
     P_att_n = Cen @ P[ATT, ATT] @ Cen.T
     out["sd_att_ned_rad"][j] = np.sqrt(np.diag(P_att_n))
-    J = _euler_jacobian(C_b_n)
+    J = _euler_jacobian(rpy)
     out["sd_rpy_rad"][j] = np.sqrt(np.abs(np.diag(J @ P_att_n @ J.T)))
     out["num_sats"][j] = n_used
     out["num_rejected"][j] = n_rej
@@ -683,13 +683,13 @@ def _store(
         out["P_nav"][j] = P[:9, :9]
 
 
-def _euler_jacobian(C_b_n: np.ndarray, eps: float = 1e-6) -> np.ndarray:
-    """∂(roll, pitch, yaw)/∂δψ^n at ``C_b_n`` for ``C → (I + [δψ×]) C`` (central differences)."""
-    J = np.empty((3, 3))
-    for i in range(3):
-        d = np.zeros(3)
-        d[i] = eps
-        p = np.array(dcm_to_euler321(exp_so3(d) @ C_b_n))
-        m = np.array(dcm_to_euler321(exp_so3(-d) @ C_b_n))
-        J[:, i] = (np.mod(p - m + np.pi, 2 * np.pi) - np.pi) / (2 * eps)
-    return J
+def _euler_jacobian(rpy: np.ndarray) -> np.ndarray:
+    """∂(roll, pitch, yaw)/∂δψ^n for ``C_b_n → exp([δψ^n ×]) C_b_n`` at Euler 321 angles ``rpy``.
+
+    ``δψ^n = M δ(rpy)`` with the columns of ``M`` the roll axis ``R_z(ψ) R_y(θ) e_x``, the pitch
+    axis ``R_z(ψ) e_y`` and the yaw axis ``e_z``; returns ``M⁻¹`` (pseudo-inverse at ±90° pitch).
+    """
+    _, th, ps = (float(a) for a in rpy)
+    ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
+    M = np.array([[ct * cp, -sp, 0.0], [ct * sp, cp, 0.0], [-st, 0.0, 1.0]])
+    return np.linalg.pinv(M)
