@@ -360,3 +360,38 @@ def test_simulate_example_then_spp_and_ins(tmp_path: Path, capsys) -> None:
     k = np.searchsorted(ins.t_gps_s, truth.t_gps_s[0] + t)
     err = np.linalg.norm(ins.r_eb_e[k] - r0)
     assert 0.1 * budget < err < budget
+
+
+def test_calibrate_command_on_imu_tk_data(shared_data: Path, tmp_path: Path, capsys) -> None:
+    """`tightnav calibrate` on imu_tk's Xsens example (raw counts, first 50 s static): the
+    figures of the folder's notes (≥ 35 poses, inverse accel scale 405–425 counts/(m/s²),
+    gyro ≈ 4770 counts/(rad/s))."""
+    import json
+
+    d = shared_data / "imu-tk-xsens"
+    out = tmp_path / "cal.json"
+    code, text, _ = _run(
+        [
+            "calibrate",
+            str(d / "xsens_acc.mat"),
+            "--gyro",
+            str(d / "xsens_gyro.mat"),
+            "--lat",
+            "45.4",
+            "--g",
+            "9.81744",
+            "--accel-bias-guess",
+            "32768",
+            "--out",
+            str(out),
+        ],
+        capsys,
+    )
+    assert code == 0, text
+    assert "static poses" in text
+    cal = json.loads(out.read_text())
+    assert cal["n_poses"] >= 35
+    k_acc = cal["accel"]["scale_raw_per_mps2"]
+    k_gyr = cal["gyro"]["scale_raw_per_radps"]
+    assert all(405 < k < 425 for k in k_acc)
+    assert all(abs(k - 4770) < 30 for k in k_gyr)

@@ -289,6 +289,28 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Multi-position IMU calibration without a turntable; writes the calibration JSON."""
+    from .imu.calibration import run_calibration
+
+    opts = {}
+    if args.accel_bias_guess is not None:
+        opts["accel_bias_guess"] = (args.accel_bias_guess,) * 3
+    result, report = run_calibration(
+        args.imu,
+        gyro_path=args.gyro,
+        lat_deg=args.lat,
+        height_m=args.height,
+        g_mps2=args.g,
+        init_static_s=args.init_static_s,
+        **opts,
+    )
+    print(report)
+    result.save(args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tightnav`` command."""
     p = argparse.ArgumentParser(
@@ -399,6 +421,36 @@ def build_parser() -> argparse.ArgumentParser:
     al.add_argument("--json", metavar="OUT.json", help="write the figures as JSON")
     al.add_argument("--plot", metavar="OUT.png", help="log-log plot (needs matplotlib)")
     al.set_defaults(func=cmd_allan)
+
+    cb = sub.add_parser(
+        "calibrate",
+        help="multi-position IMU calibration without a turntable",
+        description="Tedaldi et al. (2014) / imu_tk calibration: static poses detected "
+        "automatically after an initial static period; accelerometer scale, misalignment and "
+        "bias by Levenberg-Marquardt on |g|^2 - |a|^2 (Somigliana gravity at the given "
+        "latitude/height), gyro scale, misalignment and bias by matching the gravity direction "
+        "between poses. Writes a calibration JSON that apply_calibration uses.",
+    )
+    cb.add_argument("imu", help="IMU file, or with --gyro the accelerometer file 't x y z'")
+    cb.add_argument("--gyro", metavar="FILE", help="gyro file 't x y z' (imu_tk layout, counts)")
+    cb.add_argument("--lat", type=float, required=True, metavar="DEG", help="latitude (deg)")
+    cb.add_argument("--height", type=float, default=0.0, metavar="M", help="height (m)")
+    cb.add_argument("--g", type=float, metavar="MPS2", help="local gravity (default Somigliana)")
+    cb.add_argument(
+        "--init-static-s",
+        type=float,
+        default=50.0,
+        metavar="S",
+        help="length of the initial static period (default 50 s)",
+    )
+    cb.add_argument(
+        "--accel-bias-guess",
+        type=float,
+        metavar="RAW",
+        help="initial accelerometer bias guess in raw units (e.g. 32768 counts)",
+    )
+    cb.add_argument("--out", required=True, metavar="CAL.json", help="calibration file to write")
+    cb.set_defaults(func=cmd_calibrate)
 
     sm = sub.add_parser(
         "simulate",
