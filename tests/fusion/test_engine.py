@@ -361,3 +361,35 @@ def test_euler_jacobian_matches_finite_differences() -> None:
         p = np.array(dcm_to_euler321(exp_so3(d) @ C))
         m = np.array(dcm_to_euler321(exp_so3(-d) @ C))
         np.testing.assert_allclose(J[:, i], (p - m) / 2e-6, atol=1e-6)
+
+
+def test_clock_jump_detection_unit() -> None:
+    """repair_clock_jump on hand-made innovations: common ms offsets are repaired (also with a
+    single satellite), a single large outlier among consistent satellites is not."""
+    from tightnav.fusion.engine import MS_M, TcFilter
+    from tightnav.fusion.tc import KIND_PSEUDORANGE, MeasurementSet
+
+    gobs, spp, _ = _gnss()
+    init = initial_state_from_spp(gobs, _nav(), _imu(False), _config(), OO, spp=spp)
+    flt = TcFilter(_config(), init, _imu(False))
+
+    def mset(dz):
+        m = len(dz)
+        return MeasurementSet(
+            np.asarray(dz, float),
+            np.zeros((m, flt.n)),
+            np.eye(m) * 9.0,
+            np.full(m, KIND_PSEUDORANGE),
+            np.array([f"G{i:02d}" for i in range(m)]),
+        )
+
+    c0 = flt.x[15]
+    assert flt.repair_clock_jump(mset(MS_M + np.array([3.0, -2.0, 1.0, 5.0]))) == MS_M
+    assert flt.x[15] == pytest.approx(c0 + MS_M)
+    assert flt.repair_clock_jump(mset([-2 * MS_M + 40.0])) == -2 * MS_M  # one satellite
+    assert flt.repair_clock_jump(mset([5e4])) == 0.0  # one satellite, not whole ms
+    assert flt.repair_clock_jump(mset([1.0, -3.0, 2.0, MS_M])) == 0.0  # one outlier
+    # a common offset that is not whole ms (clock reset to an arbitrary value)
+    assert flt.repair_clock_jump(mset(np.array([1.0, 2.0, 3.0]) + 12345.0)) == 12347.0
+    flt.config = replace(flt.config, clock_jump_repair=False)
+    assert flt.repair_clock_jump(mset(MS_M + np.zeros(5))) == 0.0

@@ -17,7 +17,8 @@ observables (:class:`tightnav.gnss.observables.GnssObservables`):
 3. **Clock-jump repair** (the seed's ``Clock_Reset_Flag``): when the median pseudorange
    innovation is larger than ``clock_jump_threshold_m`` and 6σ of its prediction, and the
    innovations agree with it (median absolute deviation below a quarter of the threshold),
-   the receiver clock jumped (1 ms steering). The clock state is shifted by the median (rounded
+   the receiver clock jumped (1 ms steering); with a single satellite only a jump within the
+   threshold of whole milliseconds is accepted. The clock state is shifted by the median (rounded
    to a whole number of c·1 ms when within the threshold of one), the repaired clock keeps its
    covariance (the seed: "the residual clock error that has not been repaired is 0"), and the
    measurements are re-predicted. The jump never reaches the position states.
@@ -452,22 +453,22 @@ class TcFilter:
         if not cfg.clock_jump_repair:
             return 0.0
         pr = ms.kind == KIND_PSEUDORANGE
-        if pr.sum() < 2:
+        if pr.sum() == 0:
             return 0.0
         dz = ms.dz[pr]
         common = float(np.median(dz))
         sig = math.sqrt(self.P[CLK, CLK] + float(np.median(np.diag(ms.R)[pr])))
         if abs(common) <= max(cfg.clock_jump_threshold_m, 6.0 * sig):
             return 0.0
-        spread = float(np.median(np.abs(dz - common)))
-        if spread > 0.25 * cfg.clock_jump_threshold_m:
-            return 0.0
         n_ms = round(common / MS_M)
-        shift = (
-            n_ms * MS_M
-            if n_ms != 0 and abs(common - n_ms * MS_M) < cfg.clock_jump_threshold_m
-            else common
-        )
+        near_ms = n_ms != 0 and abs(common - n_ms * MS_M) < cfg.clock_jump_threshold_m
+        if dz.size == 1:
+            # one satellite cannot confirm a common offset: accept whole milliseconds only
+            if not near_ms:
+                return 0.0
+        elif float(np.median(np.abs(dz - common))) > 0.25 * cfg.clock_jump_threshold_m:
+            return 0.0
+        shift = n_ms * MS_M if near_ms else common
         self.x[CLK] += shift
         return shift
 
