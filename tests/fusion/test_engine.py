@@ -393,3 +393,22 @@ def test_clock_jump_detection_unit() -> None:
     assert flt.repair_clock_jump(mset(np.array([1.0, 2.0, 3.0]) + 12345.0)) == 12347.0
     flt.config = replace(flt.config, clock_jump_repair=False)
     assert flt.repair_clock_jump(mset(MS_M + np.zeros(5))) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("systems", "n", "expect"),
+    [
+        (("G", "E", "J"), 18, {"G": -1, "E": 17, "J": -1}),  # QZSS on the GPS clock
+        (("E", "G", "J"), 18, {"E": -1, "G": 17, "J": 17}),
+        (("E", "J"), 18, {"E": -1, "J": 17}),  # no GPS: QZSS has its own clock
+        (("G", "E", "C"), 19, {"G": -1, "E": 17, "C": 18}),
+    ],
+)
+def test_isb_columns(systems, n, expect) -> None:
+    from tightnav.fusion.engine import InitialState, TcFilter
+
+    init = InitialState(0.0, np.array([6.4e6, 0, 0]), np.zeros(3), np.eye(3))
+    flt = TcFilter(_config(systems=systems), init, _imu(False))
+    assert flt.n == n and flt.P.shape == (n, n)
+    sys = np.array(list(expect))
+    np.testing.assert_array_equal(flt.isb_columns(sys), list(expect.values()))
