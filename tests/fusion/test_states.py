@@ -131,3 +131,19 @@ def test_config_validation() -> None:
     with pytest.raises(ConfigError, match="lever_arm"):
         st.FilterConfig(lever_arm_m=(1.0, 2.0))
     assert st.FilterConfig(init_att_sd_rad=0.1).init_att_sd_rad == (0.1, 0.1, 0.1)
+
+
+def test_compiled_covariance_step_matches_reference() -> None:
+    cfg = st.FilterConfig(isb_psd_m2ps=1e-3)
+    n = st.n_states(2)
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((n, n))
+    P = A @ A.T + np.eye(n)
+    tau = 0.1
+    grav = st.gravity_gradient_terms(R0)
+    ref = st.propagate_covariance(
+        P, st.transition_matrix(tau, C0, F_B, R0, n, grav), st.q_prime(cfg, tau, n)
+    )
+    q_rate = np.diag(st.q_prime(cfg, 1.0, n))
+    got = st.covariance_step(P, tau, C0, F_B, R0, grav, q_rate)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)

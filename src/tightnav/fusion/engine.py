@@ -66,14 +66,13 @@ from .states import (
     POS,
     VEL,
     FilterConfig,
+    covariance_step,
     gravity_gradient_terms,
     initial_covariance,
     isb_index,
     n_states,
-    propagate_covariance,
     q_prime,
     systems_order,
-    transition_matrix,
 )
 from .tc import KIND_PSEUDORANGE, MeasurementSet, antenna_state, tc_measurements
 
@@ -322,6 +321,7 @@ class TcFilter:
         for i, s in enumerate(self.systems[1:], start=1):
             self.x[isb_index(i)] = init.isb_m.get(s, 0.0)
         self.P = initial_covariance(config, len(self.systems))
+        self._q_rate = np.diag(q_prime(config, 1.0, self.n)).copy()
         self.imu = imu
         a, u = imu.increments()
         self._a = np.asarray(a, dtype=np.float64)
@@ -360,20 +360,6 @@ class TcFilter:
         """End of the IMU record (GPS s)."""
         return float(self._t[-1])
 
-    def _corrected_imu(self, t_a: float, t_b: float) -> ImuData:
-        """Bias-corrected increments of the samples covering (t_a, t_b], plus the one before."""
-        i0 = int(np.searchsorted(self._t, t_a, side="right"))
-        i1 = int(np.searchsorted(self._t, t_b, side="left"))
-        lo = max(i0 - 1, 0)
-        hi = min(i1 + 1, self._t.shape[0])
-        d = self._dt[lo:hi, None]
-        return ImuData(
-            self._t[lo:hi],
-            dtheta_rad=self._a[lo:hi] - self.b_g * d,
-            dvel_mps=self._u[lo:hi] - self.b_a * d,
-            nominal_dt_s=self.imu.nominal_dt_s,
-        )
-
     def _mean_rates(self, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
         """Bias-corrected mean (f_ib_b, omega_ib_b) of the samples ending in (t_a, t_b]."""
         i0 = int(np.searchsorted(self._t, t_a, side="right"))
@@ -385,35 +371,69 @@ class TcFilter:
         w = self._a[i0:i1].sum(axis=0) / T - self.b_g
         return f, w
 
+    def _interval_increments(
+        self, t_a: float, t_b: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Bias-corrected increments ``(dtheta, dvel, dt, t_end)`` covering (t_a, t_b]: the
+        samples inside, the straddling ones split linearly (constant rates over a sample)."""
+        t, dt = self._t, self._dt
+        n = t.shape[0]
+        i0 = int(np.searchsorted(t, t_a, side="right"))  # first sample ending after t_a
+        if i0 >= n:
+            e = np.zeros((0, 3))
+            return e, e, np.zeros(0), np.zeros(0)
+        i1 = min(int(np.searchsorted(t, t_b, side="left")), n - 1)
+        sl = slice(i0, i1 + 1)
+        d = dt[sl].copy()
+        a = self._a[sl] - self.b_g * d[:, None]
+        u = self._u[sl] - self.b_a * d[:, None]
+        end = t[sl].copy()
+        for jj in {0, a.shape[0] - 1}:
+            k = i0 + jj
+            s_k = t[k] - dt[k]
+            lo, hi = max(s_k, t_a), min(t[k], t_b)
+            if lo > s_k or hi < t[k]:
+                frac = (hi - lo) / dt[k] if hi > lo else 0.0
+                a[jj] *= frac
+                u[jj] *= frac
+                d[jj] = max(hi - lo, 0.0)
+                end[jj] = hi
+        keep = d > 0.0
+        if not keep.all():
+            a, u, d, end = a[keep], u[keep], d[keep], end[keep]
+        return a, u, d, end
+
     def predict_to(self, t_end_gps_s: float) -> bool:
         """Propagate the nominal state, clock and covariance to ``t_end_gps_s`` (GPS s).
 
-        Returns False (and stops at the end of the data) when the IMU record ends before.
+        The IMU increments of the interval (edge samples split) are integrated in blocks of
+        about ``propagation_interval_s``; after each block the covariance is propagated with
+        Φ from the block's start state and its mean specific force (compiled
+        :func:`~tightnav.fusion.states.covariance_step`). Returns False (stopping at the end of
+        the data) when the IMU record ends before ``t_end_gps_s``.
         """
         t_end = float(t_end_gps_s)
-        if t_end <= self.sd.t_gps_s:
+        t_a = self.sd.t_gps_s
+        if t_end <= t_a:
             return True
-        imu = self._corrected_imu(self.sd.t_gps_s, t_end)
-        step = self.config.propagation_interval_s
+        a, u, d, end = self._interval_increments(t_a, t_end)
+        if d.size == 0:
+            return False
         grav = gravity_gradient_terms(self.sd.r_eb_e)
-        while self.sd.t_gps_s < t_end - 1e-9:
-            t_a = self.sd.t_gps_s
-            t_b = min(t_a + step, t_end)
-            if t_end - t_b < 0.25 * step:
-                t_b = t_end
-            f_b, _ = self._mean_rates(t_a, t_b)
+        step = self.config.propagation_interval_s
+        n_blk = max(1, int(round((end[-1] - t_a) / step)))
+        edges = np.searchsorted(end - t_a, step * np.arange(1, n_blk) - 1e-9, side="left") + 1
+        bounds = np.unique(np.concatenate([[0], np.clip(edges, 1, d.size), [d.size]]))
+        for c0, c1 in zip(bounds[:-1], bounds[1:], strict=True):
+            tau = float(end[c1 - 1] - self.sd.t_gps_s)
+            f_b = u[c0:c1].sum(axis=0) / float(d[c0:c1].sum())
             C0 = self.sd.C_b_e.copy()
             r0 = self.sd.r_eb_e.copy()
-            self.sd.propagate_to(imu, t_b)
-            tau = self.sd.t_gps_s - t_a
-            if tau <= 0.0:
-                return False
-            Phi = transition_matrix(tau, C0, f_b, r0, self.n, grav)
-            self.P = propagate_covariance(self.P, Phi, q_prime(self.config, tau, self.n))
+            self.sd.propagate_block(a[c0:c1], u[c0:c1], d[c0:c1])
+            self.sd.t_gps_s = float(end[c1 - 1])
+            self.P = covariance_step(self.P, tau, C0, f_b, r0, grav, self._q_rate)
             self.x[CLK] += tau * self.x[CLKD]
-            if self.sd.t_gps_s < t_b - 1e-9:
-                return False
-        return True
+        return bool(self.sd.t_gps_s >= t_end - 1e-9)
 
     # -- update ------------------------------------------------------------------------------
 

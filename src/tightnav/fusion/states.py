@@ -38,7 +38,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
+from ..constants import OMEGA_IE_RADPS
 from ..earth import OMEGA_IE_SKEW, gravity_ecef
 from ..errors import ConfigError
 from ..frames import ecef_to_geodetic, geocentric_radius
@@ -65,6 +67,7 @@ __all__ = [
     "POS",
     "VEL",
     "FilterConfig",
+    "covariance_step",
     "initial_covariance",
     "isb_index",
     "n_states",
@@ -312,6 +315,81 @@ def propagate_covariance(P: np.ndarray, Phi: np.ndarray, Q_prime: np.ndarray) ->
     half = 0.5 * Q_prime
     Pm = Phi @ (P + half) @ Phi.T + half
     return 0.5 * (Pm + Pm.T)
+
+
+@njit(cache=True)
+def _covariance_step_nb(
+    P: np.ndarray,
+    tau: float,
+    C: np.ndarray,
+    f_b: np.ndarray,
+    r: np.ndarray,
+    g: np.ndarray,
+    r_eS: float,
+    q_rate: np.ndarray,
+    w_ie: float,
+) -> np.ndarray:
+    n = P.shape[0]
+    Phi = np.eye(n)
+    # Ω_ie = [[0, -w, 0], [w, 0, 0], [0, 0, 0]]
+    Phi[0, 1] += w_ie * tau
+    Phi[1, 0] -= w_ie * tau
+    Phi[3, 4] += 2.0 * w_ie * tau
+    Phi[4, 3] -= 2.0 * w_ie * tau
+    fe0 = C[0, 0] * f_b[0] + C[0, 1] * f_b[1] + C[0, 2] * f_b[2]
+    fe1 = C[1, 0] * f_b[0] + C[1, 1] * f_b[1] + C[1, 2] * f_b[2]
+    fe2 = C[2, 0] * f_b[0] + C[2, 1] * f_b[1] + C[2, 2] * f_b[2]
+    # −τ [f×]
+    Phi[3, 1] = tau * fe2
+    Phi[3, 2] = -tau * fe1
+    Phi[4, 0] = -tau * fe2
+    Phi[4, 2] = tau * fe0
+    Phi[5, 0] = tau * fe1
+    Phi[5, 1] = -tau * fe0
+    rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    k = -2.0 * tau / (r_eS * rn)
+    for i in range(3):
+        for j in range(3):
+            Phi[i, 12 + j] = C[i, j] * tau
+            Phi[3 + i, 9 + j] = C[i, j] * tau
+            Phi[3 + i, 6 + j] = k * g[i] * r[j]
+        Phi[6 + i, 3 + i] = tau
+    Phi[15, 16] = tau
+    A = P.copy()
+    for i in range(n):
+        A[i, i] += 0.5 * q_rate[i] * tau
+    B = Phi @ A @ Phi.T
+    for i in range(n):
+        B[i, i] += 0.5 * q_rate[i] * tau
+    return 0.5 * (B + B.T)
+
+
+def covariance_step(
+    P: np.ndarray,
+    tau_s: float,
+    C_b_e: np.ndarray,
+    f_ib_b: np.ndarray,
+    r_eb_e: np.ndarray,
+    gravity_terms: tuple[np.ndarray, float],
+    q_rate: np.ndarray,
+) -> np.ndarray:
+    """Compiled ``P⁻ = Φ (P + Q'/2) Φᵀ + Q'/2`` with the seed's Φ (same numbers as
+    :func:`transition_matrix` + :func:`q_prime` + :func:`propagate_covariance`).
+
+    ``q_rate``: the diagonal of ``q_prime(config, 1.0, n)`` (PSDs per state).
+    """
+    g, r_eS = gravity_terms
+    return _covariance_step_nb(
+        np.ascontiguousarray(P, dtype=np.float64),
+        float(tau_s),
+        np.ascontiguousarray(C_b_e, dtype=np.float64),
+        np.ascontiguousarray(f_ib_b, dtype=np.float64),
+        np.ascontiguousarray(r_eb_e, dtype=np.float64),
+        np.ascontiguousarray(g, dtype=np.float64),
+        float(r_eS),
+        np.ascontiguousarray(q_rate, dtype=np.float64),
+        OMEGA_IE_RADPS,
+    )
 
 
 def propagate_clock(x: np.ndarray, tau_s: float) -> None:
