@@ -4,10 +4,10 @@
 observables (:class:`tightnav.gnss.observables.GnssObservables`):
 
 1. **Initialisation** (:func:`initial_state_from_spp`): position, velocity and receiver
-   clock(s) from SPP at the first epoch with a valid solution and IMU data; the antenna position
-   is moved to the IMU by the lever arm; attitude given, or from a moving alignment (GNSS track
-   and levelled accelerometers) when the speed exceeds 2 m/s, else from a static alignment over
-   the IMU data before the start.
+   clock(s) from SPP at the first suitable epoch inside the IMU record; the antenna position
+   and velocity are moved to the IMU by the lever arm; attitude given, or from a moving
+   alignment (GNSS track, accelerometers levelled after removing the GNSS acceleration) above
+   2 m/s, or from a static alignment over the IMU data before the start (``alignment``).
 2. **Prediction** to the next epoch: the IMU increments, corrected by the current bias estimates,
    are integrated by :class:`tightnav.ins.mechanization.Strapdown` up to the signal reception
    time ``t_tag − ĉlk/c`` (the straddling IMU sample is split there). The covariance is
@@ -30,8 +30,13 @@ observables (:class:`tightnav.gnss.observables.GnssObservables`):
 
 Output (:class:`TcSolution`) per GNSS epoch, memory O(epochs): time, IMU position/velocity,
 antenna position, roll/pitch/yaw, biases, clock, drift, ISBs, ENU sigmas of position/velocity,
-NED attitude sigmas, satellites used and rejected, status; optionally the 9×9 navigation
-covariance per epoch (for consistency tests).
+attitude sigmas (about N/E/D and of roll/pitch/yaw), satellites used and rejected, status,
+repaired clock jumps, IMU gaps; optionally the 9×9 navigation covariance per epoch (for
+consistency tests). :meth:`TcSolution.to_solution` gives the solution-CSV table.
+
+Not yet here (see the issue): a Numba-compiled time loop (the prediction's covariance step is
+compiled; the per-epoch measurement model and update are NumPy), the loosely coupled mode,
+the RTS smoother.
 """
 
 from __future__ import annotations
@@ -609,16 +614,14 @@ def run_tc(
         init = initial_state_from_spp(gobs, nav, imu, config, opt)
     flt = TcFilter(config, init, imu)
     t_tags = gobs.t_rx_gps_s
-    start = 0
-    if init.t_rx_gps_s is not None:
-        start = int(np.searchsorted(t_tags, init.t_rx_gps_s, side="right"))
-    else:
-        start = int(np.searchsorted(t_tags, init.t_gps_s, side="right"))
+    # epochs after the start epoch (the start state is that epoch's SPP solution)
+    t_start = init.t_rx_gps_s if init.t_rx_gps_s is not None else init.t_gps_s
+    start = int(np.searchsorted(t_tags, t_start, side="right"))
     E = max(t_tags.shape[0] - start, 0)
     n_isb = len(flt.systems) - 1
     out = _out_arrays(E, n_isb, store_covariance)
     jumps: list[tuple[float, float]] = []
-    t_prev_tag = init.t_rx_gps_s if init.t_rx_gps_s is not None else init.t_gps_s
+    t_prev_tag = t_start
     j = 0
     for k in range(start, t_tags.shape[0]):
         t_tag = float(t_tags[k])
