@@ -412,3 +412,17 @@ def test_isb_columns(systems, n, expect) -> None:
     assert flt.n == n and flt.P.shape == (n, n)
     sys = np.array(list(expect))
     np.testing.assert_array_equal(flt.isb_columns(sys), list(expect.values()))
+
+
+def test_output_stops_at_the_end_of_the_imu_data() -> None:
+    imu = _imu(False)
+    gobs, spp, _ = _gnss()
+    short = imu.slice(imu.t_gps_s <= T0 + 60.0)
+    sol = run_tc(gobs, _nav(), short, _config(), options=OO)
+    assert sol.n > 50 and sol.t_gps_s[-1] <= T0 + 60.0
+    assert np.all(np.isfinite(sol.sd_rpy_rad)) and sol.P_nav is None
+    # start state at the very end: nothing to process, an empty but well-formed solution
+    init = initial_state_from_spp(gobs, _nav(), short, _config(), OO, spp=spp)
+    init.t_rx_gps_s = float(gobs.t_rx_gps_s[-1])
+    empty = run_tc(gobs, _nav(), short, _config(), init=init, options=OO)
+    assert empty.n == 0 and empty.rpy_rad.shape == (0, 3) and len(empty.to_solution()) == 0

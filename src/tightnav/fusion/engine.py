@@ -567,30 +567,24 @@ class TcFilter:
         x[:CLK] = 0.0
 
 
-def _out_arrays(E: int, n_isb: int, store_cov: bool) -> dict[str, np.ndarray]:
+def _out_arrays(E: int, n_isb: int) -> dict[str, np.ndarray]:
     nan3 = lambda: np.full((E, 3), np.nan)  # noqa: E731
     d = {
         "t_gps_s": np.full(E, np.nan),
         "t_rx_gps_s": np.full(E, np.nan),
         "r_eb_e": nan3(),
         "v_eb_e": nan3(),
-        "r_ea_e": nan3(),
-        "rpy_rad": nan3(),
+        "C_b_e": np.full((E, 3, 3), np.nan),
         "accel_bias_mps2": nan3(),
         "gyro_bias_radps": nan3(),
         "clock_m": np.full(E, np.nan),
         "clock_drift_mps": np.full(E, np.nan),
         "isb_m": np.full((E, n_isb), np.nan),
-        "sd_enu_m": nan3(),
-        "sd_v_enu_mps": nan3(),
-        "sd_att_ned_rad": nan3(),
-        "sd_rpy_rad": nan3(),
+        "P_nav": np.full((E, 9, 9), np.nan),
         "num_sats": np.zeros(E, dtype=np.int64),
         "num_rejected": np.zeros(E, dtype=np.int64),
         "status": np.full(E, "", dtype="U8"),
     }
-    if store_cov:
-        d["P_nav"] = np.full((E, 9, 9), np.nan)
     return d
 
 
@@ -619,7 +613,7 @@ def run_tc(
     start = int(np.searchsorted(t_tags, t_start, side="right"))
     E = max(t_tags.shape[0] - start, 0)
     n_isb = len(flt.systems) - 1
-    out = _out_arrays(E, n_isb, store_covariance)
+    out = _out_arrays(E, n_isb)
     jumps: list[tuple[float, float]] = []
     t_prev_tag = t_start
     j = 0
@@ -650,9 +644,12 @@ def run_tc(
                 n_used = int(np.unique(ms.sat[pr_ok]).size)
                 n_rej = int((~ok).sum())
                 status = STATUS_TC if ok.any() else STATUS_INS
-        _store(out, j, flt, t_tag, n_used, n_rej, status, store_covariance)
+        _store(out, j, flt, t_tag, n_used, n_rej, status)
         j += 1
     sol = {k: v[:j] for k, v in out.items()}
+    _finish(sol, config.lever_arm)
+    if not store_covariance:
+        sol["P_nav"] = None  # type: ignore[assignment]
     return TcSolution(
         **sol,  # type: ignore[arg-type]
         clock_systems=flt.systems,
@@ -671,49 +668,64 @@ def _store(
     n_used: int,
     n_rej: int,
     status: str,
-    store_cov: bool,
 ) -> None:
+    """Raw per-epoch state; the derived outputs are computed at the end (:func:`_finish`)."""
     sd = flt.sd
-    r, v, C = sd.r_eb_e, sd.v_eb_e, sd.C_b_e
-    L, lam, _ = (float(a) for a in ecef_to_geodetic(r))
-    Cen = C_e_n(L, lam)
-    Cenu = C_e_enu(L, lam)
-    _, w = flt._mean_rates(sd.t_gps_s - 1e-6, sd.t_gps_s)
-    r_a, _ = antenna_state(r, v, C, w, flt.config.lever_arm)
     out["t_gps_s"][j] = sd.t_gps_s
     out["t_rx_gps_s"][j] = t_tag
-    out["r_eb_e"][j] = r
-    out["v_eb_e"][j] = v
-    out["r_ea_e"][j] = r_a
-    C_b_n = Cen @ C
-    rpy = np.array(dcm_to_euler321(C_b_n))
-    out["rpy_rad"][j] = rpy
+    out["r_eb_e"][j] = sd.r_eb_e
+    out["v_eb_e"][j] = sd.v_eb_e
+    out["C_b_e"][j] = sd.C_b_e
     out["accel_bias_mps2"][j] = flt.b_a
     out["gyro_bias_radps"][j] = flt.b_g
     out["clock_m"][j] = flt.x[CLK]
     out["clock_drift_mps"][j] = flt.x[CLKD]
     out["isb_m"][j] = flt.x[N_BASE:]
-    P = flt.P
-    out["sd_enu_m"][j] = np.sqrt(np.diag(Cenu @ P[POS, POS] @ Cenu.T))
-    out["sd_v_enu_mps"][j] = np.sqrt(np.diag(Cenu @ P[VEL, VEL] @ Cenu.T))
-    P_att_n = Cen @ P[ATT, ATT] @ Cen.T
-    out["sd_att_ned_rad"][j] = np.sqrt(np.diag(P_att_n))
-    J = _euler_jacobian(rpy)
-    out["sd_rpy_rad"][j] = np.sqrt(np.abs(np.diag(J @ P_att_n @ J.T)))
+    out["P_nav"][j] = flt.P[:9, :9]
     out["num_sats"][j] = n_used
     out["num_rejected"][j] = n_rej
     out["status"][j] = status
-    if store_cov:
-        out["P_nav"][j] = P[:9, :9]
+
+
+def _finish(out: dict[str, np.ndarray], lever_arm: np.ndarray) -> None:
+    """Antenna position, Euler angles and local-frame sigmas of all stored epochs at once."""
+    r, C = out["r_eb_e"], out.pop("C_b_e")
+    E = r.shape[0]
+    if E == 0:
+        for k in ("r_ea_e", "rpy_rad", "sd_enu_m", "sd_v_enu_mps", "sd_att_ned_rad", "sd_rpy_rad"):
+            out[k] = np.zeros((0, 3))
+        return
+    out["r_ea_e"] = r + np.einsum("eij,j->ei", C, lever_arm)
+    L, lam, _ = ecef_to_geodetic(r)
+    Cen = C_e_n(L, lam)
+    Cenu = C_e_enu(L, lam)
+    rpy = np.stack(dcm_to_euler321(Cen @ C), axis=-1).reshape(E, 3)
+    out["rpy_rad"] = rpy
+    P = out["P_nav"]
+
+    def local_sd(R: np.ndarray, blk: slice) -> np.ndarray:
+        Pl = R @ P[:, blk, blk] @ np.swapaxes(R, 1, 2)
+        return np.sqrt(np.abs(np.diagonal(Pl, axis1=1, axis2=2)))
+
+    out["sd_enu_m"] = local_sd(Cenu, POS)
+    out["sd_v_enu_mps"] = local_sd(Cenu, VEL)
+    out["sd_att_ned_rad"] = local_sd(Cen, ATT)
+    J = _euler_jacobian(rpy) @ Cen  # ∂rpy/∂δψ^e
+    out["sd_rpy_rad"] = local_sd(J, ATT)
 
 
 def _euler_jacobian(rpy: np.ndarray) -> np.ndarray:
-    """∂(roll, pitch, yaw)/∂δψ^n for ``C_b_n → exp([δψ^n ×]) C_b_n`` at Euler 321 angles ``rpy``.
+    """∂(roll, pitch, yaw)/∂δψ^n for ``C_b_n → exp([δψ^n ×]) C_b_n`` at Euler 321 angles
+    ``rpy`` (..., 3); returns (..., 3, 3).
 
     ``δψ^n = M δ(rpy)`` with the columns of ``M`` the roll axis ``R_z(ψ) R_y(θ) e_x``, the pitch
     axis ``R_z(ψ) e_y`` and the yaw axis ``e_z``; returns ``M⁻¹`` (pseudo-inverse at ±90° pitch).
     """
-    _, th, ps = (float(a) for a in rpy)
-    ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
-    M = np.array([[ct * cp, -sp, 0.0], [ct * sp, cp, 0.0], [-st, 0.0, 1.0]])
+    rpy = np.asarray(rpy, dtype=np.float64)
+    th, ps = rpy[..., 1], rpy[..., 2]
+    ct, st, cp, sp = np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
+    M = np.zeros(rpy.shape[:-1] + (3, 3))
+    M[..., 0, 0], M[..., 1, 0], M[..., 2, 0] = ct * cp, ct * sp, -st
+    M[..., 0, 1], M[..., 1, 1] = -sp, cp
+    M[..., 2, 2] = 1.0
     return np.linalg.pinv(M)
