@@ -426,3 +426,13 @@ def test_output_stops_at_the_end_of_the_imu_data() -> None:
     init.t_rx_gps_s = float(gobs.t_rx_gps_s[-1])
     empty = run_tc(gobs, _nav(), short, _config(), init=init, options=OO)
     assert empty.n == 0 and empty.rpy_rad.shape == (0, 3) and len(empty.to_solution()) == 0
+
+
+def test_gps_only_filter_ignores_galileo_rows() -> None:
+    gobs, _, _ = _gnss()
+    cfg = _config(systems=("G",))
+    sol = run_tc(gobs, _nav(), _imu(False), cfg, options=OO)
+    assert sol.isb_m.shape == (sol.n, 0)
+    n_gps = np.array([np.sum(gobs.system[gobs.rows(k)] == "G") for k in range(gobs.n_epochs)])
+    assert sol.num_sats.max() <= n_gps.max() < 13
+    assert _rms(_horizontal(_errors(sol)[0])) < 1.0

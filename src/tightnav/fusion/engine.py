@@ -53,6 +53,7 @@ from ..gnss.observables import (
     GnssObservables,
     ObservableOptions,
     correct_epoch,
+    select,
 )
 from ..gnss.rinex.nav import NavData
 from ..gnss.spp import SppOptions, SppResult, solve_spp
@@ -601,7 +602,8 @@ def run_tc(
 
     ``gobs``/``nav``: GNSS observables and navigation data; ``imu``: FRD IMU record in GPS time;
     ``init``: start state (default :func:`initial_state_from_spp`); ``options``: the observable
-    options (elevation mask, atmosphere) used for the per-epoch corrections.
+    options (elevation mask, atmosphere) used for the per-epoch corrections. Satellites of
+    systems not in ``config.systems`` are not used (they would have no clock state).
     """
     opt = options or ObservableOptions(systems=config.systems)
     if init is None:
@@ -633,6 +635,8 @@ def run_tc(
             _, w = flt._mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
             r_a, _ = antenna_state(flt.sd.r_eb_e, flt.sd.v_eb_e, flt.sd.C_b_e, w, config.lever_arm)
             meas = correct_epoch(gobs, k, nav, r_a, opt)
+            if not np.isin(meas.system, config.systems).all():
+                meas = select(meas, np.isin(meas.system, config.systems))
             if meas.n > 0:
                 ms = flt.measurements(meas, t_tag)
                 shift = flt.repair_clock_jump(ms)
