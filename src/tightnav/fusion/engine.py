@@ -56,7 +56,7 @@ from ..gnss.observables import (
     select,
 )
 from ..gnss.rinex.nav import NavData
-from ..gnss.spp import SppOptions, SppResult, solve_spp
+from ..gnss.spp import SHARED_CLOCK, SppOptions, SppResult, solve_spp
 from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static
 from ..ins.mechanization import Strapdown
@@ -77,6 +77,7 @@ from .states import (
     initial_covariance,
     isb_index,
     n_states,
+    propagate_clock,
     q_prime,
     systems_order,
 )
@@ -348,8 +349,6 @@ class TcFilter:
             self._a[gap] *= scale
             self._u[gap] *= scale
         self._sys_map = {s: s for s in self.systems}
-        from ..gnss.spp import SHARED_CLOCK
-
         for s, ref in SHARED_CLOCK.items():
             if ref in self.systems and s not in self.systems:
                 self._sys_map[s] = ref
@@ -438,7 +437,7 @@ class TcFilter:
             self.sd.propagate_block(a[c0:c1], u[c0:c1], d[c0:c1])
             self.sd.t_gps_s = float(end[c1 - 1])
             self.P = covariance_step(self.P, tau, C0, f_b, r0, grav, self._q_rate)
-            self.x[CLK] += tau * self.x[CLKD]
+            propagate_clock(self.x, tau)
         return bool(self.sd.t_gps_s >= t_end - 1e-9)
 
     # -- update ------------------------------------------------------------------------------

@@ -67,14 +67,17 @@ __all__ = [
     "POS",
     "VEL",
     "FilterConfig",
+    "bias_sd_si",
     "covariance_step",
+    "gravity_gradient_terms",
     "initial_covariance",
     "isb_index",
     "n_states",
+    "propagate_clock",
     "propagate_covariance",
     "psds_from_datasheet",
     "q_prime",
-    "gravity_gradient_terms",
+    "systems_order",
     "transition_matrix",
 ]
 
