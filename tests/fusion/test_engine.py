@@ -27,7 +27,7 @@ import pytest
 from tightnav.constants import C_MPS
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
 from tightnav.fusion.engine import STATUS_INS, STATUS_TC, initial_state_from_spp, run_tc
-from tightnav.fusion.states import FilterConfig
+from tightnav.fusion.states import ATT, FilterConfig
 from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.gnss.rinex.obs import read_obs
@@ -436,3 +436,67 @@ def test_gps_only_filter_ignores_galileo_rows() -> None:
     n_gps = np.array([np.sum(gobs.system[gobs.rows(k)] == "G") for k in range(gobs.n_epochs)])
     assert sol.num_sats.max() <= n_gps.max() < 13
     assert _rms(_horizontal(_errors(sol)[0])) < 1.0
+
+
+@pytest.mark.slow
+def test_thirty_minute_drive() -> None:
+    """The issue's 30-minute check: six repetitions of the drive's manoeuvres, same GNSS and
+    IMU settings. TC horizontal RMS at most 0.6 × SPP's (measured 0.42 m vs 2.88 m = 0.145);
+    NEES of position, velocity and attitude consistent over the run (measured means 2.5, 2.6,
+    3.4 for 3 degrees of freedom, no epoch above χ²₃(0.999)). The IMU errors are those the
+    filter models (biases and noise; with the preset's scale factors and misalignments, which
+    the 17 states do not model, the attitude NEES rises to ~47)."""
+    import tempfile
+
+    block = [
+        Straight(60),
+        Turn(20, 90, bank_deg=5),
+        Straight(40),
+        Accelerate(10, 5),
+        Turn(30, -180, bank_deg=-5),
+        Straight(60),
+        Turn(20, 90),
+        Straight(40),
+        Accelerate(10, -5),
+        Straight(10),
+    ]
+    start = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=T0)
+    traj = build_trajectory(block * 6, start)
+    assert traj.duration_s == 1800.0
+    imu = simulate_imu(traj, _model(False), seed=3, rate_hz=100.0)
+    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
+    r, v, _, C, w = traj.evaluate(tg)
+    r_a = r + np.einsum("nij,j->ni", C, LEVER)
+    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
+    cfg = GnssSimConfig(
+        systems=SYSTEMS,
+        pseudorange_sd_m=3.0,
+        doppler_sd_mps=0.1,
+        noise_elevation_model="none",
+        carrier_phase=False,
+        seed=4,
+    )
+    sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
+    with tempfile.TemporaryDirectory() as d:
+        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
+    gobs = build_observables(obs, _nav(), OO)
+    spp = solve_spp(gobs, _nav(), SppOptions(observables=OO, weighting="equal"))
+    sol = run_tc(gobs, _nav(), imu, _config(), options=OO, store_covariance=True)
+    assert sol.n > 1790
+
+    rt, vt, _, Ct, _ = traj.evaluate(sol.t_gps_s)
+    ok = spp.valid
+    h_tc = _rms(_horizontal(sol.r_eb_e - rt))
+    h_spp = _rms(_horizontal(spp.r_ea_e[ok] - sim.r_ea_e[ok]))
+    assert h_tc <= 0.6 * h_spp, (h_tc, h_spp)
+    assert h_tc < 0.25 * h_spp
+
+    L, lam, _ = ecef_to_geodetic(sol.r_eb_e)
+    C_est = np.swapaxes(C_e_n(L, lam), 1, 2) @ euler321_to_dcm(*sol.rpy_rad.T)
+    e_att = log_so3(C_est @ np.swapaxes(Ct, 1, 2))
+    for err, blk in ((sol.r_eb_e - rt, slice(6, 9)), (sol.v_eb_e - vt, slice(3, 6)), (e_att, ATT)):
+        P = sol.P_nav[30:, blk, blk]
+        ee = err[30:]
+        nees = np.einsum("ni,nij,nj->n", ee, np.linalg.inv(P), ee)
+        assert 1.5 < nees.mean() < 6.0, (blk, nees.mean())
+        assert np.mean(nees > CHI2_3_999) < 0.01
