@@ -5,7 +5,7 @@ broadcast ephemerides (GPS + Galileo, 2023-01-08 10:00 GPS), an industrial-MEMS 
 (:func:`tightnav.sim.imu.simulate_imu`), a 1.2 m lever arm, 1 Hz GNSS with 3 m pseudorange and
 0.1 m/s range-rate noise written to RINEX and read back. Asserted:
 
-- TC horizontal RMS well below SPP's on the same data (measured ≈ 0.2 × SPP);
+- TC horizontal RMS well below SPP's on the same data (measured 0.52 m vs 3.39 m);
 - consistency where the filter models the IMU errors (biases and noise; the preset's scale
   factors and misalignments removed): NEES of position, velocity and attitude near their 3
   degrees of freedom and rarely above χ²₃(0.999);
