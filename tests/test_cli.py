@@ -74,13 +74,19 @@ def test_evaluate_fixed_point(tmp_path: Path, capsys) -> None:
 
 
 def test_demo_prints_the_error_table(tmp_path: Path, capsys) -> None:
+    """The demo's comparison: TC beats SPP on the degraded sample, and the robust variants
+    beat the classic KF under the injected outliers (the seed's conclusion)."""
     code, out, _ = _run(["demo", "--out-dir", str(tmp_path)], capsys)
     assert code == 0
-    lines = out.splitlines()
-    row = next(ln for ln in lines if ln.startswith("spp-GE"))
-    hrms = float(row.split()[10])
-    assert hrms < 0.002
-    assert (tmp_path / "demo_spp-GE.csv").exists()
+    rows = {ln.split()[0]: ln.split() for ln in out.splitlines() if ln[:3] in ("spp", "tc-", "lc-")}
+    hrms = {k: float(v[10]) for k, v in rows.items()}
+    hmax = {k: max(float(v[1]), float(v[2])) for k, v in rows.items()}
+    assert {"spp", "tc-kf", "tc-iae", "tc-mls"} <= set(hrms)
+    assert hrms["tc-kf"] < hrms["spp"]
+    assert hrms["tc-mls"] < 0.6 * hrms["spp"] and hrms["tc-iae"] < 0.6 * hrms["spp"]
+    assert hmax["tc-mls"] < hmax["tc-kf"] and hmax["tc-iae"] < hmax["tc-kf"]
+    assert float(rows["tc-mls"][14]) > 99.0  # availability through the partial outage
+    assert (tmp_path / "demo_tc-mls.csv").exists()
 
 
 def _assert_clean_error(code: int, err: str, *needles: str) -> None:
@@ -395,3 +401,42 @@ def test_calibrate_command_on_imu_tk_data(shared_data: Path, tmp_path: Path, cap
     k_gyr = cal["gyro"]["scale_raw_per_radps"]
     assert all(405 < k < 425 for k in k_acc)
     assert all(abs(k - 4770) < 30 for k in k_gyr)
+
+
+def test_run_config_tc_beats_spp(tmp_path: Path, capsys) -> None:
+    """`tightnav run` with the shipped example configuration on the example simulation."""
+    import json
+    import shutil
+
+    ex = tmp_path / "examples"
+    ex.mkdir()
+    shutil.copy(EXAMPLES / "run_tc.toml", ex / "run_tc.toml")
+    shutil.copy(EXAMPLES / "simulate_drive.toml", ex / "simulate_drive.toml")
+    (tmp_path / "src").symlink_to(Path(__file__).resolve().parents[1] / "src")
+    assert main(["simulate", str(ex / "simulate_drive.toml"), "--out", str(ex / "sim_out")]) == 0
+    code, out, _ = _run(["run", str(ex / "run_tc.toml")], capsys)
+    assert code == 0, out
+    sol = ex / "sim_out" / "solution_tc.csv"
+    assert sol.exists() and sol.with_suffix(".kml").exists()
+    truth = ex / "sim_out" / "truth.csv"
+    res = {}
+    for mode, path in (("tc", sol), ("spp", tmp_path / "spp.csv")):
+        if mode == "spp":
+            text = (ex / "run_tc.toml").read_text().replace('mode = "tc"', 'mode = "spp"')
+            text = text.replace('method = "mls"', 'method = "kf"')
+            (ex / "run_spp.toml").write_text(text)
+            assert main(["run", str(ex / "run_spp.toml"), "--out", str(path)]) == 0
+        js = tmp_path / f"{mode}.json"
+        assert main(["evaluate", str(path), "--truth", str(truth), "--json", str(js)]) == 0
+        res[mode] = json.loads(js.read_text())
+    capsys.readouterr()
+    # TC gives the IMU position (the truth's point); SPP the antenna 1.3 m away
+    assert res["tc"]["rms_h_m"] < 0.6 * res["spp"]["rms_h_m"]
+    assert res["tc"]["availability"] > 0.99
+
+
+def test_run_config_errors(tmp_path: Path, capsys) -> None:
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[gnss]\nobs = "missing.obs"\nnav = ["x.nav"]\n')
+    code, _, err = _run(["run", str(cfg)], capsys)
+    _assert_clean_error(code, err, "gnss.obs: file not found")

@@ -82,6 +82,8 @@ def test_issue_example_is_valid(folder: Path) -> None:
         (("lever_arm_m = [0.0, 0.0, -0.5]", "lever_arm_m = [0.0, 0.5]"), "imu.lever_arm_m"),
         (('alignment = "moving"', 'alignment = "given"'), "init.attitude_deg: required"),
         (("smoother = false", "smoother = 1"), "filter.smoother: expected true or false"),
+        (("smoother = false", "chi2_gate = true"), "filter.chi2_gate: give the threshold"),
+        (("rate_hz = 1.0", 'rate_hz = "imu"'), 'output.rate_hz: "imu" is not available'),
         (("rate_hz = 1.0", 'rate_hz = "fast"'), "output.rate_hz: expected a number"),
         (
             (

@@ -38,8 +38,9 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     "tightnav.fusion": ("tightnav.sim", "tightnav.cli", "tightnav.config"),
     "tightnav.sim": ("tightnav.fusion",),
 }
-#: Only cli/config sit on top: nobody else imports them.
-TOP = ("tightnav.cli", "tightnav.config")
+#: Only cli/config (and the run pipeline and demo they drive) sit on top: nobody else imports
+#: them.
+TOP = ("tightnav.cli", "tightnav.config", "tightnav.pipeline", "tightnav.demo")
 
 
 def _matches(name: str, prefix: str) -> bool:

@@ -152,33 +152,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """SPP on the shipped Spirent rose sample, with its error table against the exact truth."""
-    from .evaluate import format_error_table, position_errors
-    from .gnss.observables import ObservableOptions
-    from .gnss.spp import SppOptions, run_spp_files
-    from .io.results import solution_from_spp
-    from .io.solution import read_truth, write_solution_csv
+    """The seed's comparison table (SPP, LC, TC-KF, TC-IAE, TC-MLS) on the shipped sample."""
+    from .demo import run_demo
 
-    out_dir = Path(args.out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    obs = SAMPLE_DIR / "rover.obs"
-    navs = [SAMPLE_DIR / "RINEX_GN_Spirent.23N", SAMPLE_DIR / "RINEX_EN_Spirent.23L"]
-    truth = read_truth(SAMPLE_DIR / "Rover-dynamic_PVA_Spirent.csv")
-    print("tightnav demo: Spirent SimGEN 'rose' drive near Stuttgart, 10 min at 1 Hz,")
-    print("GPS + Galileo L1/E1, no atmosphere simulated; truth = simulator PVA at 10 Hz")
-    rows = {}
-    for label, systems in (("spp-G", ("G",)), ("spp-E", ("E",)), ("spp-GE", ("G", "E"))):
-        t0 = time.perf_counter()
-        opt = SppOptions(observables=ObservableOptions(systems=systems, iono="off", tropo="off"))
-        run = run_spp_files(obs, navs, opt)
-        sol = solution_from_spp(run.result)
-        path = out_dir / f"demo_{label}.csv"
-        write_solution_csv(path, sol)
-        rows[label] = position_errors(sol, truth)
-        print(f"  {label}: {len(sol)} epochs in {time.perf_counter() - t0:.2f} s -> {path}")
-    print()
-    print(ERROR_TABLE_NOTE)
-    print(format_error_table(rows))
+    print(run_demo(args.out_dir))
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """A configuration-driven run: SPP, LC or TC with the configured method."""
+    from .config import load_config
+    from .pipeline import run
+
+    cfg = load_config(args.config)
+    res = run(cfg, args.out)
+    print(res.summary())
     return 0
 
 
@@ -315,7 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tightnav`` command."""
     p = argparse.ArgumentParser(
         prog="tightnav",
-        description="GNSS/INS integrated navigation: RINEX reading, single point positioning, "
+        description="GNSS/INS integrated navigation: RINEX, single point positioning, strapdown "
+        "INS, tightly and loosely coupled Kalman filtering, IMU calibration, simulation and "
         "evaluation against truth.",
     )
     p.add_argument("--version", action="version", version=f"tightnav {__version__}")
@@ -463,10 +452,23 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--out", required=True, metavar="DIR", help="output folder")
     sm.set_defaults(func=cmd_simulate)
 
+    rn = sub.add_parser(
+        "run",
+        help="run SPP, LC or TC as a TOML configuration says",
+        description="Configuration-driven processing (schema: README, examples/run_tc.toml): "
+        "RINEX obs + nav and an IMU file, mode spp | lc | tc, method kf | iae | mls, lever arm, "
+        "initial alignment, output CSV (+ KML, GeoJSON, plots).",
+    )
+    rn.add_argument("config", help="run configuration (TOML)")
+    rn.add_argument("--out", metavar="SOL.csv", help="solution CSV (overrides [output] file)")
+    rn.set_defaults(func=cmd_run)
+
     dm = sub.add_parser(
         "demo",
         help="run the main job on the shipped sample",
-        description="SPP on the shipped Spirent rose sample and its error table against truth.",
+        description="On the shipped Spirent rose sample with a simulated MEMS IMU and degraded "
+        "GNSS (noise, outliers, a partial outage): SPP, LC, TC-KF, TC-IAE and TC-MLS, and the "
+        "seed's comparison table against the exact truth; plots with matplotlib.",
     )
     dm.add_argument("--out-dir", default="out", help="where to write results (default ./out)")
     dm.set_defaults(func=cmd_demo)

@@ -38,13 +38,13 @@ Schema (units in the names; defaults in brackets)::
     range_rate_sd_mps = 0.1
     k0 = 1.5                              # IGG-III thresholds on standardised residuals
     k1 = 4.0
-    chi2_gate = true                      # classic KF innovation gate
-    elevation_weighting = "seed"          # seed | sin2 | equal
+    chi2_gate = 10.83                     # classic KF innovation gate (χ²₁ quantile) or false
+    elevation_weighting = "seed"          # seed | equal
     cn0_weighting = false
     smoother = false
     [output]
     file = "solution.csv"                 # [solution.csv]
-    rate_hz = 1.0                         # a number, or "imu" for every IMU sample
+    rate_hz = 1.0                         # output rate (Hz), at most the GNSS rate
     kml = false
     geojson = false
     plots = false
@@ -115,7 +115,7 @@ class FilterConfigToml:
     range_rate_sd_mps: float = 0.1
     k0: float = 1.5
     k1: float = 4.0
-    chi2_gate: bool = True
+    chi2_gate: float | None = None
     elevation_weighting: str = "seed"
     cn0_weighting: bool = False
     smoother: bool = False
@@ -126,7 +126,7 @@ class OutputConfig:
     """``[output]``."""
 
     file: Path = Path("solution.csv")
-    rate_hz: float | None = 1.0  #: None = every IMU sample ("imu")
+    rate_hz: float | None = None  #: None = every GNSS epoch
     kml: bool = False
     geojson: bool = False
     plots: bool = False
@@ -342,12 +342,20 @@ def _filter(t: dict[str, Any]) -> FilterConfigToml:
     for k in ("pseudorange_sd_m", "range_rate_sd_mps", "k0", "k1"):
         if k in t:
             kw[k] = _num("filter", k, t[k], positive=True)
-    for k in ("chi2_gate", "cn0_weighting", "smoother"):
+    for k in ("cn0_weighting", "smoother"):
         if k in t:
             kw[k] = _bool("filter", k, t[k])
+    if "chi2_gate" in t:
+        g = t["chi2_gate"]
+        if g is False:
+            kw["chi2_gate"] = None
+        elif g is True:
+            raise ConfigError("filter.chi2_gate: give the threshold (e.g. 10.83) or false")
+        else:
+            kw["chi2_gate"] = _num("filter", "chi2_gate", g, positive=True)
     if "elevation_weighting" in t:
         kw["elevation_weighting"] = _choice(
-            "filter", "elevation_weighting", t["elevation_weighting"], ("seed", "sin2", "equal")
+            "filter", "elevation_weighting", t["elevation_weighting"], ("seed", "equal")
         )
     out = FilterConfigToml(**kw)
     if out.k1 <= out.k0:
@@ -370,9 +378,10 @@ def _output(t: dict[str, Any], base: Path) -> OutputConfig:
     if "rate_hz" in t:
         r = t["rate_hz"]
         if r == "imu":
-            kw["rate_hz"] = None
-        else:
-            kw["rate_hz"] = _num("output", "rate_hz", r, positive=True)
+            raise ConfigError(
+                'output.rate_hz: "imu" is not available yet: the filter writes its GNSS epochs'
+            )
+        kw["rate_hz"] = _num("output", "rate_hz", r, positive=True)
     for k in ("kml", "geojson", "plots"):
         if k in t:
             kw[k] = _bool("output", k, t[k])

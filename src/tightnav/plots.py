@@ -37,6 +37,16 @@ def _local(sols: Mapping[str, Solution]) -> tuple[float, float, np.ndarray]:
     return L, lam, r0
 
 
+def _break_gaps(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Insert NaN where the time step exceeds 1.5 times the median, so lines do not bridge
+    epochs without a solution."""
+    if t.size < 3:
+        return (t, *ys)
+    dt = np.diff(t)
+    cut = np.flatnonzero(dt > 1.5 * np.median(dt)) + 1
+    return (np.insert(t, cut, np.nan), *(np.insert(y, cut, np.nan) for y in ys))
+
+
 def plot_trajectory(path: str | Path, sols: Mapping[str, Solution], title: str = "") -> Path:
     """East/north tracks of one or more solutions (metres from the first position)."""
     plt = _pyplot()
@@ -65,9 +75,11 @@ def plot_errors(path: str | Path, tables: Mapping[str, ErrorTable], title: str =
     for label, t in tables.items():
         if not t.t_gps_s.size:
             continue
-        x = t.t_gps_s - t0
-        ax1.plot(x, np.hypot(t.e_enu_m[:, 0], t.e_enu_m[:, 1]), lw=0.8, label=label)
-        ax2.plot(x, t.e_enu_m[:, 2], lw=0.8, label=label)
+        x, h, u = _break_gaps(
+            t.t_gps_s - t0, np.hypot(t.e_enu_m[:, 0], t.e_enu_m[:, 1]), t.e_enu_m[:, 2]
+        )
+        ax1.plot(x, h, lw=0.8, label=label)
+        ax2.plot(x, u, lw=0.8, label=label)
     ax1.set_ylabel("horizontal error (m)")
     ax2.set_ylabel("up error (m)")
     ax2.set_xlabel("time since start (s)")

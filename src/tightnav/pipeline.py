@@ -1,0 +1,243 @@
+"""Configuration-driven runs (``tightnav run CONFIG.toml``): files in, solution files out.
+
+:func:`run` reads the RINEX and IMU files of a :class:`~tightnav.config.RunConfig`, solves SPP
+(always: it initialises the filters), then the configured mode — ``spp``, ``lc`` or ``tc`` with
+the configured method — and writes the solution CSV (plus KML, GeoJSON and plots on request).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import RunConfig
+from .errors import ConfigError, InputFileError
+
+__all__ = ["RunResult", "filter_config", "observable_options", "run"]
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the solution table, the files written and a printable summary."""
+
+    solution: object  #: :class:`tightnav.io.solution.Solution`
+    files: dict[str, Path] = field(default_factory=dict)
+    lines: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        """The run's report for the terminal."""
+        return "\n".join(self.lines)
+
+
+def observable_options(cfg: RunConfig):  # noqa: ANN201 - gnss type imported lazily
+    """The :class:`~tightnav.gnss.observables.ObservableOptions` of ``[gnss]``."""
+    from .gnss.observables import ObservableOptions
+
+    g = cfg.gnss
+    return ObservableOptions(
+        systems=g.systems,
+        elevation_mask_deg=g.elevation_mask_deg,
+        cn0_mask_dbhz=g.cn0_mask_dbhz,
+        iono=g.iono,
+        tropo=g.tropo,
+        exclude_sats=g.exclude_sats,
+    )
+
+
+def filter_config(cfg: RunConfig):  # noqa: ANN201 - fusion type imported lazily
+    """The :class:`~tightnav.fusion.states.FilterConfig` of ``[imu]`` and ``[filter]``."""
+    from .fusion.states import FilterConfig
+
+    i, f = cfg.imu, cfg.filter
+    return FilterConfig(
+        gyro_noise_psd_rad2ps=i.gyro_noise_psd_rad2ps,
+        accel_noise_psd_m2ps3=i.accel_noise_psd_m2ps3,
+        gyro_bias_psd_rad2ps3=i.gyro_bias_psd_rad2ps3,
+        accel_bias_psd_m2ps5=i.accel_bias_psd_m2ps5,
+        init_gyro_bias_sd_radps=i.gyro_bias_sd_radps,
+        init_accel_bias_sd_mps2=i.accel_bias_sd_mps2,
+        pseudorange_sd_m=f.pseudorange_sd_m,
+        range_rate_sd_mps=f.range_rate_sd_mps,
+        elevation_weighting=f.elevation_weighting,
+        cn0_weighting=f.cn0_weighting,
+        lever_arm_m=i.lever_arm_m,
+        method=f.method,
+        k0=f.k0,
+        k1=f.k1,
+        chi2_gate=f.chi2_gate,
+        systems=cfg.gnss.systems,
+    )
+
+
+def _decimate(t_gps_s: np.ndarray, rate_hz: float | None) -> np.ndarray:
+    """Indices of the rows on the output grid t0 + k/rate (the nearest row within a tenth of
+    the grid step); all rows when ``rate_hz`` is None."""
+    if rate_hz is None or t_gps_s.size == 0:
+        return np.arange(t_gps_s.size)
+    step = 1.0 / rate_hz
+    k = np.round((t_gps_s - t_gps_s[0]) / step)
+    near = np.abs(t_gps_s - t_gps_s[0] - k * step) <= 0.1 * step
+    idx = np.flatnonzero(near)
+    _, first = np.unique(k[idx], return_index=True)
+    return idx[first]
+
+
+def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = None) -> RunResult:
+    """Process the files of ``cfg``; write the solution (``out`` overrides ``[output] file``)."""
+    from .gnss.observables import build_observables
+    from .gnss.rinex.nav import read_nav
+    from .gnss.rinex.obs import read_obs
+    from .gnss.spp import SppOptions, solve_spp
+    from .io.results import solution_from_spp
+    from .io.solution import make_provenance, write_solution_csv
+
+    t_start = time.perf_counter()
+    res = RunResult(solution=None)
+    lines = res.lines
+    oo = observable_options(cfg)
+    obs = read_obs(cfg.gnss.obs)
+    nav = read_nav(list(cfg.gnss.nav))
+    gobs = build_observables(obs, nav, oo)
+    lines.append(f"{cfg.gnss.obs}: {obs.n_epochs} epochs, systems {','.join(cfg.gnss.systems)}")
+    for w in [*obs.warnings, *nav.warnings]:
+        lines.append(f"  warning: {w}")
+    for reason, n in gobs.skipped.items():
+        lines.append(f"  skipped: {reason}: {n}")
+    spp_opt = SppOptions(observables=oo, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
+    spp = solve_spp(gobs, nav, spp_opt, obs.header.approx_position_m)
+    lines.append(f"  SPP: {int(spp.valid.sum())} of {spp.status.size} epochs solved")
+    inputs: list[Path] = [cfg.gnss.obs, *cfg.gnss.nav]
+    if cfg.filter.mode == "spp":
+        sol = solution_from_spp(spp)
+    else:
+        sol = _run_filter(cfg, gobs, nav, spp, oo, lines)
+        inputs.append(cfg.imu.file)  # type: ignore[arg-type]
+    keep = _decimate(sol.t_gps_s, cfg.output.rate_hz)
+    sol = sol.subset(keep)
+    out_path = Path(out) if out is not None else cfg.output.file
+    prov = make_provenance(command or " ".join(["tightnav", *sys.argv[1:]]), inputs)
+    prov["config"] = str(cfg.path)
+    try:
+        write_solution_csv(out_path, sol, prov)
+    except OSError as exc:
+        raise InputFileError(out_path, f"cannot write: {exc.strerror}") from None
+    res.files["solution"] = out_path
+    if cfg.output.kml or cfg.output.geojson:
+        from .io.export import write_geojson, write_kml
+
+        if cfg.output.kml:
+            res.files["kml"] = out_path.with_suffix(".kml")
+            write_kml(res.files["kml"], sol)
+        if cfg.output.geojson:
+            res.files["geojson"] = out_path.with_suffix(".geojson")
+            write_geojson(res.files["geojson"], sol)
+    if cfg.output.plots:
+        from .plots import plot_satellites, plot_trajectory
+
+        label = (
+            cfg.filter.mode
+            if cfg.filter.mode == "spp"
+            else f"{cfg.filter.mode}-{cfg.filter.method}"
+        )
+        res.files["plot_trajectory"] = plot_trajectory(
+            out_path.with_name(out_path.stem + "_trajectory.png"), {label: sol}
+        )
+        res.files["plot_satellites"] = plot_satellites(
+            out_path.with_name(out_path.stem + "_satellites.png"), {label: sol}
+        )
+    modes, counts = np.unique(np.asarray(sol.mode), return_counts=True)
+    lines.append(
+        "  solution: "
+        + ", ".join(f"{m} {c}" for m, c in zip(modes, counts, strict=True))
+        + f" epochs in {time.perf_counter() - t_start:.1f} s"
+    )
+    for kind, p in res.files.items():
+        lines.append(f"wrote {kind}: {p}")
+    res.solution = sol
+    return res
+
+
+def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: ANN001, ANN202
+    """LC or TC over the IMU file; returns the per-epoch Solution (IMU position)."""
+    from .fusion import engine
+    from .imu.io import read_imu
+
+    imu, report = read_imu(cfg.imu.file)  # type: ignore[arg-type]
+    lines.append(report.summary().rstrip())
+    t_imu = (float(imu.t_gps_s[0] - imu.dt_s[0]), float(imu.t_gps_s[-1]))
+    ok = spp.valid
+    if not ok.any():
+        raise ConfigError(f"{cfg.gnss.obs}: no epoch with an SPP solution to start the filter from")
+    t_gnss = (float(spp.t_gps_s[ok][0]), float(spp.t_gps_s[ok][-1]))
+    if t_gnss[1] < t_imu[0] or t_gnss[0] > t_imu[1]:
+        raise ConfigError(
+            f"IMU and GNSS do not overlap in time: {cfg.imu.file} covers GPS s "
+            f"{t_imu[0]:.1f}–{t_imu[1]:.1f}, {cfg.gnss.obs} {t_gnss[0]:.1f}–{t_gnss[1]:.1f}"
+        )
+    if cfg.init.start_tow_s is not None:
+        week = np.floor(t_gnss[0] / 604800.0)
+        t0 = week * 604800.0 + cfg.init.start_tow_s
+        keep = gobs.t_rx_gps_s >= t0 - 1e-6
+        if not keep.any():
+            raise ConfigError(f"init.start_tow_s: {cfg.init.start_tow_s} is after the last epoch")
+        gobs, spp = _from_epoch(gobs, spp, int(np.argmax(keep)))
+    fcfg = filter_config(cfg)
+    rpy = np.radians(cfg.init.attitude_deg) if cfg.init.attitude_deg is not None else None
+    alignment = {"given": "auto", "moving": "moving", "static": "static"}[cfg.init.alignment]
+    init = engine.initial_state_from_spp(
+        gobs,
+        nav,
+        imu,
+        fcfg,
+        oo,
+        rpy_rad=rpy,
+        spp=spp,
+        alignment=alignment,
+        static_window_s=cfg.init.static_s,
+    )
+    kw = {"smoother": True} if cfg.filter.smoother else {}
+    if cfg.filter.mode == "lc":
+        fsol = engine.run_lc(gobs, nav, imu, fcfg, init=init, options=oo, spp=spp, **kw)
+    else:
+        fsol = engine.run_tc(gobs, nav, imu, fcfg, init=init, options=oo, **kw)
+    for a, b in getattr(fsol, "imu_gaps", []):
+        lines.append(f"  IMU gap {b - a:.3f} s at GPS s {a:.3f}: bridged")
+    for t, shift in getattr(fsol, "clock_jumps", []):
+        lines.append(f"  receiver clock jump of {shift / 299792.458:.3f} ms repaired at {t:.1f}")
+    return fsol.to_solution()
+
+
+def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202
+    """Observables and SPP result from epoch ``k`` on (for ``init.start_tow_s``)."""
+    from dataclasses import replace
+
+    from .gnss.observables import GnssObservables
+
+    s = int(gobs.epoch_start[k])
+    kw = {}
+    for name in GnssObservables.__dataclass_fields__:
+        v = getattr(gobs, name)
+        if name == "t_rx_gps_s":
+            kw[name] = v[k:]
+        elif name == "epoch_start":
+            kw[name] = v[k:] - s
+        elif isinstance(v, np.ndarray):
+            kw[name] = v[s:]
+        else:
+            kw[name] = v
+    g2 = GnssObservables(**kw)
+    sp2 = replace(
+        spp,
+        **{
+            n: (getattr(spp, n)[k:] if isinstance(getattr(spp, n), np.ndarray) else getattr(spp, n))
+            for n in spp.__dataclass_fields__
+            if n not in ("isb_m", "excluded", "skipped")
+        },
+        isb_m={s_: v[k:] for s_, v in spp.isb_m.items()},
+        excluded=spp.excluded[k:],
+    )
+    return g2, sp2
