@@ -440,3 +440,16 @@ def test_run_config_errors(tmp_path: Path, capsys) -> None:
     cfg.write_text('[gnss]\nobs = "missing.obs"\nnav = ["x.nav"]\n')
     code, _, err = _run(["run", str(cfg)], capsys)
     _assert_clean_error(code, err, "gnss.obs: file not found")
+
+
+def test_run_without_time_overlap(tmp_path: Path, capsys) -> None:
+    """IMU and GNSS from different days: a one-line error naming both files and spans."""
+    imu = tmp_path / "imu.csv"
+    _static_imu_file(imu, 48.78, 9.18, (0.0, 0.0, 0.0), seconds=20.0)  # five days later
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(
+        f'[gnss]\nobs = "{OBS}"\nnav = ["{NAV_G}"]\nsystems = ["G"]\n'
+        f'[imu]\nfile = "imu.csv"\n[filter]\nmode = "tc"\n'
+    )
+    code, _, err = _run(["run", str(cfg)], capsys)
+    _assert_clean_error(code, err, "do not overlap in time", "imu.csv", "rover.obs")
