@@ -54,3 +54,27 @@ def test_position_only_when_no_velocity() -> None:
     assert ms.m == 3
     np.testing.assert_allclose(ms.dz, 1.0)
     np.testing.assert_allclose(ms.R, 4.0 * np.eye(3))
+
+
+def test_rows_in_a_local_frame() -> None:
+    """C_e_m rotates innovations, Jacobian and covariance; an ECEF covariance built from ENU
+    sigmas becomes diagonal again."""
+    from tightnav.frames import C_e_enu, ecef_to_geodetic
+
+    r = np.array([4157161.1, 671329.2, 4774767.0])
+    v = np.array([-3.9, -0.6, 3.4])
+    C = euler321_to_dcm(0.1, -0.05, 1.2)
+    w = np.array([0.02, -0.01, 0.3])
+    lever = np.array([0.8, -0.3, -1.5])
+    L, lam, _ = ecef_to_geodetic(r)
+    T = C_e_enu(float(L), float(lam))
+    cov_r = T.T @ np.diag([1.0, 4.0, 9.0]) @ T
+    cov_v = T.T @ np.diag([0.01, 0.04, 0.09]) @ T
+    r_m, v_m = r + np.array([1.0, -2.0, 3.0]), v + np.array([0.1, 0.2, -0.3])
+    ms_e = lc_measurements(r, v, C, w, lever, r_m, cov_r, 17, v_m, cov_v)
+    ms_l = lc_measurements(r, v, C, w, lever, r_m, cov_r, 17, v_m, cov_v, C_e_m=T)
+    np.testing.assert_allclose(ms_l.dz[:3], T @ ms_e.dz[:3], atol=1e-12)
+    np.testing.assert_allclose(ms_l.dz[3:], T @ ms_e.dz[3:], atol=1e-12)
+    np.testing.assert_allclose(ms_l.H[3:], T @ ms_e.H[3:], atol=1e-12)
+    np.testing.assert_allclose(ms_l.R, np.diag([1.0, 4.0, 9.0, 0.01, 0.04, 0.09]), atol=1e-12)
+    assert list(ms_l.sat) == ["pos_0", "pos_1", "pos_2", "vel_0", "vel_1", "vel_2"]

@@ -42,6 +42,7 @@ the RTS smoother.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,6 +63,8 @@ from ..ins.alignment import align_moving, align_static
 from ..ins.mechanization import Strapdown
 from ..rotation import dcm_to_euler321, euler321_to_dcm, orthonormalize, skew
 from . import robust
+from .lc import lc_measurements
+from .smoother import apply_smoothed_errors, rts_errors
 from .states import (
     ATT,
     BA,
@@ -80,6 +83,7 @@ from .states import (
     propagate_clock,
     q_prime,
     systems_order,
+    transition_matrix,
 )
 from .tc import KIND_PSEUDORANGE, MeasurementSet, antenna_state, tc_measurements
 
@@ -87,15 +91,19 @@ __all__ = [
     "ALIGNMENTS",
     "STATUS_IMU_END",
     "STATUS_INS",
+    "STATUS_LC",
     "STATUS_TC",
     "InitialState",
     "TcFilter",
     "TcSolution",
     "initial_state_from_spp",
+    "lc_spp_options",
+    "run_lc",
     "run_tc",
 ]
 
-STATUS_TC = "tc"  #: updated with GNSS measurements
+STATUS_TC = "tc"  #: updated with GNSS measurements (tightly coupled)
+STATUS_LC = "lc"  #: updated with an SPP position/velocity (loosely coupled)
 STATUS_INS = "ins"  #: no usable measurement: INS only
 STATUS_IMU_END = "imu-end"  #: IMU data ended before the epoch (not output)
 
@@ -140,7 +148,7 @@ class TcSolution:
     sd_rpy_rad: np.ndarray  #: (E, 3) sigmas of roll, pitch, yaw (first order)
     num_sats: np.ndarray  #: (E,) satellites with an accepted pseudorange
     num_rejected: np.ndarray  #: (E,) measurement rows rejected (gate / zero weight)
-    status: np.ndarray  #: (E,) STATUS_TC or STATUS_INS
+    status: np.ndarray  #: (E,) STATUS_TC / STATUS_LC (updated) or STATUS_INS (coasting)
     clock_systems: tuple[str, ...] = ()
     clock_jumps: list[tuple[float, float]] = field(default_factory=list)  #: (t_rx, shift m)
     #: IMU gaps (start, end GPS s) inside the processed span: intervals longer than 1.5 times
@@ -148,6 +156,8 @@ class TcSolution:
     #: the gap (for increments, those over its nominal interval: the samples were lost)
     imu_gaps: list[tuple[float, float]] = field(default_factory=list)
     P_nav: np.ndarray | None = None  #: (E, 9, 9) covariance of ATT, VEL, POS errors (ECEF)
+    #: True when the rows are the RTS-smoothed states (states, biases, clocks and sigmas)
+    smoothed: bool = False
 
     @property
     def n(self) -> int:
@@ -157,8 +167,8 @@ class TcSolution:
     def to_solution(self, point: str = "imu") -> object:
         """The epochs as a :class:`tightnav.io.solution.Solution` (the solution-CSV contract):
         position of the IMU (``point="imu"``) or of the antenna (``"antenna"``), velocity of
-        the IMU, attitude, sigmas, satellites used, ``mode`` = ``tc`` or ``ins``, and the clock,
-        drift, biases and ISBs as extra columns."""
+        the IMU, attitude, sigmas, satellites used, ``mode`` = ``tc``, ``lc`` or ``ins``, and
+        the clock, drift, biases and ISBs as extra columns."""
         from ..io.solution import Solution
         from ..time import SECONDS_PER_WEEK
 
@@ -180,7 +190,7 @@ class TcSolution:
             r_eb_e=self.r_eb_e if point == "imu" else self.r_ea_e,
             v_eb_e=self.v_eb_e,
             num_sats=self.num_sats,
-            mode=np.where(self.status == STATUS_TC, "tc", "ins"),
+            mode=np.where(np.isin(self.status, (STATUS_TC, STATUS_LC)), self.status, "ins"),
             rpy_rad=self.rpy_rad,
             sd_enu_m=self.sd_enu_m,
             sd_v_enu_mps=self.sd_v_enu_mps,
@@ -352,6 +362,13 @@ class TcFilter:
         for s, ref in SHARED_CLOCK.items():
             if ref in self.systems and s not in self.systems:
                 self._sys_map[s] = ref
+        #: accumulate the product of the sub-step Φs in :attr:`Phi` (for the smoother)
+        self.track_transition = False
+        #: transition since the last :meth:`reset_transition` (when tracked)
+        self.Phi = np.eye(self.n)
+        #: the last update's correction ``x⁺ − x⁻`` (before feedback) and its prior covariance
+        self.last_dx = np.zeros(self.n)
+        self.last_P_prior = self.P
 
     # -- prediction ------------------------------------------------------------------------
 
@@ -437,8 +454,14 @@ class TcFilter:
             self.sd.propagate_block(a[c0:c1], u[c0:c1], d[c0:c1])
             self.sd.t_gps_s = float(end[c1 - 1])
             self.P = covariance_step(self.P, tau, C0, f_b, r0, grav, self._q_rate)
+            if self.track_transition:
+                self.Phi = transition_matrix(tau, C0, f_b, r0, self.n, grav) @ self.Phi
             propagate_clock(self.x, tau)
         return bool(self.sd.t_gps_s >= t_end - 1e-9)
+
+    def reset_transition(self) -> None:
+        """Restart the accumulated transition :attr:`Phi` at the identity."""
+        self.Phi = np.eye(self.n)
 
     # -- update ------------------------------------------------------------------------------
 
@@ -497,12 +520,19 @@ class TcFilter:
         self.x[CLK] += shift
         return shift
 
+    @staticmethod
+    def _weighted_R(R: np.ndarray, gains: np.ndarray, use: np.ndarray) -> np.ndarray:
+        """``R`` of the rows ``use`` with variances inflated by ``gains``: ``G½ R G½`` (for a
+        diagonal ``R`` (TC) the variances times the gains; correlations kept otherwise)."""
+        s = np.sqrt(gains[use])
+        return R[np.ix_(use, use)] * s[:, None] * s[None, :]
+
     def _solve(self, ms: MeasurementSet, gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Kalman update of the prior (self.x, self.P) with R·gains; returns (x⁺, P⁺)."""
         use = gains < robust.REJECTED_GAIN
         H = ms.H[use]
         dz = ms.dz[use]
-        R = np.diag(np.diag(ms.R)[use] * gains[use])
+        R = self._weighted_R(ms.R, gains, use)
         if H.shape[0] == 0:
             return self.x.copy(), self.P.copy()
         PHt = self.P @ H.T
@@ -540,7 +570,7 @@ class TcFilter:
                 use = gains < robust.REJECTED_GAIN
                 if use.sum() == 0:
                     break
-                R_used = np.diag(np.diag(ms.R)[use] * gains[use])
+                R_used = self._weighted_R(ms.R, gains, use)
                 v, _ = robust.mls_standardised_residuals(ms.dz[use], ms.H[use], self.P, R_used)
                 new = gains.copy()
                 new[use] = gains[use] * robust.igg3_gain(v, cfg.k0, cfg.k1)
@@ -549,6 +579,8 @@ class TcFilter:
                     break
                 gains = new
                 x, P = self._solve(ms, gains)
+        self.last_dx = x - self.x
+        self.last_P_prior = self.P
         self.x, self.P = x, P
         self._feedback()
         return gains < robust.REJECTED_GAIN
@@ -596,6 +628,7 @@ def run_tc(
     init: InitialState | None = None,
     options: ObservableOptions | None = None,
     store_covariance: bool = False,
+    smoother: bool = False,
 ) -> TcSolution:
     """Tightly coupled GNSS/INS over the whole record (module docstring).
 
@@ -603,64 +636,269 @@ def run_tc(
     ``init``: start state (default :func:`initial_state_from_spp`); ``options``: the observable
     options (elevation mask, atmosphere) used for the per-epoch corrections. Satellites of
     systems not in ``config.systems`` are not used (they would have no clock state).
+    ``store_covariance``: keep the 9×9 navigation covariance per epoch (``P_nav``);
+    ``smoother``: return the RTS-smoothed epochs (:func:`_smooth`).
     """
     opt = options or ObservableOptions(systems=config.systems)
     if init is None:
         init = initial_state_from_spp(gobs, nav, imu, config, opt)
     flt = TcFilter(config, init, imu)
-    t_tags = gobs.t_rx_gps_s
-    # epochs after the start epoch (the start state is that epoch's SPP solution)
+    jumps: list[tuple[float, float]] = []
+
+    def target(k: int, t_tag: float, clk_pred_m: float) -> float:
+        return t_tag - clk_pred_m / C_MPS
+
+    def epoch(k: int, t_tag: float) -> tuple[int, int, str]:
+        if gobs.epoch_start[k + 1] <= gobs.epoch_start[k]:
+            return 0, 0, STATUS_INS
+        _, w = flt._mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
+        r_a, _ = antenna_state(flt.sd.r_eb_e, flt.sd.v_eb_e, flt.sd.C_b_e, w, config.lever_arm)
+        meas = correct_epoch(gobs, k, nav, r_a, opt)
+        if not np.isin(meas.system, config.systems).all():
+            meas = select(meas, np.isin(meas.system, config.systems))
+        if meas.n == 0:
+            return 0, 0, STATUS_INS
+        ms = flt.measurements(meas, t_tag)
+        shift = flt.repair_clock_jump(ms)
+        if shift != 0.0:
+            jumps.append((t_tag, shift))
+            ms = flt.measurements(meas, t_tag)
+        ok = flt.update(ms)
+        pr_ok = ok & (ms.kind == KIND_PSEUDORANGE)
+        n_used = int(np.unique(ms.sat[pr_ok]).size)
+        return n_used, int((~ok).sum()), STATUS_TC if ok.any() else STATUS_INS
+
+    return _run_loop(flt, init, gobs.t_rx_gps_s, target, epoch, store_covariance, smoother, jumps)
+
+
+def lc_spp_options(config: FilterConfig, observables: ObservableOptions) -> SppOptions:
+    """The SPP options :func:`run_lc` solves with when no SPP result is given: the filter's
+    pseudorange and range-rate sigmas, its elevation weighting, no extra code-bias variance —
+    so that the SPP covariance is already in the filter's measurement units (scale 1)."""
+    return SppOptions(
+        observables=observables,
+        weighting=config.elevation_weighting,
+        pseudorange_sd_m=config.pseudorange_sd_m,
+        doppler_sd_mps=config.range_rate_sd_mps,
+        code_bias_sd_m=0.0,
+    )
+
+
+def run_lc(
+    gobs: GnssObservables,
+    nav: NavData,
+    imu: ImuData,
+    config: FilterConfig,
+    init: InitialState | None = None,
+    options: ObservableOptions | None = None,
+    spp: SppResult | None = None,
+    store_covariance: bool = False,
+    smoother: bool = False,
+    spp_options: SppOptions | None = None,
+) -> TcSolution:
+    """Loosely coupled GNSS/INS: the SPP antenna position and velocity as measurements.
+
+    The same filter as :func:`run_tc` (prediction, robust update of ``config.method``,
+    closed-loop feedback, smoother) with the rows of :func:`tightnav.fusion.lc.lc_measurements`
+    (lever arm included) in the local ENU frame of the SPP solution. ``spp``: the SPP result
+    of ``gobs`` (one row per epoch of ``gobs``), solved here with :func:`lc_spp_options` when
+    None; ``spp_options``: the options ``spp`` was solved with (default: those of
+    :func:`lc_spp_options` when ``spp`` is None, else ``SppOptions()``'s defaults).
+
+    Measurement covariance: SPP states only ENU sigmas ``sd_enu_m``, ``sd_v_enu_mps``, computed
+    with its own a-priori sigmas; they are scaled to the filter's::
+
+        R_pos = diag((k_ρ · sd_enu)²),   k_ρ = σ_ρ,filter / √(σ_ρ,spp² + σ_bias,spp²)
+        R_vel = diag((k_ρ̇ · sd_v_enu)²), k_ρ̇ = σ_ρ̇,filter / σ_D,spp
+
+    in ENU (i.e. ``C_enu_e R C_e_enu`` in ECEF), with ``σ_ρ,filter = config.pseudorange_sd_m``,
+    ``σ_ρ̇,filter = config.range_rate_sd_mps`` and the SPP options' ``pseudorange_sd_m``,
+    ``code_bias_sd_m`` and ``doppler_sd_mps`` (the elevation-independent part of SPP's
+    a-priori variances). With :func:`lc_spp_options` both factors are 1.
+
+    Epochs without a valid SPP solution (``SppResult.valid`` false: too few satellites, χ²
+    failure, …) are INS only (status ``ins``, coasting); updated epochs have status ``lc``.
+    The receiver clock is not a measurement here: the clock and ISB states take SPP's values at
+    every valid epoch (their covariance reset to the initial sigmas) and are otherwise
+    predicted with the drift; the epoch's state time is SPP's solution time. ``num_sats`` is
+    SPP's number of satellites on updated epochs.
+    """
+    opt = options or ObservableOptions(systems=config.systems)
+    if spp is None:
+        spp_opt = spp_options or lc_spp_options(config, opt)
+        spp = solve_spp(gobs, nav, spp_opt)
+    else:
+        spp_opt = spp_options or SppOptions(observables=opt)
+    if spp.t_rx_gps_s.shape[0] != gobs.n_epochs:
+        raise ValueError(
+            f"spp has {spp.t_rx_gps_s.shape[0]} epochs, the observables {gobs.n_epochs}"
+        )
+    if init is None:
+        init = initial_state_from_spp(gobs, nav, imu, config, opt, spp=spp)
+    k_r = config.pseudorange_sd_m / math.hypot(spp_opt.pseudorange_sd_m, spp_opt.code_bias_sd_m)
+    k_v = config.range_rate_sd_mps / spp_opt.doppler_sd_mps
+    flt = TcFilter(config, init, imu)
+    systems = flt.systems
+    valid = (
+        spp.valid
+        & np.all(np.isfinite(spp.r_ea_e), axis=1)
+        & np.all(np.isfinite(spp.sd_enu_m) & (spp.sd_enu_m > 0.0), axis=1)
+    )
+    P_clk0 = initial_covariance(config, len(systems))[CLK:, CLK:]
+    lever = config.lever_arm
+
+    def target(k: int, t_tag: float, clk_pred_m: float) -> float:
+        return float(spp.t_gps_s[k]) if valid[k] else t_tag - clk_pred_m / C_MPS
+
+    def epoch(k: int, t_tag: float) -> tuple[int, int, str]:
+        if not valid[k]:
+            return 0, 0, STATUS_INS
+        # clock and ISBs from SPP (not measurements here)
+        flt.x[CLK] = spp.clock_m[k]
+        if np.isfinite(spp.clock_drift_mps[k]):
+            flt.x[CLKD] = spp.clock_drift_mps[k]
+        for i, s in enumerate(systems[1:], start=1):
+            v = spp.isb_m.get(s)
+            if v is not None and np.isfinite(v[k]):
+                flt.x[isb_index(i)] = v[k]
+        P = flt.P.copy()
+        P[CLK:, :] = 0.0
+        P[:, CLK:] = 0.0
+        P[CLK:, CLK:] = P_clk0
+        flt.P = P
+        r_m = spp.r_ea_e[k]
+        L, lam, _ = ecef_to_geodetic(r_m)
+        Cenu = C_e_enu(float(L), float(lam))
+        cov_r = Cenu.T @ np.diag((k_r * spp.sd_enu_m[k]) ** 2) @ Cenu
+        v_m = spp.v_ea_e[k]
+        sd_v = spp.sd_v_enu_mps[k]
+        has_v = config.use_range_rate and bool(
+            np.all(np.isfinite(v_m)) and np.all(np.isfinite(sd_v) & (sd_v > 0.0))
+        )
+        cov_v = Cenu.T @ np.diag((k_v * sd_v) ** 2) @ Cenu if has_v else None
+        _, w = flt._mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
+        ms = lc_measurements(
+            flt.sd.r_eb_e,
+            flt.sd.v_eb_e,
+            flt.sd.C_b_e,
+            w,
+            lever,
+            r_m,
+            cov_r,
+            flt.n,
+            v_m if has_v else None,
+            cov_v,
+            C_e_m=Cenu,
+        )
+        ok = flt.update(ms)
+        n_rej = int((~ok).sum())
+        if not ok.any():
+            return 0, n_rej, STATUS_INS
+        return int(spp.num_sats[k]), n_rej, STATUS_LC
+
+    return _run_loop(flt, init, spp.t_rx_gps_s, target, epoch, store_covariance, smoother, [])
+
+
+def _run_loop(
+    flt: TcFilter,
+    init: InitialState,
+    t_tags: np.ndarray,
+    target: Callable[[int, float, float], float],
+    epoch: Callable[[int, float], tuple[int, int, str]],
+    store_covariance: bool,
+    smoother: bool,
+    clock_jumps: list[tuple[float, float]],
+) -> TcSolution:
+    """The time loop shared by :func:`run_tc` and :func:`run_lc`.
+
+    For every epoch tag after the start epoch: predict to ``target(k, t_tag, clk_pred)`` (the
+    state time of the epoch, GPS s), run ``epoch(k, t_tag)`` (measurements and
+    :meth:`TcFilter.update`; returns satellites used, rows rejected, status), store the state;
+    with ``smoother`` also the update correction, the covariances before and after it and the
+    transition from the previous epoch (per GNSS epoch only), smoothed at the end.
+    """
     t_start = init.t_rx_gps_s if init.t_rx_gps_s is not None else init.t_gps_s
     start = int(np.searchsorted(t_tags, t_start, side="right"))
     E = max(t_tags.shape[0] - start, 0)
     n_isb = len(flt.systems) - 1
     out = _out_arrays(E, n_isb)
-    jumps: list[tuple[float, float]] = []
+    n = flt.n
+    sm = (
+        {
+            "dx": np.zeros((E, n)),
+            "P_plus": np.zeros((E, n, n)),
+            "P_minus": np.zeros((E, n, n)),
+            "Phi": np.zeros((E, n, n)),
+        }
+        if smoother
+        else None
+    )
+    flt.track_transition = smoother
     t_prev_tag = t_start
     j = 0
     for k in range(start, t_tags.shape[0]):
         t_tag = float(t_tags[k])
         clk_pred = flt.x[CLK] + flt.x[CLKD] * (t_tag - t_prev_tag)
-        t_target = t_tag - clk_pred / C_MPS
+        t_target = target(k, t_tag, clk_pred)
         if t_target > flt.imu_end_gps_s:
             break
+        flt.reset_transition()
         if not flt.predict_to(t_target):
             break
         t_prev_tag = t_tag
-        n_used = 0
-        n_rej = 0
-        status = STATUS_INS
-        if gobs.epoch_start[k + 1] > gobs.epoch_start[k]:
-            _, w = flt._mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
-            r_a, _ = antenna_state(flt.sd.r_eb_e, flt.sd.v_eb_e, flt.sd.C_b_e, w, config.lever_arm)
-            meas = correct_epoch(gobs, k, nav, r_a, opt)
-            if not np.isin(meas.system, config.systems).all():
-                meas = select(meas, np.isin(meas.system, config.systems))
-            if meas.n > 0:
-                ms = flt.measurements(meas, t_tag)
-                shift = flt.repair_clock_jump(ms)
-                if shift != 0.0:
-                    jumps.append((t_tag, shift))
-                    ms = flt.measurements(meas, t_tag)
-                ok = flt.update(ms)
-                pr_ok = ok & (ms.kind == KIND_PSEUDORANGE)
-                n_used = int(np.unique(ms.sat[pr_ok]).size)
-                n_rej = int((~ok).sum())
-                status = STATUS_TC if ok.any() else STATUS_INS
+        flt.last_dx = None  # type: ignore[assignment]
+        n_used, n_rej, status = epoch(k, t_tag)
         _store(out, j, flt, t_tag, n_used, n_rej, status)
+        if sm is not None:
+            sm["Phi"][j] = flt.Phi
+            sm["P_plus"][j] = flt.P
+            if flt.last_dx is None:  # no update: nothing corrected
+                sm["P_minus"][j] = flt.P
+            else:
+                sm["dx"][j] = flt.last_dx
+                sm["P_minus"][j] = flt.last_P_prior
         j += 1
     sol = {k: v[:j] for k, v in out.items()}
-    _finish(sol, config.lever_arm)
+    if sm is not None and j > 1:
+        _smooth(sol, {k: v[:j] for k, v in sm.items()})
+    _finish(sol, flt.config.lever_arm)
     if not store_covariance:
         sol["P_nav"] = None  # type: ignore[assignment]
     return TcSolution(
         **sol,  # type: ignore[arg-type]
         clock_systems=flt.systems,
-        clock_jumps=jumps,
+        clock_jumps=clock_jumps,
         imu_gaps=[
             g for g in flt.imu_gaps if j and g[1] > init.t_gps_s and g[0] < sol["t_gps_s"][-1]
         ],
+        smoothed=sm is not None,
     )
+
+
+def _smooth(sol: dict[str, np.ndarray], sm: dict[str, np.ndarray]) -> None:
+    """Replace the forward epochs by the RTS-smoothed ones, in place.
+
+    :func:`tightnav.fusion.smoother.rts_errors` on the stored corrections ``dx = x⁺ − x⁻``,
+    covariances and transitions, all in the filter's state space. Its sign conventions: the
+    smoother's error ``e`` is that of the updated nominal in the state's own sense, and its
+    recursion ``e⁻ = e⁺ + dx`` holds for every state: navigation errors are ``x = nominal −
+    truth`` (fed back as ``r ← r − x``), the bias states ``x = truth − nominal`` (``b ← b +
+    x``), the clock and ISB states the values themselves (``clk⁺ = clk⁻ + dx``). So the smoothed
+    states are the forward ones corrected exactly as the feedback corrects: position, velocity,
+    attitude by :func:`~tightnav.fusion.smoother.apply_smoothed_errors`, biases, clock, drift
+    and ISBs by ``+ e``; ``P_nav`` and hence every sigma from ``P^s``. Only GNSS-epoch rows are
+    smoothed (the filter stores no IMU-rate states).
+    """
+    e, Ps = rts_errors(sm["dx"], sm["P_plus"], sm["P_minus"], sm["Phi"])
+    sol["r_eb_e"], sol["v_eb_e"], sol["C_b_e"] = apply_smoothed_errors(
+        sol["r_eb_e"], sol["v_eb_e"], sol["C_b_e"], e
+    )
+    sol["accel_bias_mps2"] = sol["accel_bias_mps2"] + e[:, BA]
+    sol["gyro_bias_radps"] = sol["gyro_bias_radps"] + e[:, BG]
+    sol["clock_m"] = sol["clock_m"] + e[:, CLK]
+    sol["clock_drift_mps"] = sol["clock_drift_mps"] + e[:, CLKD]
+    sol["isb_m"] = sol["isb_m"] + e[:, N_BASE:]
+    sol["P_nav"] = Ps[:, :9, :9].copy()
 
 
 def _store(

@@ -13,6 +13,11 @@ linearise as ``dz ≈ H x`` with
   ``H[BG] = Ĉ [l×]``.
 
 The receiver clock is not observed by these measurements (SPP has solved it already).
+
+``C_e_m`` expresses the rows in another frame m (``dz → C dz``, ``H → C H``, ``R → C R Cᵀ``
+per block), e.g. the local ENU frame in which an SPP solution states its sigmas: the filter
+(:func:`tightnav.fusion.engine.run_lc`) uses ENU rows so that ``R`` is diagonal and the robust
+weighting standardises east, north and up separately.
 """
 
 from __future__ import annotations
@@ -43,13 +48,15 @@ def lc_measurements(
     n_states: int,
     v_ea_meas_e: np.ndarray | None = None,
     cov_v_e: np.ndarray | None = None,
+    C_e_m: np.ndarray | None = None,
 ) -> MeasurementSet:
     """Position (and velocity, when given and finite) measurement rows of one epoch.
 
     ``r_ea_meas_e`` (3,) m and ``v_ea_meas_e`` (3,) m/s are the GNSS antenna solution in ECEF,
     ``cov_r_e``/``cov_v_e`` (3, 3) their covariances (m², m²/s²); the nominal IMU state is
     ``r_eb_e``, ``v_eb_e``, ``C_b_e`` with the bias-corrected rate ``omega_ib_b`` (rad/s) and
-    the lever arm ``l_ba_b`` (body FRD, IMU → antenna, m).
+    the lever arm ``l_ba_b`` (body FRD, IMU → antenna, m). ``C_e_m`` (3, 3): rows in frame m
+    instead of ECEF (module docstring); ``sat`` then names them ``pos_0..2``/``vel_0..2``.
     """
     l = np.asarray(l_ba_b, dtype=np.float64)
     r_ea, v_ea = antenna_state(r_eb_e, v_eb_e, C_b_e, omega_ib_b, l)
@@ -70,5 +77,13 @@ def lc_measurements(
         dz[3:6] = np.asarray(v_ea_meas_e, dtype=np.float64) - v_ea
         R[3:6, 3:6] = cov_v_e
     kind = np.array([KIND_POSITION] * 3 + [KIND_VELOCITY] * (m - 3))
-    sat = np.array(["pos_x", "pos_y", "pos_z", "vel_x", "vel_y", "vel_z"][:m])
+    axes = "xyz"
+    if C_e_m is not None:
+        T = np.zeros((m, m))
+        for b in range(m // 3):
+            T[3 * b : 3 * b + 3, 3 * b : 3 * b + 3] = C_e_m
+        dz, H, R = T @ dz, T @ H, T @ R @ T.T
+        R = 0.5 * (R + R.T)
+        axes = "012"
+    sat = np.array([f"pos_{a}" for a in axes] + [f"vel_{a}" for a in axes][: m - 3])
     return MeasurementSet(dz=dz, H=H, R=R, kind=kind, sat=sat)

@@ -1,0 +1,293 @@
+"""Loosely coupled runs (:func:`tightnav.fusion.engine.run_lc`) on simulated data (exact truth).
+
+The 5-minute MEMS drive of ``test_engine.py`` (industrial-MEMS IMU at 100 Hz, 1.2 m lever arm,
+1 Hz GPS + Galileo with 3 m pseudorange and 0.1 m/s range-rate noise on the Spirent broadcast
+ephemerides, written to RINEX and read back). Asserted:
+
+- LC far better than SPP and close to TC (measured horizontal RMS: TC 0.518 m, LC 0.519 m, SPP
+  2.66 m — with 12–14 satellites and white noise the SPP covariance carries nearly all the
+  information TC uses);
+- LC consistent (NEES of position, velocity, attitude);
+- partial outage, 60 s with only 2 satellites: TC keeps updating and stays under 10 m while LC
+  (no SPP solution) coasts on the INS (measured maxima in the window: TC 6.2 m, LC 5.1 m: with
+  the modelled MEMS errors well estimated after 150 s the INS alone drifts little; the two
+  satellites shrink the formal sigma — TC's horizontal σ 10.3 m against LC's 14.1 m at the end).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import replace
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
+from tightnav.fusion.engine import (
+    STATUS_INS,
+    STATUS_LC,
+    STATUS_TC,
+    lc_spp_options,
+    run_lc,
+    run_tc,
+)
+from tightnav.fusion.states import FilterConfig
+from tightnav.gnss.observables import ObservableOptions, build_observables
+from tightnav.gnss.rinex.nav import read_nav
+from tightnav.gnss.rinex.obs import read_obs
+from tightnav.gnss.spp import solve_spp
+from tightnav.imu.errors import filter_psds, preset
+from tightnav.rotation import euler321_to_dcm, log_so3
+from tightnav.sim.gnss import GnssSimConfig, Outage, simulate_gnss, write_rinex
+from tightnav.sim.imu import simulate_imu
+from tightnav.sim.trajectory import Accelerate, Start, Straight, Turn, build_trajectory
+from tightnav.time import calendar_to_gps_seconds
+
+SAMPLE = (
+    Path(__file__).resolve().parents[2] / "src" / "tightnav" / "data" / "sample" / "spirent_rose"
+)
+T0 = float(calendar_to_gps_seconds(2023, 1, 8, 10, 0, 0.0))
+LEVER = np.array([0.5, 0.2, -1.0])
+SYSTEMS = ("G", "E")
+OO = ObservableOptions(systems=SYSTEMS)
+CHI2_3_999 = 16.266
+OUTAGE = (T0 + 150.0, T0 + 209.0)  # tags with only the 2 highest satellites
+
+
+@cache
+def _nav():
+    return read_nav([SAMPLE / "RINEX_GN_Spirent.23N", SAMPLE / "RINEX_EN_Spirent.23L"])
+
+
+@cache
+def _trajectory():
+    segs = [
+        Straight(40),
+        Turn(20, 90, bank_deg=5),
+        Straight(40),
+        Accelerate(10, 5),
+        Turn(30, -180, bank_deg=-5),
+        Straight(60),
+        Turn(20, 90),
+        Straight(40),
+        Accelerate(10, -5),
+        Straight(30),
+    ]
+    start = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=T0)
+    return build_trajectory(segs, start, rate_hz=100.0)
+
+
+def _model():
+    """Industrial MEMS with the errors the 17 states model (biases, noise)."""
+    return replace(
+        preset("industrial-mems"),
+        gyro_scale_ppm=0.0,
+        accel_scale_ppm=0.0,
+        gyro_misalignment_rad=0.0,
+        accel_misalignment_rad=0.0,
+    )
+
+
+@cache
+def _imu():
+    return simulate_imu(_trajectory(), _model(), seed=3, rate_hz=100.0)
+
+
+@cache
+def _gnss(outage: bool = False):
+    """Simulated RINEX read back: (gobs, spp, sim)."""
+    traj = _trajectory()
+    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
+    r, v, _, C, w = traj.evaluate(tg)
+    r_a = r + np.einsum("nij,j->ni", C, LEVER)
+    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
+    cfg = GnssSimConfig(
+        systems=SYSTEMS,
+        pseudorange_sd_m=3.0,
+        doppler_sd_mps=0.1,
+        noise_elevation_model="none",
+        carrier_phase=False,
+        outages=(Outage(*OUTAGE, 2),) if outage else (),
+        seed=4,
+    )
+    sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
+    with tempfile.TemporaryDirectory() as d:
+        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
+    gobs = build_observables(obs, _nav(), OO)
+    spp = solve_spp(gobs, _nav(), lc_spp_options(_config(), OO))
+    return gobs, spp, sim
+
+
+def _config(method: str = "kf", **kw) -> FilterConfig:
+    psd = filter_psds(_model())
+    base = dict(
+        gyro_noise_psd_rad2ps=float(psd["gyro_noise_psd_rad2ps"][0]),
+        accel_noise_psd_m2ps3=float(psd["accel_noise_psd_m2ps3"][0]),
+        gyro_bias_psd_rad2ps3=float(psd["gyro_bias_psd_rad2ps3"][0]),
+        accel_bias_psd_m2ps5=float(psd["accel_bias_psd_m2ps5"][0]),
+        init_gyro_bias_sd_radps=np.radians(100.0 / 3600.0),
+        init_accel_bias_sd_mps2=5e-3 * 9.80665,
+        init_att_sd_rad=(np.radians(1.0), np.radians(1.0), np.radians(2.0)),
+        init_pos_sd_m=5.0,
+        init_vel_sd_mps=0.2,
+        clock_phase_psd_m2ps=0.1,
+        clock_freq_psd_m2ps3=0.1,
+        pseudorange_sd_m=3.0,
+        range_rate_sd_mps=0.1,
+        elevation_weighting="equal",
+        lever_arm_m=tuple(LEVER),
+        systems=SYSTEMS,
+        method=method,
+    )
+    base.update(kw)
+    return FilterConfig(**base)
+
+
+@cache
+def _run(mode: str, method: str = "kf", outage: bool = False):
+    gobs, spp, _ = _gnss(outage)
+    if mode == "lc":
+        return run_lc(
+            gobs, _nav(), _imu(), _config(method), options=OO, spp=spp, store_covariance=True,
+            spp_options=lc_spp_options(_config(), OO),
+        )  # fmt: skip
+    return run_tc(gobs, _nav(), _imu(), _config(method), options=OO, store_covariance=True)
+
+
+def _enu():
+    L, lam, _ = ecef_to_geodetic(_trajectory().r_eb_e[0])
+    return C_e_enu(L, lam)
+
+
+def _errors(sol):
+    """ECEF position, velocity, attitude errors (estimate − truth) at the solution times."""
+    rt, vt, _, Ct, _ = _trajectory().evaluate(sol.t_gps_s)
+    L, lam, _ = ecef_to_geodetic(sol.r_eb_e)
+    C_est = np.swapaxes(C_e_n(L, lam), 1, 2) @ euler321_to_dcm(*sol.rpy_rad.T)
+    return sol.r_eb_e - rt, sol.v_eb_e - vt, log_so3(C_est @ np.swapaxes(Ct, 1, 2))
+
+
+def _horizontal(e_pos):
+    e = e_pos @ _enu().T
+    return np.hypot(e[:, 0], e[:, 1])
+
+
+def _rms(x):
+    return float(np.sqrt(np.mean(x**2)))
+
+
+def test_lc_beats_spp_close_to_tc_and_is_consistent() -> None:
+    lc, tc = _run("lc"), _run("tc")
+    _, spp, sim = _gnss()
+    assert np.all(lc.status == STATUS_LC) and lc.n > 290
+    ok = spp.valid
+    h_spp = _rms(_horizontal(spp.r_ea_e[ok] - sim.r_ea_e[ok]))
+    e_pos, e_vel, e_att = _errors(lc)
+    h_lc = _rms(_horizontal(e_pos))
+    h_tc = _rms(_horizontal(_errors(tc)[0]))
+    print(f"horizontal RMS: TC {h_tc:.3f} m, LC {h_lc:.3f} m, SPP {h_spp:.3f} m")
+    assert h_lc < 0.4 * h_spp, (h_lc, h_spp)  # measured 0.52 vs 2.66
+    assert h_tc < 1.05 * h_lc, (h_tc, h_lc)  # TC at least as good (measured 0.518 vs 0.519)
+    skip = slice(30, None)
+    for err, blk in ((e_pos, slice(6, 9)), (e_vel, slice(3, 6)), (e_att, slice(0, 3))):
+        e = err[skip]
+        nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(lc.P_nav[skip, blk, blk]), e)
+        assert 1.0 < nees.mean() < 7.0, (blk, nees.mean())  # measured 1.7, 2.0, 3.6
+        assert np.mean(nees > CHI2_3_999) < 0.05
+    # satellites used are SPP's; the clock is SPP's at updated epochs
+    k = np.searchsorted(spp.t_rx_gps_s, lc.t_rx_gps_s)
+    np.testing.assert_array_equal(lc.num_sats, spp.num_sats[k])
+    np.testing.assert_allclose(lc.clock_m, spp.clock_m[k], atol=1e-9)
+    # the gyro biases are observed through the attitude as in TC (50 deg/h turn-on bias)
+    np.testing.assert_allclose(
+        np.degrees(lc.gyro_bias_radps[-1]) * 3600.0, [50.0, -50.0, 50.0], atol=15.0
+    )
+
+
+def test_partial_outage_tc_updates_lc_coasts(tmp_path: Path) -> None:
+    """60 s with only the 2 highest satellites: TC keeps updating (under 10 m), LC has no SPP
+    solution and coasts on the INS; both curves reported (and plotted when matplotlib is
+    there)."""
+    lc, tc = _run("lc", outage=True), _run("tc", outage=True)
+    w_lc = (lc.t_rx_gps_s >= OUTAGE[0]) & (lc.t_rx_gps_s <= OUTAGE[1])
+    w_tc = (tc.t_rx_gps_s >= OUTAGE[0]) & (tc.t_rx_gps_s <= OUTAGE[1])
+    assert w_lc.sum() == 60 and w_tc.sum() == 60
+    assert np.all(lc.status[w_lc] == STATUS_INS) and np.all(lc.num_sats[w_lc] == 0)
+    assert np.all(tc.status[w_tc] == STATUS_TC) and np.all(tc.num_sats[w_tc] == 2)
+    h_lc = _horizontal(_errors(lc)[0])
+    h_tc = _horizontal(_errors(tc)[0])
+    print(
+        f"outage window: max horizontal error TC {h_tc[w_tc].max():.2f} m, "
+        f"LC (INS coasting) {h_lc[w_lc].max():.2f} m"
+    )
+    assert h_tc[w_tc].max() < 10.0, h_tc[w_tc].max()  # measured 6.2
+    # the coasting LC is still bounded by its covariance (3σ horizontally)
+    e_lc = (_errors(lc)[0] @ _enu().T)[w_lc, :2]
+    assert np.all(np.abs(e_lc) < 3.0 * lc.sd_enu_m[w_lc, :2])
+    # the two satellites carry information: TC's horizontal sigma grows less than LC's
+    sd_tc = np.hypot(*tc.sd_enu_m[w_tc, :2].T)
+    sd_lc = np.hypot(*lc.sd_enu_m[w_lc, :2].T)
+    assert sd_tc[-1] < 0.85 * sd_lc[-1], (sd_tc[-1], sd_lc[-1])  # measured 10.3 vs 14.1 m
+    # after the outage LC is back to 'lc'
+    after = lc.t_rx_gps_s > OUTAGE[1] + 1.0
+    assert np.all(lc.status[after] == STATUS_LC)
+    assert h_lc[after][10:].max() < 3.0
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(tc.t_rx_gps_s - T0, h_tc, label="TC (2 satellites in the outage)")
+    ax.plot(lc.t_rx_gps_s - T0, h_lc, label="LC (INS coasting in the outage)")
+    ax.axvspan(OUTAGE[0] - T0, OUTAGE[1] - T0, color="0.9")
+    ax.set_xlabel("t − 10:00 (s)")
+    ax.set_ylabel("horizontal error (m)")
+    ax.legend()
+    fig.savefig(tmp_path / "partial_outage.png", dpi=80)
+    plt.close(fig)
+    assert (tmp_path / "partial_outage.png").stat().st_size > 1000
+
+
+def test_spp_covariance_scaling_rule() -> None:
+    """R from SPP's ENU sigmas scaled by k = σ_filter/σ_spp: declaring the SPP sigmas halved
+    is the same as doubling the filter's (k = 2 either way); without options SPP's defaults
+    (0.3 m + 0.3 m code bias, 0.1 m/s) are assumed."""
+    gobs, spp, _ = _gnss()
+    base = lc_spp_options(_config(), OO)
+    ref = _run("lc")
+    # run_lc solves its own SPP with lc_spp_options when none is given (k = 1)
+    own = run_lc(gobs, _nav(), _imu(), _config(), options=OO)
+    np.testing.assert_allclose(own.r_eb_e, ref.r_eb_e, atol=1e-9)
+    half = replace(base, pseudorange_sd_m=1.5, doppler_sd_mps=0.05)
+    a = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp, spp_options=half)
+    cfg2 = _config(pseudorange_sd_m=6.0, range_rate_sd_mps=0.2)
+    b = run_lc(gobs, _nav(), _imu(), cfg2, options=OO, spp=spp, spp_options=base)
+    np.testing.assert_allclose(a.r_eb_e, b.r_eb_e, atol=1e-9)
+    assert np.abs(a.r_eb_e - ref.r_eb_e).max() > 0.01
+    assert np.all(a.sd_enu_m[30:] > ref.sd_enu_m[30:])
+    k_r = 3.0 / np.hypot(0.3, 0.3)
+    cfg3 = _config(pseudorange_sd_m=3.0 * k_r, range_rate_sd_mps=0.1)  # SPP default Doppler σ = 0.1
+    c = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp)
+    d = run_lc(gobs, _nav(), _imu(), cfg3, options=OO, spp=spp, spp_options=base)
+    np.testing.assert_allclose(c.r_eb_e, d.r_eb_e, atol=1e-9)
+
+
+def test_lc_robust_methods_and_solution_table() -> None:
+    for method in ("iae", "mls"):
+        sol = _run("lc", method)
+        assert np.all(sol.status == STATUS_LC)
+        assert _rms(_horizontal(_errors(sol)[0])) < 0.7  # measured 0.49 (mls)
+    s = _run("lc", outage=True).to_solution()
+    assert set(s.mode) == {"lc", "ins"}
+
+
+def test_lc_rejects_mismatched_spp() -> None:
+    gobs, spp, _ = _gnss()
+    short = replace(spp, t_rx_gps_s=spp.t_rx_gps_s[:-1])
+    with pytest.raises(ValueError, match="epochs"):
+        run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=short)
