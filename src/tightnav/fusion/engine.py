@@ -1,7 +1,10 @@
-"""The tightly coupled time loop: strapdown INS + pseudorange/range-rate Kalman filter.
+"""The GNSS/INS time loop: strapdown INS + Kalman filter, tightly or loosely coupled.
 
 :func:`run_tc` (or :class:`TcFilter` step by step) processes an IMU record and a GNSS file's
-observables (:class:`tightnav.gnss.observables.GnssObservables`):
+observables (:class:`tightnav.gnss.observables.GnssObservables`) with pseudorange and
+range-rate measurements; :func:`run_lc` runs the same filter (one prediction, update and
+feedback code path) on the SPP antenna position and velocity instead (loosely coupled; see its
+docstring for R and coasting):
 
 1. **Initialisation** (:func:`initial_state_from_spp`): position, velocity and receiver
    clock(s) from SPP at the first suitable epoch inside the IMU record; the antenna position
@@ -34,9 +37,15 @@ attitude sigmas (about N/E/D and of roll/pitch/yaw), satellites used and rejecte
 repaired clock jumps, IMU gaps; optionally the 9×9 navigation covariance per epoch (for
 consistency tests). :meth:`TcSolution.to_solution` gives the solution-CSV table.
 
+Smoother (``smoother=True``): during the forward pass the loop keeps per GNSS epoch (never per
+IMU sample) the update correction ``x⁺ − x⁻``, ``P⁺``, ``P⁻`` and the epoch-to-epoch transition
+Φ (the product of the sub-step Φs of the covariance steps); a backward RTS pass
+(:mod:`tightnav.fusion.smoother`) then corrects the stored epochs — states, biases, clocks and
+all sigmas (from ``P^s``). Only the GNSS-epoch rows are smoothed; the extra memory is three
+n×n matrices per epoch (~7.8 kB for 18 states).
+
 Not yet here (see the issue): a Numba-compiled time loop (the prediction's covariance step is
-compiled; the per-epoch measurement model and update are NumPy), the loosely coupled mode,
-the RTS smoother.
+compiled; the per-epoch measurement model and update are NumPy).
 """
 
 from __future__ import annotations

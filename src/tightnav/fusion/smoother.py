@@ -41,8 +41,13 @@ def rts_errors(
     Ps = np.empty_like(P_plus)
     Ps[K - 1] = P_plus[K - 1]
     for k in range(K - 2, -1, -1):
-        # A = P⁺_k Φᵀ (P⁻_{k+1})⁻¹, solved rather than inverted (P⁻ is symmetric)
-        A = np.linalg.solve(P_minus[k + 1], Phi[k + 1] @ P_plus[k]).T
+        # A = P⁺_k Φᵀ (P⁻_{k+1})⁻¹, solved rather than inverted (P⁻ is symmetric); P⁻ is
+        # equilibrated first (D⁻¹ P⁻ D⁻¹ with D its root diagonal), as its states span many
+        # orders of magnitude (attitude rad² to clock m²)
+        d = np.sqrt(np.diagonal(P_minus[k + 1]))
+        d = np.where(d > 0.0, d, 1.0)
+        X = np.linalg.solve(P_minus[k + 1] / np.outer(d, d), (Phi[k + 1] @ P_plus[k]) / d[:, None])
+        A = (X / d[:, None]).T
         e[k] = A @ (e[k + 1] + dx[k + 1])
         Ps[k] = P_plus[k] + A @ (Ps[k + 1] - P_minus[k + 1]) @ A.T
         Ps[k] = 0.5 * (Ps[k] + Ps[k].T)
