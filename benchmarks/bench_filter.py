@@ -1,0 +1,303 @@
+"""Speed and memory of the GNSS/INS filter on one simulated hour (the issue's benchmark).
+
+Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_filter.py [--minutes M] [--lc]
+[--smoother] [--profile]``. Prints figures only (no assertions).
+
+The job: 1 h of 100 Hz IMU (industrial MEMS, :func:`tightnav.sim.imu.simulate_imu`, the errors
+the 17 states model) on a drive near Stuttgart (turns, bank, speed changes; 15–20 m/s), 1 Hz
+GPS + Galileo pseudoranges (3 m) and Dopplers (0.1 m/s) simulated on the broadcast ephemerides
+of the shipped Spirent sample (``src/tightnav/data/sample/spirent_rose``: one GPS and one
+Galileo record per satellite at 2023-01-08 10:00 GPS, usable for ±2 h (GPS) / ±4 h (Galileo),
+so 10:00–11:00 is covered — checked below); when an epoch of the hour is not covered the
+4-hour Spirent nav of ``../shared/data/spirent-static-4h`` is used, and the benchmark stops
+with a message when that is absent. The RINEX is written and read back as in the tests; only
+the filter is timed:
+
+- ``run_tc`` (tightly coupled, method ``kf``) over the hour after a warm-up run on one minute
+  (Numba compilation or cache load); best of ``--repeat`` runs, wall clock;
+- IMU samples per second and multiple of real time;
+- peak memory of the run: ``tracemalloc`` peak of a separate traced run (Python and NumPy
+  allocations) and the growth of the process's maximum resident set;
+- against the reference figure of the issue: *KF-GINS (C++, loosely coupled, 21 states)
+  processes such an hour in 7.1 s, streaming in 4.6 MiB; goal at most half that time*.
+
+With ``--lc`` also ``run_lc`` (SPP solved beforehand, not timed, and its time printed
+separately); with ``--smoother`` also ``run_tc(smoother=True)``; ``--profile`` prints the
+cProfile top functions of one TC run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import resource
+import sys
+import tempfile
+import time
+import tracemalloc
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from tightnav.frames import C_e_enu, ecef_to_geodetic  # noqa: E402
+from tightnav.fusion.engine import lc_spp_options, run_lc, run_tc  # noqa: E402
+from tightnav.fusion.states import FilterConfig  # noqa: E402
+from tightnav.gnss.ephemeris import MAX_DTOE_S  # noqa: E402
+from tightnav.gnss.observables import ObservableOptions, build_observables  # noqa: E402
+from tightnav.gnss.rinex.nav import read_nav  # noqa: E402
+from tightnav.gnss.rinex.obs import read_obs  # noqa: E402
+from tightnav.gnss.spp import solve_spp  # noqa: E402
+from tightnav.imu.errors import filter_psds, preset  # noqa: E402
+from tightnav.sim.gnss import GnssSimConfig, simulate_gnss, write_rinex  # noqa: E402
+from tightnav.sim.imu import simulate_imu  # noqa: E402
+from tightnav.sim.trajectory import (  # noqa: E402
+    Accelerate,
+    Start,
+    Straight,
+    Turn,
+    build_trajectory,
+)
+from tightnav.time import calendar_to_gps_seconds  # noqa: E402
+
+SAMPLE = REPO / "src" / "tightnav" / "data" / "sample" / "spirent_rose"
+STATIC_4H = REPO.parent / "shared" / "data" / "spirent-static-4h"
+T0 = float(calendar_to_gps_seconds(2023, 1, 8, 10, 0, 0.0))
+LEVER = np.array([0.5, 0.2, -1.0])
+SYSTEMS = ("G", "E")
+OO = ObservableOptions(systems=SYSTEMS)
+KF_GINS_S = 7.1  #: the issue's reference: KF-GINS on one hour (s)
+KF_GINS_MIB = 4.6
+
+
+def _model():
+    return replace(
+        preset("industrial-mems"),
+        gyro_scale_ppm=0.0,
+        accel_scale_ppm=0.0,
+        gyro_misalignment_rad=0.0,
+        accel_misalignment_rad=0.0,
+    )
+
+
+def _config() -> FilterConfig:
+    psd = filter_psds(_model())
+    return FilterConfig(
+        gyro_noise_psd_rad2ps=float(psd["gyro_noise_psd_rad2ps"][0]),
+        accel_noise_psd_m2ps3=float(psd["accel_noise_psd_m2ps3"][0]),
+        gyro_bias_psd_rad2ps3=float(psd["gyro_bias_psd_rad2ps3"][0]),
+        accel_bias_psd_m2ps5=float(psd["accel_bias_psd_m2ps5"][0]),
+        init_gyro_bias_sd_radps=np.radians(100.0 / 3600.0),
+        init_accel_bias_sd_mps2=5e-3 * 9.80665,
+        init_att_sd_rad=(np.radians(1.0), np.radians(1.0), np.radians(2.0)),
+        init_pos_sd_m=5.0,
+        init_vel_sd_mps=0.2,
+        clock_phase_psd_m2ps=0.1,
+        clock_freq_psd_m2ps3=0.1,
+        pseudorange_sd_m=3.0,
+        range_rate_sd_mps=0.1,
+        elevation_weighting="equal",
+        lever_arm_m=tuple(LEVER),
+        systems=SYSTEMS,
+    )
+
+
+def _nav_covering(t_a: float, t_b: float):
+    """(nav, name): the sample nav when every GPS/Galileo satellite in it has an ephemeris
+    within ``MAX_DTOE_S`` of both ends of [t_a, t_b], else the 4-hour Spirent nav; (None, None)
+    when neither does."""
+    candidates = [
+        ("shipped sample", [SAMPLE / "RINEX_GN_Spirent.23N", SAMPLE / "RINEX_EN_Spirent.23L"]),
+        (
+            "spirent-static-4h",
+            [STATIC_4H / "Spirent_RINEX_GN.23N", STATIC_4H / "Spirent_RINEX_EN.23L"],
+        ),
+    ]
+    for name, paths in candidates:
+        if not all(p.is_file() for p in paths):
+            print(f"nav {name}: not found")
+            continue
+        nav = read_nav(paths)
+        sats = sorted({str(s) for sy in SYSTEMS if sy in nav.kepler for s in nav.kepler[sy].sat})
+        bad = []
+        for sat in sats:
+            k = nav.kepler[sat[0]]
+            toe = k.toe_gps_s[k.sat == sat]
+            dmax = MAX_DTOE_S[sat[0]]
+            if not (np.any(np.abs(toe - t_a) <= dmax) and np.any(np.abs(toe - t_b) <= dmax)):
+                bad.append(sat)
+        ok = bool(sats) and not bad
+        print(
+            f"nav {name}: {len(sats)} satellites, "
+            + ("all covered over the span" if ok else f"not covered: {', '.join(bad) or 'none'}")
+        )
+        if ok:
+            return nav, name
+    return None, None
+
+
+def _trajectory(minutes: float):
+    block = [
+        Straight(60),
+        Turn(20, 90, bank_deg=5),
+        Straight(40),
+        Accelerate(10, 5),
+        Turn(30, -180, bank_deg=-5),
+        Straight(60),
+        Turn(20, 90),
+        Straight(40),
+        Accelerate(10, -5),
+        Straight(10),
+    ]  # 300 s
+    n = max(1, round(minutes * 60.0 / 300.0))
+    start = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=T0)
+    return build_trajectory(block * n, start, rate_hz=100.0)
+
+
+def _simulate(minutes: float):
+    traj = _trajectory(minutes)
+    nav, name = _nav_covering(T0, T0 + traj.duration_s)
+    if nav is None:
+        print("no navigation data covers the simulated span: benchmark skipped")
+        raise SystemExit(0)
+    imu = simulate_imu(traj, _model(), seed=3, rate_hz=100.0)
+    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
+    r, v, _, C, w = traj.evaluate(tg)
+    r_a = r + np.einsum("nij,j->ni", C, LEVER)
+    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
+    cfg = GnssSimConfig(
+        systems=SYSTEMS,
+        pseudorange_sd_m=3.0,
+        doppler_sd_mps=0.1,
+        noise_elevation_model="none",
+        carrier_phase=False,
+        seed=4,
+    )
+    sim = simulate_gnss(nav, tg, r_a, v_a, cfg)
+    with tempfile.TemporaryDirectory() as d:
+        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
+    gobs = build_observables(obs, nav, OO)
+    return traj, imu, nav, gobs, name
+
+
+def _horizontal_rms(traj, sol) -> float:
+    rt = traj.evaluate(sol.t_gps_s)[0]
+    L, lam, _ = ecef_to_geodetic(traj.r_eb_e[0])
+    e = (sol.r_eb_e - rt) @ C_e_enu(L, lam).T
+    return float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
+
+
+def _timed(fn, repeat: int):
+    best = np.inf
+    out = None
+    for _ in range(repeat):
+        gc.collect()
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def _peak_memory(fn) -> tuple[float, float]:
+    """(tracemalloc peak MiB, growth of the max RSS MiB) of one call."""
+    gc.collect()
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    tracemalloc.start()
+    fn()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20, (rss1 - rss0) / 1024.0  # ru_maxrss is in KiB on Linux
+
+
+def _report(label: str, secs: float, n_imu: int, span_s: float, per_hour: float) -> None:
+    print(
+        f"{label}: {secs:.2f} s for {n_imu} IMU samples ({span_s / 60:.1f} min): "
+        f"{n_imu / secs / 1e3:.0f} k samples/s, {span_s / secs:.0f}× real time; "
+        f"per hour {per_hour:.2f} s = {per_hour / KF_GINS_S:.2f}× KF-GINS's {KF_GINS_S} s "
+        f"(goal ≤ 0.5×: {'met' if per_hour <= 0.5 * KF_GINS_S else 'not met'})"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--lc", action="store_true")
+    ap.add_argument("--smoother", action="store_true")
+    ap.add_argument("--profile", action="store_true")
+    args = ap.parse_args()
+
+    t = time.perf_counter()
+    traj, imu, nav, gobs, nav_name = _simulate(args.minutes)
+    span = float(imu.t_gps_s[-1] - imu.t_gps_s[0])
+    print(
+        f"simulated {span / 60:.1f} min: {imu.n} IMU samples at 100 Hz, {gobs.n_epochs} GNSS "
+        f"epochs, {gobs.sat.size / gobs.n_epochs:.1f} satellites per epoch (nav: {nav_name}); "
+        f"{time.perf_counter() - t:.1f} s"
+    )
+    cfg = _config()
+
+    # warm-up on one minute (Numba compilation / cache load)
+    t = time.perf_counter()
+    short = imu.slice(imu.t_gps_s <= T0 + 60.0)
+    run_tc(gobs, nav, short, cfg, options=OO)
+    print(f"warm-up (1 min run, compilation / cache load): {time.perf_counter() - t:.2f} s")
+
+    def tc():
+        return run_tc(gobs, nav, imu, cfg, options=OO)
+
+    secs, sol = _timed(tc, args.repeat)
+    per_hour = secs * 3600.0 / span
+    _report("run_tc", secs, imu.n, span, per_hour)
+    print(
+        f"  {sol.n} epochs, {1e3 * secs / sol.n:.2f} ms per epoch; horizontal RMS "
+        f"{_horizontal_rms(traj, sol):.3f} m"
+    )
+    peak, rss = _peak_memory(tc)
+    inputs = (imu.t_gps_s.nbytes + imu.dt_s.nbytes) / 2**20 + 2 * imu.n * 3 * 8 / 2**20
+    print(
+        f"  peak memory of the run: {peak:.1f} MiB traced (tracemalloc), max RSS +{rss:.1f} "
+        f"MiB; the IMU input itself holds {inputs:.1f} MiB (KF-GINS streams in {KF_GINS_MIB} MiB)"
+    )
+
+    if args.smoother:
+
+        def tcs():
+            return run_tc(gobs, nav, imu, cfg, options=OO, smoother=True)
+
+        secs_s, sol_s = _timed(tcs, 1)
+        _report("run_tc smoother", secs_s, imu.n, span, secs_s * 3600.0 / span)
+        print(f"  smoothed horizontal RMS {_horizontal_rms(traj, sol_s):.3f} m")
+        peak_s, _ = _peak_memory(tcs)
+        print(f"  peak memory (tracemalloc) {peak_s:.1f} MiB")
+
+    if args.lc:
+        t = time.perf_counter()
+        spp_opt = lc_spp_options(cfg, OO)
+        spp = solve_spp(gobs, nav, spp_opt)
+        print(f"SPP of all epochs (input of LC): {time.perf_counter() - t:.2f} s")
+
+        def lc():
+            return run_lc(gobs, nav, imu, cfg, options=OO, spp=spp, spp_options=spp_opt)
+
+        secs_l, sol_l = _timed(lc, args.repeat)
+        _report("run_lc", secs_l, imu.n, span, secs_l * 3600.0 / span)
+        print(f"  horizontal RMS {_horizontal_rms(traj, sol_l):.3f} m")
+
+    if args.profile:
+        import cProfile
+        import pstats
+
+        pr = cProfile.Profile()
+        pr.enable()
+        tc()
+        pr.disable()
+        pstats.Stats(pr).sort_stats("tottime").print_stats(25)
+
+
+if __name__ == "__main__":
+    main()
