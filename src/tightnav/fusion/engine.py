@@ -55,8 +55,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-from ..constants import C_MPS, OMEGA_IE_RADPS
+from ..constants import C_MPS, OMEGA_IE_RADPS, WGS84_A_M, WGS84_E2
 from ..frames import C_e_enu, C_e_n, ecef_to_geodetic
 from ..gnss.observables import (
     EpochMeasurements,
@@ -69,8 +70,10 @@ from ..gnss.rinex.nav import NavData
 from ..gnss.spp import SHARED_CLOCK, SppOptions, SppResult, solve_spp
 from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static
-from ..ins.mechanization import Strapdown
-from ..rotation import dcm_to_euler321, euler321_to_dcm, orthonormalize, skew
+
+# the compiled strapdown and gravity kernels, reused in _predict_blocks_nb
+from ..ins.mechanization import Strapdown, _gravity_nb, _run_nb
+from ..rotation import dcm_to_euler321, euler321_to_dcm, orthonormalize
 from . import robust
 from .lc import lc_measurements
 from .smoother import apply_smoothed_errors, rts_errors
@@ -84,6 +87,7 @@ from .states import (
     POS,
     VEL,
     FilterConfig,
+    _covariance_step_nb,
     covariance_step,
     gravity_gradient_terms,
     initial_covariance,
@@ -94,7 +98,7 @@ from .states import (
     systems_order,
     transition_matrix,
 )
-from .tc import KIND_PSEUDORANGE, MeasurementSet, antenna_state, tc_measurements
+from .tc import KIND_PSEUDORANGE, MeasurementSet, tc_measurements
 
 __all__ = [
     "ALIGNMENTS",
@@ -450,11 +454,22 @@ class TcFilter:
         a, u, d, end = self._interval_increments(t_a, t_end)
         if d.size == 0:
             return False
-        grav = gravity_gradient_terms(self.sd.r_eb_e)
         step = self.config.propagation_interval_s
         n_blk = max(1, int(round((end[-1] - t_a) / step)))
         edges = np.searchsorted(end - t_a, step * np.arange(1, n_blk) - 1e-9, side="left") + 1
         bounds = np.unique(np.concatenate([[0], np.clip(edges, 1, d.size), [d.size]]))
+        sd = self.sd
+        if not self.track_transition:
+            # the same steps as the loop below in one compiled call
+            self.P, t_b = _predict_blocks_nb(
+                sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd._prev,
+                np.ascontiguousarray(a), np.ascontiguousarray(u), d, end,
+                bounds.astype(np.int64), float(t_a), self.P, self._q_rate, self.x,
+                sd.coning_sculling, sd.precise, OMEGA_IE_RADPS,
+            )  # fmt: skip
+            sd.t_gps_s = float(t_b)
+            return bool(sd.t_gps_s >= t_end - 1e-9)
+        grav = gravity_gradient_terms(self.sd.r_eb_e)
         for c0, c1 in zip(bounds[:-1], bounds[1:], strict=True):
             tau = float(end[c1 - 1] - self.sd.t_gps_s)
             f_b = u[c0:c1].sum(axis=0) / float(d[c0:c1].sum())
@@ -484,10 +499,18 @@ class TcFilter:
                 out[system == s] = self._isb_of[ref]
         return out
 
-    def measurements(self, meas: EpochMeasurements, t_rx_gps_s: float) -> MeasurementSet:
+    def measurements(
+        self,
+        meas: EpochMeasurements,
+        t_rx_gps_s: float,
+        omega_ib_b: np.ndarray | None = None,
+    ) -> MeasurementSet:
         """The TC measurement set for the current nominal state (reception time from the
-        current clock estimate)."""
-        _, w = self._mean_rates(self.sd.t_gps_s - 1e-6, self.sd.t_gps_s)
+        current clock estimate). ``omega_ib_b``: the bias-corrected angular rate (rad/s) at
+        the state time when already known (default: from the last IMU sample)."""
+        w = omega_ib_b
+        if w is None:
+            _, w = self._mean_rates(self.sd.t_gps_s - 1e-6, self.sd.t_gps_s)
         t_true = t_rx_gps_s - self.x[CLK] / C_MPS
         return tc_measurements(
             meas,
@@ -513,6 +536,8 @@ class TcFilter:
         if pr.sum() == 0:
             return 0.0
         dz = ms.dz[pr]
+        if float(np.abs(dz).max()) <= cfg.clock_jump_threshold_m:
+            return 0.0  # |median| ≤ max |dz|: no candidate (the test below would fail)
         common = float(np.median(dz))
         sig = math.sqrt(self.P[CLK, CLK] + float(np.median(np.diag(ms.R)[pr])))
         if abs(common) <= max(cfg.clock_jump_threshold_m, 6.0 * sig):
@@ -597,7 +622,7 @@ class TcFilter:
     def _feedback(self) -> None:
         """Closed-loop correction of the nominal state and biases; navigation errors → 0."""
         x = self.x
-        C = (np.eye(3) - skew(x[ATT])) @ self.sd.C_b_e
+        C = (np.eye(3) - _skew3(x[ATT])) @ self.sd.C_b_e
         self.sd.set_state(
             r_eb_e=self.sd.r_eb_e - x[POS],
             v_eb_e=self.sd.v_eb_e - x[VEL],
@@ -606,6 +631,79 @@ class TcFilter:
         self.b_a = self.b_a + x[BA]
         self.b_g = self.b_g + x[BG]
         x[:CLK] = 0.0
+
+
+def _skew3(v: np.ndarray) -> np.ndarray:
+    """``[v×]`` of one 3-vector (the values of :func:`tightnav.rotation.skew`, less overhead)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+@njit(cache=True)
+def _gravity_terms_nb(r: np.ndarray) -> tuple[np.ndarray, float]:
+    """Compiled :func:`~tightnav.fusion.states.gravity_gradient_terms`: gravity (m/s²) and
+    the geocentric radius of the ellipsoid (m) at the geodetic latitude of ``r`` (the same
+    fixed-point latitude iteration as :func:`tightnav.frames.ecef_to_geodetic`)."""
+    x, y, z = r[0], r[1], r[2]
+    p = math.sqrt(x * x + y * y)
+    zk = z
+    for _ in range(8):
+        rho = math.sqrt(p * p + zk * zk)
+        sinp = zk / rho if rho > 0.0 else 0.0
+        zk = z + WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sinp * sinp) * WGS84_E2 * sinp
+    lat = math.atan2(zk, p)
+    sl, cl = math.sin(lat), math.cos(lat)
+    R_E = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
+    r_eS = R_E * math.sqrt(cl * cl + (1.0 - WGS84_E2) ** 2 * sl * sl)
+    gx, gy, gz = _gravity_nb(x, y, z)
+    return np.array([gx, gy, gz]), r_eS
+
+
+@njit(cache=True)
+def _predict_blocks_nb(
+    r: np.ndarray,
+    v: np.ndarray,
+    C: np.ndarray,
+    prev: np.ndarray,
+    a: np.ndarray,
+    u: np.ndarray,
+    d: np.ndarray,
+    end: np.ndarray,
+    bounds: np.ndarray,
+    t0: float,
+    P: np.ndarray,
+    q_rate: np.ndarray,
+    x: np.ndarray,
+    cs: bool,
+    precise: bool,
+    w_ie: float,
+) -> tuple[np.ndarray, float]:
+    """The prediction loop of :meth:`TcFilter.predict_to` compiled: for each block
+    ``bounds[b]:bounds[b+1]`` of the bias-corrected increments, the strapdown steps (in place on
+    ``r``, ``v``, ``C``, ``prev``), the covariance step with Φ from the block's start state and
+    mean specific force (gravity terms at the interval's start), the clock prediction (in
+    place on ``x``). Returns (P⁻, time of the state)."""
+    g, r_eS = _gravity_terms_nb(r)
+    e3 = np.zeros((0, 3))
+    e33 = np.zeros((0, 3, 3))
+    f = np.zeros(3)
+    t = t0
+    for b in range(bounds.shape[0] - 1):
+        c0, c1 = bounds[b], bounds[b + 1]
+        tau = end[c1 - 1] - t
+        T = 0.0
+        f[:] = 0.0
+        for i in range(c0, c1):
+            T += d[i]
+            for j in range(3):
+                f[j] += u[i, j]
+        f /= T
+        C0 = C.copy()
+        r0 = r.copy()
+        _run_nb(r, v, C, prev, a[c0:c1], u[c0:c1], d[c0:c1], cs, precise, e3, e3, e33)
+        t = end[c1 - 1]
+        P = _covariance_step_nb(P, tau, C0, f, r0, g, r_eS, q_rate, w_ie)
+        x[CLK] += tau * x[CLKD]
+    return P, t
 
 
 def _out_arrays(E: int, n_isb: int) -> dict[str, np.ndarray]:
@@ -653,6 +751,7 @@ def run_tc(
         init = initial_state_from_spp(gobs, nav, imu, config, opt)
     flt = TcFilter(config, init, imu)
     jumps: list[tuple[float, float]] = []
+    lever = config.lever_arm
 
     def target(k: int, t_tag: float, clk_pred_m: float) -> float:
         return t_tag - clk_pred_m / C_MPS
@@ -661,17 +760,18 @@ def run_tc(
         if gobs.epoch_start[k + 1] <= gobs.epoch_start[k]:
             return 0, 0, STATUS_INS
         _, w = flt._mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
-        r_a, _ = antenna_state(flt.sd.r_eb_e, flt.sd.v_eb_e, flt.sd.C_b_e, w, config.lever_arm)
+        sd = flt.sd
+        r_a = sd.r_eb_e + sd.C_b_e @ lever  # antenna position (as antenna_state)
         meas = correct_epoch(gobs, k, nav, r_a, opt)
         if not np.isin(meas.system, config.systems).all():
             meas = select(meas, np.isin(meas.system, config.systems))
         if meas.n == 0:
             return 0, 0, STATUS_INS
-        ms = flt.measurements(meas, t_tag)
+        ms = flt.measurements(meas, t_tag, w)
         shift = flt.repair_clock_jump(ms)
         if shift != 0.0:
             jumps.append((t_tag, shift))
-            ms = flt.measurements(meas, t_tag)
+            ms = flt.measurements(meas, t_tag, w)
         ok = flt.update(ms)
         pr_ok = ok & (ms.kind == KIND_PSEUDORANGE)
         n_used = int(np.unique(ms.sat[pr_ok]).size)
