@@ -453,3 +453,48 @@ def test_run_without_time_overlap(tmp_path: Path, capsys) -> None:
     )
     code, _, err = _run(["run", str(cfg)], capsys)
     _assert_clean_error(code, err, "do not overlap in time", "imu.csv", "rover.obs")
+
+
+def test_ins_applies_a_calibration_file(tmp_path: Path, capsys) -> None:
+    """A static IMU with a known accelerometer bias and scale error: dead reckoning drifts by
+    metres without the calibration and stays put with it."""
+    import json
+
+    from tightnav.imu.calibration import CalibrationResult
+    from tightnav.imu.io import read_imu, write_imu_csv
+
+    clean = tmp_path / "clean.csv"
+    r0 = _static_imu_file(clean, 48.78, 9.18, (0.0, 0.0, 30.0), seconds=30.0)
+    imu, _ = read_imu(clean)
+    k = np.array([1.002, 0.999, 1.001])
+    b = np.array([0.05, -0.03, 0.02])  # raw = K·f + b (S = 0)
+    raw = type(imu)(imu.t_gps_s, imu.omega_ib_b_radps, imu.f_ib_b_mps2 * k + b, nominal_dt_s=0.01)
+    raw_path = tmp_path / "raw.csv"
+    write_imu_csv(raw_path, raw)
+    cal = {
+        "method": "test",
+        "raw_unit": "si",
+        "g_mps2": 9.81,
+        "n_poses": 0,
+        "accel": {
+            "scale_raw_per_mps2": k.tolist(),
+            "misalignment_rad": np.zeros((3, 3)).tolist(),
+            "bias_raw": b.tolist(),
+        },
+        "gyro": None,
+        "static_intervals_s": [],
+        "settings": {},
+    }
+    cal_path = tmp_path / "cal.json"
+    cal_path.write_text(json.dumps(cal))
+    CalibrationResult.load(cal_path)  # the file is a valid calibration
+    args = ["--init-llh", "48.78,9.18,100", "--init-att-deg", "0,0,30"]
+    for extra, bound in (([], None), (["--calibration", str(cal_path)], 1e-3)):
+        out = tmp_path / "ins.csv"
+        code, text, _ = _run(["ins", str(raw_path), "--out", str(out), *args, *extra], capsys)
+        assert code == 0, text
+        err = np.linalg.norm(read_solution_csv(out).r_eb_e[-1] - r0)
+        if bound is None:
+            assert err > 10.0  # 0.06 m/s² over 30 s
+        else:
+            assert "calibration" in text and err < bound

@@ -190,6 +190,11 @@ def cmd_ins(args: argparse.Namespace) -> int:
         raise ConfigError("--init-att-deg and --align static exclude each other")
     imu, report = read_imu(args.imu)
     print(report.summary())
+    if args.calibration:
+        from .imu.calibration import CalibrationResult, apply_calibration
+
+        imu = apply_calibration(imu, CalibrationResult.load(args.calibration))
+        print(f"calibration {args.calibration} applied")
     if args.init_llh is not None:
         lat, lon, h = args.init_llh
         r0 = geodetic_to_ecef(np.radians(lat), np.radians(lon), h)
@@ -349,6 +354,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ins.add_argument("imu", help="IMU file: canonical IMU CSV or KF-GINS text")
     ins.add_argument("--out", required=True, metavar="SOL.csv", help="solution CSV to write")
+    ins.add_argument(
+        "--calibration",
+        metavar="CAL.json",
+        help="apply a `tightnav calibrate` result to the IMU data first",
+    )
     ins.add_argument(
         "--init-tow",
         type=float,

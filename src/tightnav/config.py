@@ -18,6 +18,7 @@ Schema (units in the names; defaults in brackets)::
     exclude_sats = ["G05"]                # [none]
     [imu]
     file = "imu.csv"                      # canonical IMU CSV or KF-GINS text (required for lc/tc)
+    calibration = "cal.json"              # `tightnav calibrate` output applied to the file [none]
     lever_arm_m = [0.0, 0.0, -0.5]        # IMU -> antenna, body FRD [0, 0, 0]
     gyro_arw_deg_sqrt_h = 0.3             # white noise of the gyros
     accel_vrw_mps_sqrt_h = 0.1            # white noise of the accelerometers
@@ -86,6 +87,7 @@ class ImuConfig:
     """``[imu]``: file, lever arm and the noise model of the filter (SI PSDs derived)."""
 
     file: Path | None = None
+    calibration: Path | None = None
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gyro_noise_psd_rad2ps: float = (0.3 * math.pi / 180 / 60) ** 2
     accel_noise_psd_m2ps3: float = (0.1 / 60) ** 2
@@ -262,8 +264,10 @@ def _imu(t: dict[str, Any], base: Path, needed: bool) -> ImuConfig:
         "gyro_bias_psd_rad2ps3",
         "accel_bias_psd_m2ps5",
     }
-    t = _check_keys("imu", t, {"file", "lever_arm_m"} | datasheet | psds)
+    t = _check_keys("imu", t, {"file", "calibration", "lever_arm_m"} | datasheet | psds)
     kw: dict[str, Any] = {}
+    if "calibration" in t:
+        kw["calibration"] = _file("imu", "calibration", t["calibration"], base)
     if "file" in t:
         kw["file"] = _file("imu", "file", t["file"], base)
     elif needed:

@@ -168,6 +168,11 @@ def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: 
 
     imu, report = read_imu(cfg.imu.file)  # type: ignore[arg-type]
     lines.append(report.summary().rstrip())
+    if cfg.imu.calibration is not None:
+        from .imu.calibration import CalibrationResult, apply_calibration
+
+        imu = apply_calibration(imu, CalibrationResult.load(cfg.imu.calibration))
+        lines.append(f"  calibration {cfg.imu.calibration} applied")
     t_imu = (float(imu.t_gps_s[0] - imu.dt_s[0]), float(imu.t_gps_s[-1]))
     ok = spp.valid
     if not ok.any():
