@@ -291,3 +291,40 @@ def test_lc_rejects_mismatched_spp() -> None:
     short = replace(spp, t_rx_gps_s=spp.t_rx_gps_s[:-1])
     with pytest.raises(ValueError, match="epochs"):
         run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=short)
+
+
+def test_chunked_spp_and_start_state_equal_the_whole_file_ones() -> None:
+    """SPP solved in chunks of epochs (bounded memory) gives the per-epoch solutions of one
+    call over the file, and the start state found chunk by chunk is the one from the full
+    SPP result."""
+    from tightnav.fusion.engine import epoch_range, initial_state_from_spp, solve_spp_chunked
+    from tightnav.gnss.spp import SppOptions
+
+    gobs, _, _ = _gnss()
+    opt = SppOptions(observables=OO)
+    full = solve_spp(gobs, _nav(), opt)
+    chunked = solve_spp_chunked(gobs, _nav(), opt, chunk_epochs=37)
+    np.testing.assert_array_equal(chunked.status, full.status)
+    np.testing.assert_array_equal(chunked.t_rx_gps_s, full.t_rx_gps_s)
+    np.testing.assert_allclose(chunked.r_ea_e, full.r_ea_e, atol=1e-6)
+    np.testing.assert_allclose(chunked.v_ea_e, full.v_ea_e, atol=1e-9)
+    np.testing.assert_allclose(chunked.isb_m["E"], full.isb_m["E"], atol=1e-6)
+    assert len(chunked.excluded) == gobs.n_epochs
+    part = epoch_range(gobs, 10, 20)
+    assert part.n_epochs == 10 and part.epoch_start[0] == 0
+    np.testing.assert_array_equal(part.sat, gobs.sat[gobs.epoch_start[10] : gobs.epoch_start[20]])
+    # start state: moving alignment needs the neighbouring epochs (GNSS acceleration)
+    for alignment in ("moving", "auto"):
+        a = initial_state_from_spp(gobs, _nav(), _imu(), _config(), OO, alignment=alignment)
+        b = initial_state_from_spp(
+            gobs, _nav(), _imu(), _config(), OO, spp=full, alignment=alignment
+        )
+        assert a.t_rx_gps_s == b.t_rx_gps_s
+        np.testing.assert_allclose(a.r_eb_e, b.r_eb_e, atol=1e-6)
+        np.testing.assert_allclose(a.C_b_e, b.C_b_e, atol=1e-12)
+    # an IMU record that starts late: the search goes on chunk by chunk
+    late = _imu().slice(_imu().t_gps_s > T0 + 200.0)
+    c = initial_state_from_spp(gobs, _nav(), late, _config(), OO)
+    assert T0 + 201.0 < c.t_gps_s < T0 + 203.5
+    with pytest.raises(ValueError, match="no epoch"):
+        initial_state_from_spp(gobs, _nav(), _imu().slice(_imu().t_gps_s > T0 + 297.5), _config())

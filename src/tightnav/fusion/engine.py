@@ -102,6 +102,7 @@ from .tc import KIND_PSEUDORANGE, MeasurementSet, tc_measurements
 
 __all__ = [
     "ALIGNMENTS",
+    "SPP_CHUNK_EPOCHS",
     "STATUS_IMU_END",
     "STATUS_INS",
     "STATUS_LC",
@@ -109,10 +110,12 @@ __all__ = [
     "InitialState",
     "TcFilter",
     "TcSolution",
+    "epoch_range",
     "initial_state_from_spp",
     "lc_spp_options",
     "run_lc",
     "run_tc",
+    "solve_spp_chunked",
 ]
 
 STATUS_TC = "tc"  #: updated with GNSS measurements (tightly coupled)
@@ -218,6 +221,11 @@ ALIGNMENTS = ("auto", "moving", "static")
 MOVING_ALIGNMENT_SPEED_MPS = 2.0
 
 
+#: Epochs per SPP call when the engine solves SPP itself (bounds the batch memory of
+#: :func:`tightnav.gnss.spp.solve_spp`, ~50 kB per epoch: 180 MiB for one hour in one call).
+SPP_CHUNK_EPOCHS = 120
+
+
 def initial_state_from_spp(
     gobs: GnssObservables,
     nav: NavData,
@@ -245,26 +253,70 @@ def initial_state_from_spp(
     - ``"auto"``: moving when the first epoch is moving, else static.
 
     The IMU velocity is the antenna's minus the lever-arm rotation term ``C (ω × l)``.
+    Without ``spp`` SPP is solved here, on :data:`SPP_CHUNK_EPOCHS` epochs at a time from the
+    start of the IMU data until a suitable epoch is found.
     """
     if alignment not in ALIGNMENTS:
         raise ValueError(f"alignment must be one of {', '.join(ALIGNMENTS)}, got {alignment!r}")
     opt = options or ObservableOptions(systems=config.systems)
-    res = spp if spp is not None else solve_spp(gobs, nav, SppOptions(observables=opt))
     t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
-    ok = res.valid & np.all(np.isfinite(res.v_ea_e), axis=1) & (res.t_gps_s > t_imu0 + 1.0)
-    ok &= res.t_gps_s < imu.t_gps_s[-1]
-    r_all = np.where(ok[:, None], res.r_ea_e, 0.0)
+    args = (imu, config, rpy_rad, alignment, static_window_s)
+    if spp is not None:
+        k = _start_epoch(spp, imu, rpy_rad, alignment, 0, spp.t_gps_s.shape[0])
+        if k is not None:
+            return _initial_state_at(spp, k, *args)
+    else:
+        spp_opt = SppOptions(observables=opt)
+        E = gobs.n_epochs
+        k = int(np.searchsorted(gobs.t_rx_gps_s, t_imu0, side="left"))  # 1 s margin
+        while k < E and gobs.t_rx_gps_s[k] < imu.t_gps_s[-1] + 1.0:
+            # one epoch either side of the searched ones (the GNSS acceleration needs them)
+            a, b = max(k - 1, 0), min(k + SPP_CHUNK_EPOCHS + 1, E)
+            res = solve_spp(epoch_range(gobs, a, b), nav, spp_opt)
+            j = _start_epoch(res, imu, rpy_rad, alignment, k - a, min(k + SPP_CHUNK_EPOCHS, E) - a)
+            if j is not None:
+                return _initial_state_at(res, j, *args)
+            k += SPP_CHUNK_EPOCHS
+    raise ValueError(
+        "no epoch with a valid SPP position and velocity inside the IMU data"
+        + (" while moving" if alignment == "moving" and rpy_rad is None else "")
+    )
+
+
+def _start_epoch(
+    res: SppResult,
+    imu: ImuData,
+    rpy_rad: np.ndarray | None,
+    alignment: str,
+    k0: int,
+    k1: int,
+) -> int | None:
+    """First epoch index in [k0, k1) of ``res`` suitable as the start (see
+    :func:`initial_state_from_spp`), None when there is none."""
+    t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
+    sl = slice(k0, k1)
+    ok = res.valid[sl] & np.all(np.isfinite(res.v_ea_e[sl]), axis=1)
+    ok &= (res.t_gps_s[sl] > t_imu0 + 1.0) & (res.t_gps_s[sl] < imu.t_gps_s[-1])
     if rpy_rad is None and alignment == "moving":
-        L_all, lam_all, _ = ecef_to_geodetic(np.where(ok[:, None], r_all, 6.4e6))
-        v_n = np.einsum("eij,ej->ei", C_e_n(L_all, lam_all), np.nan_to_num(res.v_ea_e))
+        r_all = np.where(ok[:, None], res.r_ea_e[sl], 6.4e6)
+        L_all, lam_all, _ = ecef_to_geodetic(r_all)
+        v_n = np.einsum("eij,ej->ei", C_e_n(L_all, lam_all), np.nan_to_num(res.v_ea_e[sl]))
         ok &= np.hypot(v_n[:, 0], v_n[:, 1]) > MOVING_ALIGNMENT_SPEED_MPS
     idx = np.flatnonzero(ok)
-    if idx.size == 0:
-        raise ValueError(
-            "no epoch with a valid SPP position and velocity inside the IMU data"
-            + (" while moving" if alignment == "moving" else "")
-        )
-    k = int(idx[0])
+    return int(idx[0]) + k0 if idx.size else None
+
+
+def _initial_state_at(
+    res: SppResult,
+    k: int,
+    imu: ImuData,
+    config: FilterConfig,
+    rpy_rad: np.ndarray | None,
+    alignment: str,
+    static_window_s: float,
+) -> InitialState:
+    """The start state at epoch ``k`` of the SPP result ``res``."""
+    t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
     t0 = float(res.t_gps_s[k])
     r_a = np.asarray(res.r_ea_e[k], dtype=np.float64)
     v_a = np.asarray(res.v_ea_e[k], dtype=np.float64)
@@ -308,6 +360,56 @@ def initial_state_from_spp(
         isb_m=isb,
         t_rx_gps_s=float(res.t_rx_gps_s[k]),
     )
+
+
+def epoch_range(gobs: GnssObservables, k0: int, k1: int) -> GnssObservables:
+    """The observables of epochs ``k0 <= k < k1`` (a view of the row arrays)."""
+    s0, s1 = int(gobs.epoch_start[k0]), int(gobs.epoch_start[k1])
+    kw: dict[str, object] = {}
+    for name in GnssObservables.__dataclass_fields__:
+        v = getattr(gobs, name)
+        if name == "t_rx_gps_s":
+            kw[name] = v[k0:k1]
+        elif name == "epoch_start":
+            kw[name] = v[k0 : k1 + 1] - s0
+        elif isinstance(v, np.ndarray):
+            kw[name] = v[s0:s1]
+        else:
+            kw[name] = v
+    return GnssObservables(**kw)  # type: ignore[arg-type]
+
+
+def solve_spp_chunked(
+    gobs: GnssObservables,
+    nav: NavData,
+    options: SppOptions,
+    chunk_epochs: int = SPP_CHUNK_EPOCHS,
+) -> SppResult:
+    """:func:`tightnav.gnss.spp.solve_spp` on ``chunk_epochs`` epochs at a time (the same
+    per-epoch solutions, with the memory of one chunk), concatenated."""
+    E = gobs.n_epochs
+    if E <= chunk_epochs:
+        return solve_spp(gobs, nav, options)
+    parts = [
+        solve_spp(epoch_range(gobs, k, min(k + chunk_epochs, E)), nav, options)
+        for k in range(0, E, chunk_epochs)
+    ]
+    kw: dict[str, object] = {}
+    for name in SppResult.__dataclass_fields__:
+        vals = [getattr(p, name) for p in parts]
+        if name == "isb_m":
+            kw[name] = {s: np.concatenate([v[s] for v in vals]) for s in vals[0]}
+        elif name == "excluded":
+            kw[name] = [e for v in vals for e in v]
+        elif name == "skipped":
+            tot: dict[str, int] = {}
+            for v in vals:
+                for r, c in v.items():
+                    tot[r] = tot.get(r, 0) + c
+            kw[name] = tot
+        else:
+            kw[name] = np.concatenate(vals)
+    return SppResult(**kw)  # type: ignore[arg-type]
 
 
 def _gnss_acceleration(res: SppResult, k: int, C_e_n_k: np.ndarray) -> np.ndarray | None:
@@ -835,7 +937,7 @@ def run_lc(
     opt = options or ObservableOptions(systems=config.systems)
     if spp is None:
         spp_opt = spp_options or lc_spp_options(config, opt)
-        spp = solve_spp(gobs, nav, spp_opt)
+        spp = solve_spp_chunked(gobs, nav, spp_opt)
     else:
         spp_opt = spp_options or SppOptions(observables=opt)
     if spp.t_rx_gps_s.shape[0] != gobs.n_epochs:
