@@ -73,7 +73,7 @@ from ..ins.alignment import align_moving, align_static
 
 # the compiled strapdown and gravity kernels, reused in _predict_blocks_nb
 from ..ins.mechanization import Strapdown, _gravity_nb, _run_nb
-from ..rotation import dcm_to_euler321, euler321_to_dcm, orthonormalize
+from ..rotation import dcm_to_euler321, euler321_to_dcm
 from . import robust
 from .lc import lc_measurements
 from .smoother import apply_smoothed_errors, rts_errors
@@ -666,18 +666,21 @@ class TcFilter:
     def _solve(self, ms: MeasurementSet, gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Kalman update of the prior (self.x, self.P) with R·gains; returns (x⁺, P⁺)."""
         use = gains < robust.REJECTED_GAIN
-        H = ms.H[use]
-        dz = ms.dz[use]
-        R = self._weighted_R(ms.R, gains, use)
+        if use.all() and (gains == 1.0).all():
+            H, dz, R = ms.H, ms.dz, ms.R
+        else:
+            H = ms.H[use]
+            dz = ms.dz[use]
+            R = self._weighted_R(ms.R, gains, use)
         if H.shape[0] == 0:
             return self.x.copy(), self.P.copy()
-        PHt = self.P @ H.T
-        S = H @ PHt + R
-        K = np.linalg.solve(S, PHt.T).T
-        x = self.x + K @ dz
-        IKH = np.eye(self.n) - K @ H
-        P = IKH @ self.P
-        return x, 0.5 * (P + P.T)
+        return _kalman_update_nb(
+            self.x,
+            self.P,
+            np.ascontiguousarray(H, dtype=np.float64),
+            np.ascontiguousarray(dz, dtype=np.float64),
+            np.ascontiguousarray(R, dtype=np.float64),
+        )
 
     def update(self, ms: MeasurementSet) -> np.ndarray:
         """Measurement update with the configured method; returns the accepted-row mask.
@@ -724,20 +727,44 @@ class TcFilter:
     def _feedback(self) -> None:
         """Closed-loop correction of the nominal state and biases; navigation errors → 0."""
         x = self.x
-        C = (np.eye(3) - _skew3(x[ATT])) @ self.sd.C_b_e
-        self.sd.set_state(
-            r_eb_e=self.sd.r_eb_e - x[POS],
-            v_eb_e=self.sd.v_eb_e - x[VEL],
-            C_b_e=orthonormalize(C),
-        )
+        # in place on the strapdown state: r ← r − δr, v ← v − δv, C ← orth((I − [δψ×]) C)
+        _feedback_nb(self.sd.r_eb_e, self.sd.v_eb_e, self.sd.C_b_e, x)
         self.b_a = self.b_a + x[BA]
         self.b_g = self.b_g + x[BG]
         x[:CLK] = 0.0
 
 
-def _skew3(v: np.ndarray) -> np.ndarray:
-    """``[v×]`` of one 3-vector (the values of :func:`tightnav.rotation.skew`, less overhead)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+@njit(cache=True)
+def _kalman_update_nb(
+    x: np.ndarray, P: np.ndarray, H: np.ndarray, dz: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``K = P Hᵀ (H P Hᵀ + R)⁻¹``, ``x⁺ = x + K δz``, ``P⁺ = (I − K H) P`` (symmetrised)."""
+    PHt = P @ H.T
+    S = H @ PHt + R
+    K = np.linalg.solve(S, PHt.T).T
+    xn = x + K @ dz
+    IKH = np.eye(P.shape[0]) - K @ H
+    Pn = IKH @ P
+    return xn, 0.5 * (Pn + Pn.T)
+
+
+@njit(cache=True)
+def _feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray) -> None:
+    """Closed-loop correction in place: ``r −= x[POS]``, ``v −= x[VEL]``, ``C ← (I −
+    [δψ×]) C`` re-orthonormalised (``U Vᵀ`` of its SVD with ``det = +1``, as
+    :func:`tightnav.rotation.orthonormalize`)."""
+    for i in range(3):
+        r[i] -= x[6 + i]
+        v[i] -= x[3 + i]
+    M = np.eye(3)
+    M[0, 1], M[0, 2] = x[2], -x[1]
+    M[1, 0], M[1, 2] = -x[2], x[0]
+    M[2, 0], M[2, 1] = x[1], -x[0]
+    M = M @ C
+    U, _, Vt = np.linalg.svd(M)
+    if np.linalg.det(U @ Vt) < 0.0:
+        U[:, 2] *= -1.0
+    C[:, :] = U @ Vt
 
 
 @njit(cache=True)
