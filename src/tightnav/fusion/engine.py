@@ -513,32 +513,7 @@ class TcFilter:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Bias-corrected increments ``(dtheta, dvel, dt, t_end)`` covering (t_a, t_b]: the
         samples inside, the straddling ones split linearly (constant rates over a sample)."""
-        t, dt = self._t, self._dt
-        n = t.shape[0]
-        i0 = int(np.searchsorted(t, t_a, side="right"))  # first sample ending after t_a
-        if i0 >= n:
-            e = np.zeros((0, 3))
-            return e, e, np.zeros(0), np.zeros(0)
-        i1 = min(int(np.searchsorted(t, t_b, side="left")), n - 1)
-        sl = slice(i0, i1 + 1)
-        d = dt[sl].copy()
-        a = self._a[sl] - self.b_g * d[:, None]
-        u = self._u[sl] - self.b_a * d[:, None]
-        end = t[sl].copy()
-        for jj in {0, a.shape[0] - 1}:
-            k = i0 + jj
-            s_k = t[k] - dt[k]
-            lo, hi = max(s_k, t_a), min(t[k], t_b)
-            if lo > s_k or hi < t[k]:
-                frac = (hi - lo) / dt[k] if hi > lo else 0.0
-                a[jj] *= frac
-                u[jj] *= frac
-                d[jj] = max(hi - lo, 0.0)
-                end[jj] = hi
-        keep = d > 0.0
-        if not keep.all():
-            a, u, d, end = a[keep], u[keep], d[keep], end[keep]
-        return a, u, d, end
+        return _interval_nb(self._t, self._dt, self._a, self._u, self.b_g, self.b_a, t_a, t_b)
 
     def predict_to(self, t_end_gps_s: float) -> bool:
         """Propagate the nominal state, clock and covariance to ``t_end_gps_s`` (GPS s).
@@ -556,18 +531,13 @@ class TcFilter:
         a, u, d, end = self._interval_increments(t_a, t_end)
         if d.size == 0:
             return False
-        step = self.config.propagation_interval_s
-        n_blk = max(1, int(round((end[-1] - t_a) / step)))
-        edges = np.searchsorted(end - t_a, step * np.arange(1, n_blk) - 1e-9, side="left") + 1
-        bounds = np.unique(np.concatenate([[0], np.clip(edges, 1, d.size), [d.size]]))
+        bounds = _block_bounds_nb(end, float(t_a), float(self.config.propagation_interval_s))
         sd = self.sd
         if not self.track_transition:
             # the same steps as the loop below in one compiled call
             self.P, t_b = _predict_blocks_nb(
-                sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd._prev,
-                np.ascontiguousarray(a), np.ascontiguousarray(u), d, end,
-                bounds.astype(np.int64), float(t_a), self.P, self._q_rate, self.x,
-                sd.coning_sculling, sd.precise, OMEGA_IE_RADPS,
+                sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd._prev, a, u, d, end, bounds, float(t_a),
+                self.P, self._q_rate, self.x, sd.coning_sculling, sd.precise, OMEGA_IE_RADPS,
             )  # fmt: skip
             sd.t_gps_s = float(t_b)
             return bool(sd.t_gps_s >= t_end - 1e-9)
@@ -735,6 +705,74 @@ class TcFilter:
 
 
 @njit(cache=True)
+def _interval_nb(
+    t: np.ndarray,
+    dt: np.ndarray,
+    A: np.ndarray,
+    U: np.ndarray,
+    b_g: np.ndarray,
+    b_a: np.ndarray,
+    t_a: float,
+    t_b: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Compiled :meth:`TcFilter._interval_increments`: the samples ending in (t_a, t_b] and the
+    one straddling ``t_b``, bias-corrected (``A − b_g dt``, ``U − b_a dt``), the first and last
+    split linearly at ``t_a``/``t_b``; zero-length pieces dropped."""
+    n = t.shape[0]
+    i0 = np.searchsorted(t, t_a, side="right")  # first sample ending after t_a
+    if i0 >= n:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+    i1 = min(np.searchsorted(t, t_b, side="left"), n - 1)
+    m = i1 - i0 + 1
+    a = np.empty((m, 3))
+    u = np.empty((m, 3))
+    d = dt[i0 : i1 + 1].copy()
+    end = t[i0 : i1 + 1].copy()
+    for j in range(m):
+        for c in range(3):
+            a[j, c] = A[i0 + j, c] - b_g[c] * d[j]
+            u[j, c] = U[i0 + j, c] - b_a[c] * d[j]
+    for jj in (0, m - 1):
+        if jj == m - 1 and m == 1:
+            break  # one sample: split once (it is both the first and the last)
+        k = i0 + jj
+        s_k = t[k] - dt[k]
+        lo, hi = max(s_k, t_a), min(t[k], t_b)
+        if lo > s_k or hi < t[k]:
+            frac = (hi - lo) / dt[k] if hi > lo else 0.0
+            for c in range(3):
+                a[jj, c] *= frac
+                u[jj, c] *= frac
+            d[jj] = max(hi - lo, 0.0)
+            end[jj] = hi
+    keep = d > 0.0
+    if not keep.all():
+        return a[keep], u[keep], d[keep], end[keep]
+    return a, u, d, end
+
+
+@njit(cache=True)
+def _block_bounds_nb(end: np.ndarray, t_a: float, step: float) -> np.ndarray:
+    """Row bounds of the covariance blocks of about ``step`` s in the increments ending at
+    ``end`` (an interval starting at ``t_a``): ``[0, …, len(end)]``, strictly increasing."""
+    m = end.shape[0]
+    n_blk = max(1, int(round((end[m - 1] - t_a) / step)))
+    out = np.empty(n_blk + 1, dtype=np.int64)
+    out[0] = 0
+    k = 1
+    for i in range(1, n_blk):
+        e = np.searchsorted(end - t_a, step * i - 1e-9, side="left") + 1
+        e = min(max(e, 1), m)
+        if e > out[k - 1]:
+            out[k] = e
+            k += 1
+    if m > out[k - 1]:
+        out[k] = m
+        k += 1
+    return out[:k]
+
+
+@njit(cache=True)
 def _kalman_update_nb(
     x: np.ndarray, P: np.ndarray, H: np.ndarray, dz: np.ndarray, R: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -881,6 +919,7 @@ def run_tc(
     flt = TcFilter(config, init, imu)
     jumps: list[tuple[float, float]] = []
     lever = config.lever_arm
+    allowed = set(config.systems)
 
     def target(k: int, t_tag: float, clk_pred_m: float) -> float:
         return t_tag - clk_pred_m / C_MPS
@@ -892,7 +931,7 @@ def run_tc(
         sd = flt.sd
         r_a = sd.r_eb_e + sd.C_b_e @ lever  # antenna position (as antenna_state)
         meas = correct_epoch(gobs, k, nav, r_a, opt)
-        if not np.isin(meas.system, config.systems).all():
+        if not allowed.issuperset(meas.system.tolist()):
             meas = select(meas, np.isin(meas.system, config.systems))
         if meas.n == 0:
             return 0, 0, STATUS_INS
