@@ -88,15 +88,11 @@ from .states import (
     VEL,
     FilterConfig,
     _covariance_step_nb,
-    covariance_step,
-    gravity_gradient_terms,
     initial_covariance,
     isb_index,
     n_states,
-    propagate_clock,
     q_prime,
     systems_order,
-    transition_matrix,
 )
 from .tc import KIND_PSEUDORANGE, MeasurementSet, tc_measurements
 
@@ -518,42 +514,30 @@ class TcFilter:
     def predict_to(self, t_end_gps_s: float) -> bool:
         """Propagate the nominal state, clock and covariance to ``t_end_gps_s`` (GPS s).
 
-        The IMU increments of the interval (edge samples split) are integrated in blocks of
-        about ``propagation_interval_s``; after each block the covariance is propagated with
-        Φ from the block's start state and its mean specific force (compiled
-        :func:`~tightnav.fusion.states.covariance_step`). Returns False (stopping at the end of
-        the data) when the IMU record ends before ``t_end_gps_s``.
+        The IMU increments of the interval (edge samples split, :func:`_interval_nb`) are
+        integrated in blocks of about ``propagation_interval_s``; after each block the
+        covariance is propagated with Φ from the block's start state and its mean specific
+        force (the compiled step of :func:`~tightnav.fusion.states.covariance_step`), and with
+        :attr:`track_transition` the block's Φ is multiplied into :attr:`Phi` — all in one
+        compiled call (:func:`_predict_blocks_nb`). Returns False (stopping at the end of the
+        data) when the IMU record ends before ``t_end_gps_s``.
         """
         t_end = float(t_end_gps_s)
-        t_a = self.sd.t_gps_s
+        sd = self.sd
+        t_a = sd.t_gps_s
         if t_end <= t_a:
             return True
         a, u, d, end = self._interval_increments(t_a, t_end)
         if d.size == 0:
             return False
         bounds = _block_bounds_nb(end, float(t_a), float(self.config.propagation_interval_s))
-        sd = self.sd
-        if not self.track_transition:
-            # the same steps as the loop below in one compiled call
-            self.P, t_b = _predict_blocks_nb(
-                sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd._prev, a, u, d, end, bounds, float(t_a),
-                self.P, self._q_rate, self.x, sd.coning_sculling, sd.precise, OMEGA_IE_RADPS,
-            )  # fmt: skip
-            sd.t_gps_s = float(t_b)
-            return bool(sd.t_gps_s >= t_end - 1e-9)
-        grav = gravity_gradient_terms(self.sd.r_eb_e)
-        for c0, c1 in zip(bounds[:-1], bounds[1:], strict=True):
-            tau = float(end[c1 - 1] - self.sd.t_gps_s)
-            f_b = u[c0:c1].sum(axis=0) / float(d[c0:c1].sum())
-            C0 = self.sd.C_b_e.copy()
-            r0 = self.sd.r_eb_e.copy()
-            self.sd.propagate_block(a[c0:c1], u[c0:c1], d[c0:c1])
-            self.sd.t_gps_s = float(end[c1 - 1])
-            self.P = covariance_step(self.P, tau, C0, f_b, r0, grav, self._q_rate)
-            if self.track_transition:
-                self.Phi = transition_matrix(tau, C0, f_b, r0, self.n, grav) @ self.Phi
-            propagate_clock(self.x, tau)
-        return bool(self.sd.t_gps_s >= t_end - 1e-9)
+        self.P, t_b, self.Phi = _predict_blocks_nb(
+            sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd._prev, a, u, d, end, bounds, float(t_a),
+            self.P, self._q_rate, self.x, sd.coning_sculling, sd.precise, OMEGA_IE_RADPS,
+            self.track_transition, self.Phi,
+        )  # fmt: skip
+        sd.t_gps_s = float(t_b)
+        return bool(sd.t_gps_s >= t_end - 1e-9)
 
     def reset_transition(self) -> None:
         """Restart the accumulated transition :attr:`Phi` at the identity."""
@@ -843,12 +827,15 @@ def _predict_blocks_nb(
     cs: bool,
     precise: bool,
     w_ie: float,
-) -> tuple[np.ndarray, float]:
+    track: bool,
+    Phi: np.ndarray,
+) -> tuple[np.ndarray, float, np.ndarray]:
     """The prediction loop of :meth:`TcFilter.predict_to` compiled: for each block
     ``bounds[b]:bounds[b+1]`` of the bias-corrected increments, the strapdown steps (in place on
     ``r``, ``v``, ``C``, ``prev``), the covariance step with Φ from the block's start state and
     mean specific force (gravity terms at the interval's start), the clock prediction (in
-    place on ``x``). Returns (P⁻, time of the state)."""
+    place on ``x``); with ``track`` the block's Φ (:func:`_transition_nb`) multiplied into
+    ``Phi``. Returns (P⁻, time of the state, Phi)."""
     g, r_eS = _gravity_terms_nb(r)
     e3 = np.zeros((0, 3))
     e33 = np.zeros((0, 3, 3))
@@ -869,8 +856,46 @@ def _predict_blocks_nb(
         _run_nb(r, v, C, prev, a[c0:c1], u[c0:c1], d[c0:c1], cs, precise, e3, e3, e33)
         t = end[c1 - 1]
         P = _covariance_step_nb(P, tau, C0, f, r0, g, r_eS, q_rate, w_ie)
+        if track:
+            Phi = _transition_nb(P.shape[0], tau, C0, f, r0, g, r_eS, w_ie) @ Phi
         x[CLK] += tau * x[CLKD]
-    return P, t
+    return P, t, Phi
+
+
+@njit(cache=True)
+def _transition_nb(
+    n: int,
+    tau: float,
+    C: np.ndarray,
+    f_b: np.ndarray,
+    r: np.ndarray,
+    g: np.ndarray,
+    r_eS: float,
+    w_ie: float,
+) -> np.ndarray:
+    """Compiled :func:`~tightnav.fusion.states.transition_matrix` (the seed's first-order Φ,
+    n × n; tested equal to it): the Φ of the covariance step, for the smoother."""
+    Phi = np.eye(n)
+    Phi[0, 1] += w_ie * tau  # ATT: I − Ω_ie τ
+    Phi[1, 0] -= w_ie * tau
+    Phi[3, 4] += 2.0 * w_ie * tau  # VEL: I − 2 Ω_ie τ
+    Phi[4, 3] -= 2.0 * w_ie * tau
+    fe = C @ f_b
+    Phi[3, 1] = tau * fe[2]  # VEL/ATT: −τ [C f ×]
+    Phi[3, 2] = -tau * fe[1]
+    Phi[4, 0] = -tau * fe[2]
+    Phi[4, 2] = tau * fe[0]
+    Phi[5, 0] = tau * fe[1]
+    Phi[5, 1] = -tau * fe[0]
+    k = -2.0 * tau / (r_eS * math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]))
+    for i in range(3):
+        for j in range(3):
+            Phi[i, 12 + j] = C[i, j] * tau  # ATT/BG
+            Phi[3 + i, 9 + j] = C[i, j] * tau  # VEL/BA
+            Phi[3 + i, 6 + j] = k * g[i] * r[j]  # VEL/POS: gravity gradient
+        Phi[6 + i, 3 + i] = tau  # POS/VEL
+    Phi[CLK, CLKD] = tau
+    return Phi
 
 
 def _out_arrays(E: int, n_isb: int) -> dict[str, np.ndarray]:
