@@ -37,7 +37,7 @@ from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.gnss.rinex.obs import read_obs
-from tightnav.gnss.spp import solve_spp
+from tightnav.gnss.spp import SppOptions, solve_spp
 from tightnav.imu.errors import filter_psds, preset
 from tightnav.rotation import euler321_to_dcm, log_so3
 from tightnav.sim.gnss import GnssSimConfig, Outage, simulate_gnss, write_rinex
@@ -255,8 +255,9 @@ def test_partial_outage_tc_updates_lc_coasts(tmp_path: Path) -> None:
 
 def test_spp_covariance_scaling_rule() -> None:
     """R from SPP's ENU sigmas scaled by k = σ_filter/σ_spp: declaring the SPP sigmas halved
-    is the same as doubling the filter's (k = 2 either way); without options SPP's defaults
-    (0.3 m + 0.3 m code bias, 0.1 m/s) are assumed."""
+    is the same as doubling the filter's (k = 2 either way); SppOptions()'s defaults (0.3 m +
+    0.3 m code bias, 0.1 m/s) give k_ρ = 3/0.42; without options the filter's sigmas
+    (:func:`lc_spp_options`) are assumed."""
     gobs, spp, _ = _gnss()
     base = lc_spp_options(_config(), OO)
     ref = _run("lc")
@@ -270,11 +271,15 @@ def test_spp_covariance_scaling_rule() -> None:
     np.testing.assert_allclose(a.r_eb_e, b.r_eb_e, atol=1e-9)
     assert np.abs(a.r_eb_e - ref.r_eb_e).max() > 0.01
     assert np.all(a.sd_enu_m[30:] > ref.sd_enu_m[30:])
-    k_r = 3.0 / np.hypot(0.3, 0.3)
-    cfg3 = _config(pseudorange_sd_m=3.0 * k_r, range_rate_sd_mps=0.1)  # SPP default Doppler σ = 0.1
+    # without options the SPP is taken as solved with the filter's sigmas (lc_spp_options)
     c = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp)
-    d = run_lc(gobs, _nav(), _imu(), cfg3, options=OO, spp=spp, spp_options=base)
-    np.testing.assert_allclose(c.r_eb_e, d.r_eb_e, atol=1e-9)
+    np.testing.assert_allclose(c.r_eb_e, ref.r_eb_e, atol=1e-9)
+    # SppOptions() defaults (0.3 m + 0.3 m code bias, 0.1 m/s) declared: k_ρ = 3/0.42
+    k_r = 3.0 / np.hypot(0.3, 0.3)
+    cfg3 = _config(pseudorange_sd_m=3.0 * k_r)  # k_ρ̇ = 0.1/0.1 = 1 either way
+    d = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp, spp_options=SppOptions())
+    e = run_lc(gobs, _nav(), _imu(), cfg3, options=OO, spp=spp, spp_options=base)
+    np.testing.assert_allclose(d.r_eb_e, e.r_eb_e, atol=1e-9)
 
 
 def test_lc_robust_methods_and_solution_table() -> None:
@@ -298,7 +303,6 @@ def test_chunked_spp_and_start_state_equal_the_whole_file_ones() -> None:
     call over the file, and the start state found chunk by chunk is the one from the full
     SPP result."""
     from tightnav.fusion.engine import epoch_range, initial_state_from_spp, solve_spp_chunked
-    from tightnav.gnss.spp import SppOptions
 
     gobs, _, _ = _gnss()
     opt = SppOptions(observables=OO)

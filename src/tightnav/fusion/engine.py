@@ -1004,8 +1004,8 @@ def run_lc(
     closed-loop feedback, smoother) with the rows of :func:`tightnav.fusion.lc.lc_measurements`
     (lever arm included) in the local ENU frame of the SPP solution. ``spp``: the SPP result
     of ``gobs`` (one row per epoch of ``gobs``), solved here with :func:`lc_spp_options` when
-    None; ``spp_options``: the options ``spp`` was solved with (default: those of
-    :func:`lc_spp_options` when ``spp`` is None, else ``SppOptions()``'s defaults).
+    None; ``spp_options``: the options ``spp`` was solved with, for the scaling of its sigmas
+    below (default: :func:`lc_spp_options`, i.e. an SPP run with the filter's sigmas).
 
     Measurement covariance: SPP states only ENU sigmas ``sd_enu_m``, ``sd_v_enu_mps``, computed
     with its own a-priori sigmas; they are scaled to the filter's::
@@ -1026,11 +1026,9 @@ def run_lc(
     SPP's number of satellites on updated epochs.
     """
     opt = options or ObservableOptions(systems=config.systems)
+    spp_opt = spp_options or lc_spp_options(config, opt)
     if spp is None:
-        spp_opt = spp_options or lc_spp_options(config, opt)
         spp = solve_spp_chunked(gobs, nav, spp_opt)
-    else:
-        spp_opt = spp_options or SppOptions(observables=opt)
     if spp.t_rx_gps_s.shape[0] != gobs.n_epochs:
         raise ValueError(
             f"spp has {spp.t_rx_gps_s.shape[0]} epochs, the observables {gobs.n_epochs}"
