@@ -722,9 +722,8 @@ def _interval_nb(
         for c in range(3):
             a[j, c] = A[i0 + j, c] - b_g[c] * d[j]
             u[j, c] = U[i0 + j, c] - b_a[c] * d[j]
-    for jj in (0, m - 1):
-        if jj == m - 1 and m == 1:
-            break  # one sample: split once (it is both the first and the last)
+    for e in range(1 if m == 1 else 2):  # one sample is both the first and the last
+        jj = 0 if e == 0 else m - 1
         k = i0 + jj
         s_k = t[k] - dt[k]
         lo, hi = max(s_k, t_a), min(t[k], t_b)
