@@ -325,8 +325,10 @@ def test_compiled_interval_increments() -> None:
         np.testing.assert_allclose(a, (A[k] - b_g * dt[k, None]) * frac[:, None], atol=1e-15)
         np.testing.assert_allclose(u, (U[k] - b_a * dt[k, None]) * frac[:, None], atol=1e-15)
         if d.size:
-            bounds = _block_bounds_nb(end, t_a, 0.1)
-            assert bounds[0] == 0 and bounds[-1] == d.size and np.all(np.diff(bounds) > 0)
-            # blocks of about 0.1 s
-            span = end[bounds[1:] - 1] - np.concatenate([[t_a], end[bounds[1:-1] - 1]])
-            assert np.all(span[:-1] < 0.1 + 0.013)
+            for step in (0.1, 0.05, 1.0):
+                bounds = _block_bounds_nb(end, t_a, step)
+                # the NumPy form the filter used before: blocks of about ``step`` s
+                n_blk = max(1, round((end[-1] - t_a) / step))
+                edges = np.searchsorted(end - t_a, step * np.arange(1, n_blk) - 1e-9) + 1
+                ref = np.unique(np.concatenate([[0], np.clip(edges, 1, d.size), [d.size]]))
+                np.testing.assert_array_equal(bounds, ref)
