@@ -101,17 +101,6 @@ def _spp_options(args: argparse.Namespace):  # noqa: ANN202 - lazy import of the
     )
 
 
-def _report_skips(label: str, items: dict[str, int] | list[str]) -> None:
-    if not items:
-        return
-    if isinstance(items, dict):
-        for reason, n in items.items():
-            print(f"  skipped ({label}): {reason}: {n}")
-    else:
-        for msg in items:
-            print(f"  skipped ({label}): {msg}")
-
-
 def cmd_spp(args: argparse.Namespace) -> int:
     """Run SPP on a RINEX observation file and navigation file(s); write a solution CSV."""
     from .gnss.spp import run_spp_files
