@@ -6,6 +6,8 @@ or many (shape (N, 3)) where noted.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .constants import WGS84_A_M, WGS84_E2
@@ -56,6 +58,8 @@ def ecef_to_geodetic(
     Accurate to well below a micrometre from the Earth's surface to GNSS orbit, poles included.
     """
     r = np.asarray(r_eb_e, dtype=np.float64)
+    if r.shape == (3,):
+        return _ecef_to_geodetic_point(float(r[0]), float(r[1]), float(r[2]))
     x, y, z = r[..., 0], r[..., 1], r[..., 2]
     lon = np.arctan2(y, x)
     p = np.hypot(x, y)
@@ -76,8 +80,33 @@ def ecef_to_geodetic(
     return lat, lon, h
 
 
+def _ecef_to_geodetic_point(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """:func:`ecef_to_geodetic` of one point in plain floats (the same iteration)."""
+    lon = math.atan2(y, x)
+    p = math.hypot(x, y)
+    e2 = WGS84_E2
+    zk = z
+    for _ in range(8):
+        rho = math.sqrt(p * p + zk * zk)
+        sinp = zk / rho if rho > 0.0 else 0.0
+        v = WGS84_A_M / math.sqrt(1.0 - e2 * sinp * sinp)
+        zk = z + v * e2 * sinp
+    lat = math.atan2(zk, p)
+    sinl = math.sin(lat)
+    v = WGS84_A_M / math.sqrt(1.0 - e2 * sinl * sinl)
+    h = math.sqrt(p * p + zk * zk) - v
+    return lat, lon, h
+
+
 def C_e_n(L_b: np.ndarray | float, lambda_b: np.ndarray | float) -> np.ndarray:
     """ECEF-to-NED rotation matrix C_e^n at latitude/longitude (rad); (3, 3) or (N, 3, 3)."""
+    if isinstance(L_b, float) and isinstance(lambda_b, float):  # one point: plain floats
+        sL, cL = math.sin(L_b), math.cos(L_b)
+        sl, cl = math.sin(lambda_b), math.cos(lambda_b)
+        return np.array(
+            [[-sL * cl, -sL * sl, cL], [-sl, cl, 0.0], [-cL * cl, -cL * sl, -sL]],
+            dtype=np.float64,
+        )
     L_b = np.asarray(L_b, dtype=np.float64)
     lambda_b = np.asarray(lambda_b, dtype=np.float64)
     sL, cL = np.sin(L_b), np.cos(L_b)
@@ -93,6 +122,13 @@ def C_e_n(L_b: np.ndarray | float, lambda_b: np.ndarray | float) -> np.ndarray:
 
 def C_e_enu(L_b: np.ndarray | float, lambda_b: np.ndarray | float) -> np.ndarray:
     """ECEF-to-ENU rotation matrix at latitude/longitude (rad); (3, 3) or (N, 3, 3)."""
+    if isinstance(L_b, float) and isinstance(lambda_b, float):  # one point: plain floats
+        sL, cL = math.sin(L_b), math.cos(L_b)
+        sl, cl = math.sin(lambda_b), math.cos(lambda_b)
+        return np.array(
+            [[-sl, cl, 0.0], [-sL * cl, -sL * sl, cL], [cL * cl, cL * sl, sL]],
+            dtype=np.float64,
+        )
     C = C_e_n(L_b, lambda_b)
     return np.stack([C[..., 1, :], C[..., 0, :], -C[..., 2, :]], axis=-2)
 

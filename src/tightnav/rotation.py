@@ -94,6 +94,9 @@ def skew(v: np.ndarray) -> np.ndarray:
     ``v``: (..., 3) in any unit; returns (..., 3, 3) in the same unit.
     """
     v = _vec3(v)
+    if v.shape == (3,):  # one vector: no broadcasting machinery
+        x, y, z = v.tolist()
+        return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]], dtype=np.float64)
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     zero = np.zeros_like(x)
     return _rows([zero, -z, y], [z, zero, -x], [-y, x, zero])

@@ -91,8 +91,19 @@ def antenna_state(
     ``l_ba_b`` (body FRD, m); ``omega_ib_b`` (rad/s) the bias-corrected angular rate."""
     Cl = C_b_e @ l_ba_b
     r_ea = r_eb_e + Cl
-    v_ea = v_eb_e + C_b_e @ np.cross(omega_ib_b, l_ba_b) - OMEGA_IE_SKEW @ Cl
+    v_ea = v_eb_e + C_b_e @ _cross(omega_ib_b, l_ba_b) - OMEGA_IE_SKEW @ Cl
     return r_ea, v_ea
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b``; written out in plain floats for two 3-vectors (np.cross is slow on those)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape != (3,) or b.shape != (3,):
+        return np.cross(a, b)
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def elevation_gain(el_rad: np.ndarray, rule: str = "seed") -> np.ndarray:
@@ -158,7 +169,7 @@ def tc_measurements(
         ok = np.isfinite(meas.range_rate_mps)
         if ok.any():
             uo = u[ok]
-            w_l = C_b_e @ np.cross(omega_ib_b, lev)
+            w_l = C_b_e @ _cross(omega_ib_b, lev)
             H_rr = np.zeros((int(ok.sum()), n))
             H_rr[:, VEL] = uo
             H_rr[:, ATT] = uo @ (OMEGA_IE_SKEW @ skew(Cl) - skew(w_l))

@@ -335,9 +335,19 @@ def line_of_sight(
     The velocity returned includes the frame rotation, so that the range rate is
     ``u · (v_ej_rx_e − (v_ea_e + Ω r_ea_e))`` with :func:`range_rate`.
     """
+    r_ej_e = np.asarray(r_ej_e, dtype=np.float64)
+    r_ea_e = np.asarray(r_ea_e, dtype=np.float64)
     d0 = r_ej_e - r_ea_e
     tau = np.sqrt(_dot3(d0, d0)) / C_MPS
-    r_rot = corrections.sagnac_rotation(r_ej_e, tau)
+    # Sagnac rotation about z by ω_ie·τ (as corrections.sagnac_rotation), cos/sin shared by
+    # the position and the velocity
+    th = OMEGA_IE_RADPS * tau
+    c, s = np.cos(th), np.sin(th)
+    sx, sy = r_ej_e[..., 0], r_ej_e[..., 1]
+    r_rot = np.empty(np.broadcast_shapes(r_ej_e.shape, th.shape + (3,)))
+    r_rot[..., 0] = c * sx + s * sy
+    r_rot[..., 1] = -s * sx + c * sy
+    r_rot[..., 2] = r_ej_e[..., 2]
     d = r_rot - r_ea_e
     rng = np.sqrt(_dot3(d, d))
     u = d / np.where(rng > 0, rng, 1.0)[..., None]
@@ -345,8 +355,13 @@ def line_of_sight(
         v_rot = np.zeros_like(r_rot)
     else:
         # C (v + Ω r) of Groves (8.45), i.e. inertial-frame velocity of the satellite
-        w = np.stack([-r_ej_e[..., 1], r_ej_e[..., 0], np.zeros_like(r_ej_e[..., 0])], axis=-1)
-        v_rot = corrections.sagnac_rotation(v_ej_e + OMEGA_IE_RADPS * w, tau)
+        v = np.asarray(v_ej_e, dtype=np.float64)
+        vx = v[..., 0] + OMEGA_IE_RADPS * -sy
+        vy = v[..., 1] + OMEGA_IE_RADPS * sx
+        v_rot = np.empty(np.broadcast_shapes(v.shape, r_ej_e.shape, th.shape + (3,)))
+        v_rot[..., 0] = c * vx + s * vy
+        v_rot[..., 1] = -s * vx + c * vy
+        v_rot[..., 2] = v[..., 2]
     return LineOfSight(range_m=rng, u_as_e=u, r_ej_rx_e=r_rot, v_ej_rx_e=v_rot)
 
 
@@ -383,8 +398,20 @@ def _enu_el_az(
 
 def range_rate(los: LineOfSight, r_ea_e: np.ndarray, v_ea_e: np.ndarray) -> np.ndarray:
     """Predicted range rate (m/s) of Groves (8.45): u·[C(v_j + Ω r_j) − (v_a + Ω r_a)]."""
-    w = np.stack([-r_ea_e[..., 1], r_ea_e[..., 0], np.zeros_like(r_ea_e[..., 0])], axis=-1)
-    v_a = v_ea_e + OMEGA_IE_RADPS * w
+    r = np.asarray(r_ea_e, dtype=np.float64)
+    v = np.asarray(v_ea_e, dtype=np.float64)
+    if r.shape == (3,) and v.shape == (3,):  # one receiver: plain floats
+        rx, ry, _ = r.tolist()
+        vx, vy, vz = v.tolist()
+        u = los.u_as_e
+        vj = los.v_ej_rx_e
+        return (
+            u[..., 0] * (vj[..., 0] - (vx + OMEGA_IE_RADPS * -ry))
+            + u[..., 1] * (vj[..., 1] - (vy + OMEGA_IE_RADPS * rx))
+            + u[..., 2] * (vj[..., 2] - (vz + OMEGA_IE_RADPS * 0.0))
+        )
+    w = np.stack([-r[..., 1], r[..., 0], np.zeros_like(r[..., 0])], axis=-1)
+    v_a = v + OMEGA_IE_RADPS * w
     return _dot3(los.u_as_e, los.v_ej_rx_e - v_a)
 
 
@@ -399,7 +426,9 @@ def elevation_azimuth_from_los(
     """Elevation, azimuth (rad) of lines of sight ``u_as_e`` (..., n, 3) from receivers
     ``r_ea_e`` (..., 3); also returns the receivers' latitude, longitude and height."""
     L, lam, h = ecef_to_geodetic(r_ea_e)
-    C = C_e_enu(L, lam)[..., None, :, :]  # (..., 1, 3, 3): one per receiver
+    C = C_e_enu(L, lam)
+    if np.ndim(L) > 0:
+        C = C[..., None, :, :]  # (..., 1, 3, 3): one per receiver
     el, az = _enu_el_az(C, u_as_e[..., 0], u_as_e[..., 1], u_as_e[..., 2])
     return el, az, np.asarray(L), np.asarray(lam), np.asarray(h)
 
@@ -462,7 +491,10 @@ def atmospheric_delays(
                 (el_rad, az_rad, fb),
             )
     if options.tropo == "saastamoinen":
-        t_doy = float(np.min(np.broadcast_to(t_gps_s, shape)[near]))  # Niell's seasonal term
+        if np.ndim(t_gps_s) == 0:
+            t_doy = float(t_gps_s)
+        else:
+            t_doy = float(np.min(np.broadcast_to(t_gps_s, shape)[near]))  # Niell's seasonal term
         tropo = _where_evaluated(
             near,
             tropo,
@@ -494,6 +526,10 @@ def _where_evaluated(
     satellite quantities ``sat`` where the mask is false; otherwise on the masked elements.
     """
     shape = out.shape
+    if mask.all():  # every element wanted: no stand-ins needed
+        with np.errstate(all="ignore"):
+            val = np.asarray(func(*rx, *sat), dtype=np.float64)
+        return val if val.shape == shape else np.broadcast_to(val, shape).copy()
     if np.count_nonzero(mask) * 4 >= 3 * mask.size:
         safe = [np.where(mask, x, fill) for x, fill in zip(sat, _SAFE_SAT_VALUES, strict=True)]
         with np.errstate(all="ignore"):  # receivers far from the Earth, padding
@@ -535,7 +571,9 @@ def correct_epoch(
         sat=gobs.sat[sl],
         system=gobs.system[sl],
         pseudorange_m=pr,
-        range_rate_mps=gobs.range_rate_mps[sl],
+        range_rate_mps=(
+            -gobs.doppler_hz[sl] * C_MPS / gobs.freq_hz[sl] + C_MPS * gobs.ddt_sv_sps[sl]
+        ),  # as GnssObservables.range_rate_mps, on this epoch's rows only
         r_ej_e=gobs.r_ej_e[sl],
         v_ej_e=gobs.v_ej_e[sl],
         dt_sv_s=gobs.dt_sv_s[sl],
