@@ -498,3 +498,33 @@ def test_ins_applies_a_calibration_file(tmp_path: Path, capsys) -> None:
             assert err > 10.0  # 0.06 m/s² over 30 s
         else:
             assert "calibration" in text and err < bound
+
+
+def test_run_with_plots_writes_innovations_and_no_progress_off_a_terminal(
+    tmp_path: Path, capfd
+) -> None:
+    """`tightnav run` with ``[output] plots = true``: the innovations PNG next to the
+    solution, the RMS of the standardised innovations in the summary, and — stderr not being a
+    terminal here — not a byte of progress bar."""
+    pytest.importorskip("matplotlib")
+    import shutil
+
+    ex = tmp_path / "examples"
+    ex.mkdir()
+    shutil.copy(EXAMPLES / "simulate_drive.toml", ex / "simulate_drive.toml")
+    text = (EXAMPLES / "run_tc.toml").read_text()
+    assert "kml = true" in text
+    (ex / "run_tc.toml").write_text(text.replace("kml = true", "kml = false\nplots = true"))
+    (tmp_path / "src").symlink_to(Path(__file__).resolve().parents[1] / "src")
+    assert main(["simulate", str(ex / "simulate_drive.toml"), "--out", str(ex / "sim_out")]) == 0
+    capfd.readouterr()
+    assert main(["run", str(ex / "run_tc.toml")]) == 0
+    out = capfd.readouterr()
+    assert out.err == ""  # progress=True, but stderr is no terminal
+    png = ex / "sim_out" / "solution_tc_innovations.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    line = next(ln for ln in out.out.splitlines() if "standardised" in ln)
+    rms = float(line.split("RMS")[1].split()[0])
+    # measured 1.75: the example simulates σ₀/sin(el) noise, the filter's "seed" weighting
+    # assumes σ₀ above 30° elevation — the innovations show the too-small R
+    assert 0.7 < rms < 2.5, line

@@ -132,6 +132,7 @@ def run_demo(out_dir: str | Path) -> str:
     )
     init = engine.initial_state_from_spp(gobs, nav, imu, cfg, oo, spp=spp, alignment="moving")
     sols = {"spp": solution_from_spp(spp)}
+    fsols = {}  # the filters' TcSolutions (innovation summaries)
     runs: list[tuple[str, str, str]] = [
         ("lc-kf", "lc", "kf"),
         ("tc-kf", "tc", "kf"),
@@ -148,6 +149,7 @@ def run_demo(out_dir: str | Path) -> str:
         else:
             fs = engine.run_tc(gobs, nav, imu, c, init=init, options=oo)
         sols[label] = fs.to_solution()
+        fsols[label] = fs
     span = (float(gobs.t_rx_gps_s[0]), float(gobs.t_rx_gps_s[-1]))
     tables = {k: position_errors(s, truth, span_s=span) for k, s in sols.items()}
     for k, s in sols.items():
@@ -157,16 +159,32 @@ def run_demo(out_dir: str | Path) -> str:
         "errors in metres, east/north/up against the truth; max = largest |error|; "
         "hRMS = horizontal RMS; avail% = epochs with a solution",
         format_error_table(tables),
+        "",
+        "standardised pseudorange/position innovations (RMS over the run; 1 = consistent; "
+        "the outliers raise it), rows down-weighted / rejected by the robust weighting:",
     ]
+    for k, fs in fsols.items():
+        v = fs.innov_rms_pr[np.isfinite(fs.innov_rms_pr)]
+        rms = float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
+        med = float(np.median(v)) if v.size else float("nan")
+        lines.append(
+            f"  {k:<7} RMS {rms:6.2f}  median {med:5.2f}  "
+            f"down-weighted {int(fs.num_downweighted.sum()):5d}  "
+            f"rejected {int(fs.num_rejected.sum()):5d}"
+        )
     from .errors import ConfigError
 
     try:
-        from .plots import plot_errors, plot_satellites, plot_trajectory
+        from .plots import plot_errors, plot_innovations, plot_satellites, plot_trajectory
 
         plot_trajectory(out / "demo_trajectory.png", {"truth": truth, **sols})
         plot_errors(out / "demo_errors.png", tables)
         plot_satellites(out / "demo_satellites.png", sols)
-        lines.append(f"plots: {out}/demo_trajectory.png, demo_errors.png, demo_satellites.png")
+        plot_innovations(out / "demo_innovations.png", fsols)
+        lines.append(
+            f"plots: {out}/demo_trajectory.png, demo_errors.png, demo_satellites.png, "
+            "demo_innovations.png"
+        )
     except ConfigError as exc:  # matplotlib missing: the table is the main result
         lines.append(f"(no plots: {exc})")
     lines.append(f"solutions written to {out}/demo_*.csv; {time.perf_counter() - t_start:.1f} s")

@@ -111,10 +111,11 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     spp = solve_spp(gobs, nav, spp_opt, obs.header.approx_position_m)
     lines.append(f"  SPP: {int(spp.valid.sum())} of {spp.status.size} epochs solved")
     inputs: list[Path] = [cfg.gnss.obs, *cfg.gnss.nav]
+    fsol = None  # the filter's TcSolution (innovations) in lc/tc mode
     if cfg.filter.mode == "spp":
         sol = solution_from_spp(spp)
     else:
-        sol = _run_filter(cfg, gobs, nav, spp, oo, lines)
+        sol, fsol = _run_filter(cfg, gobs, nav, spp, oo, lines)
         inputs.append(cfg.imu.file)  # type: ignore[arg-type]
     keep = _decimate(sol.t_gps_s, cfg.output.rate_hz)
     sol = sol.subset(keep)
@@ -136,7 +137,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
             res.files["geojson"] = out_path.with_suffix(".geojson")
             write_geojson(res.files["geojson"], sol)
     if cfg.output.plots:
-        from .plots import plot_satellites, plot_trajectory
+        from .plots import plot_innovations, plot_satellites, plot_trajectory
 
         label = (
             cfg.filter.mode
@@ -149,6 +150,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
         res.files["plot_satellites"] = plot_satellites(
             out_path.with_name(out_path.stem + "_satellites.png"), {label: sol}
         )
+        if fsol is not None:
+            res.files["plot_innovations"] = plot_innovations(
+                out_path.with_name(out_path.stem + "_innovations.png"), {label: fsol}
+            )
     modes, counts = np.unique(np.asarray(sol.mode), return_counts=True)
     lines.append(
         "  solution: "
@@ -162,7 +167,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
 
 
 def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: ANN001, ANN202
-    """LC or TC over the IMU file; returns the per-epoch Solution (IMU position)."""
+    """LC or TC over the IMU file (progress bar on a terminal's stderr); returns the per-epoch
+    Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`."""
     from .fusion import engine
     from .imu.io import read_imu
 
@@ -204,7 +210,7 @@ def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: 
         alignment=alignment,
         static_window_s=cfg.init.static_s,
     )
-    kw = {"smoother": True} if cfg.filter.smoother else {}
+    kw = {"progress": True, "smoother": bool(cfg.filter.smoother)}
     if cfg.filter.mode == "lc":
         fsol = engine.run_lc(gobs, nav, imu, fcfg, init=init, options=oo, spp=spp, **kw)
     else:
@@ -213,7 +219,12 @@ def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: 
         lines.append(f"  IMU gap {b - a:.3f} s at GPS s {a:.3f}: bridged")
     for t, shift in getattr(fsol, "clock_jumps", []):
         lines.append(f"  receiver clock jump of {shift / 299792.458:.3f} ms repaired at {t:.1f}")
-    return fsol.to_solution()
+    if np.isfinite(fsol.innov_rms_pr).any():
+        rms = float(np.sqrt(np.nanmean(fsol.innov_rms_pr**2)))
+        lines.append(
+            f"  standardised pseudorange/position innovations: RMS {rms:.2f} (1 = consistent)"
+        )
+    return fsol.to_solution(), fsol
 
 
 def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from .evaluate import ErrorTable
 from .frames import ecef_to_enu, ecef_to_geodetic
 from .io.solution import Solution
 
-__all__ = ["plot_errors", "plot_satellites", "plot_trajectory"]
+__all__ = ["plot_errors", "plot_innovations", "plot_satellites", "plot_trajectory"]
 
 
 def _pyplot():  # noqa: ANN202 - matplotlib types stay out of the signatures
@@ -105,6 +106,41 @@ def plot_satellites(path: str | Path, sols: Mapping[str, Solution], title: str =
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title or "satellites used")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_innovations(path: str | Path, sols: Mapping[str, Any], title: str = "") -> Path:
+    """Standardised innovation RMS per epoch (dimensionless) for each filter solution.
+
+    ``sols``: label → :class:`tightnav.fusion.engine.TcSolution` (any object with
+    ``t_gps_s``, ``innov_rms_pr`` and ``innov_rms_rr`` arrays; others, such as an SPP
+    :class:`~tightnav.io.solution.Solution`, are skipped). Top: pseudorange rows (LC: position
+    rows), bottom: range-rate rows (LC: velocity), each with the line at 1 a consistent filter
+    scatters about; log scale, so outliers (tens of σ) and the clean ~1 both show.
+    """
+    plt = _pyplot()
+    use = {k: s for k, s in sols.items() if hasattr(s, "innov_rms_pr") and len(s.t_gps_s)}
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    if use:
+        t0 = min(float(s.t_gps_s[0]) for s in use.values())
+        for label, s in use.items():
+            x, pr, rr = _break_gaps(
+                np.asarray(s.t_gps_s) - t0, np.asarray(s.innov_rms_pr), np.asarray(s.innov_rms_rr)
+            )
+            ax1.plot(x, pr, lw=0.8, label=label)
+            if np.isfinite(rr).any():
+                ax2.plot(x, rr, lw=0.8, label=label)
+    for a, what in ((ax1, "pseudorange / position"), (ax2, "range rate / velocity")):
+        a.axhline(1.0, color="k", lw=0.8, ls="--", label="1 (consistent)" if a is ax1 else None)
+        a.set_yscale("log")
+        a.set_ylabel(f"RMS std. innovation\n{what}")
+        a.grid(True, which="both", alpha=0.3)
+    ax2.set_xlabel("time since start (s)")
+    ax1.legend(ncol=3, fontsize=8)
+    ax1.set_title(title or "standardised innovations δz / √(H P Hᵀ + R) per epoch")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

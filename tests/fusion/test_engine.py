@@ -17,6 +17,8 @@ broadcast ephemerides (GPS + Galileo, 2023-01-08 10:00 GPS), an industrial-MEMS 
 
 from __future__ import annotations
 
+import io
+import sys
 from dataclasses import replace
 from functools import cache
 from pathlib import Path
@@ -500,3 +502,72 @@ def test_thirty_minute_drive() -> None:
         nees = np.einsum("ni,nij,nj->n", ee, np.linalg.inv(P), ee)
         assert 1.5 < nees.mean() < 6.0, (blk, nees.mean())
         assert np.mean(nees > CHI2_3_999) < 0.01
+
+
+def _outlier_epochs(sol, sim) -> np.ndarray:
+    """Solution epochs whose simulated pseudoranges carry an injected outlier."""
+    bad_t = sim.t_gps_s[np.any(sim.outlier_m != 0.0, axis=1)]
+    d = np.abs(sol.t_rx_gps_s[:, None] - bad_t[None, :]).min(axis=1)
+    return d < 0.5
+
+
+def test_standardised_innovations_are_consistent_and_flag_outliers() -> None:
+    """Per-epoch innovation summaries: the standardised pseudorange innovation RMS is ~1 over a
+    clean run, and several times larger at the epochs with injected 20–100 m outliers (KF)."""
+    clean = _run("kf")
+    assert clean.innov_rms_pr.shape == (clean.n,)
+    assert np.all(np.isfinite(clean.innov_rms_pr))  # every epoch updated
+    rms_pr = _rms(clean.innov_rms_pr)
+    assert 0.8 < rms_pr < 1.2, rms_pr  # measured 0.98
+    # range rates (R = the simulated 0.1 m/s): below 1, measured 0.68
+    rms_rr = _rms(clean.innov_rms_rr)
+    assert 0.4 < rms_rr < 1.2, rms_rr
+    assert np.all(clean.innov_max_abs >= clean.innov_rms_pr - 1e-12)
+    assert np.nanmax(clean.innov_max_abs) < 6.0  # measured 3.9 (~4400 rows of N(0, 1))
+    assert clean.num_downweighted.sum() == 0 and clean.num_rejected.sum() == 0  # plain KF
+
+    sol = _run("kf", outliers=0.05)
+    _, _, sim = _gnss(outliers=0.05)
+    bad = _outlier_epochs(sol, sim)
+    assert 50 < bad.sum() < sol.n - 50  # measured 137 of 296
+    med_bad = float(np.median(sol.innov_rms_pr[bad]))
+    med_ok = float(np.median(sol.innov_rms_pr[~bad]))
+    assert med_bad > 3.0 * med_ok, (med_bad, med_ok)  # measured 7.2 vs 1.08
+    assert med_ok < 1.5
+    # a 20 m outlier with σ = 3 m stands out by more than 4σ at every outlier epoch
+    assert sol.innov_max_abs[bad].min() > 4.0  # measured 5.8
+    # M-LS down-weights (and rejects) rows; the innovations are those before weighting
+    mls = _run("mls", outliers=0.05)
+    assert mls.num_downweighted.sum() > 100 and mls.num_rejected.sum() > 50
+    assert float(np.median(mls.innov_rms_pr[bad])) > 3.0 * med_ok
+
+
+class _FakeTty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_only_on_a_terminal(capfd, monkeypatch) -> None:
+    """``progress=True``: nothing when stderr is not a terminal (as under pytest); on a
+    terminal a one-line bar redrawn at most ~100 times, ending at 100 %."""
+    gobs, _, _ = _gnss()
+    sol = run_tc(gobs, _nav(), _imu(False), _config("kf"), options=OO, progress=True)
+    out = capfd.readouterr()
+    assert out.err == "" and out.out == ""
+    for tqdm_available in (False, True):
+        if not tqdm_available:
+            monkeypatch.setitem(sys.modules, "tqdm", None)  # the built-in bar
+        else:
+            monkeypatch.delitem(sys.modules, "tqdm", raising=False)
+            pytest.importorskip("tqdm")
+        fake = _FakeTty()
+        monkeypatch.setattr(sys, "stderr", fake)
+        sol2 = run_tc(gobs, _nav(), _imu(False), _config("kf"), options=OO, progress=True)
+        monkeypatch.undo()
+        text = fake.getvalue()
+        assert text.endswith("\n") and text.count("\n") == 1, text
+        last = text.rstrip("\n").split("\r")[-1]
+        assert "100%" in last and f"{sol2.n}/{sol2.n}" in last, last
+        if not tqdm_available:  # redrawn every 1 % of the 296 epochs (+ start and end)
+            assert 50 <= text.count("\r") <= 103, text.count("\r")
+    np.testing.assert_array_equal(sol.r_eb_e, sol2.r_eb_e)  # the bar changes nothing

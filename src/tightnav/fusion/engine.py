@@ -57,8 +57,11 @@ hour at 100 Hz); the run adds O(epochs) outputs (SPP for the start and for LC is
 from __future__ import annotations
 
 import math
+import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TextIO
 
 import numpy as np
 from numba import njit
@@ -100,7 +103,7 @@ from .states import (
     q_prime,
     systems_order,
 )
-from .tc import KIND_PSEUDORANGE, MeasurementSet, tc_measurements
+from .tc import KIND_PSEUDORANGE, KIND_RANGE_RATE, MeasurementSet, tc_measurements
 
 __all__ = [
     "ALIGNMENTS",
@@ -167,6 +170,16 @@ class TcSolution:
     num_sats: np.ndarray  #: (E,) satellites with an accepted pseudorange
     num_rejected: np.ndarray  #: (E,) measurement rows rejected (gate / zero weight)
     status: np.ndarray  #: (E,) STATUS_TC / STATUS_LC (updated) or STATUS_INS (coasting)
+    #: (E,) RMS of the standardised pseudorange innovations ``δz / √diag(H P⁻ Hᵀ + R)`` of
+    #: the epoch (nominal R, every row before robust weighting; LC: of the position rows);
+    #: ~1 for a consistent filter, NaN without an update. Always of the forward pass.
+    innov_rms_pr: np.ndarray
+    #: (E,) the same for the range-rate rows (LC: the velocity rows)
+    innov_rms_rr: np.ndarray
+    #: (E,) largest |standardised innovation| of the epoch over all rows (NaN: no update)
+    innov_max_abs: np.ndarray
+    #: (E,) rows down-weighted but not rejected by the robust weighting (gain > 1)
+    num_downweighted: np.ndarray
     clock_systems: tuple[str, ...] = ()
     clock_jumps: list[tuple[float, float]] = field(default_factory=list)  #: (t_rx, shift m)
     #: IMU gaps (start, end GPS s) inside the processed span: intervals longer than 1.5 times
@@ -486,6 +499,12 @@ class TcFilter:
         #: the last update's correction ``x⁺ − x⁻`` (before feedback) and its prior covariance
         self.last_dx = np.zeros(self.n)
         self.last_P_prior = self.P
+        #: the last update's standardised innovations ``δz / √diag(H P⁻ Hᵀ + R)`` (nominal R,
+        #: all rows, before any robust weighting), their kinds and the final robust gains;
+        #: None before the first update
+        self.last_innov: np.ndarray | None = None
+        self.last_kind: np.ndarray | None = None
+        self.last_gains: np.ndarray | None = None
 
     # -- prediction ------------------------------------------------------------------------
 
@@ -655,6 +674,10 @@ class TcFilter:
         cfg = self.config
         m = ms.m
         gains = np.ones(m)
+        HP = ms.H @ self.P
+        s2 = np.einsum("ij,ij->i", HP, ms.H) + np.diag(ms.R)
+        self.last_innov = ms.dz / np.sqrt(np.maximum(s2, 1e-300))
+        self.last_kind = ms.kind
         if cfg.method == "kf":
             if cfg.chi2_gate is not None:
                 ok = robust.chi2_gate(ms.dz, ms.H, self.P, ms.R, cfg.chi2_gate)
@@ -680,6 +703,7 @@ class TcFilter:
                 x, P = self._solve(ms, gains)
         self.last_dx = x - self.x
         self.last_P_prior = self.P
+        self.last_gains = gains
         self.x, self.P = x, P
         self._feedback()
         return gains < robust.REJECTED_GAIN
@@ -920,6 +944,10 @@ def _out_arrays(E: int, n_isb: int) -> dict[str, np.ndarray]:
         "num_sats": np.zeros(E, dtype=np.int64),
         "num_rejected": np.zeros(E, dtype=np.int64),
         "status": np.full(E, "", dtype="U8"),
+        "innov_rms_pr": np.full(E, np.nan),
+        "innov_rms_rr": np.full(E, np.nan),
+        "innov_max_abs": np.full(E, np.nan),
+        "num_downweighted": np.zeros(E, dtype=np.int64),
     }
     return d
 
@@ -933,6 +961,7 @@ def run_tc(
     options: ObservableOptions | None = None,
     store_covariance: bool = False,
     smoother: bool = False,
+    progress: bool = False,
 ) -> TcSolution:
     """Tightly coupled GNSS/INS over the whole record (module docstring).
 
@@ -941,7 +970,8 @@ def run_tc(
     options (elevation mask, atmosphere) used for the per-epoch corrections. Satellites of
     systems not in ``config.systems`` are not used (they would have no clock state).
     ``store_covariance``: keep the 9×9 navigation covariance per epoch (``P_nav``);
-    ``smoother``: return the RTS-smoothed epochs (:func:`_smooth`).
+    ``smoother``: return the RTS-smoothed epochs (:func:`_smooth`); ``progress``: show a
+    progress bar on stderr when it is a terminal (nothing otherwise; :class:`_ProgressBar`).
     """
     opt = options or ObservableOptions(systems=config.systems)
     if init is None:
@@ -975,7 +1005,10 @@ def run_tc(
         n_used = int(np.unique(ms.sat[pr_ok]).size)
         return n_used, int((~ok).sum()), STATUS_TC if ok.any() else STATUS_INS
 
-    return _run_loop(flt, init, gobs.t_rx_gps_s, target, epoch, store_covariance, smoother, jumps)
+    bar = _progress_bar(progress, "tc")
+    return _run_loop(
+        flt, init, gobs.t_rx_gps_s, target, epoch, store_covariance, smoother, jumps, bar
+    )
 
 
 def lc_spp_options(config: FilterConfig, observables: ObservableOptions) -> SppOptions:
@@ -1002,6 +1035,7 @@ def run_lc(
     store_covariance: bool = False,
     smoother: bool = False,
     spp_options: SppOptions | None = None,
+    progress: bool = False,
 ) -> TcSolution:
     """Loosely coupled GNSS/INS: the SPP antenna position and velocity as measurements.
 
@@ -1028,7 +1062,7 @@ def run_lc(
     The receiver clock is not a measurement here: the clock and ISB states take SPP's values at
     every valid epoch (their covariance reset to the initial sigmas) and are otherwise
     predicted with the drift; the epoch's state time is SPP's solution time. ``num_sats`` is
-    SPP's number of satellites on updated epochs.
+    SPP's number of satellites on updated epochs. ``progress``: as :func:`run_tc`.
     """
     opt = options or ObservableOptions(systems=config.systems)
     spp_opt = spp_options or lc_spp_options(config, opt)
@@ -1101,7 +1135,90 @@ def run_lc(
             return 0, n_rej, STATUS_INS
         return int(spp.num_sats[k]), n_rej, STATUS_LC
 
-    return _run_loop(flt, init, spp.t_rx_gps_s, target, epoch, store_covariance, smoother, [])
+    bar = _progress_bar(progress, "lc")
+    return _run_loop(flt, init, spp.t_rx_gps_s, target, epoch, store_covariance, smoother, [], bar)
+
+
+class _ProgressBar:
+    """A dependency-free progress indicator of the epoch loop on a terminal stream (tqdm's
+    bar instead when tqdm happens to be installed; it is not a dependency).
+
+    :meth:`update` redraws one line (``\\r``) with the percentage, epochs done, elapsed time
+    and an estimate of the time left; the loop calls it only every ~1 % of the epochs
+    (:attr:`next_at`), so its cost is negligible. Build it with :func:`_progress_bar`, which
+    returns None when the stream is not a terminal (CI, pipes, tests): nothing is printed.
+    """
+
+    WIDTH = 30  #: characters of the bar
+
+    def __init__(self, label: str, stream: TextIO) -> None:
+        self.label = label
+        self.stream = stream
+        self.total = 0
+        self.step = 1
+        self.next_at = 1
+        self.t0 = time.perf_counter()
+        self._tqdm = None
+        self._done = 0
+
+    def start(self, total: int) -> None:
+        """Begin a loop of ``total`` epochs."""
+        self.total = max(int(total), 1)
+        self.step = -(-self.total // 100)  # ceil: at most ~100 redraws
+        self.next_at = self.step
+        self.t0 = time.perf_counter()
+        try:
+            from tqdm import tqdm  # optional; not a dependency
+        except ImportError:
+            self._draw(0)
+        else:
+            self._tqdm = tqdm(
+                total=self.total, desc=self.label, unit="epoch", file=self.stream, leave=True
+            )
+
+    def update(self, done: int) -> None:
+        """``done`` epochs processed: redraw, and schedule the next redraw ~1 % later."""
+        self.next_at = done + self.step
+        if self._tqdm is not None:
+            self._tqdm.update(done - self._done)
+        else:
+            self._draw(done)
+        self._done = done
+
+    def close(self, done: int) -> None:
+        """End of the loop (``done`` epochs processed): final state and a newline."""
+        if self._tqdm is not None:
+            self._tqdm.update(done - self._done)
+            self._tqdm.close()
+        else:
+            self._draw(done)
+            self.stream.write("\n")
+            self.stream.flush()
+        self._done = done
+
+    def _draw(self, done: int) -> None:
+        frac = min(done / self.total, 1.0)
+        fill = int(round(frac * self.WIDTH))
+        el = time.perf_counter() - self.t0
+        eta = f", {el * (1.0 - frac) / frac:.0f} s left" if 0.0 < frac < 1.0 else ""
+        self.stream.write(
+            f"\r{self.label} [{'#' * fill}{'.' * (self.WIDTH - fill)}] {100.0 * frac:3.0f}% "
+            f"{done}/{self.total} epochs, {el:.1f} s{eta}   "
+        )
+        self.stream.flush()
+
+
+def _progress_bar(enabled: bool, label: str, stream: TextIO | None = None) -> _ProgressBar | None:
+    """A :class:`_ProgressBar` on ``stream`` (default ``sys.stderr``) when ``enabled`` and the
+    stream is a terminal, else None (nothing is ever printed to a pipe or file)."""
+    if not enabled:
+        return None
+    st = stream if stream is not None else sys.stderr
+    try:
+        tty = bool(st.isatty())
+    except (AttributeError, ValueError):  # closed or replaced streams
+        tty = False
+    return _ProgressBar(label, st) if tty else None
 
 
 def _run_loop(
@@ -1113,6 +1230,7 @@ def _run_loop(
     store_covariance: bool,
     smoother: bool,
     clock_jumps: list[tuple[float, float]],
+    bar: _ProgressBar | None = None,
 ) -> TcSolution:
     """The time loop shared by :func:`run_tc` and :func:`run_lc`.
 
@@ -1120,7 +1238,8 @@ def _run_loop(
     state time of the epoch, GPS s), run ``epoch(k, t_tag)`` (measurements and
     :meth:`TcFilter.update`; returns satellites used, rows rejected, status), store the state;
     with ``smoother`` also the update correction, the covariances before and after it and the
-    transition from the previous epoch (per GNSS epoch only), smoothed at the end.
+    transition from the previous epoch (per GNSS epoch only), smoothed at the end. ``bar``:
+    a progress bar, advanced every ~1 % of the epochs.
     """
     t_start = init.t_rx_gps_s if init.t_rx_gps_s is not None else init.t_gps_s
     start = int(np.searchsorted(t_tags, t_start, side="right"))
@@ -1141,28 +1260,37 @@ def _run_loop(
     flt.track_transition = smoother
     t_prev_tag = t_start
     j = 0
-    for k in range(start, t_tags.shape[0]):
-        t_tag = float(t_tags[k])
-        clk_pred = flt.x[CLK] + flt.x[CLKD] * (t_tag - t_prev_tag)
-        t_target = target(k, t_tag, clk_pred)
-        if t_target > flt.imu_end_gps_s:
-            break
-        flt.reset_transition()
-        if not flt.predict_to(t_target):
-            break
-        t_prev_tag = t_tag
-        flt.last_dx = None  # type: ignore[assignment]
-        n_used, n_rej, status = epoch(k, t_tag)
-        _store(out, j, flt, t_tag, n_used, n_rej, status)
-        if sm is not None:
-            sm["Phi"][j] = flt.Phi
-            sm["P_plus"][j] = flt.P
-            if flt.last_dx is None:  # no update: nothing corrected
-                sm["P_minus"][j] = flt.P
-            else:
-                sm["dx"][j] = flt.last_dx
-                sm["P_minus"][j] = flt.last_P_prior
-        j += 1
+    if bar is not None:
+        bar.start(E)
+    try:
+        for k in range(start, t_tags.shape[0]):
+            t_tag = float(t_tags[k])
+            clk_pred = flt.x[CLK] + flt.x[CLKD] * (t_tag - t_prev_tag)
+            t_target = target(k, t_tag, clk_pred)
+            if t_target > flt.imu_end_gps_s:
+                break
+            flt.reset_transition()
+            if not flt.predict_to(t_target):
+                break
+            t_prev_tag = t_tag
+            flt.last_dx = None  # type: ignore[assignment]
+            flt.last_innov = flt.last_kind = flt.last_gains = None
+            n_used, n_rej, status = epoch(k, t_tag)
+            _store(out, j, flt, t_tag, n_used, n_rej, status)
+            if sm is not None:
+                sm["Phi"][j] = flt.Phi
+                sm["P_plus"][j] = flt.P
+                if flt.last_dx is None:  # no update: nothing corrected
+                    sm["P_minus"][j] = flt.P
+                else:
+                    sm["dx"][j] = flt.last_dx
+                    sm["P_minus"][j] = flt.last_P_prior
+            j += 1
+            if bar is not None and j >= bar.next_at:
+                bar.update(j)
+    finally:
+        if bar is not None:
+            bar.close(j)
     sol = {k: v[:j] for k, v in out.items()}
     if sm is not None and j > 1:
         _smooth(sol, {k: v[:j] for k, v in sm.items()})
@@ -1231,6 +1359,19 @@ def _store(
     out["num_sats"][j] = n_used
     out["num_rejected"][j] = n_rej
     out["status"][j] = status
+    v = flt.last_innov
+    if v is not None and v.size:
+        kind = flt.last_kind
+        for key, kd in (("innov_rms_pr", KIND_PSEUDORANGE), ("innov_rms_rr", KIND_RANGE_RATE)):
+            vk = v[kind == kd]
+            if vk.size:
+                out[key][j] = math.sqrt(float(vk @ vk) / vk.size)
+        out["innov_max_abs"][j] = float(np.abs(v).max())
+        g = flt.last_gains
+        if g is not None:
+            out["num_downweighted"][j] = int(
+                np.count_nonzero((g > 1.0) & (g < robust.REJECTED_GAIN))
+            )
 
 
 def _finish(out: dict[str, np.ndarray], lever_arm: np.ndarray) -> None:
