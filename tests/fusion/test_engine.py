@@ -571,3 +571,15 @@ def test_progress_bar_only_on_a_terminal(capfd, monkeypatch) -> None:
         if not tqdm_available:  # redrawn every 1 % of the 296 epochs (+ start and end)
             assert 50 <= text.count("\r") <= 103, text.count("\r")
     np.testing.assert_array_equal(sol.r_eb_e, sol2.r_eb_e)  # the bar changes nothing
+
+
+def test_lc_standardised_innovations_near_one() -> None:
+    """LC on the clean drive: the standardised SPP position / velocity innovations (in the
+    scaled SPP covariance) have an RMS near 1 over the run (measured 0.88 and 0.79)."""
+    from tightnav.fusion.engine import run_lc
+
+    gobs, _, _ = _gnss()
+    sol = run_lc(gobs, _nav(), _imu(False), _config("kf"), options=OO)
+    assert np.isfinite(sol.innov_rms_pr).mean() > 0.95
+    assert 0.7 < _rms(sol.innov_rms_pr[np.isfinite(sol.innov_rms_pr)]) < 1.2
+    assert 0.6 < _rms(sol.innov_rms_rr[np.isfinite(sol.innov_rms_rr)]) < 1.2

@@ -34,8 +34,12 @@ docstring for R and coasting):
 Output (:class:`TcSolution`) per GNSS epoch, memory O(epochs): time, IMU position/velocity,
 antenna position, roll/pitch/yaw, biases, clock, drift, ISBs, ENU sigmas of position/velocity,
 attitude sigmas (about N/E/D and of roll/pitch/yaw), satellites used and rejected, status,
-repaired clock jumps, IMU gaps; optionally the 9×9 navigation covariance per epoch (for
-consistency tests). :meth:`TcSolution.to_solution` gives the solution-CSV table.
+repaired clock jumps, IMU gaps; per-epoch summaries of the standardised innovations
+``δz / √diag(H P⁻ Hᵀ + R)`` (RMS of the pseudorange and of the range-rate rows, largest
+magnitude, rows down-weighted by the robust weighting: four numbers per epoch, never the rows);
+optionally the 9×9 navigation covariance per epoch (for consistency tests).
+:meth:`TcSolution.to_solution` gives the solution-CSV table. ``progress=True`` draws a progress
+bar on stderr when it is a terminal (redrawn every ~1 % of the epochs; nothing otherwise).
 
 Smoother (``smoother=True``): during the forward pass the loop keeps per GNSS epoch (never per
 IMU sample) the update correction ``x⁺ − x⁻``, ``P⁺``, ``P⁻`` and the epoch-to-epoch transition
