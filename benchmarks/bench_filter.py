@@ -32,15 +32,15 @@ Measured on this machine (2 cores shared with other jobs, so ±10 %), one hour, 
 run                           s per hour  × KF-GINS     peak traced memory of the run
 ============================  ==========  ============  ================================
 run_tc, before (31eee0b)      6.11        0.86          180 MiB (SPP of the whole file)
-run_tc, now                   3.4–4.0     0.48–0.56     8.6 MiB (+ the 22 MiB IMU input)
-run_tc smoother, now          3.9         0.55          45 MiB (3 n×n matrices per epoch)
-run_lc, now (SPP given)       1.2         0.17
+run_tc, compiled loop         3.4–4.0     0.48–0.56     8.6 MiB (+ the 22 MiB IMU input)
+run_tc, single-point paths    2.0–2.2     0.29–0.31
+run_tc smoother, now          2.3–2.4     0.33–0.34     45 MiB (3 n×n matrices per epoch)
+run_lc, now (SPP given)       0.8         0.11
 ============================  ==========  ============  ================================
 
-Of the ~1 ms per TC epoch, ~0.33 ms are ``gnss.observables.correct_epoch`` and ~0.21 ms
-``fusion.tc.tc_measurements`` (NumPy overhead on 3-vectors: ``rotation.skew``, ``np.cross``,
-``frames.ecef_to_geodetic`` of one point), the prediction (100 IMU samples, 10 covariance
-steps) 0.035 ms and the update with feedback 0.035 ms (all compiled).
+A TC epoch now takes 0.56–0.61 ms; most of it is the NumPy GNSS side (``tc_measurements``,
+``line_of_sight``, Klobuchar and Saastamoinen/Niell per epoch); the prediction (100 IMU samples,
+10 covariance steps) and the update with feedback are ~0.035 ms each (compiled).
 """
 
 from __future__ import annotations

@@ -51,8 +51,8 @@ n×n matrices per epoch (~7.8 kB for 18 states).
 Speed: the prediction of an epoch (interval increments, strapdown, covariance steps, clock,
 Φ for the smoother) is one compiled call, and so are the Kalman update and the feedback; the
 per-epoch GNSS corrections (:func:`tightnav.gnss.observables.correct_epoch`) and the TC
-measurement model (:func:`tightnav.fusion.tc.tc_measurements`) are NumPy and take ~0.55 of the
-~1 ms per epoch (``benchmarks/bench_filter.py``: 3.4–4.0 s for a simulated hour at 100 Hz
+measurement model (:func:`tightnav.fusion.tc.tc_measurements`) are NumPy and take most of the
+~0.6 ms per epoch (``benchmarks/bench_filter.py``: 2.0–2.2 s for a simulated hour at 100 Hz
 with 14 satellites at 1 Hz). Memory: the input records are held in memory (the IMU, 22 MiB per
 hour at 100 Hz); the run adds O(epochs) outputs (SPP for the start and for LC is solved
 :data:`SPP_CHUNK_EPOCHS` epochs at a time); no per-sample covariance is ever kept.
