@@ -1,6 +1,20 @@
-"""RTS smoothing of the forward pass (``smoother=True`` of :func:`run_tc` / :func:`run_lc`).
+"""Loosely coupled runs (:func:`tightnav.fusion.engine.run_lc`) on simulated data (exact truth).
 
-The simulated 5-minute MEMS drive of ``test_engine_lc.py`` (helpers copied). Asserted:
+The 5-minute MEMS drive of ``test_engine.py`` (industrial-MEMS IMU at 100 Hz, 1.2 m lever arm,
+1 Hz GPS + Galileo with 3 m pseudorange and 0.1 m/s range-rate noise on the Spirent broadcast
+ephemerides, written to RINEX and read back). Asserted:
+
+- LC far better than SPP and close to TC (measured horizontal RMS: TC 0.518 m, LC 0.519 m, SPP
+  2.66 m — with 12–14 satellites and white noise the SPP covariance carries nearly all the
+  information TC uses);
+- LC consistent (NEES of position, velocity, attitude);
+- partial outage, 60 s with only 2 satellites: TC keeps updating and stays under 10 m while LC
+  (no SPP solution) coasts on the INS (measured maxima in the window: TC 6.2 m, LC 5.1 m: with
+  the modelled MEMS errors well estimated after 150 s the INS alone drifts little; the two
+  satellites shrink the formal sigma — TC's horizontal σ 10.3 m against LC's 14.1 m at the end).
+
+RTS smoothing of the forward pass (``smoother=True`` of :func:`run_tc` / :func:`run_lc`) on the
+same runs:
 
 - smoothed TC horizontal RMS well below the forward TC on the same run (measured 0.28 m
   against 0.52 m; LC 0.29 m against 0.52 m), smoothed sigmas never above the forward ones, and
@@ -21,14 +35,24 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
-from tightnav.fusion.engine import TcFilter, initial_state_from_spp, lc_spp_options, run_lc, run_tc
+from tightnav.fusion.engine import (
+    STATUS_INS,
+    STATUS_LC,
+    STATUS_TC,
+    TcFilter,
+    initial_state_from_spp,
+    lc_spp_options,
+    run_lc,
+    run_tc,
+)
 from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.gnss.rinex.obs import read_obs
-from tightnav.gnss.spp import solve_spp
+from tightnav.gnss.spp import SppOptions, solve_spp
 from tightnav.imu.errors import filter_psds, preset
 from tightnav.rotation import euler321_to_dcm, log_so3
 from tightnav.sim.gnss import GnssSimConfig, Outage, simulate_gnss, write_rinex
@@ -169,6 +193,165 @@ def _rms(x):
     return float(np.sqrt(np.mean(x**2)))
 
 
+def test_lc_beats_spp_close_to_tc_and_is_consistent() -> None:
+    lc, tc = _run("lc"), _run("tc")
+    _, spp, sim = _gnss()
+    assert np.all(lc.status == STATUS_LC) and lc.n > 290
+    ok = spp.valid
+    h_spp = _rms(_horizontal(spp.r_ea_e[ok] - sim.r_ea_e[ok]))
+    e_pos, e_vel, e_att = _errors(lc)
+    h_lc = _rms(_horizontal(e_pos))
+    h_tc = _rms(_horizontal(_errors(tc)[0]))
+    print(f"horizontal RMS: TC {h_tc:.3f} m, LC {h_lc:.3f} m, SPP {h_spp:.3f} m")
+    assert h_lc < 0.4 * h_spp, (h_lc, h_spp)  # measured 0.52 vs 2.66
+    assert h_tc < 1.05 * h_lc, (h_tc, h_lc)  # TC at least as good (measured 0.518 vs 0.519)
+    skip = slice(30, None)
+    for err, blk in ((e_pos, slice(6, 9)), (e_vel, slice(3, 6)), (e_att, slice(0, 3))):
+        e = err[skip]
+        nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(lc.P_nav[skip, blk, blk]), e)
+        assert 1.0 < nees.mean() < 7.0, (blk, nees.mean())  # measured 1.7, 2.0, 3.6
+        assert np.mean(nees > CHI2_3_999) < 0.05
+    # satellites used are SPP's; the clock is SPP's at updated epochs
+    k = np.searchsorted(spp.t_rx_gps_s, lc.t_rx_gps_s)
+    np.testing.assert_array_equal(lc.num_sats, spp.num_sats[k])
+    np.testing.assert_allclose(lc.clock_m, spp.clock_m[k], atol=1e-9)
+    # the gyro biases are observed through the attitude as in TC (50 deg/h turn-on bias)
+    np.testing.assert_allclose(
+        np.degrees(lc.gyro_bias_radps[-1]) * 3600.0, [50.0, -50.0, 50.0], atol=15.0
+    )
+
+
+def test_partial_outage_tc_updates_lc_coasts(tmp_path: Path) -> None:
+    """60 s with only the 2 highest satellites: TC keeps updating (under 10 m), LC has no SPP
+    solution and coasts on the INS; both curves reported (and plotted when matplotlib is
+    there)."""
+    lc, tc = _run("lc", outage=True), _run("tc", outage=True)
+    w_lc = (lc.t_rx_gps_s >= OUTAGE[0]) & (lc.t_rx_gps_s <= OUTAGE[1])
+    w_tc = (tc.t_rx_gps_s >= OUTAGE[0]) & (tc.t_rx_gps_s <= OUTAGE[1])
+    assert w_lc.sum() == 60 and w_tc.sum() == 60
+    assert np.all(lc.status[w_lc] == STATUS_INS) and np.all(lc.num_sats[w_lc] == 0)
+    assert np.all(tc.status[w_tc] == STATUS_TC) and np.all(tc.num_sats[w_tc] == 2)
+    h_lc = _horizontal(_errors(lc)[0])
+    h_tc = _horizontal(_errors(tc)[0])
+    print(
+        f"outage window: max horizontal error TC {h_tc[w_tc].max():.2f} m, "
+        f"LC (INS coasting) {h_lc[w_lc].max():.2f} m"
+    )
+    assert h_tc[w_tc].max() < 10.0, h_tc[w_tc].max()  # measured 6.2
+    # the coasting LC is still bounded by its covariance (3σ horizontally)
+    e_lc = (_errors(lc)[0] @ _enu().T)[w_lc, :2]
+    assert np.all(np.abs(e_lc) < 3.0 * lc.sd_enu_m[w_lc, :2])
+    # the two satellites carry information: TC's horizontal sigma grows less than LC's
+    sd_tc = np.hypot(*tc.sd_enu_m[w_tc, :2].T)
+    sd_lc = np.hypot(*lc.sd_enu_m[w_lc, :2].T)
+    assert sd_tc[-1] < 0.85 * sd_lc[-1], (sd_tc[-1], sd_lc[-1])  # measured 10.3 vs 14.1 m
+    # after the outage LC is back to 'lc'
+    after = lc.t_rx_gps_s > OUTAGE[1] + 1.0
+    assert np.all(lc.status[after] == STATUS_LC)
+    assert h_lc[after][10:].max() < 3.0
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(tc.t_rx_gps_s - T0, h_tc, label="TC (2 satellites in the outage)")
+    ax.plot(lc.t_rx_gps_s - T0, h_lc, label="LC (INS coasting in the outage)")
+    ax.axvspan(OUTAGE[0] - T0, OUTAGE[1] - T0, color="0.9")
+    ax.set_xlabel("t − 10:00 (s)")
+    ax.set_ylabel("horizontal error (m)")
+    ax.legend()
+    fig.savefig(tmp_path / "partial_outage.png", dpi=80)
+    plt.close(fig)
+    assert (tmp_path / "partial_outage.png").stat().st_size > 1000
+
+
+def test_spp_covariance_scaling_rule() -> None:
+    """R from SPP's ENU sigmas scaled by k = σ_filter/σ_spp: declaring the SPP sigmas halved
+    is the same as doubling the filter's (k = 2 either way); SppOptions()'s defaults (0.3 m +
+    0.3 m code bias, 0.1 m/s) give k_ρ = 3/0.42; without options the filter's sigmas
+    (:func:`lc_spp_options`) are assumed."""
+    gobs, spp, _ = _gnss()
+    base = lc_spp_options(_config(), OO)
+    ref = _run("lc")
+    # run_lc solves its own SPP with lc_spp_options when none is given (k = 1)
+    own = run_lc(gobs, _nav(), _imu(), _config(), options=OO)
+    np.testing.assert_allclose(own.r_eb_e, ref.r_eb_e, atol=1e-9)
+    half = replace(base, pseudorange_sd_m=1.5, doppler_sd_mps=0.05)
+    a = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp, spp_options=half)
+    cfg2 = _config(pseudorange_sd_m=6.0, range_rate_sd_mps=0.2)
+    b = run_lc(gobs, _nav(), _imu(), cfg2, options=OO, spp=spp, spp_options=base)
+    np.testing.assert_allclose(a.r_eb_e, b.r_eb_e, atol=1e-9)
+    assert np.abs(a.r_eb_e - ref.r_eb_e).max() > 0.01
+    assert np.all(a.sd_enu_m[30:] > ref.sd_enu_m[30:])
+    # without options the SPP is taken as solved with the filter's sigmas (lc_spp_options)
+    c = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp)
+    np.testing.assert_allclose(c.r_eb_e, ref.r_eb_e, atol=1e-9)
+    # SppOptions() defaults (0.3 m + 0.3 m code bias, 0.1 m/s) declared: k_ρ = 3/0.42
+    k_r = 3.0 / np.hypot(0.3, 0.3)
+    cfg3 = _config(pseudorange_sd_m=3.0 * k_r)  # k_ρ̇ = 0.1/0.1 = 1 either way
+    d = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp, spp_options=SppOptions())
+    e = run_lc(gobs, _nav(), _imu(), cfg3, options=OO, spp=spp, spp_options=base)
+    np.testing.assert_allclose(d.r_eb_e, e.r_eb_e, atol=1e-9)
+
+
+def test_lc_robust_methods_and_solution_table() -> None:
+    for method in ("iae", "mls"):
+        sol = _run("lc", method)
+        assert np.all(sol.status == STATUS_LC)
+        assert _rms(_horizontal(_errors(sol)[0])) < 0.7  # measured 0.49 (mls)
+    s = _run("lc", outage=True).to_solution()
+    assert set(s.mode) == {"lc", "ins"}
+
+
+def test_lc_rejects_mismatched_spp() -> None:
+    gobs, spp, _ = _gnss()
+    short = replace(spp, t_rx_gps_s=spp.t_rx_gps_s[:-1])
+    with pytest.raises(ValueError, match="epochs"):
+        run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=short)
+
+
+def test_chunked_spp_and_start_state_equal_the_whole_file_ones() -> None:
+    """SPP solved in chunks of epochs (bounded memory) gives the per-epoch solutions of one
+    call over the file, and the start state found chunk by chunk is the one from the full
+    SPP result."""
+    from tightnav.fusion.engine import epoch_range, initial_state_from_spp, solve_spp_chunked
+
+    gobs, _, _ = _gnss()
+    opt = SppOptions(observables=OO)
+    full = solve_spp(gobs, _nav(), opt)
+    chunked = solve_spp_chunked(gobs, _nav(), opt, chunk_epochs=37)
+    np.testing.assert_array_equal(chunked.status, full.status)
+    np.testing.assert_array_equal(chunked.t_rx_gps_s, full.t_rx_gps_s)
+    np.testing.assert_allclose(chunked.r_ea_e, full.r_ea_e, atol=1e-6)
+    np.testing.assert_allclose(chunked.v_ea_e, full.v_ea_e, atol=1e-9)
+    np.testing.assert_allclose(chunked.isb_m["E"], full.isb_m["E"], atol=1e-6)
+    assert len(chunked.excluded) == gobs.n_epochs
+    part = epoch_range(gobs, 10, 20)
+    assert part.n_epochs == 10 and part.epoch_start[0] == 0
+    np.testing.assert_array_equal(part.sat, gobs.sat[gobs.epoch_start[10] : gobs.epoch_start[20]])
+    # start state: moving alignment needs the neighbouring epochs (GNSS acceleration)
+    for alignment in ("moving", "auto"):
+        a = initial_state_from_spp(gobs, _nav(), _imu(), _config(), OO, alignment=alignment)
+        b = initial_state_from_spp(
+            gobs, _nav(), _imu(), _config(), OO, spp=full, alignment=alignment
+        )
+        assert a.t_rx_gps_s == b.t_rx_gps_s
+        np.testing.assert_allclose(a.r_eb_e, b.r_eb_e, atol=1e-6)
+        np.testing.assert_allclose(a.C_b_e, b.C_b_e, atol=1e-12)
+    # an IMU record that starts late: the search goes on chunk by chunk
+    late = _imu().slice(_imu().t_gps_s > T0 + 200.0)
+    c = initial_state_from_spp(gobs, _nav(), late, _config(), OO)
+    assert T0 + 201.0 < c.t_gps_s < T0 + 203.5
+    with pytest.raises(ValueError, match="no epoch"):
+        initial_state_from_spp(gobs, _nav(), _imu().slice(_imu().t_gps_s > T0 + 297.5), _config())
+
+
+# --------------------------------------------------------------------------------------------
+# RTS smoother
+# --------------------------------------------------------------------------------------------
 @cache
 def _pair(mode: str, outage: bool = False):
     """(forward, smoothed) solutions of one run."""
