@@ -433,6 +433,19 @@ def test_run_config_tc_beats_spp(tmp_path: Path, capsys) -> None:
     # TC gives the IMU position (the truth's point); SPP the antenna 1.3 m away
     assert res["tc"]["rms_h_m"] < 0.6 * res["spp"]["rms_h_m"]
     assert res["tc"]["availability"] > 0.99
+    # a later start (init.start_tow_s): the filter begins at that epoch
+    text = (
+        (ex / "run_tc.toml")
+        .read_text()
+        .replace('alignment = "moving"', 'alignment = "moving"\nstart_tow_s = 36200.0')
+    )
+    (ex / "run_late.toml").write_text(text)
+    late = tmp_path / "late.csv"
+    assert main(["run", str(ex / "run_late.toml"), "--out", str(late)]) == 0
+    capsys.readouterr()
+    s_late = read_solution_csv(late)
+    assert 36200.0 - 1e-3 <= s_late.gps_tow_s[0] < 36215.0
+    assert s_late.gps_tow_s[-1] == pytest.approx(read_solution_csv(sol).gps_tow_s[-1])
 
 
 def test_run_config_errors(tmp_path: Path, capsys) -> None:

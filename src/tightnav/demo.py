@@ -34,7 +34,7 @@ SYSTEMS = ("G", "E")
 
 def degrade(gobs, nav, seed: int = 1):  # noqa: ANN001, ANN201 - gnss types
     """Noise, outliers and a partial outage added to noise-free observables (a copy)."""
-    from .gnss.observables import GnssObservables, line_of_sight
+    from .gnss.observables import line_of_sight
 
     rng = np.random.default_rng(seed)
     M = gobs.sat.size
@@ -57,23 +57,8 @@ def degrade(gobs, nav, seed: int = 1):  # noqa: ANN001, ANN201 - gnss types
         order = np.argsort(-(los.u_as_e @ up))
         drop = order[OUTAGE_N_SATS:]
         keep[sl.start + drop] = False
-    counts = np.array([int(keep[gobs.rows(k)].sum()) for k in range(gobs.n_epochs)], dtype=np.int64)
-    kw = {}
-    for name in GnssObservables.__dataclass_fields__:
-        v = getattr(gobs, name)
-        if name == "t_rx_gps_s":
-            kw[name] = v
-        elif name == "epoch_start":
-            kw[name] = np.concatenate([[0], np.cumsum(counts)])
-        elif name == "pseudorange_raw_m":
-            kw[name] = pr[keep]
-        elif name == "doppler_hz":
-            kw[name] = dop[keep]
-        elif isinstance(v, np.ndarray):
-            kw[name] = v[keep]
-        else:
-            kw[name] = v
-    return GnssObservables(**kw), int(bad[keep].sum()), int((~keep).sum())
+    out = replace(gobs, pseudorange_raw_m=pr, doppler_hz=dop).select_rows(keep)
+    return out, int(bad[keep].sum()), int((~keep).sum())
 
 
 #: The rose run's centre (RINEX header approximate position), for the outage's elevations.

@@ -231,21 +231,6 @@ def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202
     """Observables and SPP result from epoch ``k`` on (for ``init.start_tow_s``)."""
     from dataclasses import replace
 
-    from .gnss.observables import GnssObservables
-
-    s = int(gobs.epoch_start[k])
-    kw = {}
-    for name in GnssObservables.__dataclass_fields__:
-        v = getattr(gobs, name)
-        if name == "t_rx_gps_s":
-            kw[name] = v[k:]
-        elif name == "epoch_start":
-            kw[name] = v[k:] - s
-        elif isinstance(v, np.ndarray):
-            kw[name] = v[s:]
-        else:
-            kw[name] = v
-    g2 = GnssObservables(**kw)
     sp2 = replace(
         spp,
         **{
@@ -256,4 +241,4 @@ def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202
         isb_m={s_: v[k:] for s_, v in spp.isb_m.items()},
         excluded=spp.excluded[k:],
     )
-    return g2, sp2
+    return gobs.epochs(k, gobs.n_epochs), sp2

@@ -150,3 +150,22 @@ def test_broadcast_variance_is_the_ura_of_the_ephemeris_used() -> None:
         acc = nav.kepler[s[0]].sv_accuracy_m[i]
         assert var == pytest.approx(acc**2)
     assert np.all(gobs.sv_var_m2 > 0)
+
+
+def test_epoch_ranges_and_row_selection() -> None:
+    obs = read_obs(ROSE / "rover.obs")
+    nav = read_nav([ROSE / "RINEX_GN_Spirent.23N", ROSE / "RINEX_EN_Spirent.23L"])
+    gobs = build_observables(obs, nav, ObservableOptions(systems=("G", "E")))
+    part = gobs.epochs(10, 20)
+    assert part.n_epochs == 10 and part.epoch_start[0] == 0
+    np.testing.assert_array_equal(part.sat[part.rows(3)], gobs.sat[gobs.rows(13)])
+    keep = gobs.system == "G"
+    keep[gobs.rows(5)] = False  # epoch 5 left empty
+    sel = gobs.select_rows(keep)
+    assert sel.n_epochs == gobs.n_epochs
+    assert sel.rows(5).stop == sel.rows(5).start
+    for k in (0, 6, 600):
+        np.testing.assert_array_equal(
+            sel.sat[sel.rows(k)], gobs.sat[gobs.rows(k)][keep[gobs.rows(k)]]
+        )
+    np.testing.assert_array_equal(sel.pseudorange_raw_m, gobs.pseudorange_raw_m[keep])

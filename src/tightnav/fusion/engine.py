@@ -382,20 +382,8 @@ def _initial_state_at(
 
 
 def epoch_range(gobs: GnssObservables, k0: int, k1: int) -> GnssObservables:
-    """The observables of epochs ``k0 <= k < k1`` (a view of the row arrays)."""
-    s0, s1 = int(gobs.epoch_start[k0]), int(gobs.epoch_start[k1])
-    kw: dict[str, object] = {}
-    for name in GnssObservables.__dataclass_fields__:
-        v = getattr(gobs, name)
-        if name == "t_rx_gps_s":
-            kw[name] = v[k0:k1]
-        elif name == "epoch_start":
-            kw[name] = v[k0 : k1 + 1] - s0
-        elif isinstance(v, np.ndarray):
-            kw[name] = v[s0:s1]
-        else:
-            kw[name] = v
-    return GnssObservables(**kw)  # type: ignore[arg-type]
+    """The observables of epochs ``k0 <= k < k1`` (:meth:`GnssObservables.epochs`)."""
+    return gobs.epochs(k0, k1)
 
 
 def solve_spp_chunked(

@@ -124,6 +124,41 @@ class GnssObservables:
         """Row slice of epoch ``k``."""
         return slice(int(self.epoch_start[k]), int(self.epoch_start[k + 1]))
 
+    def epochs(self, k0: int, k1: int) -> GnssObservables:
+        """The observables of epochs ``k0 <= k < k1`` (views of the row arrays)."""
+        s0, s1 = int(self.epoch_start[k0]), int(self.epoch_start[k1])
+        kw: dict[str, object] = {}
+        for name in self.__dataclass_fields__:
+            v = getattr(self, name)
+            if name == "t_rx_gps_s":
+                kw[name] = v[k0:k1]
+            elif name == "epoch_start":
+                kw[name] = v[k0 : k1 + 1] - s0
+            elif isinstance(v, np.ndarray):
+                kw[name] = v[s0:s1]
+            else:
+                kw[name] = v
+        return GnssObservables(**kw)  # type: ignore[arg-type]
+
+    def select_rows(self, keep: np.ndarray) -> GnssObservables:
+        """A copy with only the rows where ``keep`` (M,) is true; every epoch stays (an epoch
+        may be left empty)."""
+        keep = np.asarray(keep, dtype=bool)
+        epoch_of_row = np.repeat(np.arange(self.n_epochs), np.diff(self.epoch_start))
+        counts = np.bincount(epoch_of_row[keep], minlength=self.n_epochs)
+        kw: dict[str, object] = {}
+        for name in self.__dataclass_fields__:
+            v = getattr(self, name)
+            if name == "t_rx_gps_s":
+                kw[name] = v.copy()
+            elif name == "epoch_start":
+                kw[name] = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            elif isinstance(v, np.ndarray):
+                kw[name] = v[keep]
+            else:
+                kw[name] = v
+        return GnssObservables(**kw)  # type: ignore[arg-type]
+
 
 @dataclass
 class EpochMeasurements:
