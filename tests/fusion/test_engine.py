@@ -202,6 +202,7 @@ def test_tc_beats_spp_and_is_consistent() -> None:
     e_pos, e_vel, e_att = _errors(sol)
     h_tc = _rms(_horizontal(e_pos))
     h_spp = _rms(_spp_horizontal())
+    print(f"\n[figure] TC-KF horizontal RMS {h_tc:.3f} m, SPP {h_spp:.3f} m")
     assert h_tc < 0.4 * h_spp, (h_tc, h_spp)  # measured 0.52 m vs 2.66 m
     # NEES after the first 30 s (attitude converging)
     skip = slice(30, None)
@@ -209,6 +210,7 @@ def test_tc_beats_spp_and_is_consistent() -> None:
         P = sol.P_nav[skip, blk, blk]
         e = err[skip]
         nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(P), e)
+        print(f"[figure] NEES mean states {blk.start}:{blk.stop} {nees.mean():.2f}")
         assert 1.0 < nees.mean() < 7.0, (blk, nees.mean())  # measured 2.5, 3.1, 5.0
         assert np.mean(nees > CHI2_3_999) < 0.05
     # stated sigmas: horizontal position errors within 3σ almost always
@@ -232,6 +234,11 @@ def test_robust_methods_cut_outliers() -> None:
     h = {m: _horizontal(_errors(_run(m, outliers=0.05))[0]) for m in ("kf", "iae", "mls")}
     _, _, sim = _gnss(outliers=0.05)
     assert np.count_nonzero(sim.outlier_m) > 100
+    for m in ("kf", "iae", "mls"):
+        print(
+            f"\n[figure] 5 % outliers, {m}: horizontal max {h[m].max():.2f} m, RMS "
+            f"{_rms(h[m]):.3f} m (clean RMS {clean[m]:.3f} m)"
+        )
     for m in ("iae", "mls"):
         assert h[m].max() < 0.5 * h["kf"].max(), (m, h[m].max(), h["kf"].max())
         assert _rms(h[m]) < 1.2 * clean["kf"], (m, _rms(h[m]), clean)
@@ -257,6 +264,10 @@ def test_clock_jumps_are_repaired() -> None:
     )
     # the trajectory does not see the jumps: same as the run without them
     d = _horizontal(sol.r_eb_e - ref.r_eb_e)
+    print(
+        f"\n[figure] clock jumps {[round(x, 3) for _, x in sol.clock_jumps]} m repaired; "
+        f"trajectory within {d.max() * 100:.1f} cm of the run without jumps"
+    )
     assert d.max() < 0.05, d.max()
     # and the clock estimate follows the simulated clock (1 ms steps included)
     _, _, sim = _gnss(jumps=True)
@@ -269,6 +280,7 @@ def test_two_satellites_keep_updating() -> None:
     w = (sol.t_rx_gps_s >= T0 + 150.0) & (sol.t_rx_gps_s <= T0 + 209.0)
     assert np.all(sol.num_sats[w] == 2) and np.all(sol.status[w] == STATUS_TC)
     h = _horizontal(_errors(sol)[0])
+    print(f"\n[figure] 2 satellites for 60 s: TC horizontal max {h[w].max():.2f} m")
     assert h[w].max() < 10.0, h[w].max()
     # 10 s without any satellite: INS only, still output
     w0 = (sol.t_rx_gps_s >= T0 + 240.0) & (sol.t_rx_gps_s <= T0 + 249.0)
@@ -490,6 +502,7 @@ def test_thirty_minute_drive() -> None:
     ok = spp.valid
     h_tc = _rms(_horizontal(sol.r_eb_e - rt))
     h_spp = _rms(_horizontal(spp.r_ea_e[ok] - sim.r_ea_e[ok]))
+    print(f"\n[figure] 30 min: TC horizontal RMS {h_tc:.3f} m, SPP {h_spp:.3f} m")
     assert h_tc <= 0.6 * h_spp, (h_tc, h_spp)
     assert h_tc < 0.25 * h_spp
 
@@ -500,6 +513,7 @@ def test_thirty_minute_drive() -> None:
         P = sol.P_nav[30:, blk, blk]
         ee = err[30:]
         nees = np.einsum("ni,nij,nj->n", ee, np.linalg.inv(P), ee)
+        print(f"[figure] 30 min NEES mean states {blk.start}:{blk.stop} {nees.mean():.2f}")
         assert 1.5 < nees.mean() < 6.0, (blk, nees.mean())
         assert np.mean(nees > CHI2_3_999) < 0.01
 

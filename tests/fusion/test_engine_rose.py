@@ -76,10 +76,15 @@ def test_tc_on_spirent_rose(rose, grade: str) -> None:
     ok = spp.valid
     es = (spp.r_ea_e[ok] - traj.evaluate(spp.t_gps_s[ok])[0]) @ Ce.T
     h_spp = np.sqrt(np.mean(es[:, 0] ** 2 + es[:, 1] ** 2))
+    print(f"\n[figure] rose {grade}: TC horizontal RMS {h_tc:.3f} m, SPP {h_spp:.3f} m")
     assert h_tc < 0.3 * h_spp, (h_tc, h_spp)
     # attitude against the truth file (Euler angles w.r.t. NED at the true position)
     Lt, lt, _ = ecef_to_geodetic(rt)
     rpy_t = np.stack(dcm_to_euler321(C_e_n(Lt, lt) @ Ct), axis=1)
     d = np.degrees(np.mod(sol.rpy_rad - rpy_t + np.pi, 2 * np.pi) - np.pi)[60:]
+    print(
+        f"[figure] rose {grade}: roll/pitch/yaw error RMS "
+        f"{np.round(np.sqrt(np.mean(d**2, axis=0)), 3)} deg"
+    )
     assert np.abs(d[:, :2]).max() < 0.3, np.abs(d[:, :2]).max(axis=0)
     assert np.sqrt(np.mean(d[:, 2] ** 2)) < 1.5 and np.abs(d[:, 2]).max() < 4.0
