@@ -85,7 +85,7 @@ from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static
 
 # the compiled strapdown and gravity kernels, reused in _predict_blocks_nb
-from ..ins.mechanization import Strapdown, _gravity_nb, _run_nb
+from ..ins.mechanization import Strapdown, gravity_ecef_nb, integrate_increments_nb
 from ..rotation import dcm_to_euler321, euler321_to_dcm
 from . import robust
 from .lc import lc_measurements
@@ -100,7 +100,7 @@ from .states import (
     POS,
     VEL,
     FilterConfig,
-    _covariance_step_nb,
+    covariance_step_nb,
     initial_covariance,
     isb_index,
     n_states,
@@ -549,7 +549,7 @@ class TcFilter:
             return False
         bounds = _block_bounds_nb(end, float(t_a), float(self.config.propagation_interval_s))
         self.P, t_b, self.Phi = _predict_blocks_nb(
-            sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd._prev, a, u, d, end, bounds, float(t_a),
+            sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd.prev_increments, a, u, d, end, bounds, float(t_a),
             self.P, self._q_rate, self.x, sd.coning_sculling, sd.precise, OMEGA_IE_RADPS,
             self.track_transition, self.Phi,
         )  # fmt: skip
@@ -826,7 +826,7 @@ def _gravity_terms_nb(r: np.ndarray) -> tuple[np.ndarray, float]:
     sl, cl = math.sin(lat), math.cos(lat)
     R_E = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
     r_eS = R_E * math.sqrt(cl * cl + (1.0 - WGS84_E2) ** 2 * sl * sl)
-    gx, gy, gz = _gravity_nb(x, y, z)
+    gx, gy, gz = gravity_ecef_nb(x, y, z)
     return np.array([gx, gy, gz]), r_eS
 
 
@@ -874,9 +874,11 @@ def _predict_blocks_nb(
         f /= T
         C0 = C.copy()
         r0 = r.copy()
-        _run_nb(r, v, C, prev, a[c0:c1], u[c0:c1], d[c0:c1], cs, precise, e3, e3, e33)
+        integrate_increments_nb(
+            r, v, C, prev, a[c0:c1], u[c0:c1], d[c0:c1], cs, precise, e3, e3, e33
+        )
         t = end[c1 - 1]
-        P = _covariance_step_nb(P, tau, C0, f, r0, g, r_eS, q_rate, w_ie)
+        P = covariance_step_nb(P, tau, C0, f, r0, g, r_eS, q_rate, w_ie)
         if track:
             Phi = _transition_nb(P.shape[0], tau, C0, f, r0, g, r_eS, w_ie) @ Phi
         x[CLK] += tau * x[CLKD]

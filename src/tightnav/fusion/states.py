@@ -321,7 +321,7 @@ def propagate_covariance(P: np.ndarray, Phi: np.ndarray, Q_prime: np.ndarray) ->
 
 
 @njit(cache=True)
-def _covariance_step_nb(
+def covariance_step_nb(
     P: np.ndarray,
     tau: float,
     C: np.ndarray,
@@ -332,6 +332,10 @@ def _covariance_step_nb(
     q_rate: np.ndarray,
     w_ie: float,
 ) -> np.ndarray:
+    """Compiled :func:`covariance_step` (the seed's P⁻ = Φ(P + Q'/2)Φᵀ + Q'/2 over ``tau`` s)
+    for compiled callers: ``C`` = C_b_e, ``f_b`` specific force (m/s²), ``r`` position (m),
+    ``g`` gravity (m/s²) and ``r_eS`` geocentric radius (m) there, ``q_rate`` the diagonal of
+    Q' per second, ``w_ie`` Earth rate (rad/s). Returns the new P."""
     n = P.shape[0]
     Phi = np.eye(n)
     # Ω_ie = [[0, -w, 0], [w, 0, 0], [0, 0, 0]]
@@ -382,7 +386,7 @@ def covariance_step(
     ``q_rate``: the diagonal of ``q_prime(config, 1.0, n)`` (PSDs per state).
     """
     g, r_eS = gravity_terms
-    return _covariance_step_nb(
+    return covariance_step_nb(
         np.ascontiguousarray(P, dtype=np.float64),
         float(tau_s),
         np.ascontiguousarray(C_b_e, dtype=np.float64),

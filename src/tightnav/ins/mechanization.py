@@ -156,7 +156,9 @@ _W2 = OMEGA_IE_RADPS**2
 
 
 @njit(cache=True)
-def _gravity_nb(x: float, y: float, z: float) -> tuple[float, float, float]:
+def gravity_ecef_nb(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Compiled gravity ``g_b^e`` (m/s², J2 gravitation plus centrifugal) at the ECEF
+    position (x, y, z) m — the kernel of :func:`gravity_ecef` for compiled callers."""
     mag2 = x * x + y * y + z * z
     if mag2 == 0.0:
         return 0.0, 0.0, 0.0
@@ -173,7 +175,7 @@ def _gravity_nb(x: float, y: float, z: float) -> tuple[float, float, float]:
 @njit(cache=True)
 def _gravity_many(r: np.ndarray, out: np.ndarray) -> None:
     for i in range(r.shape[0]):
-        gx, gy, gz = _gravity_nb(r[i, 0], r[i, 1], r[i, 2])
+        gx, gy, gz = gravity_ecef_nb(r[i, 0], r[i, 1], r[i, 2])
         out[i, 0] = gx
         out[i, 1] = gy
         out[i, 2] = gz
@@ -293,7 +295,7 @@ def _step_nb(
     vx, vy, vz = v[0], v[1], v[2]
     if precise:
         # gravity at the extrapolated mid-interval position, Coriolis on the mean velocity
-        gx, gy, gz = _gravity_nb(
+        gx, gy, gz = gravity_ecef_nb(
             r[0] + 0.5 * tau * vx, r[1] + 0.5 * tau * vy, r[2] + 0.5 * tau * vz
         )
         k = _W * tau
@@ -303,7 +305,7 @@ def _step_nb(
         nvx = (bx + k * by) * den
         nvy = (by - k * bx) * den
     else:
-        gx, gy, gz = _gravity_nb(r[0], r[1], r[2])
+        gx, gy, gz = gravity_ecef_nb(r[0], r[1], r[2])
         nvx = vx + fx + tau * (gx + 2.0 * _W * vy)
         nvy = vy + fy + tau * (gy - 2.0 * _W * vx)
     nvz = vz + fz + tau * gz
@@ -316,7 +318,7 @@ def _step_nb(
 
 
 @njit(cache=True)
-def _run_nb(
+def integrate_increments_nb(
     r: np.ndarray,
     v: np.ndarray,
     C: np.ndarray,
@@ -330,7 +332,15 @@ def _run_nb(
     out_v: np.ndarray,
     out_C: np.ndarray,
 ) -> None:
-    """Integrate all rows of dth/dv/dt in place; stores each end state when out_r has rows."""
+    """Compiled strapdown loop (for compiled callers such as the filter's prediction).
+
+    Integrates the increments ``dth`` (rad), ``dv`` (m/s) over the intervals ``dt`` (s) row by
+    row, updating ``r`` (m), ``v`` (m/s) and ``C`` (C_b_e) in place; ``prev``: the previous
+    sample's dtheta, dvel and a valid flag (7 floats, :attr:`Strapdown.prev_increments`) for
+    coning/sculling (``cs``), updated in place; ``precise``: see :func:`nav_equations_ecef`.
+    Stores each end state in ``out_r``/``out_v``/``out_C`` when they have rows (else pass
+    empty arrays).
+    """
     store = out_r.shape[0] > 0
     for k in range(dt.shape[0]):
         _step_nb(
@@ -478,7 +488,8 @@ class Strapdown:
         self.C_b_e = np.array(C_b_e, dtype=np.float64).reshape(3, 3)
         self.t_gps_s = float(t_gps_s)
         self.coning_sculling = bool(coning_sculling)
-        self._prev = np.zeros(7)  # previous dtheta, dvel, valid flag
+        #: previous sample's dtheta (rad), dvel (m/s) and a valid flag, for coning/sculling
+        self.prev_increments = np.zeros(7)
         self._empty3 = np.zeros((0, 3))
         self._empty33 = np.zeros((0, 3, 3))
 
@@ -509,7 +520,7 @@ class Strapdown:
             self.r_eb_e,
             self.v_eb_e,
             self.C_b_e,
-            self._prev,
+            self.prev_increments,
             float(a[0]),
             float(a[1]),
             float(a[2]),
@@ -540,13 +551,13 @@ class Strapdown:
         if not (a.shape[0] == u.shape[0] == d.shape[0]):
             raise ValueError("dtheta, dvel and dt must have the same number of rows")
         if out is None:
-            _run_nb(
-                self.r_eb_e, self.v_eb_e, self.C_b_e, self._prev, a, u, d,
+            integrate_increments_nb(
+                self.r_eb_e, self.v_eb_e, self.C_b_e, self.prev_increments, a, u, d,
                 self.coning_sculling, self.precise, self._empty3, self._empty3, self._empty33,
             )  # fmt: skip
         else:
-            _run_nb(
-                self.r_eb_e, self.v_eb_e, self.C_b_e, self._prev, a, u, d,
+            integrate_increments_nb(
+                self.r_eb_e, self.v_eb_e, self.C_b_e, self.prev_increments, a, u, d,
                 self.coning_sculling, self.precise, out.r_eb_e, out.v_eb_e, out.C_b_e,
             )  # fmt: skip
             out.t_gps_s[:] = self.t_gps_s + np.cumsum(d)
