@@ -34,6 +34,7 @@ from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.gnss.rinex.obs import read_obs
 from tightnav.gnss.spp import SppOptions, solve_spp
+from tightnav.imu.buffer import ImuBuffer
 from tightnav.imu.errors import filter_psds, preset
 from tightnav.rotation import euler321_to_dcm, log_so3
 from tightnav.sim.gnss import GnssSimConfig, Outage, simulate_gnss, write_rinex
@@ -360,6 +361,43 @@ def test_imu_gap_is_bridged_and_reported() -> None:
     h = _horizontal(_errors(sol)[0])
     h_ref = _horizontal(_errors(_run("kf"))[0])
     assert h.max() < h_ref.max() + 1.0
+
+
+def _chunks(imu, n: int):
+    for i in range(0, imu.n, n):
+        yield imu.slice(slice(i, i + n))
+
+
+def test_streamed_imu_gives_the_whole_record_result() -> None:
+    """IMU chunks through an ImuBuffer (start state searched on its head): the same solution
+    as the whole record, bit for bit, holding only a fraction of the samples at once."""
+    gobs, _, _ = _gnss()
+    imu = _imu(False)
+    ref = _run("kf")
+    buf = ImuBuffer(_chunks(imu, 997))
+    sol = run_tc(gobs, _nav(), buf, _config(), options=OO, store_covariance=True)
+    assert sol.n == ref.n
+    for name in ("t_gps_s", "r_eb_e", "v_eb_e", "rpy_rad", "P_nav", "clock_m"):
+        assert np.array_equal(getattr(sol, name), getattr(ref, name)), name
+    # read up to the last epoch (the GNSS ends before the IMU), no further than one chunk
+    n_used = int(np.searchsorted(imu.t_gps_s, sol.t_gps_s[-1]))
+    assert n_used <= buf.n_seen <= n_used + 997
+    # the 60 s head of the start search plus about two chunks, not the 30 000 samples
+    assert buf.max_held < 6000 + 3 * 997
+
+
+def test_imu_gap_at_a_chunk_boundary_is_bridged_like_the_whole_record() -> None:
+    imu = _imu(False)
+    t = imu.t_gps_s
+    keep = ~((t > T0 + 100.0) & (t <= T0 + 100.5))
+    gap_imu = imu.slice(keep)
+    k = int(np.searchsorted(gap_imu.t_gps_s, T0 + 100.0, side="right"))  # first after the gap
+    gobs, _, _ = _gnss()
+    ref = run_tc(gobs, _nav(), gap_imu, _config(), options=OO)
+    parts = [gap_imu.slice(slice(0, k)), gap_imu.slice(slice(k, None))]
+    sol = run_tc(gobs, _nav(), ImuBuffer(parts), _config(), options=OO)
+    assert sol.imu_gaps == ref.imu_gaps and len(sol.imu_gaps) == 1
+    assert np.array_equal(sol.r_eb_e, ref.r_eb_e)
 
 
 def test_euler_jacobian_matches_finite_differences() -> None:

@@ -81,6 +81,7 @@ from ..gnss.observables import (
 )
 from ..gnss.rinex.nav import NavData
 from ..gnss.spp import SHARED_CLOCK, SppOptions, SppResult, solve_spp
+from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static
 
@@ -244,11 +245,14 @@ MOVING_ALIGNMENT_SPEED_MPS = 2.0
 #: :func:`tightnav.gnss.spp.solve_spp`, ~50 kB per epoch: 180 MiB for one hour in one call).
 SPP_CHUNK_EPOCHS = 120
 
+#: IMU seconds first searched for a start epoch when the IMU is a stream (doubled as needed).
+INIT_HEAD_S = 60.0
+
 
 def initial_state_from_spp(
     gobs: GnssObservables,
     nav: NavData,
-    imu: ImuData,
+    imu: ImuData | ImuBuffer,
     config: FilterConfig,
     options: ObservableOptions | None = None,
     rpy_rad: np.ndarray | None = None,
@@ -274,9 +278,25 @@ def initial_state_from_spp(
     The IMU velocity is the antenna's minus the lever-arm rotation term ``C (ω × l)``.
     Without ``spp`` SPP is solved here, on :data:`SPP_CHUNK_EPOCHS` epochs at a time from the
     start of the IMU data until a suitable epoch is found.
+
+    With an :class:`~tightnav.imu.buffer.ImuBuffer` the search runs on the buffer's first
+    :data:`INIT_HEAD_S` seconds, doubled until a start is found or the data end (the samples
+    read stay in the buffer for the filter).
     """
     if alignment not in ALIGNMENTS:
         raise ValueError(f"alignment must be one of {', '.join(ALIGNMENTS)}, got {alignment!r}")
+    if isinstance(imu, ImuBuffer):
+        span = INIT_HEAD_S
+        while True:
+            head = imu.head(imu.t_start_gps_s + span)
+            try:
+                return initial_state_from_spp(
+                    gobs, nav, head, config, options, rpy_rad, spp, alignment, static_window_s
+                )
+            except ValueError:
+                if imu.exhausted and imu.t_end_gps_s <= imu.t_start_gps_s + span:
+                    raise
+                span *= 2.0
     opt = options or ObservableOptions(systems=config.systems)
     t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
     args = (imu, config, rpy_rad, alignment, static_window_s)
@@ -440,7 +460,7 @@ class TcFilter:
     drift and ISB non-zero between epochs) and the covariance ``P``.
     """
 
-    def __init__(self, config: FilterConfig, init: InitialState, imu: ImuData) -> None:
+    def __init__(self, config: FilterConfig, init: InitialState, imu: ImuData | ImuBuffer) -> None:
         self.config = config
         self.systems = systems_order(config.systems)
         self.n = n_states(len(self.systems))
@@ -461,25 +481,9 @@ class TcFilter:
             self.x[isb_index(i)] = init.isb_m.get(s, 0.0)
         self.P = initial_covariance(config, len(self.systems))
         self._q_rate = np.diag(q_prime(config, 1.0, self.n)).copy()
-        self.imu = imu
-        a, u = imu.increments()
-        self._a = np.asarray(a, dtype=np.float64)
-        self._u = np.asarray(u, dtype=np.float64)
-        self._t = np.asarray(imu.t_gps_s, dtype=np.float64)
-        self._dt = np.asarray(imu.dt_s, dtype=np.float64)
+        #: the IMU samples around the filter time (a whole record or a stream of chunks)
+        self.imu = imu if isinstance(imu, ImuBuffer) else ImuBuffer(imu)
         self._isb_of = {s: isb_index(i) for i, s in enumerate(self.systems[1:], start=1)}
-        nominal = imu.nominal_dt_s or (float(np.median(self._dt)) if self._dt.size else 0.0)
-        gap = np.flatnonzero(self._dt > 1.5 * nominal) if nominal > 0 else np.zeros(0, int)
-        #: (start, end) GPS s of every IMU gap of the record (see :attr:`TcSolution.imu_gaps`)
-        self.imu_gaps = [(float(self._t[i] - self._dt[i]), float(self._t[i])) for i in gap]
-        if gap.size and imu.is_increments:
-            # lost samples: the increments of the sample ending a gap cover its nominal interval;
-            # bridge the gap at that sample's rates
-            scale = (self._dt[gap] / nominal)[:, None]
-            self._a = self._a.copy()
-            self._u = self._u.copy()
-            self._a[gap] *= scale
-            self._u[gap] *= scale
         self._sys_map = {s: s for s in self.systems}
         for s, ref in SHARED_CLOCK.items():
             if ref in self.systems and s not in self.systems:
@@ -506,19 +510,25 @@ class TcFilter:
         return self.sd.t_gps_s
 
     @property
-    def imu_end_gps_s(self) -> float:
-        """End of the IMU record (GPS s)."""
-        return float(self._t[-1])
+    def imu_gaps(self) -> list[tuple[float, float]]:
+        """(start, end) GPS s of every IMU gap met so far (bridged; see :mod:`..imu.buffer`)."""
+        return self.imu.gaps
 
-    def _mean_rates(self, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
-        """Bias-corrected mean (f_ib_b, omega_ib_b) of the samples ending in (t_a, t_b]."""
-        i0 = int(np.searchsorted(self._t, t_a, side="right"))
-        i1 = int(np.searchsorted(self._t, t_b, side="right"))
-        i0 = min(i0, self._t.shape[0] - 1)
+    def imu_covers(self, t_gps_s: float) -> bool:
+        """True when the IMU data reach ``t_gps_s`` (reading further chunks when needed)."""
+        return self.imu.extend_to(t_gps_s)
+
+    def mean_rates(self, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
+        """Bias-corrected mean (f_ib_b m/s², omega_ib_b rad/s) of the samples ending in
+        (t_a, t_b] (at least one sample: the one ending after ``t_a``)."""
+        b = self.imu
+        i0 = int(np.searchsorted(b.t, t_a, side="right"))
+        i1 = int(np.searchsorted(b.t, t_b, side="right"))
+        i0 = min(i0, b.t.shape[0] - 1)
         i1 = max(i1, i0 + 1)
-        T = float(self._dt[i0:i1].sum())
-        f = self._u[i0:i1].sum(axis=0) / T - self.b_a
-        w = self._a[i0:i1].sum(axis=0) / T - self.b_g
+        T = float(b.dt[i0:i1].sum())
+        f = b.u[i0:i1].sum(axis=0) / T - self.b_a
+        w = b.a[i0:i1].sum(axis=0) / T - self.b_g
         return f, w
 
     def _interval_increments(
@@ -526,7 +536,8 @@ class TcFilter:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Bias-corrected increments ``(dtheta, dvel, dt, t_end)`` covering (t_a, t_b]: the
         samples inside, the straddling ones split linearly (constant rates over a sample)."""
-        return _interval_nb(self._t, self._dt, self._a, self._u, self.b_g, self.b_a, t_a, t_b)
+        b = self.imu
+        return _interval_nb(b.t, b.dt, b.a, b.u, self.b_g, self.b_a, t_a, t_b)
 
     def predict_to(self, t_end_gps_s: float) -> bool:
         """Propagate the nominal state, clock and covariance to ``t_end_gps_s`` (GPS s).
@@ -544,6 +555,8 @@ class TcFilter:
         t_a = sd.t_gps_s
         if t_end <= t_a:
             return True
+        self.imu.extend_to(t_end)
+        self.imu.release_before(t_a)
         a, u, d, end = self._interval_increments(t_a, t_end)
         if d.size == 0:
             return False
@@ -583,7 +596,7 @@ class TcFilter:
         the state time when already known (default: from the last IMU sample)."""
         w = omega_ib_b
         if w is None:
-            _, w = self._mean_rates(self.sd.t_gps_s - 1e-6, self.sd.t_gps_s)
+            _, w = self.mean_rates(self.sd.t_gps_s - 1e-6, self.sd.t_gps_s)
         t_true = t_rx_gps_s - self.x[CLK] / C_MPS
         return tc_measurements(
             meas,
@@ -949,7 +962,7 @@ def _out_arrays(E: int, n_isb: int) -> dict[str, np.ndarray]:
 def run_tc(
     gobs: GnssObservables,
     nav: NavData,
-    imu: ImuData,
+    imu: ImuData | ImuBuffer,
     config: FilterConfig,
     init: InitialState | None = None,
     options: ObservableOptions | None = None,
@@ -959,7 +972,9 @@ def run_tc(
 ) -> TcSolution:
     """Tightly coupled GNSS/INS over the whole record (module docstring).
 
-    ``gobs``/``nav``: GNSS observables and navigation data; ``imu``: FRD IMU record in GPS time;
+    ``gobs``/``nav``: GNSS observables and navigation data; ``imu``: FRD IMU record in GPS time,
+    whole or as an :class:`~tightnav.imu.buffer.ImuBuffer` over a stream of chunks (then only
+    about two chunks are held at a time);
     ``init``: start state (default :func:`initial_state_from_spp`); ``options``: the observable
     options (elevation mask, atmosphere) used for the per-epoch corrections. Satellites of
     systems not in ``config.systems`` are not used (they would have no clock state).
@@ -981,7 +996,7 @@ def run_tc(
     def epoch(k: int, t_tag: float) -> tuple[int, int, str]:
         if gobs.epoch_start[k + 1] <= gobs.epoch_start[k]:
             return 0, 0, STATUS_INS
-        _, w = flt._mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
+        _, w = flt.mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
         sd = flt.sd
         r_a = sd.r_eb_e + sd.C_b_e @ lever  # antenna position (as antenna_state)
         meas = correct_epoch(gobs, k, nav, r_a, opt)
@@ -1021,7 +1036,7 @@ def lc_spp_options(config: FilterConfig, observables: ObservableOptions) -> SppO
 def run_lc(
     gobs: GnssObservables,
     nav: NavData,
-    imu: ImuData,
+    imu: ImuData | ImuBuffer,
     config: FilterConfig,
     init: InitialState | None = None,
     options: ObservableOptions | None = None,
@@ -1109,7 +1124,7 @@ def run_lc(
             np.all(np.isfinite(v_m)) and np.all(np.isfinite(sd_v) & (sd_v > 0.0))
         )
         cov_v = Cenu.T @ np.diag((k_v * sd_v) ** 2) @ Cenu if has_v else None
-        _, w = flt._mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
+        _, w = flt.mean_rates(flt.t_gps_s - 1e-6, flt.t_gps_s)
         ms = lc_measurements(
             flt.sd.r_eb_e,
             flt.sd.v_eb_e,
@@ -1261,7 +1276,7 @@ def _run_loop(
             t_tag = float(t_tags[k])
             clk_pred = flt.x[CLK] + flt.x[CLKD] * (t_tag - t_prev_tag)
             t_target = target(k, t_tag, clk_pred)
-            if t_target > flt.imu_end_gps_s:
+            if not flt.imu_covers(t_target):
                 break
             flt.reset_transition()
             if not flt.predict_to(t_target):
