@@ -446,6 +446,20 @@ def test_run_config_tc_beats_spp(tmp_path: Path, capsys) -> None:
     s_late = read_solution_csv(late)
     assert 36200.0 - 1e-3 <= s_late.gps_tow_s[0] < 36215.0
     assert s_late.gps_tow_s[-1] == pytest.approx(read_solution_csv(sol).gps_tow_s[-1])
+    # output at the IMU rate: the epochs plus an INS-predicted row at every IMU sample
+    text = (ex / "run_tc.toml").read_text().replace("rate_hz = 1.0", 'rate_hz = "imu"')
+    (ex / "run_imu.toml").write_text(text.replace("kml = true", "kml = false"))
+    fast = tmp_path / "fast.csv"
+    assert main(["run", str(ex / "run_imu.toml"), "--out", str(fast)]) == 0
+    js = tmp_path / "fast.json"
+    assert main(["evaluate", str(fast), "--truth", str(truth), "--json", str(js)]) == 0
+    capsys.readouterr()
+    s_fast, s_ep = read_solution_csv(fast), read_solution_csv(sol)
+    dt = np.diff(s_fast.gps_tow_s)
+    assert np.median(dt) == pytest.approx(0.01, abs=1e-6) and dt.min() > 0.0
+    assert abs(s_fast.gps_tow_s.size - 100 * s_ep.gps_tow_s.size) < 200
+    assert set(np.unique(s_fast.mode)) <= {"tc", "ins"}
+    assert json.loads(js.read_text())["rms_h_m"] < 1.2 * res["tc"]["rms_h_m"]
 
 
 def test_run_config_errors(tmp_path: Path, capsys) -> None:

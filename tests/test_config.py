@@ -83,8 +83,8 @@ def test_issue_example_is_valid(folder: Path) -> None:
         (('alignment = "moving"', 'alignment = "given"'), "init.attitude_deg: required"),
         (("smoother = false", "smoother = 1"), "filter.smoother: expected true or false"),
         (("smoother = false", "chi2_gate = true"), "filter.chi2_gate: give the threshold"),
-        (("rate_hz = 1.0", 'rate_hz = "imu"'), 'output.rate_hz: "imu" is not available'),
         (("rate_hz = 1.0", 'rate_hz = "fast"'), "output.rate_hz: expected a number"),
+        (("rate_hz = 1.0", "rate_hz = 0"), "output.rate_hz: must be positive"),
         (
             (
                 "gyro_arw_deg_sqrt_h = 0.3",
@@ -108,6 +108,17 @@ def test_spp_mode_needs_no_imu(folder: Path) -> None:
     assert cfg.imu.file is None
     with pytest.raises(ConfigError, match="imu.file: missing"):
         load_config(_write(folder, text.replace('mode = "spp"', 'mode = "lc"')))
+
+
+def test_output_at_the_imu_rate(folder: Path) -> None:
+    cfg = load_config(_write(folder, FULL.replace("rate_hz = 1.0", 'rate_hz = "imu"')))
+    assert cfg.output.rate_hz == "imu"
+    text = FULL.replace("rate_hz = 1.0", 'rate_hz = "imu"')
+    with pytest.raises(ConfigError, match='"imu" with filter.smoother = true'):
+        load_config(_write(folder, text.replace("smoother = false", "smoother = true")))
+    text = text.replace('mode = "tc"', 'mode = "spp"').replace('method = "mls"', 'method = "kf"')
+    with pytest.raises(ConfigError, match='"imu" needs filter.mode'):
+        load_config(_write(folder, text))
 
 
 def test_inconsistent_choices(folder: Path) -> None:

@@ -45,7 +45,10 @@ Schema (units in the names; defaults in brackets)::
     smoother = false
     [output]
     file = "solution.csv"                 # [solution.csv]
-    rate_hz = 1.0                         # output rate (Hz), at most the GNSS rate
+    rate_hz = 1.0                         # [every GNSS epoch]; below the GNSS rate: epochs
+                                          # decimated; above it or "imu": INS-predicted rows
+                                          # between the epochs too (mode "ins"; lc/tc only,
+                                          # not with smoother = true)
     kml = false
     geojson = false
     plots = false
@@ -128,7 +131,8 @@ class OutputConfig:
     """``[output]``."""
 
     file: Path = Path("solution.csv")
-    rate_hz: float | None = None  #: None = every GNSS epoch
+    #: None = every GNSS epoch; a rate (Hz) or "imu" (every IMU sample), see the module doc
+    rate_hz: float | str | None = None
     kml: bool = False
     geojson: bool = False
     plots: bool = False
@@ -381,11 +385,9 @@ def _output(t: dict[str, Any], base: Path) -> OutputConfig:
         kw["file"] = base / "solution.csv"
     if "rate_hz" in t:
         r = t["rate_hz"]
-        if r == "imu":
-            raise ConfigError(
-                'output.rate_hz: "imu" is not available yet: the filter writes its GNSS epochs'
-            )
-        kw["rate_hz"] = _num("output", "rate_hz", r, positive=True)
+        if isinstance(r, str) and r != "imu":
+            raise ConfigError(f'output.rate_hz: expected a number (Hz) or "imu", got {r!r}')
+        kw["rate_hz"] = "imu" if r == "imu" else _num("output", "rate_hz", r, positive=True)
     for k in ("kml", "geojson", "plots"):
         if k in t:
             kw[k] = _bool("output", k, t[k])
@@ -404,13 +406,22 @@ def parse_config(doc: dict[str, Any], path: Path) -> RunConfig:
     if "gnss" not in doc:
         raise ConfigError("gnss: missing section [gnss]")
     flt = _filter(doc.get("filter", {}))
+    out = _output(doc.get("output", {}), base)
+    if out.rate_hz == "imu":
+        if flt.mode == "spp":
+            raise ConfigError('output.rate_hz: "imu" needs filter.mode = "lc" or "tc"')
+        if flt.smoother:
+            raise ConfigError(
+                'output.rate_hz: "imu" with filter.smoother = true is not supported (the '
+                "smoother runs on the GNSS epochs)"
+            )
     return RunConfig(
         path=path,
         gnss=_gnss(doc["gnss"], base),
         imu=_imu(doc.get("imu", {}), base, needed=flt.mode != "spp"),
         init=_init(doc.get("init", {})),
         filter=flt,
-        output=_output(doc.get("output", {}), base),
+        output=out,
     )
 
 

@@ -86,6 +86,29 @@ def _decimate(t_gps_s: np.ndarray, rate_hz: float | None) -> np.ndarray:
     return idx[first]
 
 
+def _gnss_rate_hz(gobs) -> float:  # noqa: ANN001
+    """Nominal GNSS epoch rate (Hz) of the observables (1/median interval; 1 Hz for one epoch)."""
+    d = np.diff(gobs.t_rx_gps_s)
+    d = d[d > 0]
+    return 1.0 / float(np.median(d)) if d.size else 1.0
+
+
+def _filter_output_rate(cfg: RunConfig, gobs) -> float | str | None:  # noqa: ANN001
+    """``output.rate_hz`` when the filter must output rows between the GNSS epochs ("imu" or a
+    rate above the GNSS rate, lc/tc), else None (rows decimated from the epochs)."""
+    r = cfg.output.rate_hz
+    if r is None or cfg.filter.mode == "spp":
+        return None
+    if r == "imu" or float(r) > 1.001 * _gnss_rate_hz(gobs):
+        if cfg.filter.smoother:
+            raise ConfigError(
+                f"output.rate_hz: {r} is above the GNSS rate ({_gnss_rate_hz(gobs):.3g} Hz); "
+                "rows between epochs cannot be smoothed (filter.smoother = true)"
+            )
+        return r
+    return None
+
+
 def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = None) -> RunResult:
     """Process the files of ``cfg``; write the solution (``out`` overrides ``[output] file``)."""
     from .gnss.observables import build_observables
@@ -117,8 +140,8 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     else:
         sol, fsol = _run_filter(cfg, gobs, nav, spp, oo, lines)
         inputs.append(cfg.imu.file)  # type: ignore[arg-type]
-    keep = _decimate(sol.t_gps_s, cfg.output.rate_hz)
-    sol = sol.subset(keep)
+    if not _filter_output_rate(cfg, gobs):
+        sol = sol.subset(_decimate(sol.t_gps_s, cfg.output.rate_hz))  # type: ignore[arg-type]
     out_path = Path(out) if out is not None else cfg.output.file
     prov = make_provenance(command or " ".join(["tightnav", *sys.argv[1:]]), inputs)
     prov["config"] = str(cfg.path)
@@ -210,7 +233,11 @@ def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: 
         alignment=alignment,
         static_window_s=cfg.init.static_s,
     )
-    kw = {"progress": True, "smoother": bool(cfg.filter.smoother)}
+    kw = {
+        "progress": True,
+        "smoother": bool(cfg.filter.smoother),
+        "output_rate_hz": _filter_output_rate(cfg, gobs),
+    }
     if cfg.filter.mode == "lc":
         fsol = engine.run_lc(gobs, nav, imu, fcfg, init=init, options=oo, spp=spp, **kw)
     else:

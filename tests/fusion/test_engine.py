@@ -28,7 +28,13 @@ import pytest
 
 from tightnav.constants import C_MPS
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
-from tightnav.fusion.engine import STATUS_INS, STATUS_TC, initial_state_from_spp, run_tc
+from tightnav.fusion.engine import (
+    STATUS_INS,
+    STATUS_PREDICTED,
+    STATUS_TC,
+    initial_state_from_spp,
+    run_tc,
+)
 from tightnav.fusion.states import ATT, FilterConfig
 from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
@@ -398,6 +404,52 @@ def test_imu_gap_at_a_chunk_boundary_is_bridged_like_the_whole_record() -> None:
     sol = run_tc(gobs, _nav(), ImuBuffer(parts), _config(), options=OO)
     assert sol.imu_gaps == ref.imu_gaps and len(sol.imu_gaps) == 1
     assert np.array_equal(sol.r_eb_e, ref.r_eb_e)
+
+
+def test_output_at_the_imu_rate() -> None:
+    """``output_rate_hz="imu"``: a predicted row at every IMU sample between the epochs, on the
+    truth within the propagated sigmas; the epoch rows as in the epoch-only run."""
+    gobs, _, _ = _gnss()
+    imu = _imu(False)
+    ref = _run("kf")
+    sol = run_tc(gobs, _nav(), imu, _config(), options=OO, output_rate_hz="imu")
+    pred = sol.status == STATUS_PREDICTED
+    ep = ~pred
+    assert np.array_equal(sol.t_rx_gps_s[ep], ref.t_rx_gps_s)
+    assert np.array_equal(sol.status[ep], ref.status)
+    # the covariance is propagated per sample here (per 0.1 s block otherwise): nearly equal
+    assert np.abs(sol.r_eb_e[ep] - ref.r_eb_e).max() < 0.01
+    assert np.allclose(sol.sd_enu_m[ep], ref.sd_enu_m, rtol=0.02)
+    # every IMU tag between the first and last epoch, except those within half a sample of an
+    # epoch's state time
+    t_p = sol.t_gps_s[pred]
+    assert np.all(np.isin(t_p, imu.t_gps_s))
+    span = (imu.t_gps_s > sol.t_gps_s[0]) & (imu.t_gps_s < sol.t_gps_s[-1])
+    assert int(span.sum()) - ref.n <= t_p.size <= int(span.sum())
+    assert np.all(np.diff(sol.t_gps_s) > 0.0)
+    # consistent between the updates: horizontal errors within the propagated sigmas
+    h = _horizontal(_errors(sol)[0])
+    sd_h = np.hypot(sol.sd_enu_m[:, 0], sol.sd_enu_m[:, 1])
+    assert _rms(h[pred]) < 1.2 * _rms(h[ep]) + 0.05
+    assert np.mean(h[pred] < 3.0 * sd_h[pred]) > 0.99
+    # the sigma grows between two updates
+    i = np.flatnonzero(ep)[100]
+    assert sol.sd_enu_m[i + 50, 2] > sol.sd_enu_m[i + 1, 2]
+    assert sol.to_solution().mode[i + 1] == "ins"
+
+
+def test_output_on_a_rate_grid() -> None:
+    gobs, _, _ = _gnss()
+    sol = run_tc(gobs, _nav(), _imu(False), _config(), options=OO, output_rate_hz=10.0)
+    t_p = sol.t_gps_s[sol.status == STATUS_PREDICTED]
+    assert np.abs(t_p - np.round(t_p * 10.0) / 10.0).max() < 1e-6  # float64 near 1.4e9 s
+    assert np.all(np.diff(sol.t_gps_s) > 0.0)
+    n_ep = int((sol.status != STATUS_PREDICTED).sum())
+    assert 8 * n_ep <= t_p.size <= 9 * n_ep + 9  # 9 per second, less those next to an epoch
+    with pytest.raises(ValueError, match="smoothed"):
+        run_tc(gobs, _nav(), _imu(False), _config(), options=OO, output_rate_hz=10.0, smoother=True)
+    with pytest.raises(ValueError, match="output_rate_hz"):
+        run_tc(gobs, _nav(), _imu(False), _config(), options=OO, output_rate_hz="fast")
 
 
 def test_euler_jacobian_matches_finite_differences() -> None:

@@ -115,6 +115,7 @@ __all__ = [
     "SPP_CHUNK_EPOCHS",
     "STATUS_IMU_END",
     "STATUS_INS",
+    "STATUS_PREDICTED",
     "STATUS_LC",
     "STATUS_TC",
     "InitialState",
@@ -132,6 +133,8 @@ STATUS_TC = "tc"  #: updated with GNSS measurements (tightly coupled)
 STATUS_LC = "lc"  #: updated with an SPP position/velocity (loosely coupled)
 STATUS_INS = "ins"  #: no usable measurement: INS only
 STATUS_IMU_END = "imu-end"  #: IMU data ended before the epoch (not output)
+#: a row between GNSS epochs (``output_rate_hz`` of :func:`run_tc`): the INS prediction
+STATUS_PREDICTED = "predicted"
 
 #: One millisecond of receiver clock, in metres.
 MS_M = C_MPS * 1e-3
@@ -158,7 +161,7 @@ class TcSolution:
     """Per-epoch output of the filter (arrays of length E)."""
 
     t_gps_s: np.ndarray  #: time of the state (signal reception time), GPS s
-    t_rx_gps_s: np.ndarray  #: receiver time tag of the epoch
+    t_rx_gps_s: np.ndarray  #: receiver time tag of the epoch (predicted rows: the state time)
     r_eb_e: np.ndarray  #: (E, 3) IMU position (m)
     v_eb_e: np.ndarray  #: (E, 3) IMU velocity (m/s)
     r_ea_e: np.ndarray  #: (E, 3) antenna position (m)
@@ -174,7 +177,9 @@ class TcSolution:
     sd_rpy_rad: np.ndarray  #: (E, 3) sigmas of roll, pitch, yaw (first order)
     num_sats: np.ndarray  #: (E,) satellites with an accepted pseudorange
     num_rejected: np.ndarray  #: (E,) measurement rows rejected (gate / zero weight)
-    status: np.ndarray  #: (E,) STATUS_TC / STATUS_LC (updated) or STATUS_INS (coasting)
+    #: (E,) STATUS_TC / STATUS_LC (updated), STATUS_INS (coasting) or STATUS_PREDICTED (a row
+    #: between epochs, with ``output_rate_hz``)
+    status: np.ndarray
     #: (E,) RMS of the standardised pseudorange innovations ``δz / √diag(H P⁻ Hᵀ + R)`` of
     #: the epoch (nominal R, every row before robust weighting; LC: of the position rows);
     #: ~1 for a consistent filter, NaN without an update. Always of the forward pass.
@@ -950,13 +955,92 @@ def _out_arrays(E: int, n_isb: int) -> dict[str, np.ndarray]:
         "P_nav": np.full((E, 9, 9), np.nan),
         "num_sats": np.zeros(E, dtype=np.int64),
         "num_rejected": np.zeros(E, dtype=np.int64),
-        "status": np.full(E, "", dtype="U8"),
+        "status": np.full(E, "", dtype="U10"),
         "innov_rms_pr": np.full(E, np.nan),
         "innov_rms_rr": np.full(E, np.nan),
         "innov_max_abs": np.full(E, np.nan),
         "num_downweighted": np.zeros(E, dtype=np.int64),
     }
     return d
+
+
+#: Output rows per block of :class:`_Rows`.
+ROWS_BLOCK = 4096
+
+
+class _Rows:
+    """The output rows of a run, stored in blocks of :data:`ROWS_BLOCK`.
+
+    ``keep_raw`` (the smoother needs the raw states and covariances of every epoch): blocks
+    are kept as stored and finished at the end; otherwise each full block is finished at once
+    (:func:`_finish`: antenna position, Euler angles, sigmas) and its 9×9 covariances dropped
+    unless ``keep_P`` — about 0.4 kB per row, whatever the output rate.
+    """
+
+    def __init__(self, n_isb: int, lever_arm: np.ndarray, keep_raw: bool, keep_P: bool) -> None:
+        self._n_isb = n_isb
+        self._lever = lever_arm
+        self._keep_raw = keep_raw
+        self._keep_P = keep_P
+        self._blocks: list[dict[str, np.ndarray]] = []
+        self._cur = _out_arrays(ROWS_BLOCK, n_isb)
+        self._j = 0
+        self.n = 0
+
+    def slot(self) -> tuple[dict[str, np.ndarray], int]:
+        """The block and row index to store the next row in (then :meth:`commit`)."""
+        if self._j == ROWS_BLOCK:
+            self._close()
+        return self._cur, self._j
+
+    def commit(self) -> None:
+        self._j += 1
+        self.n += 1
+
+    def _close(self) -> None:
+        part = {k: v[: self._j] for k, v in self._cur.items()}
+        if not self._keep_raw:
+            _finish(part, self._lever)
+            if not self._keep_P:
+                del part["P_nav"]
+        self._blocks.append(part)
+        self._cur = _out_arrays(ROWS_BLOCK, self._n_isb)
+        self._j = 0
+
+    def result(self) -> dict[str, np.ndarray]:
+        """All rows, concatenated (raw when ``keep_raw``, else finished)."""
+        self._close()
+        return {k: np.concatenate([b[k] for b in self._blocks]) for k in self._blocks[0]}
+
+
+def output_times_fn(
+    rate: float | str | None, imu: ImuBuffer
+) -> Callable[[float, float], np.ndarray] | None:
+    """The times of the rows between epochs for ``output_rate_hz`` (see :func:`run_tc`):
+    a function of (t_a, t_b) GPS s giving the times strictly inside, at least half an IMU
+    interval from both ends; None for epochs only."""
+    if rate is None:
+        return None
+    if rate == "imu":
+
+        def at_samples(t_a: float, t_b: float) -> np.ndarray:
+            m = 0.5 * imu.nominal_dt_s
+            i0 = int(np.searchsorted(imu.t, t_a + m, side="right"))
+            i1 = int(np.searchsorted(imu.t, t_b - m, side="left"))
+            return imu.t[i0:i1]
+
+        return at_samples
+    if isinstance(rate, str) or not float(rate) > 0.0:
+        raise ValueError(f"output_rate_hz must be a positive number or 'imu', got {rate!r}")
+    step = 1.0 / float(rate)
+
+    def on_grid(t_a: float, t_b: float) -> np.ndarray:
+        m = 0.5 * imu.nominal_dt_s
+        k0 = math.floor((t_a + m) / step) + 1
+        k1 = math.ceil((t_b - m) / step) - 1
+        return np.arange(k0, k1 + 1) * step if k1 >= k0 else np.zeros(0)
+
+    return on_grid
 
 
 def run_tc(
@@ -969,6 +1053,7 @@ def run_tc(
     store_covariance: bool = False,
     smoother: bool = False,
     progress: bool = False,
+    output_rate_hz: float | str | None = None,
 ) -> TcSolution:
     """Tightly coupled GNSS/INS over the whole record (module docstring).
 
@@ -981,6 +1066,10 @@ def run_tc(
     ``store_covariance``: keep the 9×9 navigation covariance per epoch (``P_nav``);
     ``smoother``: return the RTS-smoothed epochs (:func:`_smooth`); ``progress``: show a
     progress bar on stderr when it is a terminal (nothing otherwise; :class:`_ProgressBar`).
+    ``output_rate_hz``: rows between the epochs too, with status :data:`STATUS_PREDICTED` (the
+    INS prediction and its propagated covariance): ``"imu"`` at every IMU sample, a number on
+    the grid of multiples of ``1/output_rate_hz`` GPS s (not with ``smoother``); rows are
+    finished in blocks (:class:`_Rows`), ~0.4 kB per row in memory.
     """
     opt = options or ObservableOptions(systems=config.systems)
     if init is None:
@@ -1016,8 +1105,9 @@ def run_tc(
 
     bar = _progress_bar(progress, "tc")
     return _run_loop(
-        flt, init, gobs.t_rx_gps_s, target, epoch, store_covariance, smoother, jumps, bar
-    )
+        flt, init, gobs.t_rx_gps_s, target, epoch, store_covariance, smoother, jumps, bar,
+        output_times_fn(output_rate_hz, flt.imu),
+    )  # fmt: skip
 
 
 def lc_spp_options(config: FilterConfig, observables: ObservableOptions) -> SppOptions:
@@ -1045,6 +1135,7 @@ def run_lc(
     smoother: bool = False,
     spp_options: SppOptions | None = None,
     progress: bool = False,
+    output_rate_hz: float | str | None = None,
 ) -> TcSolution:
     """Loosely coupled GNSS/INS: the SPP antenna position and velocity as measurements.
 
@@ -1071,7 +1162,8 @@ def run_lc(
     The receiver clock is not a measurement here: the clock and ISB states take SPP's values at
     every valid epoch (their covariance reset to the initial sigmas) and are otherwise
     predicted with the drift; the epoch's state time is SPP's solution time. ``num_sats`` is
-    SPP's number of satellites on updated epochs. ``progress``: as :func:`run_tc`.
+    SPP's number of satellites on updated epochs. ``progress``, ``output_rate_hz``: as
+    :func:`run_tc`.
     """
     opt = options or ObservableOptions(systems=config.systems)
     spp_opt = spp_options or lc_spp_options(config, opt)
@@ -1145,7 +1237,10 @@ def run_lc(
         return int(spp.num_sats[k]), n_rej, STATUS_LC
 
     bar = _progress_bar(progress, "lc")
-    return _run_loop(flt, init, spp.t_rx_gps_s, target, epoch, store_covariance, smoother, [], bar)
+    return _run_loop(
+        flt, init, spp.t_rx_gps_s, target, epoch, store_covariance, smoother, [], bar,
+        output_times_fn(output_rate_hz, flt.imu),
+    )  # fmt: skip
 
 
 class _ProgressBar:
@@ -1240,6 +1335,7 @@ def _run_loop(
     smoother: bool,
     clock_jumps: list[tuple[float, float]],
     bar: _ProgressBar | None = None,
+    output_times: Callable[[float, float], np.ndarray] | None = None,
 ) -> TcSolution:
     """The time loop shared by :func:`run_tc` and :func:`run_lc`.
 
@@ -1248,13 +1344,16 @@ def _run_loop(
     :meth:`TcFilter.update`; returns satellites used, rows rejected, status), store the state;
     with ``smoother`` also the update correction, the covariances before and after it and the
     transition from the previous epoch (per GNSS epoch only), smoothed at the end. ``bar``:
-    a progress bar, advanced every ~1 % of the epochs.
+    a progress bar, advanced every ~1 % of the epochs. ``output_times``: the times of the
+    predicted rows between the state and the next epoch (:func:`output_times_fn`).
     """
+    if smoother and output_times is not None:
+        raise ValueError("rows between epochs (output_rate_hz) cannot be smoothed")
     t_start = init.t_rx_gps_s if init.t_rx_gps_s is not None else init.t_gps_s
     start = int(np.searchsorted(t_tags, t_start, side="right"))
     E = max(t_tags.shape[0] - start, 0)
     n_isb = len(flt.systems) - 1
-    out = _out_arrays(E, n_isb)
+    rows = _Rows(n_isb, flt.config.lever_arm, keep_raw=smoother, keep_P=store_covariance)
     n = flt.n
     sm = (
         {
@@ -1279,13 +1378,21 @@ def _run_loop(
             if not flt.imu_covers(t_target):
                 break
             flt.reset_transition()
+            flt.last_innov = flt.last_kind = flt.last_gains = None
+            if output_times is not None:
+                for t_o in output_times(flt.t_gps_s, t_target):
+                    flt.predict_to(float(t_o))
+                    out, i = rows.slot()
+                    _store(out, i, flt, flt.t_gps_s, 0, 0, STATUS_PREDICTED)
+                    rows.commit()
             if not flt.predict_to(t_target):
                 break
             t_prev_tag = t_tag
             flt.last_dx = None  # type: ignore[assignment]
-            flt.last_innov = flt.last_kind = flt.last_gains = None
             n_used, n_rej, status = epoch(k, t_tag)
-            _store(out, j, flt, t_tag, n_used, n_rej, status)
+            out, i = rows.slot()
+            _store(out, i, flt, t_tag, n_used, n_rej, status)
+            rows.commit()
             if sm is not None:
                 sm["Phi"][j] = flt.Phi
                 sm["P_plus"][j] = flt.P
@@ -1300,10 +1407,11 @@ def _run_loop(
     finally:
         if bar is not None:
             bar.close(j)
-    sol = {k: v[:j] for k, v in out.items()}
-    if sm is not None and j > 1:
-        _smooth(sol, {k: v[:j] for k, v in sm.items()})
-    _finish(sol, flt.config.lever_arm)
+    sol = rows.result()
+    if sm is not None:
+        if j > 1:
+            _smooth(sol, {k: v[:j] for k, v in sm.items()})
+        _finish(sol, flt.config.lever_arm)
     if not store_covariance:
         sol["P_nav"] = None  # type: ignore[assignment]
     return TcSolution(
