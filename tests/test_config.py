@@ -66,6 +66,7 @@ def test_issue_example_is_valid(folder: Path) -> None:
     assert cfg.imu.accel_bias_sd_mps2 == pytest.approx(3e-3 * 9.80665)
     assert cfg.filter.mode == "tc" and cfg.filter.method == "mls"
     assert cfg.output.file == folder / "solution.csv" and cfg.output.rate_hz == 1.0
+    assert (cfg.filter.clock_phase_psd_m2ps, cfg.filter.clock_freq_psd_m2ps3) == (0.01, 0.04)
 
 
 @pytest.mark.parametrize(
@@ -85,6 +86,7 @@ def test_issue_example_is_valid(folder: Path) -> None:
         (("smoother = false", "chi2_gate = true"), "filter.chi2_gate: give the threshold"),
         (("rate_hz = 1.0", 'rate_hz = "fast"'), "output.rate_hz: expected a number"),
         (("rate_hz = 1.0", "rate_hz = 0"), "output.rate_hz: must be positive"),
+        (("smoother = false", "clock_freq_psd_m2ps3 = -1"), "clock_freq_psd_m2ps3: must not be"),
         (
             (
                 "gyro_arw_deg_sqrt_h = 0.3",

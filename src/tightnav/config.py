@@ -43,6 +43,8 @@ Schema (units in the names; defaults in brackets)::
     elevation_weighting = "seed"          # seed | equal
     cn0_weighting = false
     smoother = false
+    clock_phase_psd_m2ps = 0.01           # receiver clock noise PSDs (Groves' TCXO values;
+    clock_freq_psd_m2ps3 = 0.04           # a u-blox receiver measured <= 3e-4 m²/s³)
     [output]
     file = "solution.csv"                 # [solution.csv]
     rate_hz = 1.0                         # [every GNSS epoch]; below the GNSS rate: epochs
@@ -124,6 +126,8 @@ class FilterConfigToml:
     elevation_weighting: str = "seed"
     cn0_weighting: bool = False
     smoother: bool = False
+    clock_phase_psd_m2ps: float = 0.01
+    clock_freq_psd_m2ps3: float = 0.04
 
 
 @dataclass(frozen=True)
@@ -353,6 +357,9 @@ def _filter(t: dict[str, Any]) -> FilterConfigToml:
     for k in ("cn0_weighting", "smoother"):
         if k in t:
             kw[k] = _bool("filter", k, t[k])
+    for k in ("clock_phase_psd_m2ps", "clock_freq_psd_m2ps3"):
+        if k in t:
+            kw[k] = _num("filter", k, t[k], nonneg=True)
     if "chi2_gate" in t:
         g = t["chi2_gate"]
         if g is False:

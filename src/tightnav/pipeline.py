@@ -69,6 +69,8 @@ def filter_config(cfg: RunConfig):  # noqa: ANN201 - fusion type imported lazily
         k0=f.k0,
         k1=f.k1,
         chi2_gate=f.chi2_gate,
+        clock_phase_psd_m2ps=f.clock_phase_psd_m2ps,
+        clock_freq_psd_m2ps3=f.clock_freq_psd_m2ps3,
         systems=cfg.gnss.systems,
     )
 

@@ -114,7 +114,10 @@ class FilterConfig:
     Noise densities (PSDs) are those of the seed's ``TC_KF_config``; :func:`psds_from_datasheet`
     converts datasheet values. Defaults are Groves' example values for a tactical-grade IMU and
     a TCXO clock (``gyro_noise_psd`` = (0.02 deg/√h)², ``accel_noise_psd`` = (200 µg/√Hz)², …),
-    except that the measurement sigmas follow the issue (3 m, 0.1 m/s).
+    except that the measurement sigmas follow the issue (3 m, 0.1 m/s). The clock PSDs (TCXO:
+    0.01 m²/s phase, 0.04 m²/s³ frequency) bound a real receiver's: on the u-blox data of
+    ``../shared/data/matrtklib-static`` the SPP drift changes by at most 3e-4 m²/s³ per second
+    over 60 s (the former default 1 m²/s³ gave standardised range-rate innovations of 0.2).
     """
 
     # process noise
@@ -122,8 +125,8 @@ class FilterConfig:
     accel_noise_psd_m2ps3: float = (200e-6 * 9.80665) ** 2
     accel_bias_psd_m2ps5: float = 1.0e-7
     gyro_bias_psd_rad2ps3: float = 2.0e-12
-    clock_phase_psd_m2ps: float = 1.0
-    clock_freq_psd_m2ps3: float = 1.0
+    clock_phase_psd_m2ps: float = 0.01
+    clock_freq_psd_m2ps3: float = 0.04
     isb_psd_m2ps: float = 1.0e-4
     # initial uncertainties (1 sigma)
     init_att_sd_rad: tuple[float, float, float] = tuple(np.radians([1.0, 1.0, 1.0]))  # type: ignore[assignment]
