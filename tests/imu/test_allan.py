@@ -226,6 +226,53 @@ def test_sim_arw_bias_instability_and_rrw_together():
     assert ax.fit.dominant_alpha(np.array([0.01, 30.0, 2e4])).tolist() == [0, -1, -2]
 
 
+def test_white_noise_no_spurious_terms():
+    # 2000 s of white gyro noise at 100 Hz, ARW 0.5 °/√h, 5 seeds × 3 axes. Before the term test
+    # the fit kept a spurious K, B or R of more than 10 % of the true AVAR somewhere on the
+    # fitted τ range on 48 of 120 axes (seeds 1000…1039; K up to 19 °/h/√h); with it, 2 of 120
+    # (both a small B), none with K or R.
+    rate, n = 100.0, 200_000
+    arw = 0.5 * DEG / 60.0  # rad/√s
+    spurious = 0
+    for seed in range(5):
+        w = arw * math.sqrt(rate) * np.random.default_rng(1000 + seed).normal(size=(n, 3))
+        res = allan_analysis((w, None), rate)
+        for ax in res.sensor_axes("gyro"):
+            fit, tau = ax.fit, ax.curve.tau_s
+            assert fit.n == pytest.approx(arw, rel=0.10)
+            assert fit.k == 0 and fit.r == 0
+            share = fit.term_avar(tau)[:, [0, 2]].max(axis=0) / (arw**2 / tau).min()
+            spurious += int(np.any(share > 0.1))
+            d = ax.to_dict()
+            assert d["rrw_deg_h_sqrt_h"] == 0 and d["rrw_deg_h_sqrt_h_ci"] is None
+            lo, hi = d["arw_deg_sqrt_h_ci"]
+            assert lo < d["arw_deg_sqrt_h"] < hi  # 1σ interval
+            assert abs(d["arw_deg_sqrt_h"] - 0.5) < 3.5 * d["arw_deg_sqrt_h_sd"]
+            assert "N" in d["terms_identified"] and d["term_test"]["p_values"]["N"] < 1e-6
+    assert spurious <= 1
+    text = format_table(res)
+    assert "bias_corr_time_s = 300 s" in text
+    cfg = res.filter_config()
+    assert cfg["bias_corr_time_s"] == 300.0
+    assert json.loads(res.to_json())["bias_corr_time_s"] == 300.0
+
+
+def test_term_ci_and_gm_psd():
+    # three-term simulation: the identified terms' CIs cover the truth; the GM PSD is 2B²/T
+    arw, bi, rate = 1e-3, 1.5e-3, 10.0
+    y = simulate(11, 1_000_000, rate, arw=arw, bias_inst=bi)
+    res = allan_analysis((np.column_stack([y, y, y]), None), rate, bias_corr_time_s=600.0)
+    fit = res.axes["gyro_x"].fit
+    assert set(fit.identified) >= {"N", "B"} and fit.k == 0 or fit.k < 1e-6
+    for j, truth in ((1, arw), (2, bi)):
+        assert fit.ci_low[j] < truth * 1.02 and truth * 0.98 < fit.ci_high[j]
+        assert 0 < fit.sd[j] < 0.05 * truth
+    cfg = res.filter_config()
+    b_si = cfg["gyro_bias_instability_deg_h"] * DEG / 3600
+    assert cfg["gyro_bias_gm_psd_rad2ps3"] == pytest.approx(2 * b_si**2 / 600.0, rel=1e-12)
+    assert "T = bias_corr_time_s = 600 s" in format_table(res)
+
+
 def test_units_and_filter_config(tmp_path: Path):
     # a record whose gyro has N = 0.5 °/√h exactly and whose accel has N = 0.1 m/s/√h
     rate, n = 100.0, 400_000
@@ -354,7 +401,12 @@ def test_adis16405_against_datasheet(shared_data: Path):
         assert 12.5 < x["bias_instability_deg_h"] < 50.0
     for x in a:
         assert 0.1 < x["vrw_mps_sqrt_h"] < 0.4
-        assert 0.1 < x["bias_instability_mg"] < 0.4
+        # datasheet 0.2 mg; accel_x's measured ADEV floor is 0.292 mg = 0.664·0.44 mg, which the
+        # fit reads as B once no rate random walk is kept (K not significant at 1 % there)
+        assert 0.1 < x["bias_instability_mg"] < 0.5
+        assert x["bias_instability_mg"] * 0.664 < 1.1 * x["adev_min_mg"]
+    for x in g + a:
+        print({k: x[k] for k in ("terms_identified", "terms_dropped")}, x["term_test"]["p_values"])
 
 
 def _read_imu_utils_yaml(path: Path) -> dict[tuple[str, str, str], float]:

@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from tightnav.imu.data import ImuData
+from tightnav.imu.errors import accel_bias_psd_m2ps5, gyro_bias_psd_rad2ps3
 
 __all__ = [
     "AdevCurve",
@@ -86,6 +87,9 @@ TERMS = ("Q", "N", "B", "K", "R")
 _TERM_ALPHA = {"Q": 2, "N": 0, "B": -1, "K": -2, "R": -2}
 _FLICKER = 2.0 * math.log(2.0) / math.pi
 AXES = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
+#: Gauss–Markov correlation time (s) assumed to turn a bias instability into a bias PSD
+#: (2·B²/T) — the default of ``bias_corr_time_s`` in run configs and in imu.errors
+DEFAULT_BIAS_CORR_TIME_S = 300.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -333,13 +337,199 @@ def _nnls_exact(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return best / scale
 
 
+# --- term selection ------------------------------------------------------------------------
+
+
+def _octave_indices(tau: np.ndarray) -> np.ndarray:
+    """Indices of about octave-spaced points of a sorted τ grid, from the longest τ down.
+
+    Each next point is the one nearest (in log τ) to half the previous τ among those at most
+    1/1.5 of it; a grid coarser than an octave gives every point.
+    """
+    idx = [int(tau.size - 1)]
+    while True:
+        cur = tau[idx[-1]]
+        cand = np.flatnonzero(tau <= cur / 1.5)
+        if cand.size == 0:
+            break
+        j = int(cand[np.argmin(np.abs(np.log(tau[cand] / (0.5 * cur))))])
+        idx.append(j)
+    return np.array(idx[::-1], dtype=np.int64)
+
+
+def _avar_correlation(
+    tau: np.ndarray, term_avar: np.ndarray, dt_s: float, n_samples: int
+) -> np.ndarray:
+    """Approximate correlation matrix of overlapping AVAR estimates at ``tau`` (s).
+
+    Gaussian noise with the rate PSD Σ_j g_j·s_j(f) of the five model terms (white phase
+    sin²(πf), white rate 1, flicker 1/f, random walk 1/(4 sin²πf), ramp-like 1/(4 f sin²πf);
+    f in cycles per sample, g_j calibrated so that each term gives its model AVAR
+    ``term_avar`` (n_tau, 5) where it is largest). For the second differences d(m) the sum of
+    squared cross-covariances over all lags is ∫ S(f)²·|H_a(f)|²·|H_b(f)|² df (Parseval) with
+    |H_m(f)|² = 4 sin⁴(πfm)/sin²(πf), so in the large-record limit
+    ``ρ_ab = ∫S²|H_a|²|H_b|² / sqrt(∫S²|H_a|⁴ · ∫S²|H_b|⁴) · min(M_a, M_b)/sqrt(M_a M_b)``
+    (M = N + 1 − 2m terms). sin⁴(πfm) is replaced by its mean 3/8 beyond 24 periods (f·m > 24).
+    Against 2000 simulated records of 20 000 samples the octave correlations come out
+    0.53/0.19 (lag 1/2 octaves, white rate; simulation 0.52/0.19) and 0.88/0.67 (random-walk
+    rate; simulation 0.88/0.67).
+    """
+    m = np.asarray(tau, dtype=np.float64) / dt_s
+    f_min = 1.0 / max(float(n_samples), 2.0 * float(m.max()))
+    grids = [np.geomspace(f_min, 0.5, 2000)]
+    grids += [np.linspace(f_min, min(0.5, 24.0 / mm), 600) for mm in m]
+    f = np.unique(np.concatenate(grids))
+    s2 = np.sin(np.pi * f) ** 2
+    shapes = np.stack([s2, np.ones_like(f), 1.0 / f, 0.25 / s2, 0.25 / (s2 * f)])  # (5, F)
+    fm = f[None, :] * m[:, None]
+    h2 = 4.0 * np.where(fm <= 24.0, np.sin(np.pi * fm) ** 4, 0.375) / s2  # (k, F)
+    w = np.zeros_like(f)
+    df = np.diff(f)
+    w[:-1] += 0.5 * df
+    w[1:] += 0.5 * df
+    unit_avar = (h2 * w) @ shapes.T / (2.0 * m[:, None] ** 2)  # (k, 5) AVAR of unit shapes
+    ref = np.argmax(term_avar / np.maximum(term_avar.sum(axis=1, keepdims=True), 1e-300), axis=0)
+    g = term_avar[ref, np.arange(5)] / unit_avar[ref, np.arange(5)]
+    psd = g @ shapes
+    cross = (h2 * (psd**2 * w)) @ h2.T
+    d = np.sqrt(np.diag(cross))
+    rho = cross / np.outer(d, d)
+    n_terms = np.maximum(float(n_samples) + 1.0 - 2.0 * m, 1.0)
+    rho *= np.minimum.outer(n_terms, n_terms) / np.sqrt(np.outer(n_terms, n_terms))
+    np.fill_diagonal(rho, 1.0)
+    return rho
+
+
+def _gls_rss(at: np.ndarray, bt: np.ndarray, use: list[int]) -> float:
+    """Residual sum of squares of the NNLS fit of columns ``use`` of a whitened system."""
+    sub = np.zeros(at.shape[1])
+    if use:
+        sub[use] = _nnls_exact(at[:, use], bt)
+    r = bt - at @ sub
+    return float(r @ r)
+
+
+def _whitened(
+    a: np.ndarray,
+    avar: np.ndarray,
+    model: np.ndarray,
+    c: np.ndarray,
+    edf: np.ndarray,
+    tau: np.ndarray,
+    test_idx: np.ndarray,
+    cols: list[int],
+    dt_s: float,
+    n_samples: int,
+    nugget2: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """GLS system L⁻¹·(a/model), L⁻¹·(avar/model) on the test points, L·Lᵀ = D·ρ·D + nugget²·I."""
+    k = test_idx
+    term_avar = np.zeros((k.size, 5))
+    term_avar[:, cols] = a[k] * np.maximum(c, 0.0)
+    rho = _avar_correlation(tau[k], term_avar, dt_s, n_samples)
+    sd = np.sqrt(2.0 / edf[k])
+    chol = np.linalg.cholesky(rho * np.outer(sd, sd) + (nugget2 + 1e-12) * np.eye(k.size))
+    return np.linalg.solve(chol, a[k] / model[k, None]), np.linalg.solve(chol, avar[k] / model[k])
+
+
+def _test_terms(
+    a: np.ndarray,
+    avar: np.ndarray,
+    model: np.ndarray,
+    c: np.ndarray,
+    edf: np.ndarray,
+    tau: np.ndarray,
+    test_idx: np.ndarray,
+    cols: list[int],
+    dt_s: float,
+    n_samples: int,
+    model_error: float,
+    scale_dof: tuple[float, int, float] | None = None,
+) -> tuple[dict[int, float], np.ndarray, tuple[float, int, float]]:
+    """F tests of removing each positive coefficient of ``c`` (columns of ``a``: the terms
+    ``TERMS[cols[j]]``), on the test points ``test_idx``.
+
+    Generalised NNLS on the relative AVAR residuals (avar − a·c)/model, covariance
+    D·ρ·D + model_error²·I with D = sqrt(2/edf) and ρ from :func:`_avar_correlation` for the
+    current model. The variance factor s² = RSS/(n − p) of this fit, or ``scale_dof`` = (s², dof)
+    when given (that of the full model, kept through the elimination). Returns (p-value of each
+    active column, covariance of the squared coefficients (NaN outside the active block), s²,
+    dof); no p-values when dof < 1.
+    """
+    from scipy.special import fdtrc
+
+    k = test_idx
+    term_avar = np.zeros((k.size, 5))
+    term_avar[:, cols] = a[k] * np.maximum(c, 0.0)
+    n_cols = a.shape[1]
+    active = [j for j in range(n_cols) if c[j] > 0]
+    cov_c = np.full((n_cols, n_cols), np.nan)
+    if (scale_dof is None and k.size - len(active) < 1) or not active:
+        return {}, cov_c, (math.nan, k.size - len(active), math.nan)
+    rho = _avar_correlation(tau[k], term_avar, dt_s, n_samples)
+    sd = np.sqrt(2.0 / edf[k])
+    stat_cov = rho * np.outer(sd, sd)
+    a_rel, b_rel = a[k] / model[k, None], avar[k] / model[k]
+
+    def whiten(nugget2: float) -> tuple[np.ndarray, np.ndarray]:
+        chol = np.linalg.cholesky(stat_cov + (nugget2 + 1e-12) * np.eye(k.size))
+        return np.linalg.solve(chol, a_rel), np.linalg.solve(chol, b_rel)
+
+    def rss_of(at: np.ndarray, bt: np.ndarray, use: list[int]) -> float:
+        sub = np.zeros(n_cols)
+        if use:
+            sub[use] = _nnls_exact(at[:, use], bt)
+        r = bt - at @ sub
+        return float(r @ r)
+
+    if scale_dof is None:
+        dof = k.size - len(active)
+        nugget2 = model_error**2
+        at, bt = whiten(nugget2)
+        # variance factor from the residuals, never above 1: a curve closer to the model than
+        # its EDF say (an exact model curve) keeps its terms; a misfit beyond the model-error
+        # floor does not make every test blind
+        scale = min(rss_of(at, bt, active) / dof, 1.0)
+    else:
+        scale, dof, nugget2 = scale_dof
+    at, bt = whiten(nugget2)
+
+    def rss(use: list[int]) -> float:
+        return rss_of(at, bt, use)
+
+    rss_full = rss(active)
+    p_val: dict[int, float] = {}
+    for j in active:
+        d_rss = max(rss([i for i in active if i != j]) - rss_full, 0.0)
+        if scale > 0:
+            p_val[j] = float(fdtrc(1, dof, d_rss / scale))
+        else:
+            p_val[j] = 0.0 if d_rss > 0 else 1.0
+    sub = at[:, active]
+    try:
+        # not shrunk by s² < 1: the intervals are never narrower than the covariance model says
+        cov_c[np.ix_(active, active)] = np.linalg.inv(sub.T @ sub)
+    except np.linalg.LinAlgError:
+        pass
+    return p_val, cov_c, (scale, dof, nugget2)
+
+
+_NAN5 = (math.nan,) * 5
+
+
 @dataclass(frozen=True)
 class NoiseFit:
     """Fitted IEEE noise coefficients of one axis, SI units.
 
     Gyro: q rad, n rad/√s, b rad/s, k rad/s/√s, r rad/s². Accelerometer: q m/s, n m/s/√s,
-    b m/s², k m/s²/√s, r m/s³. A coefficient of 0 means the term was not needed on the fitted
-    τ range (not identified).
+    b m/s², k m/s²/√s, r m/s³. A coefficient of 0 means the term is not identified: not needed
+    on the fitted τ range, not allowed, or dropped by the significance test (``dropped``).
+
+    ``sd``, ``ci_low``, ``ci_high`` and ``p_value`` are per term in Q, N, B, K, R order (NaN for
+    a term that is 0 or when no test was possible): the standard deviation of the coefficient
+    (delta method from that of its square), its confidence interval at level ``confidence``
+    (Student t on the square, clipped at 0, then the square root) and the p-value of the F test
+    of removing it (see :func:`fit_noise_model`).
     """
 
     q: float
@@ -351,6 +541,22 @@ class NoiseFit:
     n_points: int  #: number of τ points fitted
     rms_rel_residual: float  #: RMS of (ADEV_meas − ADEV_model)/ADEV_model over the fitted points
     terms: tuple[str, ...] = TERMS  #: the terms that were allowed
+    sd: tuple[float, ...] = _NAN5  #: standard deviation of each coefficient (SI)
+    ci_low: tuple[float, ...] = _NAN5  #: lower confidence limit of each coefficient (SI)
+    ci_high: tuple[float, ...] = _NAN5  #: upper confidence limit of each coefficient (SI)
+    p_value: tuple[float, ...] = _NAN5  #: F-test p-value of removing each term
+    dropped: tuple[str, ...] = ()  #: terms removed by the significance test, in that order
+    select_level: float | None = None  #: significance level of the test (None: no test)
+    confidence: float = math.nan  #: two-sided level of ci_low / ci_high
+    test_points: int = 0  #: number of (octave-spaced) τ points of the test
+    test_dof: int = 0  #: residual degrees of freedom of the test
+    test_scale: float = math.nan  #: residual variance factor s² of the full model on them
+    test_model_error: float = math.nan  #: relative model error estimated for the test
+
+    @property
+    def identified(self) -> tuple[str, ...]:
+        """The terms with a non-zero coefficient."""
+        return tuple(t for t, v in self.coefficients.items() if v > 0)
 
     @property
     def coefficients(self) -> dict[str, float]:
@@ -376,6 +582,25 @@ class NoiseFit:
         return alphas[np.argmax(self.term_avar(tau_s), axis=-1)]
 
 
+def _irls(
+    a: np.ndarray, avar: np.ndarray, rel_sd: np.ndarray, n_iter: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Model-weighted NNLS: weights 1/(rel_sd·model) from the previous model, ``n_iter`` at most."""
+    model = avar.copy()
+    c = np.zeros(a.shape[1])
+    for _ in range(n_iter):
+        w = 1.0 / (rel_sd * model)
+        c_new = _nnls_exact(a * w[:, None], avar * w)
+        new_model = a @ c_new
+        if not np.all(new_model > 0):  # cannot happen with a non-empty fit, but stay finite
+            new_model = np.maximum(new_model, 1e-300)
+        done = np.allclose(c_new, c, rtol=1e-10, atol=0.0)
+        c, model = c_new, new_model
+        if done:
+            break
+    return c, model
+
+
 def fit_noise_model(
     tau_s: np.ndarray,
     adev: np.ndarray,
@@ -386,15 +611,34 @@ def fit_noise_model(
     model_error: float = 0.05,
     n_iter: int = 8,
     loss: str = "relative",
+    select_level: float | None = 0.01,
+    confidence: float = 0.682689492137,
+    rate_hz: float | None = None,
+    n_samples: int | None = None,
 ) -> NoiseFit:
     """Fit σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)B² + K²τ/3 + R²τ²/2 to an Allan deviation curve.
 
     ``tau_s`` (s) and ``adev`` (any rate unit u: result in u·s, u·√s, u, u/√s, u/s) of one axis;
     ``edf`` the equivalent degrees of freedom per point (None: equal relative weights, i.e. a
-    fit of relative residuals); ``terms``: subset of "QNBKR" allowed; ``tau_range_s``: (min, max)
-    τ to fit (None = open); ``model_error``: relative model-error floor added to the chi-square
-    scatter 2/edf in the weights. Non-negative least squares on the AVAR with model-based
-    iteratively re-weighted residuals (see the module docstring).
+    fit of relative residuals, and no term test); ``terms``: subset of "QNBKR" allowed;
+    ``tau_range_s``: (min, max) τ to fit (None = open); ``model_error``: relative model-error
+    floor added to the chi-square scatter 2/edf in the weights. Non-negative least squares on
+    the AVAR with model-based iteratively re-weighted residuals (see the module docstring).
+
+    Term selection (when ``edf`` is given and ``select_level`` is not None): backward
+    elimination by F tests on about octave-spaced τ points (from the longest τ down). On them
+    the relative AVAR residuals get the covariance D·ρ·D, D = sqrt(2/edf) and ρ the
+    correlation of overlapping AVAR estimates predicted for the fitted model (octave neighbours
+    are *not* independent: ρ ≈ 0.5 for white rate noise, ≈ 0.9 for rate random walk); the
+    coefficients are refitted there by generalised NNLS, with and without each term. With s² =
+    RSS/(n − p) of the full model (a variance factor estimated from the residuals, so a curve
+    closer to the model than its EDF claims keeps its terms and a systematic misfit makes the
+    test more cautious), F = ΔRSS/s² is compared with F(1, n − p); the term with the largest
+    p-value above ``select_level`` is dropped, the model refitted on all points and the test
+    repeated. At least one term is kept; no test when n − p < 1. The retained terms' standard
+    deviations and intervals at ``confidence`` come from the same GLS (s²·(AᵀC⁻¹A)⁻¹, Student t).
+    ``rate_hz`` and ``n_samples`` (sample rate and record length of the curve, for the
+    correlations) default to 1/min τ and 10·max τ·rate (the default τ grid's span).
 
     ``loss="log"`` then refines the coefficients (still ≥ 0, scipy.optimize) to minimise
     Σ (ln σ²_model − ln σ²_meas)² with the same weights — the criterion imu_utils uses (unweighted
@@ -403,9 +647,12 @@ def fit_noise_model(
     """
     if loss not in ("relative", "log"):
         raise ValueError(f"loss must be 'relative' or 'log', got {loss!r}")
+    if select_level is not None and not 0.0 < select_level < 1.0:
+        raise ValueError(f"select_level must be in (0, 1) or None, got {select_level}")
     tau = np.asarray(tau_s, dtype=np.float64).ravel()
     avar = np.asarray(adev, dtype=np.float64).ravel() ** 2
-    rel_var_stat = np.zeros_like(tau) if edf is None else 2.0 / np.asarray(edf, float).ravel()
+    edf_arr = None if edf is None else np.asarray(edf, float).ravel()
+    rel_var_stat = np.zeros_like(tau) if edf_arr is None else 2.0 / edf_arr
     ok = np.isfinite(tau) & np.isfinite(avar) & (tau > 0) & (avar > 0)
     if tau_range_s is not None:
         lo, hi = tau_range_s
@@ -418,26 +665,78 @@ def fit_noise_model(
         raise ValueError(f"terms must name some of {TERMS}")
     if ok.sum() < len(allowed):
         raise ValueError(f"{int(ok.sum())} usable points for {len(allowed)} terms")
-    tau, avar, rel_var_stat = tau[ok], avar[ok], rel_var_stat[ok]
+    order = np.argsort(tau[ok], kind="stable")
+    tau, avar, rel_var_stat = tau[ok][order], avar[ok][order], rel_var_stat[ok][order]
     cols = [TERMS.index(t) for t in allowed]
     a = _basis(tau)[:, cols]
     rel_sd = np.sqrt(rel_var_stat + model_error**2)
     if edf is None and model_error == 0:
         rel_sd = np.ones_like(tau)
-    model = avar.copy()
-    c = np.zeros(len(cols))
-    for _ in range(n_iter):
-        w = 1.0 / (rel_sd * model)
-        c_new = _nnls_exact(a * w[:, None], avar * w)
-        new_model = a @ c_new
-        if not np.all(new_model > 0):  # cannot happen with a non-empty fit, but stay finite
-            new_model = np.maximum(new_model, 1e-300)
-        done = np.allclose(c_new, c, rtol=1e-10, atol=0.0)
-        c, model = c_new, new_model
-        if done:
-            break
+    c, model = _irls(a, avar, rel_sd, n_iter)
+
+    sd5, lo5, hi5, p5 = (np.full(5, np.nan) for _ in range(4))
+    dropped: list[str] = []
+    test_points, test_dof, test_scale, test_nugget2 = 0, 0, math.nan, math.nan
+    testing = edf_arr is not None and select_level is not None
+    if edf_arr is not None and select_level is not None:
+        from scipy.special import fdtrc
+
+        edf_fit = edf_arr[ok][order]
+        dt_s = 1.0 / rate_hz if rate_hz else float(tau.min())
+        n_rec = int(n_samples) if n_samples else int(round(10.0 * float(tau.max()) / dt_s))
+        test_idx = _octave_indices(tau)
+        # forward selection on the GLS system of the full model: start from the best single
+        # term, add the term that lowers the misfit most while its F test passes
+        _, _, full_stats = _test_terms(
+            a, avar, model, c, edf_fit, tau, test_idx, cols, dt_s, n_rec, model_error, None
+        )
+        use: list[int] = []
+        if full_stats[1] >= 1 and math.isfinite(full_stats[0]):
+            at, bt = _whitened(a, avar, model, c, edf_fit, tau, test_idx, cols, dt_s, n_rec,
+                               full_stats[2])  # fmt: skip
+            cand = [j for j in range(len(cols)) if c[j] > 0]
+            rss_cur = float(bt @ bt)
+            while cand:
+                trial = [(_gls_rss(at, bt, use + [j]), j) for j in cand]
+                rss_new, best = min(trial)
+                p_add = (
+                    float(fdtrc(1, full_stats[1], max(rss_cur - rss_new, 0.0) / full_stats[0]))
+                    if full_stats[0] > 0
+                    else (0.0 if rss_new < rss_cur else 1.0)
+                )
+                if use and p_add > select_level:
+                    break
+                use.append(best)
+                cand.remove(best)
+                rss_cur = rss_new
+            use.sort()
+            dropped = [TERMS[cols[j]] for j in range(len(cols)) if c[j] > 0 and j not in use]
+            if dropped:
+                c_sub, model = _irls(a[:, use], avar, rel_sd, n_iter)
+                c = np.zeros(len(cols))
+                c[use] = c_sub
+        p_val, cov_c, test_stats = _test_terms(
+            a, avar, model, c, edf_fit, tau, test_idx, cols, dt_s, n_rec, model_error,
+            full_stats if full_stats[1] >= 1 else None,
+        )  # fmt: skip
+        test_scale, test_dof, test_nugget2 = test_stats
+        for j, pv in p_val.items():
+            p5[cols[j]] = pv
+        test_points = int(test_idx.size)
+        if test_dof >= 1 and math.isfinite(test_scale):
+            from scipy.special import stdtrit
+
+            t_q = float(stdtrit(test_dof, 0.5 + 0.5 * confidence))
+            for j in range(len(cols)):
+                if c[j] > 0 and math.isfinite(cov_c[j, j]):
+                    sd_c = math.sqrt(max(cov_c[j, j], 0.0))
+                    sd5[cols[j]] = sd_c / (2.0 * math.sqrt(c[j]))
+                    lo5[cols[j]] = math.sqrt(max(c[j] - t_q * sd_c, 0.0))
+                    hi5[cols[j]] = math.sqrt(c[j] + t_q * sd_c)
     if loss == "log":
-        c = _refine_log(a, avar, 1.0 / rel_sd, c)
+        keep = [j for j in range(len(cols)) if TERMS[cols[j]] not in dropped]
+        c = np.zeros(len(cols)) if not keep else c
+        c[keep] = _refine_log(a[:, keep], avar, 1.0 / rel_sd, c[keep])
         model = np.maximum(a @ c, 1e-300)
     full = np.zeros(5)
     full[cols] = np.sqrt(np.maximum(c, 0.0))
@@ -448,6 +747,17 @@ def fit_noise_model(
         n_points=int(tau.size),
         rms_rel_residual=rms,
         terms=tuple(allowed),
+        sd=tuple(map(float, sd5)),
+        ci_low=tuple(map(float, lo5)),
+        ci_high=tuple(map(float, hi5)),
+        p_value=tuple(map(float, p5)),
+        dropped=tuple(dropped),
+        select_level=select_level if testing else None,
+        confidence=float(confidence) if testing else math.nan,
+        test_points=test_points,
+        test_dof=int(test_dof),
+        test_scale=float(test_scale),
+        test_model_error=math.sqrt(test_nugget2) if test_nugget2 >= 0 else math.nan,
     )
 
 
@@ -562,6 +872,22 @@ class AxisResult:
         d["tau_adev_min_s"] = float(self.curve.tau_s[i_min])
         d["fit_tau_range_s"] = list(self.fit.tau_range_s)
         d["fit_rms_rel_residual"] = self.fit.rms_rel_residual
+        # uncertainty of each identified term (datasheet units); null for a term that is 0
+        fit = self.fit
+        for j, (t, (key, factor, _)) in enumerate(_units(self.sensor).items()):
+            ok = getattr(fit, t.lower()) > 0 and math.isfinite(fit.sd[j])
+            d[f"{key}_sd"] = fit.sd[j] * factor if ok else None
+            d[f"{key}_ci"] = [fit.ci_low[j] * factor, fit.ci_high[j] * factor] if ok else None
+        d["terms_identified"] = list(fit.identified)
+        d["terms_dropped"] = list(fit.dropped)
+        d["term_test"] = {
+            "method": "forward selection, F test on octave-spaced taus (GLS, ADEV correlations)",
+            "level": fit.select_level,
+            "ci_confidence": fit.confidence if math.isfinite(fit.confidence) else None,
+            "p_values": {t: p for t, p in zip(TERMS, fit.p_value, strict=True) if p == p},
+            "n_points": fit.test_points,
+            "dof": fit.test_dof,
+        }
         return d
 
 
@@ -578,6 +904,8 @@ class AllanResult:
     rate_hz: float
     n_samples: int
     meta: dict[str, Any] = field(default_factory=dict)
+    #: Gauss–Markov correlation time T (s) assumed for the bias-instability PSD 2·B²/T
+    bias_corr_time_s: float = DEFAULT_BIAS_CORR_TIME_S
 
     @property
     def duration_s(self) -> float:
@@ -593,6 +921,10 @@ class AllanResult:
 
         ARW/VRW and RRW are RMS over the axes (i.e. the mean PSD), bias instability the mean;
         ``*_noise_psd_*`` = N², ``*_bias_psd_*`` = K² (SI, the random-walk bias model).
+        ``*_bias_gm_psd_*`` = 2·B²/T is the driving PSD of a Gauss–Markov bias of steady-state
+        sigma B and correlation time T = ``bias_corr_time_s`` (an assumption, not measured: the
+        run config's default 300 s unless given to :func:`allan_analysis`) — what a run config
+        makes of ``*_bias_instability_*``; a run config takes one form of each, not both.
         """
         cfg: dict[str, float] = {}
         g, a = self.sensor_axes("gyro"), self.sensor_axes("accel")
@@ -603,6 +935,9 @@ class AllanResult:
             cfg["gyro_rrw_deg_h_sqrt_h"] = math.sqrt(k2) * _DEG * 3600.0 * 60.0
             cfg["gyro_noise_psd_rad2ps"] = n2
             cfg["gyro_bias_psd_rad2ps3"] = k2
+            cfg["gyro_bias_gm_psd_rad2ps3"] = float(
+                gyro_bias_psd_rad2ps3(cfg["gyro_bias_instability_deg_h"], self.bias_corr_time_s)
+            )
         if a:
             n2, k2 = _mean_over(a, "n", 2), _mean_over(a, "k", 2)
             cfg["accel_vrw_mps_sqrt_h"] = math.sqrt(n2) * 60.0
@@ -610,6 +945,11 @@ class AllanResult:
             cfg["accel_rrw_mps2_sqrt_h"] = math.sqrt(k2) * 60.0
             cfg["accel_noise_psd_m2ps3"] = n2
             cfg["accel_bias_psd_m2ps5"] = k2
+            cfg["accel_bias_gm_psd_m2ps5"] = float(
+                accel_bias_psd_m2ps5(cfg["accel_bias_instability_mg"], self.bias_corr_time_s)
+            )
+        if cfg:
+            cfg["bias_corr_time_s"] = self.bias_corr_time_s
         return cfg
 
     def to_dict(self, curves: bool = True) -> dict[str, Any]:
@@ -620,6 +960,7 @@ class AllanResult:
             "duration_s": self.duration_s,
             "model": "avar = 3Q^2/tau^2 + N^2/tau + (2ln2/pi)B^2 + K^2 tau/3 + R^2 tau^2/2",
             "fit": "non-negative weighted least squares on AVAR over all taus (IEEE Std 952)",
+            "bias_corr_time_s": self.bias_corr_time_s,
             "axes": {name: ax.to_dict() for name, ax in self.axes.items()},
             "filter_config": self.filter_config(),
         }
@@ -703,6 +1044,8 @@ def allan_analysis(
     tau_range_s: tuple[float | None, float | None] | None = None,
     confidence: float = 0.682689492137,
     model_error: float = 0.05,
+    select_level: float | None = 0.01,
+    bias_corr_time_s: float = DEFAULT_BIAS_CORR_TIME_S,
 ) -> AllanResult:
     """Allan deviation and noise-term fit of every gyro and accelerometer axis.
 
@@ -719,15 +1062,22 @@ def allan_analysis(
         tau = curve_all.tau_s
         adev = curve_all.adev[:, j]
         edf = curve_all.edf[:, j]
-        fit = fit_noise_model(
-            tau, adev, edf, terms=terms, tau_range_s=tau_range_s, model_error=model_error
+        fit_kw: dict[str, Any] = dict(
+            terms=terms,
+            tau_range_s=tau_range_s,
+            model_error=model_error,
+            select_level=select_level,
+            confidence=confidence,
+            rate_hz=rate,
+            n_samples=curve_all.n_samples,
         )
-        for _ in range(2):  # EDF from the identified noise type, then refit
+        fit = fit_noise_model(tau, adev, edf, **{**fit_kw, "select_level": None})
+        for _ in range(2):  # EDF from the noise type of the full model, then refit
             alpha = fit.dominant_alpha(tau)
             edf = equivalent_dof(curve_all.n_samples, curve_all.m, alpha)
-            fit = fit_noise_model(
-                tau, adev, edf, terms=terms, tau_range_s=tau_range_s, model_error=model_error
-            )
+            fit = fit_noise_model(tau, adev, edf, **{**fit_kw, "select_level": None})
+        if select_level is not None:  # term tests with those EDFs
+            fit = fit_noise_model(tau, adev, edf, **fit_kw)
         lo, hi = _ci(adev, edf, confidence)
         curve = AdevCurve(
             tau,
@@ -742,7 +1092,7 @@ def allan_analysis(
             confidence,
         )
         axes[name] = AxisResult(name, name.split("_")[0], curve, fit)
-    return AllanResult(axes, rate, curve_all.n_samples, meta)
+    return AllanResult(axes, rate, curve_all.n_samples, meta, bias_corr_time_s=bias_corr_time_s)
 
 
 def _fmt(v: float) -> str:
@@ -769,7 +1119,15 @@ def format_table(result: AllanResult) -> str:
             vals = [getattr(a.fit, t.lower()) * factor for a in axes]
             label = f"{_ROW_NAMES[t]}"
             lines.append(f"{label:<18}" + "".join(f"{_fmt(v):>12}" for v in vals) + f"  {t}/{unit}")
+        ids = ", ".join(f"{a.name[-1].upper()} {''.join(a.fit.identified)}" for a in axes)
+        level = axes[0].fit.select_level
+        how = f"F test at the {100 * level:g} % level" if level else "no term test"
+        lines.append(f"identified terms ({how}; 0 = not identified): {ids}")
         lines.append("")
+    lines.append(
+        f"bias instability -> Gauss-Markov PSD 2*B^2/T assumes T = bias_corr_time_s = "
+        f"{result.bias_corr_time_s:g} s (not measured); *_bias_psd_* = K^2 (rate random walk)"
+    )
     cfg = result.filter_config()
     if cfg:
         lines.append("filter_config:")
@@ -836,6 +1194,7 @@ def run_allan(
     n_taus: int = 100,
     tau_range_s: tuple[float | None, float | None] | None = None,
     terms: Sequence[str] | str = TERMS,
+    bias_corr_time_s: float = DEFAULT_BIAS_CORR_TIME_S,
 ) -> str:
     """Everything ``tightnav allan IMU_FILE [--rate HZ] --json OUT.json [--plot OUT.png]`` does;
     returns the text to print.
@@ -852,7 +1211,14 @@ def run_allan(
         read = read_imu(data)
         header = read.report.summary().rstrip() + "\n\n"
         data = read.imu
-    result = allan_analysis(data, rate_hz, n_taus=n_taus, tau_range_s=tau_range_s, terms=terms)
+    result = allan_analysis(
+        data,
+        rate_hz,
+        n_taus=n_taus,
+        tau_range_s=tau_range_s,
+        terms=terms,
+        bias_corr_time_s=bias_corr_time_s,
+    )
     text = header + format_table(result)
     irregular = result.meta.get("n_irregular_intervals", 0)
     if irregular:
