@@ -113,10 +113,7 @@ def _filter_output_rate(cfg: RunConfig, gobs) -> float | str | None:  # noqa: AN
 
 def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = None) -> RunResult:
     """Process the files of ``cfg``; write the solution (``out`` overrides ``[output] file``)."""
-    from .gnss.observables import build_observables
-    from .gnss.rinex.nav import read_nav
-    from .gnss.rinex.obs import read_obs
-    from .gnss.spp import SppOptions, solve_spp
+    from .gnss.spp import SppOptions, run_spp_files
     from .io.results import solution_from_spp
     from .io.solution import make_provenance, write_solution_csv
 
@@ -124,17 +121,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     res = RunResult(solution=None)
     lines = res.lines
     oo = observable_options(cfg)
-    obs = read_obs(cfg.gnss.obs)
-    nav = read_nav(list(cfg.gnss.nav))
-    gobs = build_observables(obs, nav, oo)
-    lines.append(f"{cfg.gnss.obs}: {obs.n_epochs} epochs, systems {','.join(cfg.gnss.systems)}")
-    for w in [*obs.warnings, *nav.warnings]:
-        lines.append(f"  warning: {w}")
-    for reason, n in gobs.skipped.items():
-        lines.append(f"  skipped: {reason}: {n}")
     spp_opt = SppOptions(observables=oo, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
-    spp = solve_spp(gobs, nav, spp_opt, obs.header.approx_position_m)
-    lines.append(f"  SPP: {int(spp.valid.sum())} of {spp.status.size} epochs solved")
+    spp_run = run_spp_files(cfg.gnss.obs, list(cfg.gnss.nav), spp_opt)
+    spp, gobs, nav = spp_run.result, spp_run.observables, spp_run.nav
+    lines.append(spp_run.summary())
     inputs: list[Path] = [cfg.gnss.obs, *cfg.gnss.nav]
     fsol = None  # the filter's TcSolution (innovations) in lc/tc mode
     if cfg.filter.mode == "spp":

@@ -317,7 +317,8 @@ def test_chunked_spp_and_start_state_equal_the_whole_file_ones() -> None:
     """SPP solved in chunks of epochs (bounded memory) gives the per-epoch solutions of one
     call over the file, and the start state found chunk by chunk is the one from the full
     SPP result."""
-    from tightnav.fusion.engine import epoch_range, initial_state_from_spp, solve_spp_chunked
+    from tightnav.fusion.engine import initial_state_from_spp
+    from tightnav.gnss.spp import solve_spp_chunked
 
     gobs, _, _ = _gnss()
     opt = SppOptions(observables=OO)
@@ -329,7 +330,7 @@ def test_chunked_spp_and_start_state_equal_the_whole_file_ones() -> None:
     np.testing.assert_allclose(chunked.v_ea_e, full.v_ea_e, atol=1e-9)
     np.testing.assert_allclose(chunked.isb_m["E"], full.isb_m["E"], atol=1e-6)
     assert len(chunked.excluded) == gobs.n_epochs
-    part = epoch_range(gobs, 10, 20)
+    part = gobs.epochs(10, 20)
     assert part.n_epochs == 10 and part.epoch_start[0] == 0
     np.testing.assert_array_equal(part.sat, gobs.sat[gobs.epoch_start[10] : gobs.epoch_start[20]])
     # start state: moving alignment needs the neighbouring epochs (GNSS acceleration)

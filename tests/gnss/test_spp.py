@@ -15,7 +15,7 @@ from tightnav.frames import ecef_to_enu, ecef_to_geodetic, geodetic_to_ecef
 from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.gnss.rinex.obs import read_obs
-from tightnav.gnss.spp import SppOptions, run_spp_files, solve_spp
+from tightnav.gnss.spp import SppOptions, run_spp_files, solve_spp, solve_spp_chunked
 from tightnav.io.solution import read_truth
 
 SAMPLE = (
@@ -173,6 +173,24 @@ def test_missing_ephemeris_is_counted(rose, tmp_path: Path) -> None:
     assert not np.isin(gobs.sat, ["G05", "G07"]).any()
     res = solve_spp(gobs, nav, SppOptions(observables=opt))
     assert res.valid.mean() > 0.99
+
+
+def test_chunked_spp_counts_skips_once(rose, tmp_path: Path) -> None:
+    """:func:`solve_spp_chunked` = one call over the file, and what was skipped is counted
+    once (every chunk carries the file's counts), also through :func:`run_spp_files`."""
+    obs, nav, _ = rose
+    opt = ObservableOptions(systems=("G", "E"), iono="off", tropo="off", exclude_sats=("G05",))
+    gobs = build_observables(obs, nav, opt)
+    assert gobs.skipped
+    so = SppOptions(observables=opt)
+    full = solve_spp(gobs, nav, so)
+    part = solve_spp_chunked(gobs, nav, so, chunk_epochs=37)
+    np.testing.assert_array_equal(part.status, full.status)
+    np.testing.assert_allclose(part.r_ea_e, full.r_ea_e, atol=1e-6)
+    assert part.skipped == full.skipped == gobs.skipped
+    run = run_spp_files(SAMPLE / "rover.obs", [SAMPLE / "RINEX_GN_Spirent.23N"], so)
+    assert run.observables is not None and run.nav is not None
+    assert run.result.skipped == run.observables.skipped
 
 
 def test_excluded_satellites_option(rose) -> None:

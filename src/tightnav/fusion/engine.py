@@ -53,9 +53,12 @@ Speed: the prediction of an epoch (interval increments, strapdown, covariance st
 per-epoch GNSS corrections (:func:`tightnav.gnss.observables.correct_epoch`) and the TC
 measurement model (:func:`tightnav.fusion.tc.tc_measurements`) are NumPy and take most of the
 ~0.6 ms per epoch (``benchmarks/bench_filter.py``: 2.0–2.2 s for a simulated hour at 100 Hz
-with 14 satellites at 1 Hz). Memory: the input records are held in memory (the IMU, 22 MiB per
-hour at 100 Hz); the run adds O(epochs) outputs (SPP for the start and for LC is solved
-:data:`SPP_CHUNK_EPOCHS` epochs at a time); no per-sample covariance is ever kept.
+with 14 satellites at 1 Hz). Memory: the IMU is read through an
+:class:`~tightnav.imu.buffer.ImuBuffer` — a whole record, or a stream of chunks of which about
+two are held at a time; the GNSS observables are held whole (O(epochs)); output rows are kept
+finished in blocks (~0.4 kB per row); SPP for the start and for LC is solved
+:data:`~tightnav.gnss.spp.SPP_CHUNK_EPOCHS` epochs at a time; no per-sample covariance is
+ever kept.
 """
 
 from __future__ import annotations
@@ -80,7 +83,14 @@ from ..gnss.observables import (
     select,
 )
 from ..gnss.rinex.nav import NavData
-from ..gnss.spp import SHARED_CLOCK, SppOptions, SppResult, solve_spp
+from ..gnss.spp import (
+    SHARED_CLOCK,
+    SPP_CHUNK_EPOCHS,
+    SppOptions,
+    SppResult,
+    solve_spp,
+    solve_spp_chunked,
+)
 from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static
@@ -112,7 +122,6 @@ from .tc import KIND_PSEUDORANGE, KIND_RANGE_RATE, MeasurementSet, tc_measuremen
 
 __all__ = [
     "ALIGNMENTS",
-    "SPP_CHUNK_EPOCHS",
     "STATUS_IMU_END",
     "STATUS_INS",
     "STATUS_PREDICTED",
@@ -121,12 +130,10 @@ __all__ = [
     "InitialState",
     "TcFilter",
     "TcSolution",
-    "epoch_range",
     "initial_state_from_spp",
     "lc_spp_options",
     "run_lc",
     "run_tc",
-    "solve_spp_chunked",
 ]
 
 STATUS_TC = "tc"  #: updated with GNSS measurements (tightly coupled)
@@ -246,10 +253,6 @@ ALIGNMENTS = ("auto", "moving", "static")
 MOVING_ALIGNMENT_SPEED_MPS = 2.0
 
 
-#: Epochs per SPP call when the engine solves SPP itself (bounds the batch memory of
-#: :func:`tightnav.gnss.spp.solve_spp`, ~50 kB per epoch: 180 MiB for one hour in one call).
-SPP_CHUNK_EPOCHS = 120
-
 #: IMU seconds first searched for a start epoch when the IMU is a stream (doubled as needed).
 INIT_HEAD_S = 60.0
 
@@ -281,8 +284,8 @@ def initial_state_from_spp(
     - ``"auto"``: moving when the first epoch is moving, else static.
 
     The IMU velocity is the antenna's minus the lever-arm rotation term ``C (ω × l)``.
-    Without ``spp`` SPP is solved here, on :data:`SPP_CHUNK_EPOCHS` epochs at a time from the
-    start of the IMU data until a suitable epoch is found.
+    Without ``spp`` SPP is solved here, on :data:`~tightnav.gnss.spp.SPP_CHUNK_EPOCHS` epochs
+    at a time from the start of the IMU data until a suitable epoch is found.
 
     With an :class:`~tightnav.imu.buffer.ImuBuffer` the search runs on the buffer's first
     :data:`INIT_HEAD_S` seconds, doubled until a start is found or the data end (the samples
@@ -316,7 +319,7 @@ def initial_state_from_spp(
         while k < E and gobs.t_rx_gps_s[k] < imu.t_gps_s[-1] + 1.0:
             # one epoch either side of the searched ones (the GNSS acceleration needs them)
             a, b = max(k - 1, 0), min(k + SPP_CHUNK_EPOCHS + 1, E)
-            res = solve_spp(epoch_range(gobs, a, b), nav, spp_opt)
+            res = solve_spp(gobs.epochs(a, b), nav, spp_opt)
             j = _start_epoch(res, imu, rpy_rad, alignment, k - a, min(k + SPP_CHUNK_EPOCHS, E) - a)
             if j is not None:
                 return _initial_state_at(res, j, *args)
@@ -404,44 +407,6 @@ def _initial_state_at(
         isb_m=isb,
         t_rx_gps_s=float(res.t_rx_gps_s[k]),
     )
-
-
-def epoch_range(gobs: GnssObservables, k0: int, k1: int) -> GnssObservables:
-    """The observables of epochs ``k0 <= k < k1`` (:meth:`GnssObservables.epochs`)."""
-    return gobs.epochs(k0, k1)
-
-
-def solve_spp_chunked(
-    gobs: GnssObservables,
-    nav: NavData,
-    options: SppOptions,
-    chunk_epochs: int = SPP_CHUNK_EPOCHS,
-) -> SppResult:
-    """:func:`tightnav.gnss.spp.solve_spp` on ``chunk_epochs`` epochs at a time (the same
-    per-epoch solutions, with the memory of one chunk), concatenated."""
-    E = gobs.n_epochs
-    if E <= chunk_epochs:
-        return solve_spp(gobs, nav, options)
-    parts = [
-        solve_spp(epoch_range(gobs, k, min(k + chunk_epochs, E)), nav, options)
-        for k in range(0, E, chunk_epochs)
-    ]
-    kw: dict[str, object] = {}
-    for name in SppResult.__dataclass_fields__:
-        vals = [getattr(p, name) for p in parts]
-        if name == "isb_m":
-            kw[name] = {s: np.concatenate([v[s] for v in vals]) for s in vals[0]}
-        elif name == "excluded":
-            kw[name] = [e for v in vals for e in v]
-        elif name == "skipped":
-            tot: dict[str, int] = {}
-            for v in vals:
-                for r, c in v.items():
-                    tot[r] = tot.get(r, 0) + c
-            kw[name] = tot
-        else:
-            kw[name] = np.concatenate(vals)
-    return SppResult(**kw)  # type: ignore[arg-type]
 
 
 def _gnss_acceleration(res: SppResult, k: int, C_e_n_k: np.ndarray) -> np.ndarray | None:

@@ -576,6 +576,41 @@ def _solve_velocity(
     return v, drift, sd
 
 
+#: Epochs per :func:`solve_spp` call in :func:`solve_spp_chunked`.
+SPP_CHUNK_EPOCHS = 120
+
+
+def solve_spp_chunked(
+    gobs: GnssObservables,
+    nav: NavData,
+    options: SppOptions,
+    chunk_epochs: int = SPP_CHUNK_EPOCHS,
+    r_approx_e: np.ndarray | None = None,
+) -> SppResult:
+    """:func:`solve_spp` on ``chunk_epochs`` epochs at a time: the same per-epoch solutions,
+    with the batch memory of one chunk (~50 kB per epoch: 180 MiB for one hour of 1 Hz in one
+    call), concatenated."""
+    E = gobs.n_epochs
+    if E <= chunk_epochs:
+        return solve_spp(gobs, nav, options, r_approx_e)
+    parts = [
+        solve_spp(gobs.epochs(k, min(k + chunk_epochs, E)), nav, options, r_approx_e)
+        for k in range(0, E, chunk_epochs)
+    ]
+    kw: dict[str, object] = {}
+    for name in SppResult.__dataclass_fields__:
+        vals = [getattr(p, name) for p in parts]
+        if name == "isb_m":
+            kw[name] = {s: np.concatenate([v[s] for v in vals]) for s in vals[0]}
+        elif name == "excluded":
+            kw[name] = [e for v in vals for e in v]
+        elif name == "skipped":  # every chunk carries the file's counts: once
+            kw[name] = dict(gobs.skipped)
+        else:
+            kw[name] = np.concatenate(vals)
+    return SppResult(**kw)  # type: ignore[arg-type]
+
+
 @dataclass
 class SppRun:
     """SPP of a pair of files: the result and what was read or skipped on the way."""
@@ -585,6 +620,8 @@ class SppRun:
     nav_paths: list[str]
     n_epochs_read: int
     warnings: list[str]
+    observables: GnssObservables | None = None  #: what was solved (for a filter run after)
+    nav: NavData | None = None
 
     def summary(self) -> str:
         """A few lines for the terminal: epochs, solutions by status, what was skipped."""
@@ -618,7 +655,7 @@ def run_spp_files(
     obs = read_obs(obs_path)
     nav = read_nav(list(nav_paths))
     gobs = build_observables(obs, nav, opt.observables)
-    res = solve_spp(gobs, nav, opt, r_approx_e=obs.header.approx_position_m)
+    res = solve_spp_chunked(gobs, nav, opt, r_approx_e=obs.header.approx_position_m)
     warnings = [*obs.warnings, *nav.warnings]
     return SppRun(
         result=res,
@@ -626,4 +663,6 @@ def run_spp_files(
         nav_paths=[str(p) for p in nav_paths],
         n_epochs_read=obs.n_epochs,
         warnings=warnings,
+        observables=gobs,
+        nav=nav,
     )
