@@ -127,9 +127,6 @@ def run_demo(out_dir: str | Path) -> str:
     for label, mode, method in runs:
         c = replace(cfg, method=method)
         if mode == "lc":
-            if not hasattr(engine, "run_lc"):
-                lines.append("  (lc: loosely coupled mode not available in this build)")
-                continue
             fs = engine.run_lc(gobs, nav, imu, c, init=init, options=oo, spp=spp)
         else:
             fs = engine.run_tc(gobs, nav, imu, c, init=init, options=oo)
