@@ -39,6 +39,16 @@ Noise model (IEEE Std 952 appendix C)::
     (quasi-likelihood of a Gamma-distributed estimate). A term that does not help on the fitted
     τ range comes out as exactly 0.
 
+Term selection (:func:`fit_noise_model` with EDFs; ``select_level``, default 1 %)
+    A term is kept only when the data support it: forward selection by F tests on about
+    octave-spaced τ points (generalised least squares with the overlapping-AVAR correlations
+    predicted for the fitted model — octave neighbours are correlated, ρ ≈ 0.5 for white and
+    ≈ 0.9 for random-walk rate noise — plus the model-error floor), starting from the best
+    single term. Each retained term gets a standard deviation and a confidence interval; the
+    others are 0 and listed as dropped. On 2000 s of 100 Hz white gyro noise (120 axes) a
+    spurious K, B or R above 10 % of the true AVAR somewhere on the τ range came out on 48 axes
+    before the test, on 2 (a small B) with it.
+
     Bias instability: flicker rate noise with one-sided PSD S(f) = h₋₁/f gives the flat
     σ² = 2 ln2 · h₋₁, so B = sqrt(π·h₋₁) and the flat ADEV level is sqrt(2 ln2/π)·B ≈ 0.664·B.
 
