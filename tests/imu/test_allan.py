@@ -263,7 +263,7 @@ def test_term_ci_and_gm_psd():
     y = simulate(11, 1_000_000, rate, arw=arw, bias_inst=bi)
     res = allan_analysis((np.column_stack([y, y, y]), None), rate, bias_corr_time_s=600.0)
     fit = res.axes["gyro_x"].fit
-    assert set(fit.identified) >= {"N", "B"} and fit.k == 0 or fit.k < 1e-6
+    assert set(fit.identified) >= {"N", "B"} and fit.k == 0
     for j, truth in ((1, arw), (2, bi)):
         assert fit.ci_low[j] < truth * 1.02 and truth * 0.98 < fit.ci_high[j]
         assert 0 < fit.sd[j] < 0.05 * truth
