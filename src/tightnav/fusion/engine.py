@@ -287,22 +287,23 @@ def initial_state_from_spp(
     Without ``spp`` SPP is solved here, on :data:`~tightnav.gnss.spp.SPP_CHUNK_EPOCHS` epochs
     at a time from the start of the IMU data until a suitable epoch is found.
 
-    With an :class:`~tightnav.imu.buffer.ImuBuffer` the search runs on the buffer's first
-    :data:`INIT_HEAD_S` seconds, doubled until a start is found or the data end (the samples
-    read stay in the buffer for the filter).
+    With an :class:`~tightnav.imu.buffer.ImuBuffer` the search runs on the first
+    :data:`INIT_HEAD_S` seconds of the samples it holds, doubled until a start is found or the
+    data end (the samples read stay in the buffer for the filter).
     """
     if alignment not in ALIGNMENTS:
         raise ValueError(f"alignment must be one of {', '.join(ALIGNMENTS)}, got {alignment!r}")
     if isinstance(imu, ImuBuffer):
+        t_first = float(imu.t[0] - imu.dt[0])  # of the samples held
         span = INIT_HEAD_S
         while True:
-            head = imu.head(imu.t_start_gps_s + span)
+            head = imu.head(t_first + span)
             try:
                 return initial_state_from_spp(
                     gobs, nav, head, config, options, rpy_rad, spp, alignment, static_window_s
                 )
             except ValueError:
-                if imu.exhausted and imu.t_end_gps_s <= imu.t_start_gps_s + span:
+                if imu.exhausted and imu.t_end_gps_s <= t_first + span:
                     raise
                 span *= 2.0
     opt = options or ObservableOptions(systems=config.systems)

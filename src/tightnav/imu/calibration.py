@@ -674,6 +674,20 @@ class CalibrationResult:
     method: str = "multi-position (Tedaldi et al. 2014)"
     settings: dict[str, Any] = field(default_factory=dict)
 
+    def correct_rates(
+        self, omega_raw: np.ndarray, f_raw: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Raw (N, 3) gyro and accelerometer outputs → calibrated ``(omega_ib_b rad/s,
+        f_ib_b m/s²)``: ``(I + S)^-1 K^-1 (A − b)`` per triad (gyros copied when the
+        calibration has none) — per sample, so it applies chunk by chunk to a stream."""
+        f = self.accel.correct(f_raw)
+        w = (
+            np.array(omega_raw, dtype=np.float64)
+            if self.gyro is None
+            else self.gyro.correct(omega_raw)
+        )
+        return w, f
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (unit-suffixed keys)."""
 
@@ -912,9 +926,7 @@ def apply_calibration(imu_raw: ImuData, cal: CalibrationResult) -> ImuData:
     """Raw record -> calibrated SI record: ``a = (I + S)^-1 K^-1 (A − b)`` per triad (a triad
     with no calibration is copied unchanged). Increments are converted through rates with each
     sample's interval; the output has the input's representation."""
-    w, f = imu_raw.rates()
-    f2 = cal.accel.correct(f)
-    w2 = w.copy() if cal.gyro is None else cal.gyro.correct(w)
+    w2, f2 = cal.correct_rates(*imu_raw.rates())
     meta = dict(imu_raw.meta)
     meta["calibration"] = cal.method
     out = ImuData(
