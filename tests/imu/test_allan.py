@@ -273,6 +273,30 @@ def test_term_ci_and_gm_psd():
     assert "T = bias_corr_time_s = 600 s" in format_table(res)
 
 
+def test_run_config_block_pastes_into_a_run_config(tmp_path: Path):
+    """The printed ``[imu]`` block is valid run-config TOML whose PSDs are the fit's: white
+    noise N², bias states 2B²/T with the stated T."""
+    from tightnav.config import load_config
+
+    rate, n = 100.0, 400_000
+    rng = np.random.default_rng(8)
+    w = (0.3 * DEG / 60.0) * math.sqrt(rate) * rng.normal(size=(n, 3))
+    f = (0.05 / 60.0) * math.sqrt(rate) * rng.normal(size=(n, 3)) + [0.0, 0.0, -9.81]
+    res = allan_analysis((w, f), rate, bias_corr_time_s=120.0)
+    block = res.run_config_toml()
+    assert block in format_table(res)
+    for name in ("obs.rnx", "nav.rnx", "imu.csv"):
+        (tmp_path / name).write_text("x\n")
+    toml = f'[gnss]\nobs = "obs.rnx"\nnav = ["nav.rnx"]\n{block}file = "imu.csv"\n'
+    (tmp_path / "run.toml").write_text(toml)
+    imu = load_config(tmp_path / "run.toml").imu
+    cfg = res.filter_config()
+    assert imu.gyro_noise_psd_rad2ps == pytest.approx(cfg["gyro_noise_psd_rad2ps"], rel=1e-5)
+    assert imu.accel_noise_psd_m2ps3 == pytest.approx(cfg["accel_noise_psd_m2ps3"], rel=1e-5)
+    assert imu.gyro_bias_psd_rad2ps3 == pytest.approx(cfg["gyro_bias_gm_psd_rad2ps3"], rel=1e-5)
+    assert imu.accel_bias_psd_m2ps5 == pytest.approx(cfg["accel_bias_gm_psd_m2ps5"], rel=1e-5)
+
+
 def test_units_and_filter_config(tmp_path: Path):
     # a record whose gyro has N = 0.5 °/√h exactly and whose accel has N = 0.1 m/s/√h
     rate, n = 100.0, 400_000

@@ -962,6 +962,25 @@ class AllanResult:
             cfg["bias_corr_time_s"] = self.bias_corr_time_s
         return cfg
 
+    def run_config_toml(self) -> str:
+        """The ``[imu]`` noise keys of a run configuration (:mod:`tightnav.config`), ready to
+        paste: white noise (ARW, VRW) and bias instability with the assumed correlation time,
+        from :meth:`filter_config`. The rate random walk K has no key of that form (the bias
+        states are driven by ``2 B²/T``); it is given as a comment when identified."""
+        cfg = self.filter_config()
+        keys = (
+            "gyro_arw_deg_sqrt_h",
+            "gyro_bias_instability_deg_h",
+            "accel_vrw_mps_sqrt_h",
+            "accel_bias_instability_mg",
+            "bias_corr_time_s",
+        )
+        lines = ["[imu]"] + [f"{k} = {cfg[k]:.6g}" for k in keys if k in cfg]
+        for k in ("gyro_rrw_deg_h_sqrt_h", "accel_rrw_mps2_sqrt_h"):
+            if cfg.get(k, 0.0) > 0.0:
+                lines.append(f"# {k} = {cfg[k]:.6g} (rate random walk: no run-config key)")
+        return "\n".join(lines) + "\n"
+
     def to_dict(self, curves: bool = True) -> dict[str, Any]:
         """JSON-ready dict (per-axis unit-suffixed values, ``filter_config``, optional curves)."""
         out: dict[str, Any] = {
@@ -1138,10 +1157,10 @@ def format_table(result: AllanResult) -> str:
         f"bias instability -> Gauss-Markov PSD 2*B^2/T assumes T = bias_corr_time_s = "
         f"{result.bias_corr_time_s:g} s (not measured); *_bias_psd_* = K^2 (rate random walk)"
     )
-    cfg = result.filter_config()
-    if cfg:
-        lines.append("filter_config:")
-        lines += [f"  {k} = {v:.6g}" for k, v in cfg.items()]
+    if result.filter_config():
+        lines.append("")
+        lines.append("for a run configuration (tightnav run), paste:")
+        lines.append(result.run_config_toml().rstrip())
     return "\n".join(lines).rstrip() + "\n"
 
 
