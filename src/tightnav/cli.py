@@ -252,10 +252,7 @@ def cmd_allan(args: argparse.Namespace) -> int:
             import matplotlib  # noqa: F401
         except ImportError:
             raise ConfigError("--plot needs matplotlib: pip install 'tightnav[plot]'") from None
-    print(run_allan(args.imu, args.rate, json_path=args.json, plot_path=args.plot))
-    for p in (args.json, args.plot):
-        if p:
-            print(f"wrote {p}")
+    print(run_allan(args.imu, args.rate, json_path=args.json, plot_path=args.plot), end="")
     return 0
 
 
