@@ -3,8 +3,9 @@
 Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_filter.py [--minutes M] [--lc]
 [--smoother] [--profile]``. Prints figures only (no assertions).
 
-The job: 1 h of 100 Hz IMU (industrial MEMS, :func:`tightnav.sim.imu.simulate_imu`, the errors
-the 17 states model) on a drive near Stuttgart (turns, bank, speed changes; 15–20 m/s), 1 Hz
+The job (:func:`tightnav.sim.scenario.mems_drive` on 12 × ``DRIVE_BLOCK``, with the filter
+settings of the scenario): 1 h of 100 Hz IMU (industrial MEMS, the errors the 17 states model)
+on a drive near Stuttgart (turns, bank, speed changes; 15–20 m/s), 1 Hz
 GPS + Galileo pseudoranges (3 m) and Dopplers (0.1 m/s) simulated on the broadcast ephemerides
 of the shipped Spirent sample (``src/tightnav/data/sample/spirent_rose``: one GPS and one
 Galileo record per satellite at 2023-01-08 10:00 GPS, usable for ±2 h (GPS) / ±4 h (Galileo),
@@ -49,10 +50,8 @@ import argparse
 import gc
 import resource
 import sys
-import tempfile
 import time
 import tracemalloc
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -64,62 +63,20 @@ from tightnav.frames import C_e_enu, ecef_to_geodetic  # noqa: E402
 from tightnav.fusion.engine import lc_spp_options, run_lc, run_tc  # noqa: E402
 from tightnav.fusion.states import FilterConfig  # noqa: E402
 from tightnav.gnss.ephemeris import MAX_DTOE_S  # noqa: E402
-from tightnav.gnss.observables import ObservableOptions, build_observables  # noqa: E402
 from tightnav.gnss.rinex.nav import read_nav  # noqa: E402
-from tightnav.gnss.rinex.obs import read_obs  # noqa: E402
 from tightnav.gnss.spp import solve_spp  # noqa: E402
-from tightnav.imu.errors import filter_psds, preset  # noqa: E402
-from tightnav.sim.gnss import GnssSimConfig, simulate_gnss, write_rinex  # noqa: E402
-from tightnav.sim.imu import simulate_imu  # noqa: E402
-from tightnav.sim.trajectory import (  # noqa: E402
-    Accelerate,
-    Start,
-    Straight,
-    Turn,
-    build_trajectory,
+from tightnav.sim.scenario import (  # noqa: E402
+    DRIVE_BLOCK,
+    DRIVE_T0_GPS_S,
+    SAMPLE_NAV_PATHS,
+    mems_drive,
 )
-from tightnav.time import calendar_to_gps_seconds  # noqa: E402
 
-SAMPLE = REPO / "src" / "tightnav" / "data" / "sample" / "spirent_rose"
 STATIC_4H = REPO.parent / "shared" / "data" / "spirent-static-4h"
-T0 = float(calendar_to_gps_seconds(2023, 1, 8, 10, 0, 0.0))
-LEVER = np.array([0.5, 0.2, -1.0])
+T0 = DRIVE_T0_GPS_S
 SYSTEMS = ("G", "E")
-OO = ObservableOptions(systems=SYSTEMS)
 KF_GINS_S = 7.1  #: the issue's reference: KF-GINS on one hour (s)
 KF_GINS_MIB = 4.6
-
-
-def _model():
-    return replace(
-        preset("industrial-mems"),
-        gyro_scale_ppm=0.0,
-        accel_scale_ppm=0.0,
-        gyro_misalignment_rad=0.0,
-        accel_misalignment_rad=0.0,
-    )
-
-
-def _config() -> FilterConfig:
-    psd = filter_psds(_model())
-    return FilterConfig(
-        gyro_noise_psd_rad2ps=float(psd["gyro_noise_psd_rad2ps"][0]),
-        accel_noise_psd_m2ps3=float(psd["accel_noise_psd_m2ps3"][0]),
-        gyro_bias_psd_rad2ps3=float(psd["gyro_bias_psd_rad2ps3"][0]),
-        accel_bias_psd_m2ps5=float(psd["accel_bias_psd_m2ps5"][0]),
-        init_gyro_bias_sd_radps=np.radians(100.0 / 3600.0),
-        init_accel_bias_sd_mps2=5e-3 * 9.80665,
-        init_att_sd_rad=(np.radians(1.0), np.radians(1.0), np.radians(2.0)),
-        init_pos_sd_m=5.0,
-        init_vel_sd_mps=0.2,
-        clock_phase_psd_m2ps=0.1,
-        clock_freq_psd_m2ps3=0.1,
-        pseudorange_sd_m=3.0,
-        range_rate_sd_mps=0.1,
-        elevation_weighting="equal",
-        lever_arm_m=tuple(LEVER),
-        systems=SYSTEMS,
-    )
 
 
 def _nav_covering(t_a: float, t_b: float):
@@ -127,7 +84,7 @@ def _nav_covering(t_a: float, t_b: float):
     within ``MAX_DTOE_S`` of both ends of [t_a, t_b], else the 4-hour Spirent nav; (None, None)
     when neither does."""
     candidates = [
-        ("shipped sample", [SAMPLE / "RINEX_GN_Spirent.23N", SAMPLE / "RINEX_EN_Spirent.23L"]),
+        ("shipped sample", list(SAMPLE_NAV_PATHS)),
         (
             "spirent-static-4h",
             [STATIC_4H / "Spirent_RINEX_GN.23N", STATIC_4H / "Spirent_RINEX_EN.23L"],
@@ -156,48 +113,16 @@ def _nav_covering(t_a: float, t_b: float):
     return None, None
 
 
-def _trajectory(minutes: float):
-    block = [
-        Straight(60),
-        Turn(20, 90, bank_deg=5),
-        Straight(40),
-        Accelerate(10, 5),
-        Turn(30, -180, bank_deg=-5),
-        Straight(60),
-        Turn(20, 90),
-        Straight(40),
-        Accelerate(10, -5),
-        Straight(10),
-    ]  # 300 s
-    n = max(1, round(minutes * 60.0 / 300.0))
-    start = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=T0)
-    return build_trajectory(block * n, start, rate_hz=100.0)
-
-
 def _simulate(minutes: float):
-    traj = _trajectory(minutes)
-    nav, name = _nav_covering(T0, T0 + traj.duration_s)
+    """The drive (the 300 s block of :data:`DRIVE_BLOCK` repeated), its IMU (the errors the 17
+    states model) and GNSS, on the first nav that covers the span."""
+    n = max(1, round(minutes * 60.0 / 300.0))
+    span_s = n * sum(seg.duration_s for seg in DRIVE_BLOCK)
+    nav, name = _nav_covering(T0, T0 + span_s)
     if nav is None:
         print("no navigation data covers the simulated span: benchmark skipped")
         raise SystemExit(0)
-    imu = simulate_imu(traj, _model(), seed=3, rate_hz=100.0)
-    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
-    r, v, _, C, w = traj.evaluate(tg)
-    r_a = r + np.einsum("nij,j->ni", C, LEVER)
-    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
-    cfg = GnssSimConfig(
-        systems=SYSTEMS,
-        pseudorange_sd_m=3.0,
-        doppler_sd_mps=0.1,
-        noise_elevation_model="none",
-        carrier_phase=False,
-        seed=4,
-    )
-    sim = simulate_gnss(nav, tg, r_a, v_a, cfg)
-    with tempfile.TemporaryDirectory() as d:
-        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
-    gobs = build_observables(obs, nav, OO)
-    return traj, imu, nav, gobs, name
+    return mems_drive(DRIVE_BLOCK * n, modelled_errors_only=True, nav=nav), name
 
 
 def _horizontal_rms(traj, sol) -> float:
@@ -249,23 +174,24 @@ def main() -> None:
     args = ap.parse_args()
 
     t = time.perf_counter()
-    traj, imu, nav, gobs, nav_name = _simulate(args.minutes)
+    sc, nav_name = _simulate(args.minutes)
+    traj, imu, nav, gobs, oo = sc.trajectory, sc.imu, sc.nav, sc.gobs, sc.options
     span = float(imu.t_gps_s[-1] - imu.t_gps_s[0])
     print(
         f"simulated {span / 60:.1f} min: {imu.n} IMU samples at 100 Hz, {gobs.n_epochs} GNSS "
         f"epochs, {gobs.sat.size / gobs.n_epochs:.1f} satellites per epoch (nav: {nav_name}); "
         f"{time.perf_counter() - t:.1f} s"
     )
-    cfg = _config()
+    cfg = FilterConfig(**sc.filter_settings())
 
     # warm-up on one minute (Numba compilation / cache load)
     t = time.perf_counter()
     short = imu.slice(imu.t_gps_s <= T0 + 60.0)
-    run_tc(gobs, nav, short, cfg, options=OO)
+    run_tc(gobs, nav, short, cfg, options=oo)
     print(f"warm-up (1 min run, compilation / cache load): {time.perf_counter() - t:.2f} s")
 
     def tc():
-        return run_tc(gobs, nav, imu, cfg, options=OO)
+        return run_tc(gobs, nav, imu, cfg, options=oo)
 
     secs, sol = _timed(tc, args.repeat)
     per_hour = secs * 3600.0 / span
@@ -284,7 +210,7 @@ def main() -> None:
     if args.smoother:
 
         def tcs():
-            return run_tc(gobs, nav, imu, cfg, options=OO, smoother=True)
+            return run_tc(gobs, nav, imu, cfg, options=oo, smoother=True)
 
         secs_s, sol_s = _timed(tcs, 1)
         _report("run_tc smoother", secs_s, imu.n, span, secs_s * 3600.0 / span)
@@ -294,12 +220,12 @@ def main() -> None:
 
     if args.lc:
         t = time.perf_counter()
-        spp_opt = lc_spp_options(cfg, OO)
+        spp_opt = lc_spp_options(cfg, oo)
         spp = solve_spp(gobs, nav, spp_opt)
         print(f"SPP of all epochs (input of LC): {time.perf_counter() - t:.2f} s")
 
         def lc():
-            return run_lc(gobs, nav, imu, cfg, options=OO, spp=spp, spp_options=spp_opt)
+            return run_lc(gobs, nav, imu, cfg, options=oo, spp=spp, spp_options=spp_opt)
 
         secs_l, sol_l = _timed(lc, args.repeat)
         _report("run_lc", secs_l, imu.n, span, secs_l * 3600.0 / span)

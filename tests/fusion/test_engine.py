@@ -36,124 +36,70 @@ from tightnav.fusion.engine import (
     run_tc,
 )
 from tightnav.fusion.states import ATT, FilterConfig
-from tightnav.gnss.observables import ObservableOptions, build_observables
+from tightnav.gnss.observables import ObservableOptions
 from tightnav.gnss.rinex.nav import read_nav
-from tightnav.gnss.rinex.obs import read_obs
-from tightnav.gnss.spp import SppOptions, solve_spp
 from tightnav.imu.buffer import ImuBuffer
-from tightnav.imu.errors import filter_psds, preset
 from tightnav.rotation import euler321_to_dcm, log_so3
-from tightnav.sim.gnss import GnssSimConfig, Outage, simulate_gnss, write_rinex
-from tightnav.sim.imu import simulate_imu
-from tightnav.sim.trajectory import Accelerate, Start, Static, Straight, Turn, build_trajectory
-from tightnav.time import calendar_to_gps_seconds
-
-SAMPLE = (
-    Path(__file__).resolve().parents[2] / "src" / "tightnav" / "data" / "sample" / "spirent_rose"
+from tightnav.sim.gnss import Outage
+from tightnav.sim.scenario import (
+    DRIVE_BLOCK,
+    DRIVE_LEVER_ARM_M,
+    DRIVE_T0_GPS_S,
+    SAMPLE_NAV_PATHS,
+    DriveScenario,
+    mems_drive,
 )
-T0 = float(calendar_to_gps_seconds(2023, 1, 8, 10, 0, 0.0))
-LEVER = np.array([0.5, 0.2, -1.0])
+from tightnav.sim.trajectory import Accelerate, Start, Static, Straight, Turn
+
+T0 = DRIVE_T0_GPS_S
+LEVER = np.array(DRIVE_LEVER_ARM_M)
 SYSTEMS = ("G", "E")
 OO = ObservableOptions(systems=SYSTEMS)
 CHI2_3_999 = 16.266
+CLOCK_JUMPS = ((T0 + 100.0, 1e-3), (T0 + 200.5, -1e-3))
+OUTAGES = (Outage(T0 + 150.0, T0 + 209.0, 2), Outage(T0 + 240.0, T0 + 249.0, 0))
 
 
 @cache
 def _nav():
-    return read_nav([SAMPLE / "RINEX_GN_Spirent.23N", SAMPLE / "RINEX_EN_Spirent.23L"])
+    return read_nav(SAMPLE_NAV_PATHS)
 
 
 @cache
+def _drive(full: bool = False) -> DriveScenario:
+    """The 5-minute drive; ``full``: with the preset's scale factors and misalignments."""
+    return mems_drive(modelled_errors_only=not full, nav=_nav())
+
+
 def _trajectory():
-    segs = [
-        Straight(40),
-        Turn(20, 90, bank_deg=5),
-        Straight(40),
-        Accelerate(10, 5),
-        Turn(30, -180, bank_deg=-5),
-        Straight(60),
-        Turn(20, 90),
-        Straight(40),
-        Accelerate(10, -5),
-        Straight(30),
-    ]
-    start = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=T0)
-    return build_trajectory(segs, start, rate_hz=100.0)
+    return _drive().trajectory
 
 
-def _model(full: bool):
-    m = preset("industrial-mems")
-    if full:
-        return m
-    return replace(
-        m,
-        gyro_scale_ppm=0.0,
-        accel_scale_ppm=0.0,
-        gyro_misalignment_rad=0.0,
-        accel_misalignment_rad=0.0,
-    )
-
-
-@cache
 def _imu(full: bool):
-    return simulate_imu(_trajectory(), _model(full), seed=3, rate_hz=100.0)
+    return _drive(full).imu
 
 
 @cache
-def _gnss(outliers: float = 0.0, jumps: bool = False, outage: bool = False, isb: float = 0.0):
-    """Simulated RINEX read back: (gobs, spp, sim)."""
-    import tempfile
-
-    traj = _trajectory()
-    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
-    r, v, _, C, w = traj.evaluate(tg)
-    r_a = r + np.einsum("nij,j->ni", C, LEVER)
-    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
-    cfg = GnssSimConfig(
-        systems=SYSTEMS,
-        pseudorange_sd_m=3.0,
-        doppler_sd_mps=0.1,
-        noise_elevation_model="none",
-        carrier_phase=False,
+def _scenario(
+    outliers: float = 0.0, jumps: bool = False, outage: bool = False, isb: float = 0.0
+) -> DriveScenario:
+    """The drive with the GNSS simulated again with outliers, clock jumps, outages, an ISB."""
+    return _drive().with_gnss(
         outlier_fraction=outliers,
-        clock_jumps=((T0 + 100.0, 1e-3), (T0 + 200.5, -1e-3)) if jumps else (),
-        outages=(Outage(T0 + 150.0, T0 + 209.0, 2), Outage(T0 + 240.0, T0 + 249.0, 0))
-        if outage
-        else (),
+        clock_jumps=CLOCK_JUMPS if jumps else (),
+        outages=OUTAGES if outage else (),
         isb_m={"E": isb} if isb else {},
-        seed=4,
     )
-    sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
-    with tempfile.TemporaryDirectory() as d:
-        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
-    gobs = build_observables(obs, _nav(), OO)
-    spp = solve_spp(gobs, _nav(), SppOptions(observables=OO, weighting="equal"))
-    return gobs, spp, sim
+
+
+def _gnss(**kw):
+    """Simulated RINEX read back: (gobs, spp, sim)."""
+    sc = _scenario(**kw)
+    return sc.gobs, sc.spp, sc.sim
 
 
 def _config(method: str = "kf", **kw) -> FilterConfig:
-    psd = filter_psds(_model(False))
-    base = dict(
-        gyro_noise_psd_rad2ps=float(psd["gyro_noise_psd_rad2ps"][0]),
-        accel_noise_psd_m2ps3=float(psd["accel_noise_psd_m2ps3"][0]),
-        gyro_bias_psd_rad2ps3=float(psd["gyro_bias_psd_rad2ps3"][0]),
-        accel_bias_psd_m2ps5=float(psd["accel_bias_psd_m2ps5"][0]),
-        init_gyro_bias_sd_radps=np.radians(100.0 / 3600.0),
-        init_accel_bias_sd_mps2=5e-3 * 9.80665,
-        init_att_sd_rad=(np.radians(1.0), np.radians(1.0), np.radians(2.0)),
-        init_pos_sd_m=5.0,
-        init_vel_sd_mps=0.2,
-        clock_phase_psd_m2ps=0.1,
-        clock_freq_psd_m2ps3=0.1,
-        pseudorange_sd_m=3.0,
-        range_rate_sd_mps=0.1,
-        elevation_weighting="equal",
-        lever_arm_m=tuple(LEVER),
-        systems=SYSTEMS,
-        method=method,
-    )
-    base.update(kw)
-    return FilterConfig(**base)
+    return FilterConfig(**_drive().filter_settings(method, **kw))
 
 
 @cache
@@ -325,27 +271,25 @@ def test_solution_table_and_csv(tmp_path: Path) -> None:
 def test_start_at_rest_waits_for_motion() -> None:
     """alignment="moving" on a drive that starts at rest: the filter starts during the
     acceleration (tilt corrected with the GNSS acceleration) and beats SPP."""
-    import tempfile
-
     segs = [Static(20), Accelerate(10, 15.0), Straight(30), Turn(20, 90, bank_deg=5), Straight(40)]
-    traj = build_trajectory(segs, Start(48.78, 9.18, 320.0, heading_deg=-30.0, t_gps_s=T0))
-    imu = simulate_imu(traj, _model(False), seed=8, rate_hz=100.0)
-    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
-    r, v, _, C, w = traj.evaluate(tg)
-    r_a = r + np.einsum("nij,j->ni", C, LEVER)
-    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
-    cfg = GnssSimConfig(systems=SYSTEMS, pseudorange_sd_m=3.0, doppler_sd_mps=0.1, seed=9)
-    sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
-    with tempfile.TemporaryDirectory() as d:
-        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
-    gobs = build_observables(obs, _nav(), OO)
+    sc = mems_drive(
+        segs,
+        Start(48.78, 9.18, 320.0, heading_deg=-30.0, t_gps_s=T0),
+        modelled_errors_only=True,
+        noise_elevation_model="sin",
+        carrier_phase=True,
+        imu_seed=8,
+        gnss_seed=9,
+        nav=_nav(),
+    )
+    traj, imu, gobs, sim = sc.trajectory, sc.imu, sc.gobs, sc.sim
     init = initial_state_from_spp(gobs, _nav(), imu, _config(), OO, alignment="moving")
     assert T0 + 21.0 < init.t_gps_s < T0 + 26.0  # first epoch above 2 m/s
     _, _, _, Ct, _ = traj.evaluate(init.t_gps_s)
     assert np.degrees(np.linalg.norm(log_so3(init.C_b_e @ Ct[0].T))) < 2.0
     sol = run_tc(gobs, _nav(), imu, _config(), init=init, options=OO)
     rt = traj.evaluate(sol.t_gps_s)[0]
-    spp = solve_spp(gobs, _nav(), SppOptions(observables=OO, weighting="equal"))
+    spp = sc.spp  # equal weighting
     ok = spp.valid
     assert _rms(_horizontal(sol.r_eb_e - rt)) < 0.5 * _rms(
         _horizontal(spp.r_ea_e[ok] - sim.r_ea_e[ok])
@@ -550,41 +494,9 @@ def test_thirty_minute_drive() -> None:
     3.4 for 3 degrees of freedom, no epoch above χ²₃(0.999)). The IMU errors are those the
     filter models (biases and noise; with the preset's scale factors and misalignments, which
     the 17 states do not model, the attitude NEES rises to ~47)."""
-    import tempfile
-
-    block = [
-        Straight(60),
-        Turn(20, 90, bank_deg=5),
-        Straight(40),
-        Accelerate(10, 5),
-        Turn(30, -180, bank_deg=-5),
-        Straight(60),
-        Turn(20, 90),
-        Straight(40),
-        Accelerate(10, -5),
-        Straight(10),
-    ]
-    start = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=T0)
-    traj = build_trajectory(block * 6, start)
+    sc = mems_drive(DRIVE_BLOCK * 6, modelled_errors_only=True, nav=_nav())
+    traj, imu, gobs, spp, sim = sc.trajectory, sc.imu, sc.gobs, sc.spp, sc.sim
     assert traj.duration_s == 1800.0
-    imu = simulate_imu(traj, _model(False), seed=3, rate_hz=100.0)
-    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
-    r, v, _, C, w = traj.evaluate(tg)
-    r_a = r + np.einsum("nij,j->ni", C, LEVER)
-    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
-    cfg = GnssSimConfig(
-        systems=SYSTEMS,
-        pseudorange_sd_m=3.0,
-        doppler_sd_mps=0.1,
-        noise_elevation_model="none",
-        carrier_phase=False,
-        seed=4,
-    )
-    sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
-    with tempfile.TemporaryDirectory() as d:
-        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
-    gobs = build_observables(obs, _nav(), OO)
-    spp = solve_spp(gobs, _nav(), SppOptions(observables=OO, weighting="equal"))
     sol = run_tc(gobs, _nav(), imu, _config(), options=OO, store_covariance=True)
     assert sol.n > 1790
 

@@ -29,7 +29,6 @@ same runs:
 
 from __future__ import annotations
 
-import tempfile
 from dataclasses import replace
 from functools import cache
 from pathlib import Path
@@ -49,22 +48,19 @@ from tightnav.fusion.engine import (
     run_tc,
 )
 from tightnav.fusion.states import FilterConfig
-from tightnav.gnss.observables import ObservableOptions, build_observables
+from tightnav.gnss.observables import ObservableOptions
 from tightnav.gnss.rinex.nav import read_nav
-from tightnav.gnss.rinex.obs import read_obs
 from tightnav.gnss.spp import SppOptions, solve_spp
-from tightnav.imu.errors import filter_psds, preset
 from tightnav.rotation import euler321_to_dcm, log_so3
-from tightnav.sim.gnss import GnssSimConfig, Outage, simulate_gnss, write_rinex
-from tightnav.sim.imu import simulate_imu
-from tightnav.sim.trajectory import Accelerate, Start, Straight, Turn, build_trajectory
-from tightnav.time import calendar_to_gps_seconds
-
-SAMPLE = (
-    Path(__file__).resolve().parents[2] / "src" / "tightnav" / "data" / "sample" / "spirent_rose"
+from tightnav.sim.gnss import Outage
+from tightnav.sim.scenario import (
+    DRIVE_T0_GPS_S,
+    SAMPLE_NAV_PATHS,
+    DriveScenario,
+    mems_drive,
 )
-T0 = float(calendar_to_gps_seconds(2023, 1, 8, 10, 0, 0.0))
-LEVER = np.array([0.5, 0.2, -1.0])
+
+T0 = DRIVE_T0_GPS_S
 SYSTEMS = ("G", "E")
 OO = ObservableOptions(systems=SYSTEMS)
 CHI2_3_999 = 16.266
@@ -73,91 +69,36 @@ OUTAGE = (T0 + 150.0, T0 + 209.0)  # tags with only the 2 highest satellites
 
 @cache
 def _nav():
-    return read_nav([SAMPLE / "RINEX_GN_Spirent.23N", SAMPLE / "RINEX_EN_Spirent.23L"])
+    return read_nav(SAMPLE_NAV_PATHS)
 
 
 @cache
+def _drive(outage: bool = False) -> DriveScenario:
+    """The 5-minute drive with the errors the 17 states model (biases, noise)."""
+    if outage:
+        return _drive().with_gnss(outages=(Outage(*OUTAGE, 2),))
+    return mems_drive(modelled_errors_only=True, nav=_nav())
+
+
 def _trajectory():
-    segs = [
-        Straight(40),
-        Turn(20, 90, bank_deg=5),
-        Straight(40),
-        Accelerate(10, 5),
-        Turn(30, -180, bank_deg=-5),
-        Straight(60),
-        Turn(20, 90),
-        Straight(40),
-        Accelerate(10, -5),
-        Straight(30),
-    ]
-    start = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=T0)
-    return build_trajectory(segs, start, rate_hz=100.0)
-
-
-def _model():
-    """Industrial MEMS with the errors the 17 states model (biases, noise)."""
-    return replace(
-        preset("industrial-mems"),
-        gyro_scale_ppm=0.0,
-        accel_scale_ppm=0.0,
-        gyro_misalignment_rad=0.0,
-        accel_misalignment_rad=0.0,
-    )
+    return _drive().trajectory
 
 
 @cache
 def _imu():
-    return simulate_imu(_trajectory(), _model(), seed=3, rate_hz=100.0)
+    return _drive().imu
 
 
 @cache
 def _gnss(outage: bool = False):
-    """Simulated RINEX read back: (gobs, spp, sim)."""
-    traj = _trajectory()
-    tg = T0 + np.arange(2.0, traj.duration_s - 1.0)
-    r, v, _, C, w = traj.evaluate(tg)
-    r_a = r + np.einsum("nij,j->ni", C, LEVER)
-    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, LEVER))
-    cfg = GnssSimConfig(
-        systems=SYSTEMS,
-        pseudorange_sd_m=3.0,
-        doppler_sd_mps=0.1,
-        noise_elevation_model="none",
-        carrier_phase=False,
-        outages=(Outage(*OUTAGE, 2),) if outage else (),
-        seed=4,
-    )
-    sim = simulate_gnss(_nav(), tg, r_a, v_a, cfg)
-    with tempfile.TemporaryDirectory() as d:
-        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
-    gobs = build_observables(obs, _nav(), OO)
-    spp = solve_spp(gobs, _nav(), lc_spp_options(_config(), OO))
-    return gobs, spp, sim
+    """Simulated RINEX read back: (gobs, spp, sim); SPP with the filter's sigmas."""
+    sc = _drive(outage)
+    spp = solve_spp(sc.gobs, _nav(), lc_spp_options(_config(), OO))
+    return sc.gobs, spp, sc.sim
 
 
 def _config(method: str = "kf", **kw) -> FilterConfig:
-    psd = filter_psds(_model())
-    base = dict(
-        gyro_noise_psd_rad2ps=float(psd["gyro_noise_psd_rad2ps"][0]),
-        accel_noise_psd_m2ps3=float(psd["accel_noise_psd_m2ps3"][0]),
-        gyro_bias_psd_rad2ps3=float(psd["gyro_bias_psd_rad2ps3"][0]),
-        accel_bias_psd_m2ps5=float(psd["accel_bias_psd_m2ps5"][0]),
-        init_gyro_bias_sd_radps=np.radians(100.0 / 3600.0),
-        init_accel_bias_sd_mps2=5e-3 * 9.80665,
-        init_att_sd_rad=(np.radians(1.0), np.radians(1.0), np.radians(2.0)),
-        init_pos_sd_m=5.0,
-        init_vel_sd_mps=0.2,
-        clock_phase_psd_m2ps=0.1,
-        clock_freq_psd_m2ps3=0.1,
-        pseudorange_sd_m=3.0,
-        range_rate_sd_mps=0.1,
-        elevation_weighting="equal",
-        lever_arm_m=tuple(LEVER),
-        systems=SYSTEMS,
-        method=method,
-    )
-    base.update(kw)
-    return FilterConfig(**base)
+    return FilterConfig(**_drive().filter_settings(method, **kw))
 
 
 @cache

@@ -1,0 +1,320 @@
+"""A ready-made simulated drive: trajectory, IMU, GNSS (RINEX read back) and matching settings.
+
+:func:`mems_drive` builds the scenario the filter tests and benchmarks run on, in one call:
+
+- a drive near Stuttgart from :data:`DRIVE_START` (2023-01-08 10:00 GPS, 15 m/s, heading 45°)
+  through motion segments (default :data:`DRIVE_SEGMENTS`: 5 minutes of turns with bank and
+  speed changes between 15 and 20 m/s; :data:`DRIVE_BLOCK` is the 300 s block that longer
+  drives repeat), nodes at ``rate_hz`` (:func:`tightnav.sim.trajectory.build_trajectory`);
+- the IMU of that trajectory at ``rate_hz`` with the errors of an IMU model (default the
+  ``industrial-mems`` preset; with ``modelled_errors_only`` its scale factors and
+  misalignments removed, leaving the biases and noise a 17-state filter models),
+  :func:`tightnav.sim.imu.simulate_imu`;
+- GNSS observations of the antenna (IMU position plus ``C_b_e l``, velocity plus
+  ``C_b_e (omega_eb_b × l)`` for the lever arm ``l``, body FRD) every ``gnss_interval_s`` from
+  2 s after the start to 1 s before the end, on the broadcast ephemerides of the shipped
+  Spirent sample (GPS + Galileo, usable for about ±2 h around 10:00),
+  :func:`tightnav.sim.gnss.simulate_gnss`; written as RINEX 3 to a temporary directory, read
+  back and turned into per-epoch observables, as a real receiver file would be;
+- :attr:`DriveScenario.spp`, the single point solution of those observables (equal weighting),
+  solved on first use;
+- :meth:`DriveScenario.filter_settings`: keyword arguments for
+  ``tightnav.fusion.states.FilterConfig`` that match the simulation (process noise from
+  :func:`tightnav.imu.errors.filter_psds` of the IMU model, measurement sigmas of the GNSS
+  simulation, the lever arm, the systems). They are returned as a dict rather than a
+  ``FilterConfig`` because ``sim`` must not import ``fusion`` (the truth is made independently
+  of the estimator it tests): ``FilterConfig(**scenario.filter_settings("iae"))``.
+
+Everything is seeded (``imu_seed``, ``gnss_seed``): the same arguments give the same records bit
+for bit. :meth:`DriveScenario.with_gnss` re-simulates only the GNSS (outliers, clock jumps,
+outages, …) on the same trajectory and IMU record.
+
+Example::
+
+    from tightnav.fusion.engine import run_tc
+    from tightnav.fusion.states import FilterConfig
+    from tightnav.sim.scenario import mems_drive
+
+    sc = mems_drive(outliers=0.05)
+    sol = run_tc(sc.gobs, sc.nav, sc.imu, FilterConfig(**sc.filter_settings("mls")),
+                 options=sc.options)
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..gnss.observables import GnssObservables, ObservableOptions, build_observables
+from ..gnss.rinex.nav import NavData, read_nav
+from ..gnss.rinex.obs import read_obs
+from ..gnss.spp import SppOptions, SppResult, solve_spp
+from ..imu.data import ImuData
+from ..imu.errors import ImuErrorModel, filter_psds, preset
+from ..time import calendar_to_gps_seconds
+from .gnss import GnssSimConfig, Outage, SimulatedGnss, simulate_gnss, write_rinex
+from .imu import simulate_imu
+from .trajectory import Accelerate, Segment, Start, Straight, Trajectory, Turn, build_trajectory
+
+#: Directory of the shipped Spirent sample (broadcast GPS and Galileo navigation files).
+SAMPLE_DIR = Path(__file__).resolve().parents[1] / "data" / "sample" / "spirent_rose"
+#: The default navigation files: GPS and Galileo broadcast ephemerides of 2023-01-08 10:00 GPS.
+SAMPLE_NAV_PATHS = (SAMPLE_DIR / "RINEX_GN_Spirent.23N", SAMPLE_DIR / "RINEX_EN_Spirent.23L")
+#: Start time of the drive: 2023-01-08 10:00:00 GPS, in GPS seconds.
+DRIVE_T0_GPS_S = float(calendar_to_gps_seconds(2023, 1, 8, 10, 0, 0.0))
+#: Start of the drive: near Stuttgart, 320 m, heading 45°, 15 m/s.
+DRIVE_START = Start(48.78, 9.18, 320.0, heading_deg=45.0, speed_mps=15.0, t_gps_s=DRIVE_T0_GPS_S)
+#: The 5-minute drive (300 s): straights, ±90° and 180° turns (two with ±5° bank), speed
+#: 15 → 20 → 15 m/s.
+DRIVE_SEGMENTS: tuple[Segment, ...] = (
+    Straight(40),
+    Turn(20, 90, bank_deg=5),
+    Straight(40),
+    Accelerate(10, 5),
+    Turn(30, -180, bank_deg=-5),
+    Straight(60),
+    Turn(20, 90),
+    Straight(40),
+    Accelerate(10, -5),
+    Straight(30),
+)
+#: The same manoeuvres as a 300 s block that starts on a longer straight (60 s) and ends on a
+#: short one (10 s), for longer drives (``DRIVE_BLOCK * 12`` is one hour; the heading returns to
+#: the start value after each block).
+DRIVE_BLOCK: tuple[Segment, ...] = (Straight(60), *DRIVE_SEGMENTS[1:-1], Straight(10))
+#: Lever arm from the IMU to the antenna, body FRD (m): 1.2 m, antenna above and ahead.
+DRIVE_LEVER_ARM_M = (0.5, 0.2, -1.0)
+
+#: Initial filter uncertainties of :meth:`DriveScenario.filter_settings`, sized for the
+#: ``industrial-mems`` preset (50 deg/h, 2 mg turn-on biases) and an SPP start.
+INITIAL_SIGMAS: dict[str, Any] = {
+    "init_gyro_bias_sd_radps": float(np.radians(100.0 / 3600.0)),
+    "init_accel_bias_sd_mps2": 5e-3 * 9.80665,
+    "init_att_sd_rad": (float(np.radians(1.0)), float(np.radians(1.0)), float(np.radians(2.0))),
+    "init_pos_sd_m": 5.0,
+    "init_vel_sd_mps": 0.2,
+}
+#: Receiver clock process noise of :meth:`DriveScenario.filter_settings` (m²/s, m²/s³): above
+#: the simulated clock's (0.01, 0.04).
+CLOCK_PSDS: dict[str, float] = {"clock_phase_psd_m2ps": 0.1, "clock_freq_psd_m2ps3": 0.1}
+
+
+def modelled_errors(model: ImuErrorModel) -> ImuErrorModel:
+    """``model`` without scale factors and misalignments: the biases and noise that the
+    17-state filter models (same name)."""
+    return replace(
+        model,
+        gyro_scale_ppm=0.0,
+        accel_scale_ppm=0.0,
+        gyro_misalignment_rad=0.0,
+        accel_misalignment_rad=0.0,
+    )
+
+
+def antenna_truth(
+    trajectory: Trajectory, t_gps_s: np.ndarray, lever_arm_m: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Antenna position (m) and velocity (m/s), ECEF, at ``t_gps_s`` (GPS s) for the lever arm
+    ``lever_arm_m`` (body FRD, m): ``r_ea = r_eb + C_b_e l``, ``v_ea = v_eb + C_b_e (ω_eb_b × l)``.
+    """
+    lever = np.asarray(lever_arm_m, dtype=np.float64)
+    r, v, _, C, w = trajectory.evaluate(np.asarray(t_gps_s, dtype=np.float64))
+    r_a = r + np.einsum("nij,j->ni", C, lever)
+    v_a = v + np.einsum("nij,nj->ni", C, np.cross(w, lever))
+    return r_a, v_a
+
+
+def _observe(
+    nav: NavData,
+    trajectory: Trajectory,
+    lever_arm_m: Sequence[float],
+    config: GnssSimConfig,
+    gnss_interval_s: float,
+    options: ObservableOptions,
+) -> tuple[SimulatedGnss, GnssObservables]:
+    """Simulate the GNSS of the antenna, write RINEX to a temporary directory and read it back."""
+    t0 = float(trajectory.t_gps_s[0])
+    tg = t0 + np.arange(2.0, trajectory.duration_s - 1.0, gnss_interval_s)
+    r_a, v_a = antenna_truth(trajectory, tg, lever_arm_m)
+    sim = simulate_gnss(nav, tg, r_a, v_a, config)
+    with tempfile.TemporaryDirectory() as d:
+        obs = read_obs(write_rinex(Path(d) / "sim.obs", sim))
+    return sim, build_observables(obs, nav, options)
+
+
+@dataclass(frozen=True, eq=False)
+class DriveScenario:
+    """A simulated drive with its truth (see the module docstring); build it with
+    :func:`mems_drive`."""
+
+    trajectory: Trajectory  #: the truth (body = IMU), nodes at the IMU rate
+    imu: ImuData  #: simulated IMU record (increments, FRD)
+    model: ImuErrorModel  #: the error model the IMU was simulated with
+    nav: NavData  #: broadcast ephemerides used by the simulation (and to process it)
+    sim: SimulatedGnss  #: the GNSS simulation with its truth (``sim.config`` its options)
+    gobs: GnssObservables  #: observables of the RINEX file written and read back
+    options: ObservableOptions  #: the observable options ``gobs`` was built with
+    lever_arm_m: tuple[float, float, float]  #: IMU to antenna, body FRD (m)
+    spp_options: SppOptions  #: options of :attr:`spp`
+    gnss_interval_s: float = 1.0  #: GNSS epoch interval (s)
+
+    @property
+    def t_start_gps_s(self) -> float:
+        """Time of the first trajectory node (GPS seconds)."""
+        return float(self.trajectory.t_gps_s[0])
+
+    @cached_property
+    def spp(self) -> SppResult:
+        """Single point solution of :attr:`gobs` with :attr:`spp_options` (solved on first use;
+        compare it with ``sim.r_ea_e``, the antenna truth at the true reception times)."""
+        return solve_spp(self.gobs, self.nav, self.spp_options)
+
+    def filter_settings(self, method: str = "kf", **overrides: Any) -> dict[str, Any]:
+        """Keyword arguments of ``tightnav.fusion.states.FilterConfig`` matching this scenario.
+
+        Process noise from :func:`tightnav.imu.errors.filter_psds` of :attr:`model` (largest
+        axis; scale factors and misalignments have no PSD), the initial sigmas
+        :data:`INITIAL_SIGMAS`, the clock PSDs :data:`CLOCK_PSDS`, the simulated pseudorange
+        and range-rate sigmas (m, m/s) with equal elevation weighting, the lever arm, the
+        simulated systems and the robust ``method`` (``kf``, ``iae``, ``mls``). ``overrides``
+        replace any of these or add other ``FilterConfig`` fields (an unknown name fails in
+        ``FilterConfig``).
+        """
+        psd = filter_psds(self.model)
+        cfg = self.sim.config
+        out: dict[str, Any] = {
+            name: float(np.max(psd[name]))
+            for name in (
+                "gyro_noise_psd_rad2ps",
+                "accel_noise_psd_m2ps3",
+                "gyro_bias_psd_rad2ps3",
+                "accel_bias_psd_m2ps5",
+            )
+        }
+        out.update(INITIAL_SIGMAS)
+        out.update(CLOCK_PSDS)
+        out.update(
+            pseudorange_sd_m=float(cfg.pseudorange_sd_m),
+            range_rate_sd_mps=float(cfg.doppler_sd_mps),
+            elevation_weighting="equal",
+            lever_arm_m=tuple(self.lever_arm_m),
+            systems=tuple(cfg.systems),
+            method=method,
+        )
+        out.update(overrides)
+        return out
+
+    def with_gnss(self, **changes: Any) -> DriveScenario:
+        """The same trajectory, IMU record and navigation data with the GNSS simulated again
+        with ``changes`` to :attr:`sim`'s :class:`~tightnav.sim.gnss.GnssSimConfig` (its field
+        names: ``outlier_fraction``, ``clock_jumps``, ``outages``, ``isb_m``, ``seed``, …).
+        The systems cannot change (the observable and SPP options follow them)."""
+        if "systems" in changes and tuple(changes["systems"]) != tuple(self.sim.config.systems):
+            raise ValueError("with_gnss: the systems cannot change; build a new mems_drive")
+        cfg = replace(self.sim.config, **changes)
+        sim, gobs = _observe(
+            self.nav, self.trajectory, self.lever_arm_m, cfg, self.gnss_interval_s, self.options
+        )
+        return replace(self, sim=sim, gobs=gobs)
+
+
+def mems_drive(
+    segments: Sequence[Segment] = DRIVE_SEGMENTS,
+    start: Start = DRIVE_START,
+    *,
+    imu_model: str | ImuErrorModel = "industrial-mems",
+    modelled_errors_only: bool = False,
+    rate_hz: float = 100.0,
+    lever_arm_m: Sequence[float] = DRIVE_LEVER_ARM_M,
+    systems: Sequence[str] = ("G", "E"),
+    gnss_interval_s: float = 1.0,
+    pseudorange_sd_m: float = 3.0,
+    doppler_sd_mps: float = 0.1,
+    noise_elevation_model: str = "none",
+    carrier_phase: bool = False,
+    outliers: float = 0.0,
+    clock_jumps: Sequence[tuple[float, float]] = (),
+    outages: Sequence[Outage | tuple[float, float, int]] = (),
+    isb_m: Mapping[str, float] | None = None,
+    imu_seed: int = 3,
+    gnss_seed: int = 4,
+    nav: NavData | Sequence[str | Path] | None = None,
+    spp_options: SppOptions | None = None,
+) -> DriveScenario:
+    """Simulate a drive with an IMU and a GNSS receiver (module docstring).
+
+    Args:
+        segments: motion segments (:mod:`tightnav.sim.trajectory`); default the 5-minute
+            :data:`DRIVE_SEGMENTS`.
+        start: initial position, heading, speed and GPS time (default :data:`DRIVE_START`).
+        imu_model: IMU error model or preset name (:data:`tightnav.imu.errors.PRESETS`).
+        modelled_errors_only: drop the model's scale factors and misalignments
+            (:func:`modelled_errors`).
+        rate_hz: IMU rate and trajectory node rate (Hz).
+        lever_arm_m: IMU to antenna, body FRD (m).
+        systems: GNSS systems simulated and used (``G``, ``E``, …).
+        gnss_interval_s: GNSS epoch interval (s); epochs from 2 s after the start to 1 s
+            before the end.
+        pseudorange_sd_m, doppler_sd_mps: white measurement noise (m, m/s as range rate).
+        noise_elevation_model: ``none`` (the same sigma at every elevation), ``sin``,
+            ``rtklib``.
+        carrier_phase: also simulate carrier phase.
+        outliers: fraction of pseudoranges with a 20–100 m outlier.
+        clock_jumps: receiver clock jumps as ``(t_gps_s, jump_s)`` pairs (absolute GPS s).
+        outages: :class:`~tightnav.sim.gnss.Outage` or ``(t_start_gps_s, t_end_gps_s,
+            n_visible)``: only the ``n_visible`` highest satellites (0: none) in the window.
+        isb_m: inter-system bias per system (m), e.g. ``{"E": 25.0}``.
+        imu_seed, gnss_seed: seeds of the IMU and GNSS noise.
+        nav: navigation data or the paths of navigation files; default
+            :data:`SAMPLE_NAV_PATHS` (the shipped Spirent GPS and Galileo files).
+        spp_options: options of :attr:`DriveScenario.spp`; default equal weighting.
+
+    Returns:
+        :class:`DriveScenario`.
+    """
+    if isinstance(nav, NavData):
+        nav_data = nav
+    else:
+        nav_data = read_nav([Path(p) for p in (SAMPLE_NAV_PATHS if nav is None else nav)])
+    model = preset(imu_model) if isinstance(imu_model, str) else imu_model
+    if modelled_errors_only:
+        model = modelled_errors(model)
+    lever = tuple(float(x) for x in lever_arm_m)
+    if len(lever) != 3:
+        raise ValueError("lever_arm_m: expected 3 values (body FRD, m)")
+    systems = tuple(systems)
+    options = ObservableOptions(systems=systems)
+
+    trajectory = build_trajectory(list(segments), start, rate_hz=rate_hz)
+    imu = simulate_imu(trajectory, model, seed=imu_seed, rate_hz=rate_hz)
+    config = GnssSimConfig(
+        systems=systems,
+        pseudorange_sd_m=pseudorange_sd_m,
+        doppler_sd_mps=doppler_sd_mps,
+        noise_elevation_model=noise_elevation_model,
+        carrier_phase=carrier_phase,
+        outlier_fraction=outliers,
+        clock_jumps=tuple(clock_jumps),
+        outages=tuple(outages),
+        isb_m=dict(isb_m or {}),
+        seed=gnss_seed,
+    )
+    sim, gobs = _observe(nav_data, trajectory, lever, config, gnss_interval_s, options)
+    return DriveScenario(
+        trajectory=trajectory,
+        imu=imu,
+        model=model,
+        nav=nav_data,
+        sim=sim,
+        gobs=gobs,
+        options=options,
+        lever_arm_m=lever,  # type: ignore[arg-type]
+        spp_options=spp_options or SppOptions(observables=options, weighting="equal"),
+        gnss_interval_s=gnss_interval_s,
+    )
