@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import math
 import time
 from pathlib import Path
@@ -16,6 +17,7 @@ from tightnav.imu.io import (
     ImuMapping,
     check_time_tags,
     mounting_matrix,
+    open_imu_stream,
     read_imu,
     read_imu_csv,
     read_imu_mapped,
@@ -612,3 +614,330 @@ def test_writer_unwritable_path(tmp_path):
     p = tmp_path / "no_such_dir" / "imu.csv"
     with pytest.raises(InputFileError, match="cannot write"):
         write_imu_csv(p, _imu(n=5))
+
+
+# ------------------------------------------------------------------ streaming reader
+
+_ARRAYS = ("t_gps_s", "omega_ib_b_radps", "f_ib_b_mps2", "dtheta_rad", "dvel_mps", "temp_c")
+
+
+def _stream_all(path: Path, **kw):
+    """Iterate open_imu_stream; return (chunks, stream, report)."""
+    with open_imu_stream(path, **kw) as st:
+        assert not st.exhausted
+        chunks = list(st)
+        assert st.exhausted
+    return chunks, st, st.report
+
+
+def _assert_stream_equals_whole(path: Path, chunk_rows: int, n_chunks_min: int = 2, **kw):
+    """Chunks concatenated == read_imu's arrays (exactly); same report figures and meta."""
+    whole, rep = read_imu(path, **kw)
+    chunks, st, srep = _stream_all(path, chunk_rows=chunk_rows, **kw)
+    assert len(chunks) >= n_chunks_min
+    for name in _ARRAYS:
+        w = getattr(whole, name)
+        parts = [getattr(c, name) for c in chunks]
+        if w is None:
+            assert all(p is None for p in parts), name
+        else:
+            assert np.array_equal(np.concatenate(parts), w), name
+    for c in chunks:
+        assert c.meta == whole.meta and c.nominal_dt_s == st.nominal_dt_s and c.n > 0
+    assert st.kind == rep.kind and st.t_start_s == rep.t_start_s and st.path == str(path)
+    for name in (
+        "format",
+        "kind",
+        "n_read",
+        "n_duplicates_dropped",
+        "duplicate_lines",
+        "gaps",
+        "t_start_s",
+        "t_end_s",
+        "gap_factor",
+        "columns",
+        "ignored_columns",
+        "comments",
+    ):
+        assert getattr(srep, name) == getattr(rep, name), name
+    return whole, rep, chunks, st
+
+
+def _special_times(n: int = 60) -> np.ndarray:
+    """100 Hz GPS seconds with a duplicate at row 7 (= row 6) and a 0.5 s gap before row 14."""
+    t = 2300 * WEEK_S + 345600.0 + 0.01 * np.arange(1, n + 1)
+    t[14:] += 0.5
+    t[7] = t[6]
+    return t
+
+
+@pytest.mark.parametrize("chunk_rows", [1, 7, 100])
+@pytest.mark.parametrize("increments", [False, True])
+def test_stream_canonical_week_column_duplicate_and_gap_at_boundary(
+    tmp_path, increments, chunk_rows
+):
+    base = _imu(n=60, increments=increments)
+    t = _special_times()
+    if increments:
+        imu = ImuData(t, dtheta_rad=base.dtheta_rad, dvel_mps=base.dvel_mps, temp_c=base.temp_c)
+    else:
+        imu = ImuData(t, base.omega_ib_b_radps, base.f_ib_b_mps2, temp_c=base.temp_c)
+    p = tmp_path / "s.csv"
+    write_imu_csv(p, imu, provenance=["line one", "line two"])  # data from line 4
+    whole, rep, chunks, st = _assert_stream_equals_whole(
+        p, chunk_rows, 1 if chunk_rows == 100 else 2
+    )
+    assert rep.n_read == 60 and rep.n_duplicates_dropped == 1 and rep.duplicate_lines == [4 + 7]
+    assert len(rep.gaps) == 1 and rep.gaps[0][0] == t[13]
+    assert rep.gaps[0][1] == pytest.approx(0.51, abs=1e-6)
+    if chunk_rows == 7:
+        # rows 0-6 | 7-13 (row 7 dropped: repeats row 6, the last of chunk 0) | 14-20 (gap before)
+        assert [c.n for c in chunks[:3]] == [7, 6, 7]
+        assert chunks[1].t_gps_s[0] == t[8] and chunks[2].t_gps_s[0] == t[14]
+    assert st.nominal_dt_s == pytest.approx(0.01, abs=1e-6)
+
+
+@pytest.mark.parametrize("gps_week", [None, 2299])
+def test_stream_tow_only_week_rollover_across_chunks(tmp_path, gps_week):
+    # time of week only, rolling over 604800 -> 0 between rows 9 and 10 (inside the 2nd chunk)
+    t = 2300 * WEEK_S - 0.1 + 0.01 * np.arange(40)
+    imu = _imu(n=40, increments=True)
+    imu = ImuData(t, dtheta_rad=imu.dtheta_rad, dvel_mps=imu.dvel_mps)
+    p = tmp_path / "tow.csv"
+    write_imu_csv(p, imu, time_format="tow")
+    for rows in (7, 10, 3):  # roll-over inside a chunk, exactly at a boundary, and both
+        whole, rep, chunks, _ = _assert_stream_equals_whole(p, rows, gps_week=gps_week)
+        offset = 2299 * WEEK_S if gps_week is not None else 0.0
+        expect = t - 2300 * WEEK_S + WEEK_S
+        np.testing.assert_allclose(whole.t_gps_s - offset, expect, rtol=0, atol=2e-6)
+        assert rep.gaps == [] and whole.meta["time_reference"] == ("gps" if gps_week else "gps_tow")
+
+
+def test_stream_mapped_whitespace_unix_time_mounting_comments_and_blanks(tmp_path):
+    # 10 Hz unix time across the 2016 leap second (a 1.1 s GPS gap), FLU sensor, deg/s and g,
+    # temperature; a comment line and blank lines inside the data, one at a chunk boundary
+    n = 50
+    unix = 1483228797.0 + 0.1 * np.arange(n)  # 1483228800 = 2017-01-01 00:00:00 UTC
+    rng = np.random.default_rng(3)
+    rows = np.column_stack(
+        [unix, rng.normal(0, 5, (n, 3)), rng.normal(0, 1, (n, 3)), 20 + rng.random(n)]
+    )
+    lines = _mapped_text(rows).splitlines(keepends=True)
+    lines.insert(12, "# operator note\n")
+    lines.insert(20, "\n")
+    lines.insert(21, "   \n")
+    text = "# vendor log\nvendor header text\n" + "".join(lines)
+    p = _write(tmp_path, "m.txt", text)
+    m = ImuMapping(
+        skip_lines=2,
+        time_format="unix",
+        gyro_unit="deg/s",
+        accel_unit="g",
+        temp=7,
+        mounting="FLU",
+    )
+    for rows_per_chunk in (7, 9, 100):
+        whole, rep, _, st = _assert_stream_equals_whole(
+            p, rows_per_chunk, 1 if rows_per_chunk == 100 else 2, mapping=m
+        )
+    # independent truth for one row: FLU -> FRD flips y and z; deg/s and g to SI
+    np.testing.assert_allclose(
+        whole.omega_ib_b_radps[5], rows[5, 1:4] * [1, -1, -1] * D2R, rtol=1e-14
+    )
+    np.testing.assert_allclose(
+        whole.f_ib_b_mps2[5], rows[5, 4:7] * [1, -1, -1] * STANDARD_GRAVITY_MPS2, rtol=1e-14
+    )
+    assert whole.t_gps_s[0] == 1167264014.0 and len(rep.gaps) == 1
+    assert rep.gaps[0][1] == pytest.approx(1.1, abs=1e-6)
+
+
+def test_stream_mapped_line_numbers_of_bad_value_after_comment_lines(tmp_path):
+    rows = np.column_stack([0.01 * np.arange(40), np.ones((40, 6))])
+    lines = _mapped_text(rows).splitlines(keepends=True)
+    lines.insert(10, "# a comment\n")
+    lines.insert(11, "\n")
+    lines[30] = lines[30].replace("1.0", "nan", 1)  # file line 31
+    p = _write(tmp_path, "c.txt", "".join(lines))
+    with pytest.raises(InputFileError) as e_whole:
+        read_imu(p, mapping=ImuMapping())
+    assert e_whole.value.line == 31
+    st = open_imu_stream(p, mapping=ImuMapping(), chunk_rows=4)
+    got = []
+    with pytest.raises(InputFileError) as e_st:
+        for c in st:
+            got.append(c)
+    assert str(e_st.value) == str(e_whole.value) and len(got) >= 5
+
+
+def test_stream_kf_gins_and_gzip(tmp_path, fixtures):
+    # KF-GINS, whitespace, 200 Hz increments, week roll-over and a duplicate; gzip-compressed
+    tow = WEEK_S - 0.05 + 0.005 * np.arange(1, 41)
+    tow = np.where(tow >= WEEK_S, tow - WEEK_S, tow)
+    tow[21] = tow[20]
+    rng = np.random.default_rng(5)
+    vals = np.column_stack([tow, rng.normal(0, 1e-4, (40, 3)), rng.normal(0, 1e-3, (40, 3))])
+    text = "".join(f"{r[0]:.3f} " + " ".join(repr(float(x)) for x in r[1:]) + "\n" for r in vals)
+    p = tmp_path / "k.txt.gz"
+    p.write_bytes(gzip.compress(text.encode()))
+    for rows in (7, 21, 5):
+        whole, rep, _, _ = _assert_stream_equals_whole(p, rows, fmt="kf-gins", gps_week=2000)
+        assert rep.n_duplicates_dropped == 1 and rep.duplicate_lines == [22]
+        _assert_stream_equals_whole(p, rows)  # format detected
+    assert whole.t_gps_s[-1] == pytest.approx(2001 * WEEK_S + 0.15, abs=1e-6)
+    np.testing.assert_array_equal(whole.dvel_mps[0], vals[0, 4:7])
+    # the repository's KF-GINS fixture
+    _assert_stream_equals_whole(fixtures / "imu" / "kf_gins.txt", 2, fmt="kf-gins")
+
+
+def test_stream_canonical_gzip_bom_long_header_and_variable_lines(tmp_path):
+    # a provenance block longer than the stream's first read (64 KiB) and a UTF-8 BOM
+    n = 3000
+    imu = _imu(n=n)
+    p = tmp_path / "long.csv"
+    write_imu_csv(p, imu, provenance=[f"provenance line {k} " + "x" * 60 for k in range(2000)])
+    raw = p.read_bytes()
+    assert raw.index(b"\ngps_week") > 1 << 17
+    (tmp_path / "long_bom.csv").write_bytes(b"\xef\xbb\xbf" + raw)
+    (tmp_path / "long.csv.gz").write_bytes(gzip.compress(b"\xef\xbb\xbf" + raw))
+    for name in ("long.csv", "long_bom.csv", "long.csv.gz"):
+        whole, rep, chunks, _ = _assert_stream_equals_whole(tmp_path / name, 100)
+        assert np.array_equal(whole.t_gps_s, imu.t_gps_s) and len(rep.comments) == 2000
+        # repr-written values have varying lengths: still exactly 100 lines per chunk
+        assert [c.n for c in chunks] == [100] * 30
+
+
+def test_stream_first_chunk_without_two_distinct_tags_reads_further(tmp_path):
+    tows = [100.0, 100.0, 100.0, 100.01, 100.02, 100.03, 100.03, 100.04]
+    p = _write(tmp_path, "f.csv", CANON_HEAD + _canon_rows(tows))
+    whole, rep, chunks, st = _assert_stream_equals_whole(p, 2)
+    assert chunks[0].n == 2 and rep.duplicate_lines == [3, 4, 8]  # first chunk read 4 lines
+    assert st.nominal_dt_s == pytest.approx(0.01, abs=1e-6)
+    # and with too few distinct tags in the whole file the same error as read_imu
+    p1 = _write(tmp_path, "one.csv", CANON_HEAD + _canon_rows([1.0, 1.0, 1.0]))
+    _expect_error(p1, None, "fewer than two distinct time tags", open_imu_stream, chunk_rows=1)
+
+
+def test_stream_nominal_interval_is_first_chunk_median(tmp_path):
+    # 100 Hz for 10 rows, then 50 Hz: the whole-file median is 0.02 s, the stream's 0.01 s,
+    # so the stream flags the 0.04 s interval as a gap (> 3 x 0.01 s) and the reader does not
+    tows = [100.0 + 0.01 * k for k in range(10)] + [100.09 + 0.02 * k for k in range(1, 31)]
+    tows.insert(20, tows[19] + 0.04)
+    tows[21:] = [x + 0.04 for x in tows[21:]]
+    p = _write(tmp_path, "n.csv", CANON_HEAD + _canon_rows(tows))
+    whole, rep = read_imu(p)
+    chunks, st, srep = _stream_all(p, chunk_rows=10)
+    assert whole.nominal_dt_s == pytest.approx(0.02, abs=1e-6) and rep.gaps == []
+    assert st.nominal_dt_s == pytest.approx(0.01, abs=1e-6) and len(srep.gaps) == 1
+    assert srep.gaps[0][1] == pytest.approx(0.04, abs=1e-6)  # 100.29 s -> 100.33 s
+    assert srep.gaps[0][0] == pytest.approx(2300 * WEEK_S + 100.29, abs=1e-6)
+    assert srep.median_dt_s == st.nominal_dt_s and srep.rate_hz == 1.0 / st.nominal_dt_s
+    assert all(c.nominal_dt_s == st.nominal_dt_s for c in chunks)
+    assert np.array_equal(np.concatenate([c.t_gps_s for c in chunks]), whole.t_gps_s)
+
+
+def _late_error_text(bad: str, row: int) -> str:
+    tows = [100.0 + 0.01 * k for k in range(60)]
+    rows = _canon_rows(tows).splitlines(keepends=True)
+    rows[row] = bad
+    return "# prov\n" + CANON_HEAD + "".join(rows)  # data row k is file line k + 3
+
+
+@pytest.mark.parametrize(
+    "bad,row,fragment",
+    [
+        ("2300,100.40,0.1,nan,0.3,1,2,-9.8\n", 40, "column gyro_y_radps: value nan"),
+        ("2300,100.40,0.1,0.2,0.3,1,abc,-9.8\n", 40, "cannot read 'abc'"),
+        ("2300,100.40,0.1,0.2,0.3,1,2\n", 40, "7 fields, expected 8"),
+        ("2300,100.40,0.1,0.2,0.3,1,2,-9.8,7\n", 40, "9 fields, expected 8"),
+        ("2300,100.30,0.1,0.2,0.3,1,2,-9.8\n", 38, "previous one (1391040100.37 s, line 40)"),
+        # backwards exactly at a chunk boundary (row 35 starts the 6th chunk of 7 rows)
+        ("2300,100.30,0.1,0.2,0.3,1,2,-9.8\n", 35, "previous one (1391040100.34 s, line 37)"),
+    ],
+)
+def test_stream_error_in_late_chunk_names_true_line(tmp_path, bad, row, fragment):
+    p = _write(tmp_path, "late.csv", _late_error_text(bad, row))
+    _expect_error(p, row + 3, fragment)  # the whole-file reader
+    st = open_imu_stream(p, chunk_rows=7)  # the header and first chunk are fine
+    got = []
+    with pytest.raises(InputFileError) as ei:
+        for c in st:
+            got.append(c)
+    assert ei.value.line == row + 3 and ei.value.path == str(p)
+    assert fragment in str(ei.value)
+    with pytest.raises(InputFileError) as e_whole:
+        read_imu(p)
+    assert str(ei.value) == str(e_whole.value)
+    assert sum(c.n for c in got) == 7 * (row // 7)  # the chunks before the bad one
+    assert not st.exhausted and st.report.n_read == 7 * (row // 7)
+
+
+@pytest.mark.parametrize(
+    "text,line,fragment",
+    [
+        ("", None, "empty file"),
+        ("# c\n" + CANON_HEAD, 2, "header only"),
+        (
+            "t,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_g,accel_y_g,accel_z_g\n1,2,3,4,5,6,7\n",
+            1,
+            "no time column",
+        ),
+        (CANON_HEAD + "2300,1,2\n" + _canon_rows([5.0]), 2, "3 fields, expected 8 (header)"),
+        ("# c\n1 2 3\n", 2, "3 numbers and no header"),
+    ],
+)
+def test_stream_header_errors_at_open(tmp_path, text, line, fragment):
+    p = _write(tmp_path, "h.csv", text)
+    _expect_error(p, line, fragment, read_imu)
+    _expect_error(p, line, fragment, open_imu_stream, chunk_rows=3)
+
+
+def test_stream_interface_report_iterate_once_close_and_config(tmp_path):
+    p = tmp_path / "i.csv"
+    write_imu_csv(p, _imu(n=50))
+    st = open_imu_stream(p, chunk_rows=20)
+    assert st.kind == "rates" and st.t_start_s == _imu(n=50).t_gps_s[0]
+    assert st.report.n_read == 20 and not st.exhausted  # partial: the first chunk
+    it = iter(st)
+    assert next(it).n == 20
+    with pytest.raises(RuntimeError):
+        iter(st)
+    assert next(it).n == 20 and st.report.n_read == 40
+    st.close()
+    assert list(it) == [] and not st.exhausted
+    st.close()  # twice is fine
+    with open_imu_stream(p, chunk_rows=64) as st2:
+        assert [c.n for c in st2] == [50] and st2.exhausted
+    assert st2.report.n_samples == 50
+    _expect_error(tmp_path / "nope.csv", None, "no such file", open_imu_stream)
+    _expect_error(tmp_path, None, "directory", open_imu_stream)
+    for kw in ({"chunk_rows": 0}, {"chunk_rows": 2.5}, {"gap_factor": 1.0}, {"fmt": "xsens"}):
+        with pytest.raises(ConfigError):
+            open_imu_stream(p, **kw)
+    with pytest.raises(ConfigError):
+        open_imu_stream(p, mapping=ImuMapping(), fmt="canonical")
+
+
+def test_stream_default_chunk_over_65536_rows(tmp_path):
+    n = 70000
+    p = tmp_path / "big.csv.gz"
+    write_imu_csv(p, _imu(n=n, temp=False))
+    whole, rep, chunks, _ = _assert_stream_equals_whole(p, 65536)
+    assert [c.n for c in chunks] == [65536, n - 65536]
+
+
+def test_damaged_gzip_gives_input_file_error_in_both_readers(tmp_path):
+    p = tmp_path / "ok.csv.gz"
+    write_imu_csv(p, _imu(n=3000))
+    raw = p.read_bytes()
+    messages = []
+    for off in range(20, 300, 9):  # flip one byte in the deflate data
+        bad = bytearray(raw)
+        bad[off] ^= 0xFF
+        q = tmp_path / f"bad{off}.csv.gz"
+        q.write_bytes(bytes(bad))
+        for read in (read_imu, lambda x: list(open_imu_stream(x, chunk_rows=500))):
+            with pytest.raises(InputFileError) as ei:
+                read(q)
+            assert ei.value.path == str(q)
+            messages.append(str(ei.value))
+    assert sum("damaged gzip file" in m for m in messages) > len(messages) // 2

@@ -41,6 +41,14 @@ typical IMU text on this project's machine). Files with text in unused columns a
 ``usecols`` and a separate field-count pass; only when NumPy cannot parse a used column is the
 file re-read line by line in Python, to name the first bad line.
 
+Streaming: :func:`open_imu_stream` gives an :class:`ImuStream` that yields the same samples as
+:func:`read_imu` in chunks of about ``chunk_rows`` lines, for long files (hours at 100 Hz) in
+bounded memory. The readers and the stream share one implementation: a setup step per layout
+reads the header and the first data line and returns a decoder (columns, delimiter, field count,
+and the decoding of values to samples: time assembly, units, mounting); the body is parsed by one
+function, on the whole data part or on one block. Only the nominal interval differs: the
+stream's is the median of its first chunk (see :class:`ImuStream`).
+
 Line numbers are 1-based file lines; for gzip files they are lines of the decompressed text.
 """
 
@@ -52,10 +60,11 @@ import itertools
 import math
 import re
 import warnings
-from collections.abc import Mapping, Sequence
+import zlib
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, BinaryIO, NamedTuple
 
 import numpy as np
 
@@ -72,9 +81,11 @@ __all__ = [
     "ImuMapping",
     "ImuReadReport",
     "ImuReadResult",
+    "ImuStream",
     "TimeTagCheck",
     "check_time_tags",
     "mounting_matrix",
+    "open_imu_stream",
     "read_imu",
     "read_imu_csv",
     "read_imu_mapped",
@@ -156,6 +167,63 @@ class TimeTagCheck:
     rate_hz: float
 
 
+def _duplicates(
+    path: str | Path,
+    t: np.ndarray,
+    lines: np.ndarray,
+    prev_t: float | None = None,
+    prev_line: int | None = None,
+) -> np.ndarray:
+    """Indices of the samples whose time tag repeats the previous one.
+
+    ``prev_t`` / ``prev_line`` are the last time tag (s) and 1-based line before ``t`` (the end of
+    the previous chunk of a stream), ``None`` at the start of a file.
+
+    Raises:
+        InputFileError: at the first time tag earlier than the previous one.
+    """
+    if prev_t is None:
+        d = np.diff(t)
+        off = 1
+    else:
+        d = np.diff(t, prepend=prev_t)
+        off = 0
+    back = np.flatnonzero(d < 0.0)
+    if back.size:
+        k = int(back[0]) + off
+        if k > 0:
+            t_prev, line_prev = float(t[k - 1]), int(lines[k - 1])
+        else:
+            t_prev, line_prev = float(prev_t), int(prev_line)  # type: ignore[arg-type]
+        raise InputFileError(
+            path,
+            f"time tag {float(t[k])!r} s is earlier than the previous one "
+            f"({t_prev!r} s, line {line_prev}); time tags must increase",
+            int(lines[k]),
+        )
+    return np.flatnonzero(d == 0.0) + off
+
+
+def _gaps(tk: np.ndarray, prev_t: float | None, limit_s: float) -> list[tuple[float, float]]:
+    """(start, length) (s) of the intervals longer than ``limit_s`` between kept tags ``tk``.
+
+    ``prev_t`` is the last kept tag before ``tk`` (s), ``None`` at the start of a file.
+    """
+    if prev_t is None:
+        dk = np.diff(tk)
+        return [(float(tk[i]), float(dk[i])) for i in np.flatnonzero(dk > limit_s)]
+    dk = np.diff(tk, prepend=prev_t)
+    return [
+        (float(tk[i - 1]) if i else float(prev_t), float(dk[i]))
+        for i in np.flatnonzero(dk > limit_s)
+    ]
+
+
+def _check_gap_factor(gap_factor: float) -> None:
+    if not gap_factor > 1.0:
+        raise ConfigError(f"gap_factor must be > 1, got {gap_factor!r}")
+
+
 def check_time_tags(
     path: str | Path,
     t_s: np.ndarray,
@@ -175,39 +243,24 @@ def check_time_tags(
             samples, or fewer than two distinct time tags.
         ConfigError: ``gap_factor`` not > 1.
     """
-    if not gap_factor > 1.0:
-        raise ConfigError(f"gap_factor must be > 1, got {gap_factor!r}")
+    _check_gap_factor(gap_factor)
     t = np.asarray(t_s, dtype=np.float64)
     n = t.shape[0]
     lines = np.arange(1, n + 1) if line_numbers is None else np.asarray(line_numbers)
     if n == 0:
         raise InputFileError(path, "no IMU samples")
-    d = np.diff(t)
-    back = np.flatnonzero(d < 0.0)
-    if back.size:
-        k = int(back[0]) + 1
-        raise InputFileError(
-            path,
-            f"time tag {float(t[k])!r} s is earlier than the previous one "
-            f"({float(t[k - 1])!r} s, line "
-            f"{int(lines[k - 1])}); time tags must increase",
-            int(lines[k]),
-        )
-    dup = np.flatnonzero(d == 0.0) + 1
+    dup = _duplicates(path, t, lines)
     keep = np.ones(n, dtype=bool)
     keep[dup] = False
     tk = t[keep]
     if tk.shape[0] < 2:
         raise InputFileError(path, "fewer than two distinct time tags: no sampling interval")
-    dk = np.diff(tk)
-    median = float(np.median(dk))
-    big = np.flatnonzero(dk > gap_factor * median)
-    gaps = [(float(tk[i]), float(dk[i])) for i in big]
+    median = float(np.median(np.diff(tk)))
     return TimeTagCheck(
         keep=keep,
         n_duplicates=int(dup.size),
         duplicate_lines=[int(x) for x in lines[dup[:20]]],
-        gaps=gaps,
+        gaps=_gaps(tk, None, gap_factor * median),
         median_dt_s=median,
         rate_hz=1.0 / median,
     )
@@ -218,20 +271,23 @@ def check_time_tags(
 # --------------------------------------------------------------------------------------------
 
 
+def _open_error(path: str | Path, exc: OSError) -> InputFileError:
+    if isinstance(exc, FileNotFoundError):
+        return InputFileError(path, "no such file")
+    if isinstance(exc, IsADirectoryError):
+        return InputFileError(path, "is a directory, not a file")
+    return InputFileError(path, f"cannot read: {exc.strerror or exc}")
+
+
 def _read_bytes(path: str | Path) -> bytes:
-    p = Path(path)
     try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise InputFileError(path, "no such file") from None
-    except IsADirectoryError:
-        raise InputFileError(path, "is a directory, not a file") from None
+        data = Path(path).read_bytes()
     except OSError as exc:
-        raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from None
+        raise _open_error(path, exc) from None
     if data[:2] == b"\x1f\x8b":
         try:
             data = gzip.decompress(data)
-        except (OSError, EOFError) as exc:
+        except (OSError, EOFError, zlib.error) as exc:
             raise InputFileError(path, f"damaged gzip file: {exc}") from None
     if data[:3] == b"\xef\xbb\xbf":
         data = data[3:]
@@ -246,6 +302,10 @@ class _Head:
     body_offset: int  #: byte offset of the first data line
     body_line: int  #: 1-based line number of the first data line
     first_fields: int  #: fields in the first data line (0 when there is none)
+
+
+class _NoDataLine(InputFileError):
+    """The text given to :func:`_split_head` ends before the first data line."""
 
 
 def _split_fields(s: str, delimiter: str | None) -> list[str]:
@@ -268,7 +328,11 @@ def _split_head(
     want_header: bool,
     comment: str | None,
 ) -> _Head:
-    """Skip ``skip_lines`` lines, collect comment lines, take the header row, find the data."""
+    """Skip ``skip_lines`` lines, collect comment lines, take the header row, find the data.
+
+    ``data`` is the whole file or (for a stream) its first complete lines; the second case may
+    raise :class:`_NoDataLine` where more text would have shown the first data line.
+    """
     pos = 0
     lineno = 1
     nbytes = len(data)
@@ -298,13 +362,15 @@ def _split_head(
         pos = end + 1
         lineno += 1
     if header is None and want_header:
-        raise InputFileError(path, "empty file: no header row and no data")
+        raise _NoDataLine(path, "empty file: no header row and no data")
     if header is not None:
-        raise InputFileError(path, "header only: no data rows", header_line)
-    raise InputFileError(path, "empty file: no data rows")
+        raise _NoDataLine(path, "header only: no data rows", header_line)
+    raise _NoDataLine(path, "empty file: no data rows")
 
 
-_BLANK_LINE = re.compile(rb"\n[ \t\r]*\n")
+def _first_data_line(data: bytes, head: _Head) -> bytes:
+    end = data.find(b"\n", head.body_offset)
+    return data[head.body_offset : len(data) if end < 0 else end]
 
 
 def _data_line_numbers(body: bytes, first_line: int, comment: str | None) -> np.ndarray:
@@ -323,19 +389,29 @@ def _data_line_numbers(body: bytes, first_line: int, comment: str | None) -> np.
 
 def _parse_body(
     path: str | Path,
-    data: bytes,
-    head: _Head,
+    body: bytes,
+    first_line: int,
     delimiter: str | None,
     comment: str | None,
     n_fields: int,
     usecols: Sequence[int],
     labels: Sequence[str],
+    allow_empty: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Parse the data lines into (values (N, len(usecols)), line numbers (N,)).
+    """Parse data lines into (values (N, len(usecols)), 1-based line numbers (N,)).
 
-    Every data line must have ``n_fields`` fields; the ``usecols`` fields must be finite numbers.
+    ``body`` is text starting at the beginning of file line ``first_line``: the whole data part
+    of a file or one block of a stream. Every data line must have ``n_fields`` fields; the
+    ``usecols`` fields must be finite numbers. With ``allow_empty`` a body of only blank or
+    comment lines gives empty arrays instead of an error.
     """
-    body = data[head.body_offset :].rstrip()
+    end = len(body)
+    while end and body[end - 1] in b" \t\r\n\f\v":
+        end -= 1
+    if allow_empty and not end:
+        return np.zeros((0, len(usecols))), np.zeros(0, dtype=np.int64)
+    if body[end:] not in (b"", b"\n", b"\r\n"):
+        body = body[:end]  # trailing blank lines (a plain final newline needs no copy)
     values: np.ndarray | None = None
     lines: np.ndarray | None = None
     try:
@@ -351,11 +427,11 @@ def _parse_body(
     except (ValueError, UserWarning):
         arr = None
     if arr is not None and arr.shape[1] == n_fields:
-        cm = comment.encode() if comment else None
-        if (cm and cm in body) or _BLANK_LINE.search(body):
-            lines = _data_line_numbers(body, head.body_line, comment)
+        if body.count(b"\n", 0, end) + 1 == arr.shape[0]:
+            # one row per text line: no blank or comment-only lines
+            lines = first_line + np.arange(arr.shape[0], dtype=np.int64)
         else:
-            lines = head.body_line + np.arange(arr.shape[0], dtype=np.int64)
+            lines = _data_line_numbers(body, first_line, comment)
         if lines.shape[0] == arr.shape[0]:
             values = arr[:, list(usecols)]
     if values is None and len(usecols) < n_fields:
@@ -374,12 +450,12 @@ def _parse_body(
         except (ValueError, UserWarning):
             arr = None
         if arr is not None:
-            lines = _checked_line_numbers(path, body, head.body_line, delimiter, comment, n_fields)
+            lines = _checked_line_numbers(path, body, first_line, delimiter, comment, n_fields)
             if lines.shape[0] == arr.shape[0]:
                 values = arr
     if values is None:
         values, lines = _parse_body_slow(
-            path, body, head, delimiter, comment, n_fields, usecols, labels
+            path, body, first_line, delimiter, comment, n_fields, usecols, labels, allow_empty
         )
     assert lines is not None
     bad = ~np.isfinite(values)
@@ -423,19 +499,20 @@ def _checked_line_numbers(
 def _parse_body_slow(
     path: str | Path,
     body: bytes,
-    head: _Head,
+    first_line: int,
     delimiter: str | None,
     comment: str | None,
     n_fields: int,
     usecols: Sequence[int],
     labels: Sequence[str],
+    allow_empty: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Line-by-line parse: names the first bad line; tolerates non-numeric unused columns."""
     rows: list[list[float]] = []
     lines: list[int] = []
     cols = list(usecols)
     for i, raw in enumerate(body.split(b"\n")):
-        lineno = head.body_line + i
+        lineno = first_line + i
         s = _strip_comment(raw.decode("utf-8", "replace"), comment)
         if not s.strip():
             continue
@@ -459,67 +536,178 @@ def _parse_body_slow(
         rows.append(row)
         lines.append(lineno)
     if not rows:
-        raise InputFileError(path, "no data rows", head.body_line)
+        if allow_empty:
+            return np.zeros((0, len(cols))), np.zeros(0, dtype=np.int64)
+        raise InputFileError(path, "no data rows", first_line)
     return np.asarray(rows, dtype=np.float64), np.asarray(lines, dtype=np.int64)
 
 
-def _add_week_rollovers(tow: np.ndarray) -> np.ndarray:
-    """Add a week after every drop of more than half a week in a time-of-week sequence."""
-    d = np.diff(tow)
-    roll = d < -0.5 * SECONDS_PER_WEEK
-    if not roll.any():
-        return tow
-    weeks = np.concatenate([[0.0], np.cumsum(roll)])
-    return tow + weeks * SECONDS_PER_WEEK
+class _WeekRollover:
+    """Adds a week after every drop of more than half a week in a time-of-week sequence.
+
+    Called on consecutive blocks of one file in order: the last time of week (s) and the weeks
+    added so far carry over from one block to the next.
+    """
+
+    def __init__(self) -> None:
+        self.last_tow_s: float | None = None
+        self.weeks = 0
+
+    def __call__(self, tow: np.ndarray) -> np.ndarray:
+        """Time of week (s) with the roll-overs so far added (``tow`` itself when none)."""
+        if tow.shape[0] == 0:
+            return tow
+        if self.last_tow_s is None:
+            roll = np.diff(tow) < -0.5 * SECONDS_PER_WEEK
+            weeks = np.concatenate([[0], np.cumsum(roll)])
+        else:
+            roll = np.diff(tow, prepend=self.last_tow_s) < -0.5 * SECONDS_PER_WEEK
+            weeks = np.cumsum(roll)
+        base = self.weeks
+        self.last_tow_s = float(tow[-1])
+        self.weeks = base + int(weeks[-1])
+        if base == 0 and not roll.any():
+            return tow
+        return tow + (weeks + base) * SECONDS_PER_WEEK
+
+
+# --------------------------------------------------------------------------------------------
+# decoders: one per format, shared by the whole-file readers and the stream
+# --------------------------------------------------------------------------------------------
+
+
+class _Samples(NamedTuple):
+    t: np.ndarray  #: (N,) time tags (s)
+    gyro: np.ndarray  #: (N, 3) rad/s or rad, FRD
+    accel: np.ndarray  #: (N, 3) m/s² or m/s, FRD
+    temp: np.ndarray | None  #: (N,) °C
+
+
+@dataclass
+class _Decoder:
+    """A file's layout, found from its header and first data line by a setup function.
+
+    The numeric fields ``usecols`` of each data line (``n_fields`` fields split by
+    ``delimiter``, ``comment`` to the end of a line ignored) are parsed by :func:`_parse_body`;
+    :meth:`decode` turns those values into samples (time assembly, units, mounting). ``decode``
+    must be called on consecutive blocks of rows in file order (it carries the week roll-over).
+    """
+
+    fmt: str  #: "canonical", "mapped" or "kf-gins"
+    kind: str  #: "rates" or "increments"
+    delimiter: str | None
+    comment: str | None
+    n_fields: int
+    usecols: list[int]
+    labels: list[str]  #: a name for every field (error messages)
+    time_reference: str  #: "gps", "gps_tow" or "time_s"
+    columns: dict[str, str]
+    ignored: list[str]
+    comments: list[str]
+    body_offset: int  #: byte offset of the first data line
+    body_line: int  #: 1-based line of the first data line
+    convert: Callable[[np.ndarray], _Samples] = field(repr=False)
+
+    def decode(self, values: np.ndarray) -> _Samples:
+        """Samples (SI, FRD, time tags in s) from the ``usecols`` values (N, len(usecols))."""
+        return self.convert(values)
+
+    def parse(
+        self, path: str | Path, body: bytes, first_line: int, allow_empty: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_parse_body` with this layout."""
+        return _parse_body(
+            path,
+            body,
+            first_line,
+            self.delimiter,
+            self.comment,
+            self.n_fields,
+            self.usecols,
+            self.labels,
+            allow_empty,
+        )
+
+    def meta(self, path: str | Path) -> dict[str, str]:
+        """``ImuData.meta`` of what is read from ``path``."""
+        meta = {"source": str(path), "format": self.fmt, "time_reference": self.time_reference}
+        if self.comments:
+            meta["provenance"] = "\n".join(self.comments)
+        return meta
+
+    def imu(self, path: str | Path, s: _Samples, nominal_dt_s: float) -> ImuData:
+        """The samples as ImuData (rates or increments as the file holds them)."""
+        if self.kind == "increments":
+            return ImuData(
+                s.t,
+                dtheta_rad=s.gyro,
+                dvel_mps=s.accel,
+                temp_c=s.temp,
+                nominal_dt_s=nominal_dt_s,
+                meta=self.meta(path),
+            )
+        return ImuData(
+            s.t, s.gyro, s.accel, temp_c=s.temp, nominal_dt_s=nominal_dt_s, meta=self.meta(path)
+        )
+
+    def report(
+        self,
+        path: str | Path,
+        n_read: int,
+        chk: TimeTagCheck,
+        t_start_s: float,
+        t_end_s: float,
+        gap_factor: float,
+    ) -> ImuReadReport:
+        """An ImuReadReport for this layout."""
+        return ImuReadReport(
+            path=str(path),
+            format=self.fmt,
+            kind=self.kind,
+            n_read=n_read,
+            n_duplicates_dropped=chk.n_duplicates,
+            duplicate_lines=list(chk.duplicate_lines),
+            gaps=list(chk.gaps),
+            rate_hz=chk.rate_hz,
+            median_dt_s=chk.median_dt_s,
+            t_start_s=t_start_s,
+            t_end_s=t_end_s,
+            gap_factor=float(gap_factor),
+            columns=self.columns,
+            ignored_columns=self.ignored,
+            comments=self.comments,
+        )
+
+
+def _drop(s: _Samples, keep: np.ndarray) -> _Samples:
+    return _Samples(
+        s.t[keep], s.gyro[keep], s.accel[keep], None if s.temp is None else s.temp[keep]
+    )
 
 
 def _finish(
-    path: str | Path,
-    fmt: str,
-    t: np.ndarray,
-    gyro: np.ndarray,
-    accel: np.ndarray,
-    temp: np.ndarray | None,
-    kind: str,
-    lines: np.ndarray,
-    gap_factor: float,
-    time_reference: str,
-    columns: dict[str, str],
-    ignored: list[str],
-    comments: list[str],
+    path: str | Path, dec: _Decoder, s: _Samples, lines: np.ndarray, gap_factor: float
 ) -> ImuReadResult:
-    chk = check_time_tags(path, t, lines, gap_factor)
-    k = chk.keep
+    chk = check_time_tags(path, s.t, lines, gap_factor)
     if chk.n_duplicates:
-        t, gyro, accel = t[k], gyro[k], accel[k]
-        temp = None if temp is None else temp[k]
-    meta = {"source": str(path), "format": fmt, "time_reference": time_reference}
-    if comments:
-        meta["provenance"] = "\n".join(comments)
-    if kind == "increments":
-        imu = ImuData(
-            t, dtheta_rad=gyro, dvel_mps=accel, temp_c=temp, nominal_dt_s=chk.median_dt_s, meta=meta
-        )
-    else:
-        imu = ImuData(t, gyro, accel, temp_c=temp, nominal_dt_s=chk.median_dt_s, meta=meta)
-    report = ImuReadReport(
-        path=str(path),
-        format=fmt,
-        kind=kind,
-        n_read=int(lines.shape[0]),
-        n_duplicates_dropped=chk.n_duplicates,
-        duplicate_lines=chk.duplicate_lines,
-        gaps=chk.gaps,
-        rate_hz=chk.rate_hz,
-        median_dt_s=chk.median_dt_s,
-        t_start_s=float(t[0]),
-        t_end_s=float(t[-1]),
-        gap_factor=float(gap_factor),
-        columns=columns,
-        ignored_columns=ignored,
-        comments=comments,
-    )
+        s = _drop(s, chk.keep)
+    imu = dec.imu(path, s, chk.median_dt_s)
+    report = dec.report(path, int(lines.shape[0]), chk, float(s.t[0]), float(s.t[-1]), gap_factor)
     return ImuReadResult(imu, report)
+
+
+_Setup = Callable[[bytes], _Decoder]
+
+
+def _read_whole(path: str | Path, setup: _Setup, gap_factor: float) -> ImuReadResult:
+    """Read a whole file: header and layout by ``setup``, then every data line at once."""
+    data = _read_bytes(path)
+    dec = setup(data)
+    if dec.body_offset:
+        data = data[dec.body_offset :]
+    vals, lines = dec.parse(path, data, dec.body_line)
+    del data
+    return _finish(path, dec, dec.decode(vals), lines, gap_factor)
 
 
 # --------------------------------------------------------------------------------------------
@@ -538,36 +726,8 @@ _CANON_PATTERNS: list[tuple[re.Pattern[str], str, str, float]] = [
 ]
 
 
-def read_imu_csv(
-    path: str | Path, *, gps_week: int | None = None, gap_factor: float = 3.0
-) -> ImuReadResult:
-    """Read a canonical IMU CSV (DESIGN.md "IMU CSV"); gzip-compressed files are accepted.
-
-    Columns are recognised by name (case-insensitive) and unit suffix; their order is free:
-
-    - time: ``gps_tow_s`` with optional ``gps_week`` (t = week·604800 + tow), or ``time_s``
-      (copied as is);
-    - gyro: rates ``gyro_{x,y,z}_{radps|dps}`` or angle increments ``dtheta_{x,y,z}_rad``;
-    - accelerometer: specific force ``accel_{x,y,z}_{mps2|g}`` (g = 9.80665 m/s²) or velocity
-      increments ``dvel_{x,y,z}_mps``; both sensors must be rates, or both increments;
-    - optional ``temp_c``. Other columns are ignored (listed in ``report.ignored_columns``).
-
-    Axes are FRD. Lines starting with ``#`` are comments; those before the header are kept as
-    provenance (``report.comments``, ``imu.meta["provenance"]``).
-
-    Args:
-        path: the file.
-        gps_week: GPS week for a file with ``gps_tow_s`` but no ``gps_week`` column (ignored when
-            the column exists); without either, time tags stay seconds of week.
-        gap_factor: see :func:`check_time_tags`.
-
-    Returns:
-        ``(imu, report)``: rates in rad/s and m/s² or increments in rad and m/s.
-
-    Raises:
-        InputFileError: missing/ambiguous columns, bad rows, bad time tags (file and line).
-    """
-    data = _read_bytes(path)
+def _setup_canonical(path: str | Path, data: bytes, gps_week: int | None) -> _Decoder:
+    """Layout of a canonical IMU CSV from its first lines (see :func:`read_imu_csv`)."""
     head = _split_head(path, data, ",", 0, True, "#")
     assert head.header is not None and head.header_line is not None
     names = [h.lower() for h in head.header]
@@ -631,50 +791,87 @@ def read_imu_csv(
         raise InputFileError(
             path, f"{head.first_fields} fields, expected {n_fields} (header)", head.body_line
         )
-    vals, lines = _parse_body(path, data, head, ",", "#", n_fields, usecols, head.header)
-    j = 1
-    if has_tow:
-        tow = vals[:, 0]
-        if has_week:
-            t = vals[:, 1] * SECONDS_PER_WEEK + tow
-            j = 2
-            ref = "gps"
-        elif gps_week is not None:
-            t = float(gps_week) * SECONDS_PER_WEEK + _add_week_rollovers(tow)
-            ref = "gps"
-        else:
-            t = _add_week_rollovers(tow)
-            ref = "gps_tow"
-    else:
-        t = vals[:, 0].copy()
+    if not has_tow:
         ref = "time_s"
+    elif has_week or gps_week is not None:
+        ref = "gps"
+    else:
+        ref = "gps_tow"
+    j = 2 if has_week else 1
     factors = np.array([c[1] for c in order])
-    sens = vals[:, j : j + 6] * factors
-    gyro = np.ascontiguousarray(sens[:, :3])
-    accel = np.ascontiguousarray(sens[:, 3:])
-    temp = vals[:, j + 6].copy() if has_temp else None
+    rollover = _WeekRollover()
+
+    def convert(vals: np.ndarray) -> _Samples:
+        if has_tow:
+            tow = vals[:, 0]
+            if has_week:
+                t = vals[:, 1] * SECONDS_PER_WEEK + tow
+            elif gps_week is not None:
+                t = float(gps_week) * SECONDS_PER_WEEK + rollover(tow)
+            else:
+                t = rollover(tow)
+        else:
+            t = vals[:, 0].copy()
+        sens = vals[:, j : j + 6] * factors
+        gyro = np.ascontiguousarray(sens[:, :3])
+        accel = np.ascontiguousarray(sens[:, 3:])
+        temp = vals[:, j + 6].copy() if has_temp else None
+        return _Samples(t, gyro, accel, temp)
+
     columns = {f"{s}_{a}": head.header[chan[(s, a)][0]] for s in ("gyro", "accel") for a in _AXES}
     columns["time"] = head.header[time_col]
     if has_week:
         columns["week"] = head.header[seen["gps_week"]]
     if has_temp:
         columns["temp"] = head.header[seen["temp_c"]]
-    ignored = [head.header[i] for i in range(n_fields) if i not in used]
-    return _finish(
-        path,
-        "canonical",
-        t,
-        gyro,
-        accel,
-        temp,
-        kind,
-        lines,
-        gap_factor,
-        ref,
-        columns,
-        ignored,
-        head.comments,
+    return _Decoder(
+        fmt="canonical",
+        kind=kind,
+        delimiter=",",
+        comment="#",
+        n_fields=n_fields,
+        usecols=usecols,
+        labels=list(head.header),
+        time_reference=ref,
+        columns=columns,
+        ignored=[head.header[i] for i in range(n_fields) if i not in used],
+        comments=head.comments,
+        body_offset=head.body_offset,
+        body_line=head.body_line,
+        convert=convert,
     )
+
+
+def read_imu_csv(
+    path: str | Path, *, gps_week: int | None = None, gap_factor: float = 3.0
+) -> ImuReadResult:
+    """Read a canonical IMU CSV (DESIGN.md "IMU CSV"); gzip-compressed files are accepted.
+
+    Columns are recognised by name (case-insensitive) and unit suffix; their order is free:
+
+    - time: ``gps_tow_s`` with optional ``gps_week`` (t = week·604800 + tow), or ``time_s``
+      (copied as is);
+    - gyro: rates ``gyro_{x,y,z}_{radps|dps}`` or angle increments ``dtheta_{x,y,z}_rad``;
+    - accelerometer: specific force ``accel_{x,y,z}_{mps2|g}`` (g = 9.80665 m/s²) or velocity
+      increments ``dvel_{x,y,z}_mps``; both sensors must be rates, or both increments;
+    - optional ``temp_c``. Other columns are ignored (listed in ``report.ignored_columns``).
+
+    Axes are FRD. Lines starting with ``#`` are comments; those before the header are kept as
+    provenance (``report.comments``, ``imu.meta["provenance"]``).
+
+    Args:
+        path: the file.
+        gps_week: GPS week for a file with ``gps_tow_s`` but no ``gps_week`` column (ignored when
+            the column exists); without either, time tags stay seconds of week.
+        gap_factor: see :func:`check_time_tags`.
+
+    Returns:
+        ``(imu, report)``: rates in rad/s and m/s² or increments in rad and m/s.
+
+    Raises:
+        InputFileError: missing/ambiguous columns, bad rows, bad time tags (file and line).
+    """
+    return _read_whole(path, lambda data: _setup_canonical(path, data, gps_week), gap_factor)
 
 
 def write_imu_csv(
@@ -1065,16 +1262,8 @@ def _triple(name: str, v: object) -> np.ndarray:
     return np.full(3, _number(name, v))
 
 
-def read_imu_mapped(
-    path: str | Path, mapping: ImuMapping, *, gap_factor: float = 3.0
-) -> ImuReadResult:
-    """Read any CSV / whitespace IMU text through ``mapping`` (see :class:`ImuMapping`).
-
-    Returns ``(imu, report)`` in FRD body axes and SI units; the checks of
-    :func:`check_time_tags` apply. Raises InputFileError (file and line) for bad input.
-    """
-    m = mapping
-    data = _read_bytes(path)
+def _setup_mapped(path: str | Path, data: bytes, m: ImuMapping) -> _Decoder:
+    """Layout of a mapped text file from its first lines (see :func:`read_imu_mapped`)."""
     head = _split_head(path, data, m.delimiter, m.skip_lines, m.header, m.comment)
     n_fields = m.n_columns or (len(head.header) if head.header is not None else head.first_fields)
     if head.first_fields != n_fields:
@@ -1107,37 +1296,41 @@ def read_imu_mapped(
         usecols.append(idx(m.temp))  # type: ignore[arg-type]
     if has_week:
         usecols.append(idx(m.week_column))  # type: ignore[arg-type]
-    vals, lines = _parse_body(path, data, head, m.delimiter, m.comment, n_fields, usecols, labels)
-
-    t_raw = vals[:, 0] * m.time_scale + m.time_offset_s
-    if m.time_format == "unix":
-        t = np.asarray(unix_to_gps(t_raw), dtype=np.float64)
-        ref = "gps"
-    elif m.time_format == "gps_seconds":
-        t = t_raw
-        ref = "gps"
-    elif has_week:
-        t = vals[:, -1] * SECONDS_PER_WEEK + t_raw
-        ref = "gps"
-    elif m.gps_week is not None:
-        t = float(m.gps_week) * SECONDS_PER_WEEK + _add_week_rollovers(t_raw)
+    if m.time_format in ("unix", "gps_seconds") or has_week or m.gps_week is not None:
         ref = "gps"
     else:
-        t = _add_week_rollovers(t_raw)
         ref = "gps_tow"
-
     C = m.mounting_C_s_b
-    out = []
-    for k, sensor in enumerate(("gyro", "accel")):
+    conv = []  # per sensor: (scale, offset, factor to SI)
+    for sensor in ("gyro", "accel"):
         unit = _norm_unit(getattr(m, f"{sensor}_unit"))
         factor = _UNITS[m.kind][sensor][unit]
         scale_v = getattr(m, f"{sensor}_scale")
         scale = _triple("scale", 1.0 if scale_v is None else scale_v)
         offset = _triple("offset", getattr(m, f"{sensor}_offset"))
-        raw = vals[:, 1 + 3 * k : 4 + 3 * k]
-        v_s = (raw * scale + offset) * (1.0 if factor is None else factor)
-        out.append(np.einsum("ij,nj->ni", C, v_s))  # v_b = C_s_b v_s (faster than @ here)
-    temp = vals[:, 7] * m.temp_scale + m.temp_offset if has_temp else None
+        conv.append((scale, offset, 1.0 if factor is None else factor))
+    rollover = _WeekRollover()
+
+    def convert(vals: np.ndarray) -> _Samples:
+        t_raw = vals[:, 0] * m.time_scale + m.time_offset_s
+        if m.time_format == "unix":
+            t = np.asarray(unix_to_gps(t_raw), dtype=np.float64)
+        elif m.time_format == "gps_seconds":
+            t = t_raw
+        elif has_week:
+            t = vals[:, -1] * SECONDS_PER_WEEK + t_raw
+        elif m.gps_week is not None:
+            t = float(m.gps_week) * SECONDS_PER_WEEK + rollover(t_raw)
+        else:
+            t = rollover(t_raw)
+        out = []
+        for k, (scale, offset, factor) in enumerate(conv):
+            raw = vals[:, 1 + 3 * k : 4 + 3 * k]
+            v_s = (raw * scale + offset) * factor
+            out.append(np.einsum("ij,nj->ni", C, v_s))  # v_b = C_s_b v_s (faster than @ here)
+        temp = vals[:, 7] * m.temp_scale + m.temp_offset if has_temp else None
+        return _Samples(t, out[0], out[1], temp)
+
     columns = {"time": labels[usecols[0]]}
     for k, sensor in enumerate(("gyro", "accel")):
         for a, i in zip(_AXES, usecols[1 + 3 * k : 4 + 3 * k], strict=True):
@@ -1147,26 +1340,83 @@ def read_imu_mapped(
     if has_week:
         columns["week"] = labels[usecols[-1]]
     ignored = [labels[i] for i in range(n_fields) if i not in usecols] if head.header else []
-    return _finish(
-        path,
-        "mapped",
-        t,
-        out[0],
-        out[1],
-        temp,
-        m.kind,
-        lines,
-        gap_factor,
-        ref,
-        columns,
-        ignored,
-        head.comments,
+    return _Decoder(
+        fmt="mapped",
+        kind=m.kind,
+        delimiter=m.delimiter,
+        comment=m.comment,
+        n_fields=n_fields,
+        usecols=usecols,
+        labels=labels,
+        time_reference=ref,
+        columns=columns,
+        ignored=ignored,
+        comments=head.comments,
+        body_offset=head.body_offset,
+        body_line=head.body_line,
+        convert=convert,
     )
+
+
+def read_imu_mapped(
+    path: str | Path, mapping: ImuMapping, *, gap_factor: float = 3.0
+) -> ImuReadResult:
+    """Read any CSV / whitespace IMU text through ``mapping`` (see :class:`ImuMapping`).
+
+    Returns ``(imu, report)`` in FRD body axes and SI units; the checks of
+    :func:`check_time_tags` apply. Raises InputFileError (file and line) for bad input.
+    """
+    return _read_whole(path, lambda data: _setup_mapped(path, data, mapping), gap_factor)
 
 
 # --------------------------------------------------------------------------------------------
 # KF-GINS
 # --------------------------------------------------------------------------------------------
+
+
+def _setup_kf_gins(path: str | Path, data: bytes, gps_week: int | None) -> _Decoder:
+    """Layout of a KF-GINS IMU text from its first lines (see :func:`read_kf_gins`)."""
+    head = _split_head(path, data, None, 0, False, "#")
+    first_line = _first_data_line(data, head)
+    delimiter = "," if "," in _strip_comment(first_line.decode("utf-8", "replace"), "#") else None
+    head = _split_head(path, data, delimiter, 0, False, "#")
+    if head.first_fields < 7:
+        raise InputFileError(
+            path,
+            f"{head.first_fields} fields, expected 7 (TOW, dtheta x y z, dvel x y z)",
+            head.body_line,
+        )
+    n_fields = head.first_fields
+    labels = ["tow_s", "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad"]
+    labels += ["dvel_x_mps", "dvel_y_mps", "dvel_z_mps"]
+    labels += [f"#{i}" for i in range(7, n_fields)]
+    rollover = _WeekRollover()
+
+    def convert(vals: np.ndarray) -> _Samples:
+        tow = rollover(vals[:, 0])
+        t = float(gps_week) * SECONDS_PER_WEEK + tow if gps_week is not None else tow
+        return _Samples(
+            t, np.ascontiguousarray(vals[:, 1:4]), np.ascontiguousarray(vals[:, 4:7]), None
+        )
+
+    columns = {"time": "#0"} | {f"gyro_{a}": f"#{1 + i}" for i, a in enumerate(_AXES)}
+    columns |= {f"accel_{a}": f"#{4 + i}" for i, a in enumerate(_AXES)}
+    return _Decoder(
+        fmt="kf-gins",
+        kind="increments",
+        delimiter=delimiter,
+        comment="#",
+        n_fields=n_fields,
+        usecols=list(range(7)),
+        labels=labels,
+        time_reference="gps" if gps_week is not None else "gps_tow",
+        columns=columns,
+        ignored=labels[7:],
+        comments=head.comments,
+        body_offset=head.body_offset,
+        body_line=head.body_line,
+        convert=convert,
+    )
 
 
 def read_kf_gins(
@@ -1183,47 +1433,7 @@ def read_kf_gins(
         gps_week: GPS week of the first sample; without it the time tags stay seconds of week.
         gap_factor: see :func:`check_time_tags`.
     """
-    data = _read_bytes(path)
-    head = _split_head(path, data, None, 0, False, "#")
-    end = data.find(b"\n", head.body_offset)
-    first_line = data[head.body_offset : len(data) if end < 0 else end]
-    delimiter = "," if "," in _strip_comment(first_line.decode("utf-8", "replace"), "#") else None
-    head = _split_head(path, data, delimiter, 0, False, "#")
-    if head.first_fields < 7:
-        raise InputFileError(
-            path,
-            f"{head.first_fields} fields, expected 7 (TOW, dtheta x y z, dvel x y z)",
-            head.body_line,
-        )
-    n_fields = head.first_fields
-    labels = ["tow_s", "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad"]
-    labels += ["dvel_x_mps", "dvel_y_mps", "dvel_z_mps"]
-    labels += [f"#{i}" for i in range(7, n_fields)]
-    vals, lines = _parse_body(path, data, head, delimiter, "#", n_fields, range(7), labels)
-    tow = _add_week_rollovers(vals[:, 0])
-    if gps_week is not None:
-        t = float(gps_week) * SECONDS_PER_WEEK + tow
-        ref = "gps"
-    else:
-        t = tow
-        ref = "gps_tow"
-    columns = {"time": "#0"} | {f"gyro_{a}": f"#{1 + i}" for i, a in enumerate(_AXES)}
-    columns |= {f"accel_{a}": f"#{4 + i}" for i, a in enumerate(_AXES)}
-    return _finish(
-        path,
-        "kf-gins",
-        t,
-        np.ascontiguousarray(vals[:, 1:4]),
-        np.ascontiguousarray(vals[:, 4:7]),
-        None,
-        "increments",
-        lines,
-        gap_factor,
-        ref,
-        columns,
-        labels[7:],
-        head.comments,
-    )
+    return _read_whole(path, lambda data: _setup_kf_gins(path, data, gps_week), gap_factor)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1231,6 +1441,45 @@ def read_kf_gins(
 # --------------------------------------------------------------------------------------------
 
 _FORMATS = ("canonical", "kf-gins")
+
+
+def _detect_format(path: str | Path, data: bytes) -> str:
+    """``"canonical"`` or ``"kf-gins"`` from the first line that is not blank nor a comment."""
+    head = _split_head(path, data, None, 0, False, "#")
+    first = _first_data_line(data, head).decode("utf-8", "replace")
+    parts = _strip_comment(first, "#").replace(",", " ").split()
+    try:
+        [float(x) for x in parts]
+    except ValueError:
+        return "canonical"
+    if len(parts) < 7:
+        raise InputFileError(
+            path,
+            f"{len(parts)} numbers and no header: not a canonical IMU CSV nor KF-GINS "
+            "(7 columns); describe the layout with an IMU mapping",
+            head.body_line,
+        )
+    return "kf-gins"
+
+
+def _select_setup(
+    path: str | Path, mapping: ImuMapping | None, fmt: str | None, gps_week: int | None
+) -> _Setup:
+    """The setup function of :func:`read_imu` / :func:`open_imu_stream` (arguments checked)."""
+    if mapping is not None:
+        if fmt is not None:
+            raise ConfigError("give either an IMU mapping or a format, not both")
+        return lambda data: _setup_mapped(path, data, mapping)
+    if fmt is not None and fmt not in _FORMATS:
+        raise ConfigError(f"IMU format {fmt!r} is not one of {', '.join(_FORMATS)}")
+
+    def setup(data: bytes) -> _Decoder:
+        f = fmt if fmt is not None else _detect_format(path, data)
+        if f == "canonical":
+            return _setup_canonical(path, data, gps_week)
+        return _setup_kf_gins(path, data, gps_week)
+
+    return setup
 
 
 def read_imu(
@@ -1248,31 +1497,362 @@ def read_imu(
     neither blank nor a ``#`` comment: a header row (any field not a number) means the canonical
     IMU CSV, at least 7 numbers mean KF-GINS. ``gps_week`` is passed to readers of time of week.
     """
-    if mapping is not None:
-        if fmt is not None:
-            raise ConfigError("give either an IMU mapping or a format, not both")
-        return read_imu_mapped(path, mapping, gap_factor=gap_factor)
-    if fmt is None:
-        data = _read_bytes(path)
-        head = _split_head(path, data, None, 0, False, "#")
-        end = data.find(b"\n", head.body_offset)
-        first = data[head.body_offset : len(data) if end < 0 else end].decode("utf-8", "replace")
-        parts = _strip_comment(first, "#").replace(",", " ").split()
+    return _read_whole(path, _select_setup(path, mapping, fmt, gps_week), gap_factor)
+
+
+# --------------------------------------------------------------------------------------------
+# streaming (chunked) reading
+# --------------------------------------------------------------------------------------------
+
+_GZIP_MAGIC = b"\x1f\x8b"
+_BOM = b"\xef\xbb\xbf"
+_READ_BYTES = 1 << 20  #: smallest read from the file (bytes)
+
+
+class _LineBlocks:
+    """A file read forward in blocks of whole text lines (gzip decompressed, UTF-8 BOM removed).
+
+    Holds at most about one block plus one read (:data:`_READ_BYTES`) of text in memory.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = str(path)
         try:
-            [float(x) for x in parts]
-        except ValueError:
-            fmt = "canonical"
-        else:
-            if len(parts) < 7:
-                raise InputFileError(
-                    path,
-                    f"{len(parts)} numbers and no header: not a canonical IMU CSV nor KF-GINS "
-                    "(7 columns); describe the layout with an IMU mapping",
-                    head.body_line,
-                )
-            fmt = "kf-gins"
-    if fmt == "canonical":
-        return read_imu_csv(path, gps_week=gps_week, gap_factor=gap_factor)
-    if fmt == "kf-gins":
-        return read_kf_gins(path, gps_week=gps_week, gap_factor=gap_factor)
-    raise ConfigError(f"IMU format {fmt!r} is not one of {', '.join(_FORMATS)}")
+            self._raw: BinaryIO = open(path, "rb")  # closed by close()
+        except OSError as exc:
+            raise _open_error(path, exc) from None
+        self._gz = False
+        self._fh: BinaryIO = self._raw
+        self._buf = bytearray()
+        self._pos = 0  #: offset in _buf of the next unread byte
+        self._eof = False
+        self.line = 1  #: 1-based file line that starts at _pos
+        self._line_bytes = 80.0  #: running estimate of the bytes per line
+        try:
+            magic = self._raw.read(2)
+            self._raw.seek(0)
+            if magic == _GZIP_MAGIC:
+                self._gz = True
+                self._fh = gzip.GzipFile(fileobj=self._raw, mode="rb")  # type: ignore[assignment]
+            self._fill(3)
+            if self._buf[:3] == _BOM:
+                del self._buf[:3]
+        except BaseException:
+            self.close()
+            raise
+
+    def _fill(self, n: int) -> None:
+        """Read until ``n`` unread bytes are buffered or the file ends."""
+        while not self._eof and len(self._buf) - self._pos < n:
+            if self._pos:
+                del self._buf[: self._pos]
+                self._pos = 0
+            want = max(n - len(self._buf), _READ_BYTES)
+            try:
+                b = self._fh.read(want)
+            except (OSError, EOFError, zlib.error) as exc:
+                if self._gz:
+                    raise InputFileError(self.path, f"damaged gzip file: {exc}") from None
+                raise InputFileError(self.path, f"cannot read: {exc}") from None
+            if not b:
+                self._eof = True
+            else:
+                self._buf += b
+
+    def head(self, setup: _Setup) -> _Decoder:
+        """Run ``setup`` on the first complete lines, reading more until it finds a data line.
+
+        The data lines then start at the decoder's ``body_offset`` / ``body_line``.
+        """
+        size = 1 << 16
+        while True:
+            self._fill(size)
+            if self._eof:
+                data = bytes(self._buf)
+            else:
+                data = bytes(self._buf[: self._buf.rfind(b"\n") + 1])
+            try:
+                dec = setup(data)
+            except _NoDataLine:
+                if self._eof:
+                    raise
+                size *= 4
+                continue
+            self._pos = dec.body_offset
+            self.line = dec.body_line
+            nl = data.find(b"\n", dec.body_offset)
+            self._line_bytes = float((len(data) if nl < 0 else nl) - dec.body_offset + 1)
+            return dec
+
+    def take(self, n_lines: int) -> tuple[bytes, int] | None:
+        """The next ``n_lines`` text lines (fewer at the end) and the file line of the first.
+
+        ``None`` at the end of the file.
+        """
+        self._fill(1)
+        if len(self._buf) - self._pos <= 0:
+            return None
+        start = self._pos
+        want_end = start + int(n_lines * self._line_bytes) + 1
+        scanned = start
+        count = 0
+        while True:
+            self._fill(want_end - start)
+            # _fill may have moved the unread bytes to the start of the buffer
+            shift = start - self._pos
+            start, scanned, want_end = start - shift, scanned - shift, want_end - shift
+            buf = self._buf
+            end = min(want_end, len(buf))
+            count += buf.count(b"\n", scanned, end)
+            scanned = end
+            if count >= n_lines:
+                p = end
+                for _ in range(count - n_lines + 1):
+                    p = buf.rfind(b"\n", start, p)
+                cut = p + 1
+                count = n_lines
+                break
+            if end == len(buf) and self._eof:
+                cut = end
+                break
+            want_end = end + max(int((n_lines - count) * self._line_bytes * 1.1), 4096)
+        block = bytes(memoryview(self._buf)[start:cut])
+        first_line = self.line
+        self._pos = cut
+        self.line += count
+        if count:
+            self._line_bytes = (cut - start) / count
+        return block, first_line
+
+    def close(self) -> None:
+        """Close the file (and the gzip reader)."""
+        try:
+            if self._fh is not self._raw:
+                self._fh.close()
+        finally:
+            self._raw.close()
+
+
+class ImuStream:
+    """Iterate an IMU file as ImuData chunks in time order (same readers, same checks).
+
+    Made by :func:`open_imu_stream`, which reads the header and the first chunk. The chunks are
+    what :func:`read_imu` would return, cut into pieces of about ``chunk_rows`` lines: the same
+    layouts and decoding (one implementation), the same time assembly (a week roll-over of a
+    time-of-week file carries over from chunk to chunk), the same checks across chunk boundaries
+    (a time tag earlier than the previous one raises InputFileError naming its 1-based line;
+    a tag equal to the previous one — also the previous chunk's last — is dropped and counted).
+
+    Difference from :func:`read_imu`: the nominal interval ``nominal_dt_s`` (s) is the median
+    interval of the first chunk (at least two distinct tags; more lines are read when the first
+    chunk has fewer), not of the whole file, and gaps are intervals longer than
+    ``gap_factor × nominal_dt_s``; ``report.median_dt_s`` / ``rate_hz`` are that first-chunk
+    figure. For a steadily sampled file the two medians agree to rounding.
+
+    Attributes:
+        path: the file.
+        nominal_dt_s: median interval of the first chunk (s); also every chunk's
+            ``ImuData.nominal_dt_s``.
+        t_start_s: first kept time tag (s, scale of ``ImuData.t_gps_s``).
+        kind: ``"rates"`` or ``"increments"`` (what the file holds).
+    """
+
+    path: str
+    nominal_dt_s: float
+    t_start_s: float
+    kind: str
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        mapping: ImuMapping | None = None,
+        fmt: str | None = None,
+        gps_week: int | None = None,
+        gap_factor: float = 3.0,
+        chunk_rows: int = 65536,
+    ) -> None:
+        if isinstance(chunk_rows, bool) or not isinstance(chunk_rows, int) or chunk_rows < 1:
+            raise ConfigError(f"chunk_rows: {chunk_rows!r} is not a positive integer")
+        _check_gap_factor(gap_factor)
+        setup = _select_setup(path, mapping, fmt, gps_week)
+        self.path = str(path)
+        self._chunk_rows = chunk_rows
+        self._gap_factor = float(gap_factor)
+        self._started = False
+        self._exhausted = False
+        self._closed = False
+        self._blocks = _LineBlocks(path)
+        try:
+            self._dec = self._blocks.head(setup)
+            self.kind = self._dec.kind
+            self._first: ImuData | None = self._read_first()
+        except BaseException:
+            self.close()
+            raise
+
+    # -- reading
+
+    def _next_rows(self) -> tuple[_Samples, np.ndarray] | None:
+        """The next block's decoded samples and 1-based lines (None at the end of the file)."""
+        while True:
+            blk = self._blocks.take(self._chunk_rows)
+            if blk is None:
+                return None
+            vals, lines = self._dec.parse(self.path, blk[0], blk[1], allow_empty=True)
+            if lines.shape[0]:
+                return self._dec.decode(vals), lines
+
+    def _read_first(self) -> ImuData:
+        """Read blocks until there are two distinct time tags; check them; set the nominal."""
+        pieces: list[tuple[_Samples, np.ndarray]] = []
+        while True:
+            got = self._next_rows()
+            if got is None:
+                break
+            pieces.append(got)
+            if np.any(got[0].t != pieces[0][0].t[0]):
+                break
+        if len(pieces) == 1:
+            s, lines = pieces[0]
+        elif pieces:
+            s = _Samples(
+                np.concatenate([p[0].t for p in pieces]),
+                np.concatenate([p[0].gyro for p in pieces]),
+                np.concatenate([p[0].accel for p in pieces]),
+                None if pieces[0][0].temp is None else np.concatenate([p[0].temp for p in pieces]),
+            )
+            lines = np.concatenate([p[1] for p in pieces])
+        else:  # not reached: the header step found a data line
+            raise InputFileError(self.path, "no IMU samples")
+        chk = check_time_tags(self.path, s.t, lines, self._gap_factor)
+        self._last_t = float(s.t[-1])
+        self._last_line = int(lines[-1])
+        if chk.n_duplicates:
+            s = _drop(s, chk.keep)
+        self.nominal_dt_s = chk.median_dt_s
+        self.t_start_s = float(s.t[0])
+        self._gap_limit_s = self._gap_factor * chk.median_dt_s
+        self._report = self._dec.report(
+            self.path, int(lines.shape[0]), chk, self.t_start_s, float(s.t[-1]), self._gap_factor
+        )
+        return self._dec.imu(self.path, s, self.nominal_dt_s)
+
+    def _next_chunk(self, s: _Samples, lines: np.ndarray) -> ImuData | None:
+        """Check a later block against the previous one; None when all its rows are dropped."""
+        rep = self._report
+        dup = _duplicates(self.path, s.t, lines, self._last_t, self._last_line)
+        prev_t = self._last_t
+        self._last_t = float(s.t[-1])
+        self._last_line = int(lines[-1])
+        rep.n_read += int(lines.shape[0])
+        if dup.size:
+            rep.n_duplicates_dropped += int(dup.size)
+            room = 20 - len(rep.duplicate_lines)
+            if room > 0:
+                rep.duplicate_lines += [int(x) for x in lines[dup[:room]]]
+            keep = np.ones(s.t.shape[0], dtype=bool)
+            keep[dup] = False
+            s = _drop(s, keep)
+            if s.t.shape[0] == 0:
+                return None
+        rep.gaps += _gaps(s.t, prev_t, self._gap_limit_s)
+        rep.t_end_s = float(s.t[-1])
+        return self._dec.imu(self.path, s, self.nominal_dt_s)
+
+    def _chunks(self) -> Iterator[ImuData]:
+        try:
+            first, self._first = self._first, None
+            if first is not None:
+                yield first
+            while not self._closed:
+                got = self._next_rows()
+                if got is None:
+                    self._exhausted = True
+                    break
+                imu = self._next_chunk(*got)
+                if imu is not None:
+                    yield imu
+        finally:
+            self.close()
+
+    # -- public interface
+
+    def __iter__(self) -> Iterator[ImuData]:
+        """The chunks (ImuData, FRD, SI) in file order; a stream may be iterated once.
+
+        Raises:
+            InputFileError: bad input in a later chunk (file and 1-based line).
+            RuntimeError: a second iteration.
+        """
+        if self._started:
+            raise RuntimeError(f"{self.path}: an ImuStream can be iterated only once")
+        self._started = True
+        return self._chunks()
+
+    @property
+    def report(self) -> ImuReadReport:
+        """What was read so far: complete (rows, duplicates, gaps of the whole file) once the
+        iteration has finished, partial before (the chunks read so far)."""
+        return self._report
+
+    @property
+    def exhausted(self) -> bool:
+        """True once the iteration has reached the end of the file."""
+        return self._exhausted
+
+    def close(self) -> None:
+        """Close the file; an iteration in progress then ends. Safe to call twice."""
+        if not self._closed:
+            self._closed = True
+            self._blocks.close()
+
+    def __enter__(self) -> ImuStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (
+            f"ImuStream({self.path!r}, kind={self.kind!r}, nominal_dt_s={self.nominal_dt_s!r}, "
+            f"exhausted={self._exhausted})"
+        )
+
+
+def open_imu_stream(
+    path: str | Path,
+    *,
+    mapping: ImuMapping | None = None,
+    fmt: str | None = None,
+    gps_week: int | None = None,
+    gap_factor: float = 3.0,
+    chunk_rows: int = 65536,
+) -> ImuStream:
+    """Open an IMU file for reading in chunks with bounded memory (see :class:`ImuStream`).
+
+    The layouts, arguments and checks are those of :func:`read_imu` (``mapping``, or ``fmt``
+    ``"canonical"`` / ``"kf-gins"``, or detection; ``gps_week`` for time-of-week files;
+    ``gap_factor``). The header and the first chunk are read here, so header errors and errors
+    in the first chunk are raised by this call; later ones while iterating. Memory is about one
+    chunk, independent of the file's length: a few copies of ``chunk_rows`` text lines and their
+    arrays (peak of traced allocations ≈ 46 MB at the default 65536 rows, ≈ 6.5 MB at 8192, for a
+    9-column canonical CSV of 166 bytes per line; benchmarks/bench_imu_stream.py). Throughput is
+    that of :func:`read_imu`.
+
+    Args:
+        path: the file (gzip accepted).
+        chunk_rows: text lines per chunk (blank and comment lines count), ≥ 1.
+
+    Raises:
+        InputFileError: bad input (file and 1-based line).
+        ConfigError: bad arguments.
+    """
+    return ImuStream(
+        path,
+        mapping=mapping,
+        fmt=fmt,
+        gps_week=gps_week,
+        gap_factor=gap_factor,
+        chunk_rows=chunk_rows,
+    )
