@@ -17,7 +17,10 @@ import numpy as np
 from .config import RunConfig
 from .errors import ConfigError, InputFileError
 
-__all__ = ["RunResult", "filter_config", "observable_options", "run"]
+__all__ = ["IMU_CHUNK_ROWS", "RunResult", "filter_config", "observable_options", "run"]
+
+#: IMU file lines per chunk: the run holds about two chunks (plus the start search's head)
+IMU_CHUNK_ROWS = 16384
 
 
 @dataclass
@@ -184,26 +187,30 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
 def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: ANN001, ANN202
     """LC or TC over the IMU file (progress bar on a terminal's stderr); returns the per-epoch
     Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`."""
-    from .fusion import engine
-    from .imu.io import read_imu
+    from .imu.io import open_imu_stream
 
-    imu, report = read_imu(cfg.imu.file)  # type: ignore[arg-type]
-    lines.append(report.summary().rstrip())
+    stream = open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS)  # type: ignore[arg-type]
+    correct = None
     if cfg.imu.calibration is not None:
-        from .imu.calibration import CalibrationResult, apply_calibration
+        from .imu.calibration import CalibrationResult
 
-        imu = apply_calibration(imu, CalibrationResult.load(cfg.imu.calibration))
-        lines.append(f"  calibration {cfg.imu.calibration} applied")
-    t_imu = (float(imu.t_gps_s[0] - imu.dt_s[0]), float(imu.t_gps_s[-1]))
+        correct = CalibrationResult.load(cfg.imu.calibration).correct_rates
+    try:
+        return _run_filter_on(cfg, gobs, nav, spp, oo, lines, stream, correct)
+    finally:
+        stream.close()
+
+
+def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct):  # noqa: ANN001, ANN202
+    """:func:`_run_filter` on an open IMU stream (closed by the caller)."""
+    from .fusion import engine
+    from .imu.buffer import ImuBuffer
+
+    imu = ImuBuffer(stream, correct=correct)
     ok = spp.valid
     if not ok.any():
         raise ConfigError(f"{cfg.gnss.obs}: no epoch with an SPP solution to start the filter from")
     t_gnss = (float(spp.t_gps_s[ok][0]), float(spp.t_gps_s[ok][-1]))
-    if t_gnss[1] < t_imu[0] or t_gnss[0] > t_imu[1]:
-        raise ConfigError(
-            f"IMU and GNSS do not overlap in time: {cfg.imu.file} covers GPS s "
-            f"{t_imu[0]:.1f}–{t_imu[1]:.1f}, {cfg.gnss.obs} {t_gnss[0]:.1f}–{t_gnss[1]:.1f}"
-        )
     if cfg.init.start_tow_s is not None:
         week = np.floor(t_gnss[0] / 604800.0)
         t0 = week * 604800.0 + cfg.init.start_tow_s
@@ -211,6 +218,14 @@ def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: 
         if not keep.any():
             raise ConfigError(f"init.start_tow_s: {cfg.init.start_tow_s} is after the last epoch")
         gobs, spp = _from_epoch(gobs, spp, int(np.argmax(keep)))
+    # IMU data long before the first epoch are not needed (beyond the static alignment window)
+    imu.release_before(float(gobs.t_rx_gps_s[0]) - cfg.init.static_s - 2.0)
+    if t_gnss[1] < imu.t_start_gps_s or not imu.extend_to(t_gnss[0]):
+        end = f"{imu.t_end_gps_s:.1f}" if imu.exhausted else "…"
+        raise ConfigError(
+            f"IMU and GNSS do not overlap in time: {cfg.imu.file} covers GPS s "
+            f"{imu.t_start_gps_s:.1f}–{end}, {cfg.gnss.obs} {t_gnss[0]:.1f}–{t_gnss[1]:.1f}"
+        )
     fcfg = filter_config(cfg)
     rpy = np.radians(cfg.init.attitude_deg) if cfg.init.attitude_deg is not None else None
     alignment = {"given": "auto", "moving": "moving", "static": "static"}[cfg.init.alignment]
@@ -234,6 +249,14 @@ def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: 
         fsol = engine.run_lc(gobs, nav, imu, fcfg, init=init, options=oo, spp=spp, **kw)
     else:
         fsol = engine.run_tc(gobs, nav, imu, fcfg, init=init, options=oo, **kw)
+    lines.append(stream.report.summary().rstrip())
+    if not imu.exhausted:
+        lines.append(
+            f"  (read up to GPS s {imu.t_end_gps_s:.3f}: the rest follows the last GNSS epoch)"
+        )
+    if correct is not None:
+        lines.append(f"  calibration {cfg.imu.calibration} applied")
+    lines.append(f"  IMU samples held at most: {imu.max_held} of {imu.n_seen} read")
     for a, b in getattr(fsol, "imu_gaps", []):
         lines.append(f"  IMU gap {b - a:.3f} s at GPS s {a:.3f}: bridged")
     for t, shift in getattr(fsol, "clock_jumps", []):

@@ -1,0 +1,73 @@
+"""Configuration-driven runs (:mod:`tightnav.pipeline`): the IMU file streamed in chunks."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav import pipeline
+from tightnav.cli import main
+from tightnav.config import load_config
+from tightnav.io.solution import read_solution_csv
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _simulation(root: Path) -> Path:
+    """The example simulation in ``root`` (the example configurations find the shipped
+    navigation files at ``../src``)."""
+    ex = root / "examples"
+    ex.mkdir(parents=True)
+    (root / "src").symlink_to(EXAMPLES.parent / "src")
+    for name in ("run_tc.toml", "simulate_drive.toml"):
+        shutil.copy(EXAMPLES / name, ex / name)
+    text = (ex / "run_tc.toml").read_text().replace("kml = true", "kml = false")
+    (ex / "run_tc.toml").write_text(text)
+    assert main(["simulate", str(ex / "simulate_drive.toml"), "--out", str(ex / "sim_out")]) == 0
+    return ex
+
+
+@pytest.fixture(scope="module")
+def example(tmp_path_factory) -> Path:
+    return _simulation(tmp_path_factory.mktemp("pipeline"))
+
+
+def test_streamed_imu_equals_one_chunk(example: Path, monkeypatch, capsys) -> None:
+    """The example run with the IMU file read in chunks of 1000 lines: the same solution as in
+    one chunk, holding a fraction of the samples; the summary says how many."""
+    cfg = load_config(example / "run_tc.toml")
+    monkeypatch.setattr(pipeline, "IMU_CHUNK_ROWS", 10**7)
+    whole = pipeline.run(cfg, example / "whole.csv")
+    monkeypatch.setattr(pipeline, "IMU_CHUNK_ROWS", 1000)
+    part = pipeline.run(cfg, example / "part.csv")
+    a, b = read_solution_csv(example / "whole.csv"), read_solution_csv(example / "part.csv")
+    np.testing.assert_array_equal(a.r_eb_e, b.r_eb_e)
+    np.testing.assert_array_equal(a.rpy_rad, b.rpy_rad)
+    m = re.search(r"held at most: (\d+) of (\d+) read", part.summary())
+    assert m is not None, part.summary()
+    n_held, n_read = int(m.group(1)), int(m.group(2))
+    # the drive starts with 60 s at rest and a moving alignment: the start search's head
+    # doubles from 60 s to 120 s (12 000 samples), then about two chunks are held
+    assert n_read > 50_000 and n_held <= 12_000 + 2 * 1000, m.group(0)
+    m1 = re.search(r"held at most: (\d+) of (\d+) read", whole.summary())
+    assert m1 is not None and int(m1.group(1)) == int(m1.group(2)) == n_read
+
+
+def test_imu_gap_is_reported(example: Path, capsys) -> None:
+    """0.5 s of IMU rows removed from the file: bridged and said, with where and how long."""
+    imu_csv = example / "sim_out" / "imu.csv"
+    lines = imu_csv.read_text().splitlines(keepends=True)
+    head = next(i for i, ln in enumerate(lines) if not ln.startswith("#")) + 1
+    k = head + 30_000
+    gap_csv = example / "sim_out" / "imu_gap.csv"
+    gap_csv.write_text("".join(lines[:k] + lines[k + 50 :]))
+    text = (example / "run_tc.toml").read_text().replace("sim_out/imu.csv", "sim_out/imu_gap.csv")
+    (example / "run_gap.toml").write_text(text)
+    res = pipeline.run(load_config(example / "run_gap.toml"), example / "gap.csv")
+    gaps = [ln for ln in res.lines if "IMU gap" in ln]
+    assert len(gaps) == 1 and "0.510 s" in gaps[0] and "bridged" in gaps[0], res.summary()
+    assert any("1 gaps longer than" in ln for ln in res.lines), res.summary()
