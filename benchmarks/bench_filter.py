@@ -1,7 +1,7 @@
 """Speed and memory of the GNSS/INS filter on one simulated hour (the issue's benchmark).
 
 Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_filter.py [--minutes M] [--lc]
-[--smoother] [--profile]``. Prints figures only (no assertions).
+[--smoother] [--stream] [--profile]``. Prints figures only (no assertions).
 
 The job (:func:`tightnav.sim.scenario.mems_drive` on 12 × ``DRIVE_BLOCK``, with the filter
 settings of the scenario): 1 h of 100 Hz IMU (industrial MEMS, the errors the 17 states model)
@@ -22,9 +22,12 @@ the filter is timed:
 - against the reference figure of the issue: *KF-GINS (C++, loosely coupled, 21 states)
   processes such an hour in 7.1 s, streaming in 4.6 MiB; goal at most half that time*.
 
-With ``--lc`` also ``run_lc`` (SPP solved beforehand, not timed, and its time printed
-separately); with ``--smoother`` also ``run_tc(smoother=True)``; ``--profile`` prints the
-cProfile top functions of one TC run.
+With ``--stream`` also the run as ``tightnav run`` does it: the IMU written to a canonical IMU
+CSV and read back in chunks (:func:`tightnav.imu.io.open_imu_stream` →
+:class:`tightnav.imu.buffer.ImuBuffer`), timed with the parsing, and its traced peak over the
+first half and the whole span (bounded memory: the same peak). With ``--lc`` also ``run_lc``
+(SPP solved beforehand, not timed, and its time printed separately); with ``--smoother`` also
+``run_tc(smoother=True)``; ``--profile`` prints the cProfile top functions of one TC run.
 
 Measured on this machine (2 cores shared with other jobs, so ±10 %), one hour, 3596 epochs with
 14 satellites:
@@ -37,7 +40,14 @@ run_tc, compiled loop         3.4–4.0     0.48–0.56     8.6 MiB (+ the 22 Mi
 run_tc, single-point paths    2.0–2.2     0.29–0.31
 run_tc smoother, now          2.3–2.4     0.33–0.34     45 MiB (3 n×n matrices per epoch)
 run_lc, now (SPP given)       0.8         0.11
+run_tc, IMU in memory         1.96        0.28          11.9 MiB (+ the 22 MiB IMU input)
+run_tc, IMU streamed (file)   2.53        0.36          15.3 MiB over 30 min and over 60 min
 ============================  ==========  ============  ================================
+
+The streamed run (``--stream``, 2026-12-14) holds at most 16 682 of the 360 000 IMU samples
+(chunks of 16 384 lines) and includes parsing the 53 MiB CSV; its peak does not grow with the
+span. What does grow is O(GNSS epochs): the observables (6.8 MiB per hour at 14 satellites,
+read before the run) and the output rows (~0.4 kB per row).
 
 A TC epoch now takes 0.56–0.61 ms; most of it is the NumPy GNSS side (``tc_measurements``,
 ``line_of_sight``, Klobuchar and Saastamoinen/Niell per epoch); the prediction (100 IMU samples,
@@ -50,6 +60,7 @@ import argparse
 import gc
 import resource
 import sys
+import tempfile
 import time
 import tracemalloc
 from pathlib import Path
@@ -164,6 +175,51 @@ def _report(label: str, secs: float, n_imu: int, span_s: float, per_hour: float)
     )
 
 
+def _gobs_mib(gobs) -> float:
+    return sum(v.nbytes for v in vars(gobs).values() if isinstance(v, np.ndarray)) / 2**20
+
+
+def _streamed(sc, cfg, repeat: int) -> None:
+    """The run with its IMU read from a canonical IMU CSV in chunks (``open_imu_stream`` →
+    ``ImuBuffer``, as ``tightnav run``): wall time including the parsing, and the traced peak
+    over the first half and the whole span — bounded memory means the same peak for both."""
+    from tightnav.imu.buffer import ImuBuffer
+    from tightnav.imu.io import open_imu_stream, write_imu_csv
+    from tightnav.pipeline import IMU_CHUNK_ROWS
+
+    imu, gobs, nav, oo = sc.imu, sc.gobs, sc.nav, sc.options
+    span = float(imu.t_gps_s[-1] - imu.t_gps_s[0])
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "imu.csv"
+        t = time.perf_counter()
+        write_imu_csv(path, imu)
+        print(
+            f"streamed: wrote {path.stat().st_size / 2**20:.0f} MiB IMU CSV in "
+            f"{time.perf_counter() - t:.1f} s; chunks of {IMU_CHUNK_ROWS} lines"
+        )
+
+        def run(n_epochs: int):
+            with open_imu_stream(path, chunk_rows=IMU_CHUNK_ROWS) as st:
+                buf = ImuBuffer(st)
+                sol = run_tc(gobs.epochs(0, n_epochs), nav, buf, cfg, options=oo)
+            return sol, buf
+
+        E = gobs.n_epochs
+        secs, (sol, buf) = _timed(lambda: run(E), repeat)
+        _report("run_tc streamed from the file", secs, buf.n_seen, span, secs * 3600.0 / span)
+        print(f"  held at most {buf.max_held} of {buf.n_seen} IMU samples")
+        for n_ep in (E // 2, E):
+            peak, rss = _peak_memory(lambda n=n_ep: run(n))
+            print(
+                f"  {n_ep} epochs ({n_ep / E * span / 60:.0f} min): peak {peak:.1f} MiB traced, "
+                f"max RSS +{rss:.1f} MiB"
+            )
+        print(
+            f"  (GNSS observables held in memory, not in the peak: {_gobs_mib(gobs):.1f} MiB, "
+            f"O(epochs); KF-GINS streams in {KF_GINS_MIB} MiB)"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--minutes", type=float, default=60.0)
@@ -171,6 +227,12 @@ def main() -> None:
     ap.add_argument("--lc", action="store_true")
     ap.add_argument("--smoother", action="store_true")
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument(
+        "--stream",
+        action="store_true",
+        help="also run from an IMU CSV file streamed in chunks: time and peak memory over half "
+        "and the whole span",
+    )
     args = ap.parse_args()
 
     t = time.perf_counter()
@@ -206,6 +268,9 @@ def main() -> None:
         f"  peak memory of the run: {peak:.1f} MiB traced (tracemalloc), max RSS +{rss:.1f} "
         f"MiB; the IMU input itself holds {inputs:.1f} MiB (KF-GINS streams in {KF_GINS_MIB} MiB)"
     )
+
+    if args.stream:
+        _streamed(sc, cfg, args.repeat)
 
     if args.smoother:
 

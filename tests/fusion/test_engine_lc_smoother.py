@@ -40,6 +40,7 @@ from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
 from tightnav.fusion.engine import (
     STATUS_INS,
     STATUS_LC,
+    STATUS_PREDICTED,
     STATUS_TC,
     TcFilter,
     initial_state_from_spp,
@@ -245,6 +246,25 @@ def test_lc_robust_methods_and_solution_table() -> None:
         assert _rms(_horizontal(_errors(sol)[0])) < 0.7  # measured 0.49 (mls)
     s = _run("lc", outage=True).to_solution()
     assert set(s.mode) == {"lc", "ins"}
+
+
+def test_lc_output_between_epochs() -> None:
+    """LC with ``output_rate_hz=10``: predicted rows on the 0.1 s grid between the LC epochs,
+    as close to the truth as the epochs (the INS bridges 1 s), the epochs as without them."""
+    gobs, spp, _ = _gnss()
+    opt = lc_spp_options(_config(), OO)
+    sol = run_lc(
+        gobs, _nav(), _imu(), _config(), options=OO, spp=spp, spp_options=opt, output_rate_hz=10.0
+    )
+    ref = _run("lc")
+    pred = sol.status == STATUS_PREDICTED
+    assert np.array_equal(sol.status[~pred], ref.status)
+    assert np.abs(sol.r_eb_e[~pred] - ref.r_eb_e).max() < 0.01
+    t_p = sol.t_gps_s[pred]
+    assert t_p.size >= 8 * ref.n
+    assert np.abs(t_p - np.round(t_p * 10.0) / 10.0).max() < 1e-6
+    h = _horizontal(_errors(sol)[0])
+    assert _rms(h[pred]) < 1.2 * _rms(h[~pred]) + 0.05
 
 
 def test_lc_rejects_mismatched_spp() -> None:
