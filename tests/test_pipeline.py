@@ -71,3 +71,22 @@ def test_imu_gap_is_reported(example: Path, capsys) -> None:
     gaps = [ln for ln in res.lines if "IMU gap" in ln]
     assert len(gaps) == 1 and "0.510 s" in gaps[0] and "bridged" in gaps[0], res.summary()
     assert any("1 gaps longer than" in ln for ln in res.lines), res.summary()
+
+
+def test_truth_gives_the_error_table_and_plot(example: Path) -> None:
+    """``[output] truth``: the seed's error table in the summary (and the errors PNG with
+    plots), the same figures as ``tightnav evaluate`` of the written file."""
+    from tightnav.evaluate import evaluate_files
+
+    pytest.importorskip("matplotlib")
+    text = (example / "run_tc.toml").read_text() + "plots = true\n"
+    (example / "run_truth.toml").write_text(text)
+    cfg = load_config(example / "run_truth.toml")
+    assert cfg.output.truth == example / "sim_out" / "truth.csv"
+    res = pipeline.run(cfg, example / "truth_run.csv")
+    out = res.summary()
+    assert "against" in out and "hRMS" in out
+    row = next(ln for ln in out.splitlines() if ln.startswith("tc-mls"))
+    ref = evaluate_files(example / "truth_run.csv", truth_path=cfg.output.truth)
+    assert f"{ref.rms_h_m:.4f}" in row
+    assert res.files["plot_errors"].read_bytes()[:4] == b"\x89PNG"

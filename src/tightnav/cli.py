@@ -16,10 +16,6 @@ from . import __version__
 from .errors import ConfigError, TightnavError
 
 SAMPLE_DIR = Path(__file__).resolve().parent / "data" / "sample" / "spirent_rose"
-ERROR_TABLE_NOTE = (
-    "errors in metres, east/north/up at the truth; max = largest |error|; h95 = 95th "
-    "percentile of horizontal error; avail% = epochs with a solution"
-)
 
 
 def _systems(text: str) -> tuple[str, ...]:
@@ -127,7 +123,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     """Print the error table of a solution CSV against a truth file or a fixed point."""
     import json
 
-    from .evaluate import evaluate_files, format_error_table
+    from .evaluate import ERROR_TABLE_NOTE, evaluate_files, format_error_table
 
     if (args.truth is None) == (args.truth_llh is None):
         raise ConfigError("give exactly one of --truth FILE or --truth-llh LAT,LON,H")

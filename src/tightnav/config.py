@@ -53,7 +53,9 @@ Schema (units in the names; defaults in brackets)::
                                           # not with smoother = true)
     kml = false
     geojson = false
-    plots = false
+    plots = false                         # PNGs (trajectory, satellites, innovations, errors)
+    truth = "truth.csv"                   # reference (solution CSV, .pos, Spirent PVA): the
+                                          # seed's error table in the summary [none]
 
 The noise values may instead be given as PSDs (``gyro_noise_psd_rad2ps``,
 ``accel_noise_psd_m2ps3``, ``gyro_bias_psd_rad2ps3``, ``accel_bias_psd_m2ps5``) — not both forms
@@ -140,6 +142,8 @@ class OutputConfig:
     kml: bool = False
     geojson: bool = False
     plots: bool = False
+    #: reference trajectory (solution CSV, RTKLIB .pos or Spirent PVA CSV) to evaluate against
+    truth: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -398,6 +402,8 @@ def _output(t: dict[str, Any], base: Path) -> OutputConfig:
     for k in ("kml", "geojson", "plots"):
         if k in t:
             kw[k] = _bool("output", k, t[k])
+    if "truth" in t:
+        kw["truth"] = _file("output", "truth", t["truth"], base)
     return OutputConfig(**kw)
 
 

@@ -45,7 +45,13 @@ from .errors import ConfigError
 from .frames import C_e_enu, ecef_to_geodetic, geodetic_to_ecef
 from .io.solution import Solution, read_truth
 
-__all__ = ["ErrorTable", "evaluate_files", "format_error_table", "position_errors"]
+__all__ = [
+    "ERROR_TABLE_NOTE",
+    "ErrorTable",
+    "evaluate_files",
+    "format_error_table",
+    "position_errors",
+]
 
 
 @dataclass
@@ -135,6 +141,13 @@ class ErrorTable:
 
 
 # ============================================================================================
+
+
+#: One line explaining the columns of :func:`format_error_table`.
+ERROR_TABLE_NOTE = (
+    "errors in metres, east/north/up at the truth; max = largest |error|; h95 = 95th "
+    "percentile of horizontal error; avail% = epochs with a solution"
+)
 
 
 def _nan3() -> np.ndarray:

@@ -154,14 +154,23 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
         if cfg.output.geojson:
             res.files["geojson"] = out_path.with_suffix(".geojson")
             write_geojson(res.files["geojson"], sol)
-    if cfg.output.plots:
-        from .plots import plot_innovations, plot_satellites, plot_trajectory
+    label = (
+        cfg.filter.mode if cfg.filter.mode == "spp" else f"{cfg.filter.mode}-{cfg.filter.method}"
+    )
+    table = None
+    if cfg.output.truth is not None:
+        from .evaluate import ERROR_TABLE_NOTE, format_error_table, position_errors
+        from .io.solution import read_truth
 
-        label = (
-            cfg.filter.mode
-            if cfg.filter.mode == "spp"
-            else f"{cfg.filter.mode}-{cfg.filter.method}"
-        )
+        table = position_errors(sol, read_truth(cfg.output.truth))
+        lines += [
+            f"against {cfg.output.truth}:",
+            ERROR_TABLE_NOTE,
+            format_error_table({label: table}),
+        ]
+    if cfg.output.plots:
+        from .plots import plot_errors, plot_innovations, plot_satellites, plot_trajectory
+
         res.files["plot_trajectory"] = plot_trajectory(
             out_path.with_name(out_path.stem + "_trajectory.png"), {label: sol}
         )
@@ -171,6 +180,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
         if fsol is not None:
             res.files["plot_innovations"] = plot_innovations(
                 out_path.with_name(out_path.stem + "_innovations.png"), {label: fsol}
+            )
+        if table is not None:
+            res.files["plot_errors"] = plot_errors(
+                out_path.with_name(out_path.stem + "_errors.png"), {label: table}
             )
     modes, counts = np.unique(np.asarray(sol.mode), return_counts=True)
     lines.append(
