@@ -90,3 +90,23 @@ def test_truth_gives_the_error_table_and_plot(example: Path) -> None:
     ref = evaluate_files(example / "truth_run.csv", truth_path=cfg.output.truth)
     assert f"{ref.rms_h_m:.4f}" in row
     assert res.files["plot_errors"].read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bad_imu_line_mid_run_is_a_one_line_error(example: Path, capsys) -> None:
+    """A malformed IMU line far into the file (met while the filter runs, in a later chunk):
+    exit 2, one line naming the file and line, no traceback."""
+    imu_csv = example / "sim_out" / "imu.csv"
+    lines = imu_csv.read_text().splitlines(keepends=True)
+    k = 40_000
+    fields = lines[k].split(",")
+    fields[3] = "nan"
+    bad = example / "sim_out" / "imu_bad.csv"
+    bad.write_text("".join(lines[:k] + [",".join(fields)] + lines[k + 1 :]))
+    text = (example / "run_tc.toml").read_text().replace("sim_out/imu.csv", "sim_out/imu_bad.csv")
+    (example / "run_bad.toml").write_text(text)
+    capsys.readouterr()
+    code = main(["run", str(example / "run_bad.toml")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert f"imu_bad.csv:{k + 1}" in err and "not a finite number" in err, err
