@@ -447,9 +447,11 @@ def build_parser() -> argparse.ArgumentParser:
     rn = sub.add_parser(
         "run",
         help="run SPP, LC or TC as a TOML configuration says",
-        description="Configuration-driven processing (schema: README, examples/run_tc.toml): "
-        "RINEX obs + nav and an IMU file, mode spp | lc | tc, method kf | iae | mls, lever arm, "
-        "initial alignment, output CSV (+ KML, GeoJSON, plots).",
+        description="Configuration-driven processing (schema: the docstring of tightnav.config, "
+        "example: examples/run_tc.toml): RINEX obs + nav and an IMU file (streamed in chunks), "
+        "mode spp | lc | tc, method kf | iae | mls, lever arm, initial alignment, output CSV at "
+        "the GNSS epochs, decimated or at the IMU rate (+ KML, GeoJSON, plots, the error table "
+        "against [output] truth).",
     )
     rn.add_argument("config", help="run configuration (TOML)")
     rn.add_argument("--out", metavar="SOL.csv", help="solution CSV (overrides [output] file)")
