@@ -110,3 +110,18 @@ def test_bad_imu_line_mid_run_is_a_one_line_error(example: Path, capsys) -> None
     assert code == 2
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
     assert f"imu_bad.csv:{k + 1}" in err and "not a finite number" in err, err
+
+
+def test_imu_rate_rows_are_written_block_by_block(example: Path) -> None:
+    """``rate_hz = "imu"``: the CSV gets every row as the filter finishes it (written block by
+    block), the run keeps the epochs; the summary says how many rows of each."""
+    text = (example / "run_tc.toml").read_text().replace("rate_hz = 1.0", 'rate_hz = "imu"')
+    (example / "run_fast.toml").write_text(text)
+    res = pipeline.run(load_config(example / "run_fast.toml"), example / "fast.csv")
+    written = read_solution_csv(example / "fast.csv")
+    m = re.search(r"(\d+) rows written, (\d+) of them INS-predicted", res.summary())
+    assert m is not None, res.summary()
+    assert int(m.group(1)) == written.gps_tow_s.size > 50_000
+    n_epochs = int(m.group(1)) - int(m.group(2))
+    assert len(res.solution) == n_epochs and 500 < n_epochs < 620  # moving from ~62 s
+    assert int(np.count_nonzero(written.mode == "tc")) == n_epochs

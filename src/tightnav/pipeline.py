@@ -129,21 +129,35 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     spp, gobs, nav = spp_run.result, spp_run.observables, spp_run.nav
     lines.append(spp_run.summary())
     inputs: list[Path] = [cfg.gnss.obs, *cfg.gnss.nav]
-    fsol = None  # the filter's TcSolution (innovations) in lc/tc mode
-    if cfg.filter.mode == "spp":
-        sol = solution_from_spp(spp)
-    else:
-        sol, fsol = _run_filter(cfg, gobs, nav, spp, oo, lines)
+    if cfg.filter.mode != "spp":
         inputs.append(cfg.imu.file)  # type: ignore[arg-type]
-    if not _filter_output_rate(cfg, gobs):
-        sol = sol.subset(_decimate(sol.t_gps_s, cfg.output.rate_hz))  # type: ignore[arg-type]
     out_path = Path(out) if out is not None else cfg.output.file
     prov = make_provenance(command or " ".join(["tightnav", *sys.argv[1:]]), inputs)
     prov["config"] = str(cfg.path)
-    try:
-        write_solution_csv(out_path, sol, prov)
-    except OSError as exc:
-        raise InputFileError(out_path, f"cannot write: {exc.strerror}") from None
+    fsol = None  # the filter's TcSolution (innovations) in lc/tc mode
+    if cfg.filter.mode == "spp":
+        sol = solution_from_spp(spp)
+    elif _filter_output_rate(cfg, gobs) is not None:
+        # rows between the epochs: written block by block as the filter finishes them; the
+        # epoch rows stay in memory for the summary, KML, plots and the error table
+        from .io.solution import SolutionCsvWriter
+
+        with SolutionCsvWriter(out_path, prov) as writer:
+            sol, fsol = _run_filter(
+                cfg, gobs, nav, spp, oo, lines, row_sink=lambda b: writer.write(b.to_solution())
+            )
+        lines.append(
+            f"  {writer.n_rows} rows written, {writer.n_rows - len(sol)} of them INS-predicted "
+            "between the epochs (KML, plots and the error table use the epochs)"
+        )
+    else:
+        sol, fsol = _run_filter(cfg, gobs, nav, spp, oo, lines)
+    if cfg.filter.mode == "spp" or _filter_output_rate(cfg, gobs) is None:
+        sol = sol.subset(_decimate(sol.t_gps_s, cfg.output.rate_hz))  # type: ignore[arg-type]
+        try:
+            write_solution_csv(out_path, sol, prov)
+        except OSError as exc:
+            raise InputFileError(out_path, f"cannot write: {exc.strerror}") from None
     res.files["solution"] = out_path
     if cfg.output.kml or cfg.output.geojson:
         from .io.export import write_geojson, write_kml
@@ -197,9 +211,10 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     return res
 
 
-def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: ANN001, ANN202
+def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str], row_sink=None):  # noqa: ANN001, ANN202
     """LC or TC over the IMU file (progress bar on a terminal's stderr); returns the per-epoch
-    Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`."""
+    Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`.
+    ``row_sink``: receives the rows block by block (``row_sink`` of ``run_tc``)."""
     from .imu.io import open_imu_stream
 
     stream = open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS)  # type: ignore[arg-type]
@@ -209,12 +224,12 @@ def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str]):  # noqa: 
 
         correct = CalibrationResult.load(cfg.imu.calibration).correct_rates
     try:
-        return _run_filter_on(cfg, gobs, nav, spp, oo, lines, stream, correct)
+        return _run_filter_on(cfg, gobs, nav, spp, oo, lines, stream, correct, row_sink)
     finally:
         stream.close()
 
 
-def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct):  # noqa: ANN001, ANN202
+def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, row_sink):  # noqa: ANN001, ANN202
     """:func:`_run_filter` on an open IMU stream (closed by the caller)."""
     from .fusion import engine
     from .imu.buffer import ImuBuffer
@@ -257,6 +272,7 @@ def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct): 
         "progress": True,
         "smoother": bool(cfg.filter.smoother),
         "output_rate_hz": _filter_output_rate(cfg, gobs),
+        "row_sink": row_sink,
     }
     if cfg.filter.mode == "lc":
         fsol = engine.run_lc(gobs, nav, imu, fcfg, init=init, options=oo, spp=spp, **kw)

@@ -29,6 +29,7 @@ import pytest
 from tightnav.constants import C_MPS
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
 from tightnav.fusion.engine import (
+    ROWS_BLOCK,
     STATUS_INS,
     STATUS_PREDICTED,
     STATUS_TC,
@@ -409,6 +410,28 @@ def test_output_at_the_imu_rate() -> None:
     i = np.flatnonzero(ep)[100]
     assert sol.sd_enu_m[i + 50, 2] > sol.sd_enu_m[i + 1, 2]
     assert sol.to_solution().mode[i + 1] == "ins"
+
+
+def test_rows_to_a_sink_block_by_block() -> None:
+    """``row_sink``: every row handed over in blocks, in time order, equal to the rows kept in
+    memory without it; the returned solution holds the epoch rows only."""
+    gobs, _, _ = _gnss()
+    imu = _imu(False)
+    ref = run_tc(gobs, _nav(), imu, _config(), options=OO, output_rate_hz="imu")
+    blocks = []
+    sol = run_tc(
+        gobs, _nav(), imu, _config(), options=OO, output_rate_hz="imu", row_sink=blocks.append
+    )
+    assert len(blocks) > 5 and max(b.n for b in blocks) == ROWS_BLOCK
+    t = np.concatenate([b.t_gps_s for b in blocks])
+    np.testing.assert_array_equal(t, ref.t_gps_s)
+    np.testing.assert_array_equal(np.concatenate([b.r_eb_e for b in blocks]), ref.r_eb_e)
+    np.testing.assert_array_equal(np.concatenate([b.sd_enu_m for b in blocks]), ref.sd_enu_m)
+    ep = ref.status != STATUS_PREDICTED
+    np.testing.assert_array_equal(sol.t_gps_s, ref.t_gps_s[ep])
+    np.testing.assert_array_equal(sol.rpy_rad, ref.rpy_rad[ep])
+    with pytest.raises(ValueError, match="smooth"):
+        run_tc(gobs, _nav(), imu, _config(), options=OO, smoother=True, row_sink=blocks.append)
 
 
 def test_output_on_a_rate_grid() -> None:

@@ -12,6 +12,7 @@ from tightnav.errors import InputFileError
 from tightnav.io.solution import (
     SOLUTION_CSV_BASE_COLUMNS,
     Solution,
+    SolutionCsvWriter,
     make_provenance,
     read_rtklib_pos,
     read_solution_csv,
@@ -140,6 +141,24 @@ def test_round_trip_to_printed_precision(tmp_path):
     lat1 = np.array([float(ln.split(",")[8]) for ln in path.read_text().splitlines()[3:]])
     lat2 = np.array([float(ln.split(",")[8]) for ln in path2.read_text().splitlines()[3:]])
     assert np.max(np.abs(lat1 - lat2)) <= 1.01e-9
+
+
+def test_block_writer_equals_one_write(tmp_path):
+    """:class:`SolutionCsvWriter`: blocks appended give the file of one write; a block with
+    other columns is refused; nothing is created before the first block."""
+    sol = make_solution()
+    prov = {"command": "tightnav run x.toml"}
+    write_solution_csv(tmp_path / "one.csv", sol, provenance=prov)
+    n = len(sol)
+    with SolutionCsvWriter(tmp_path / "blocks.csv", prov) as w:
+        assert not (tmp_path / "blocks.csv").exists()
+        for k in range(0, n, 3):
+            w.write(sol.subset(slice(k, k + 3)))
+        assert w.n_rows == n
+        other = Solution.from_t_gps_s(sol.t_gps_s[:2], sol.r_eb_e[:2])
+        with pytest.raises(ValueError, match="columns differ"):
+            w.write(other)
+    assert (tmp_path / "blocks.csv").read_text() == (tmp_path / "one.csv").read_text()
 
 
 def test_week_rollover_and_t_gps_s():

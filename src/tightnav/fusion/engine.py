@@ -122,6 +122,7 @@ from .tc import KIND_PSEUDORANGE, KIND_RANGE_RATE, MeasurementSet, tc_measuremen
 
 __all__ = [
     "ALIGNMENTS",
+    "ROWS_BLOCK",
     "STATUS_IMU_END",
     "STATUS_INS",
     "STATUS_PREDICTED",
@@ -940,10 +941,22 @@ class _Rows:
     ``keep_raw`` (the smoother needs the raw states and covariances of every epoch): blocks
     are kept as stored and finished at the end; otherwise each full block is finished at once
     (:func:`_finish`: antenna position, Euler angles, sigmas) and its 9×9 covariances dropped
-    unless ``keep_P`` — about 0.4 kB per row, whatever the output rate.
+    unless ``keep_P`` — about 0.4 kB per row, whatever the output rate. With ``sink`` every
+    finished block is passed to it and only its epoch rows are kept (not the
+    :data:`STATUS_PREDICTED` ones), so that IMU-rate output needs no memory per row.
     """
 
-    def __init__(self, n_isb: int, lever_arm: np.ndarray, keep_raw: bool, keep_P: bool) -> None:
+    def __init__(
+        self,
+        n_isb: int,
+        lever_arm: np.ndarray,
+        keep_raw: bool,
+        keep_P: bool,
+        sink: Callable[[dict[str, np.ndarray]], None] | None = None,
+    ) -> None:
+        if keep_raw and sink is not None:
+            raise ValueError("rows for a sink are finished block by block: not with keep_raw")
+        self._sink = sink
         self._n_isb = n_isb
         self._lever = lever_arm
         self._keep_raw = keep_raw
@@ -969,6 +982,11 @@ class _Rows:
             _finish(part, self._lever)
             if not self._keep_P:
                 del part["P_nav"]
+            if self._sink is not None:
+                if self._j:
+                    self._sink(part)
+                keep = part["status"] != STATUS_PREDICTED
+                part = {k: v[keep] for k, v in part.items()}
         self._blocks.append(part)
         self._cur = _out_arrays(ROWS_BLOCK, self._n_isb)
         self._j = 0
@@ -1020,6 +1038,7 @@ def run_tc(
     smoother: bool = False,
     progress: bool = False,
     output_rate_hz: float | str | None = None,
+    row_sink: Callable[[TcSolution], None] | None = None,
 ) -> TcSolution:
     """Tightly coupled GNSS/INS over the whole record (module docstring).
 
@@ -1035,7 +1054,9 @@ def run_tc(
     ``output_rate_hz``: rows between the epochs too, with status :data:`STATUS_PREDICTED` (the
     INS prediction and its propagated covariance): ``"imu"`` at every IMU sample, a number on
     the grid of multiples of ``1/output_rate_hz`` GPS s (not with ``smoother``); rows are
-    finished in blocks (:class:`_Rows`), ~0.4 kB per row in memory.
+    finished in blocks (:class:`_Rows`), ~0.4 kB per row in memory — or, with ``row_sink``,
+    handed to it block by block as :class:`TcSolution` pieces (all rows, in time order) while
+    the returned solution keeps only the epoch rows.
     """
     opt = options or ObservableOptions(systems=config.systems)
     if init is None:
@@ -1072,7 +1093,7 @@ def run_tc(
     bar = _progress_bar(progress, "tc")
     return _run_loop(
         flt, init, gobs.t_rx_gps_s, target, epoch, store_covariance, smoother, jumps, bar,
-        output_times_fn(output_rate_hz, flt.imu),
+        output_times_fn(output_rate_hz, flt.imu), row_sink,
     )  # fmt: skip
 
 
@@ -1102,6 +1123,7 @@ def run_lc(
     spp_options: SppOptions | None = None,
     progress: bool = False,
     output_rate_hz: float | str | None = None,
+    row_sink: Callable[[TcSolution], None] | None = None,
 ) -> TcSolution:
     """Loosely coupled GNSS/INS: the SPP antenna position and velocity as measurements.
 
@@ -1128,8 +1150,8 @@ def run_lc(
     The receiver clock is not a measurement here: the clock and ISB states take SPP's values at
     every valid epoch (their covariance reset to the initial sigmas) and are otherwise
     predicted with the drift; the epoch's state time is SPP's solution time. ``num_sats`` is
-    SPP's number of satellites on updated epochs. ``progress``, ``output_rate_hz``: as
-    :func:`run_tc`.
+    SPP's number of satellites on updated epochs. ``progress``, ``output_rate_hz``,
+    ``row_sink``: as :func:`run_tc`.
     """
     opt = options or ObservableOptions(systems=config.systems)
     spp_opt = spp_options or lc_spp_options(config, opt)
@@ -1205,7 +1227,7 @@ def run_lc(
     bar = _progress_bar(progress, "lc")
     return _run_loop(
         flt, init, spp.t_rx_gps_s, target, epoch, store_covariance, smoother, [], bar,
-        output_times_fn(output_rate_hz, flt.imu),
+        output_times_fn(output_rate_hz, flt.imu), row_sink,
     )  # fmt: skip
 
 
@@ -1302,6 +1324,7 @@ def _run_loop(
     clock_jumps: list[tuple[float, float]],
     bar: _ProgressBar | None = None,
     output_times: Callable[[float, float], np.ndarray] | None = None,
+    row_sink: Callable[[TcSolution], None] | None = None,
 ) -> TcSolution:
     """The time loop shared by :func:`run_tc` and :func:`run_lc`.
 
@@ -1311,7 +1334,8 @@ def _run_loop(
     with ``smoother`` also the update correction, the covariances before and after it and the
     transition from the previous epoch (per GNSS epoch only), smoothed at the end. ``bar``:
     a progress bar, advanced every ~1 % of the epochs. ``output_times``: the times of the
-    predicted rows between the state and the next epoch (:func:`output_times_fn`).
+    predicted rows between the state and the next epoch (:func:`output_times_fn`);
+    ``row_sink``: receives the finished rows block by block (:class:`_Rows`).
     """
     if smoother and output_times is not None:
         raise ValueError("rows between epochs (output_rate_hz) cannot be smoothed")
@@ -1319,7 +1343,17 @@ def _run_loop(
     start = int(np.searchsorted(t_tags, t_start, side="right"))
     E = max(t_tags.shape[0] - start, 0)
     n_isb = len(flt.systems) - 1
-    rows = _Rows(n_isb, flt.config.lever_arm, keep_raw=smoother, keep_P=store_covariance)
+    sink = None
+    if row_sink is not None:
+        if smoother:
+            raise ValueError("row_sink: smoothed rows are only known at the end (no smoother)")
+
+        def sink(part: dict[str, np.ndarray]) -> None:
+            P = part.get("P_nav")
+            fields = {k: v for k, v in part.items() if k != "P_nav"}
+            row_sink(TcSolution(**fields, clock_systems=flt.systems, P_nav=P))  # type: ignore[arg-type]
+
+    rows = _Rows(n_isb, flt.config.lever_arm, keep_raw=smoother, keep_P=store_covariance, sink=sink)
     n = flt.n
     sm = (
         {

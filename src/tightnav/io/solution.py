@@ -35,6 +35,7 @@ import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -45,6 +46,7 @@ from ..time import SECONDS_PER_WEEK, calendar_to_gps_seconds, leap_seconds_at_ut
 __all__ = [
     "SOLUTION_CSV_BASE_COLUMNS",
     "Solution",
+    "SolutionCsvWriter",
     "make_provenance",
     "read_rtklib_pos",
     "read_solution_csv",
@@ -367,16 +369,8 @@ def _fmt_extra(name: str, a: np.ndarray) -> _Column:
     return "%s", out
 
 
-def write_solution_csv(
-    path: str | Path, sol: Solution, provenance: dict[str, str] | None = None
-) -> None:
-    """Write ``sol`` as a solution CSV (see the module docstring for the layout and precision).
-
-    ``provenance`` items are written first as ``# key: value`` lines (see
-    :func:`make_provenance`). Latitude/longitude/height are derived from ``r_eb_e``.
-    Raises ValueError for column names or mode strings that cannot be written as CSV.
-    """
-    path = Path(path)
+def _csv_header_and_rows(sol: Solution) -> tuple[list[str], str]:
+    """The header fields and the formatted data lines of ``sol`` (module docstring layout)."""
     n = len(sol)
     lat, lon, h = sol.geodetic()
     header = list(SOLUTION_CSV_BASE_COLUMNS)
@@ -417,21 +411,73 @@ def write_solution_csv(
             raise ValueError(f"extra column name {name!r} is not a valid, non-standard CSV name")
         header.append(name)
         cols.append(_fmt_extra(name, arr))
-
-    parts: list[str] = []
-    for key, value in (provenance or {}).items():
-        k = " ".join(str(key).split())
-        v = " ".join(str(value).split())
-        parts.append(f"# {k}: {v}\n")
-    parts.append(",".join(header) + "\n")
+    rows = ""
     if n:
         row_fmt = ",".join(c[0] for c in cols) + "\n"
-        parts.append("".join([row_fmt % row for row in zip(*(c[1] for c in cols), strict=True)]))
-    try:
-        with path.open("w", encoding="utf-8", newline="\n") as f:
-            f.write("".join(parts))
-    except OSError as exc:
-        raise InputFileError(path, f"cannot write: {exc.strerror}") from None
+        rows = "".join([row_fmt % row for row in zip(*(c[1] for c in cols), strict=True)])
+    return header, rows
+
+
+class SolutionCsvWriter:
+    """A solution CSV written block by block (for outputs too long to hold in memory).
+
+    The first :meth:`write` writes the provenance lines and the header; every later block
+    must have the same columns. Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, path: str | Path, provenance: dict[str, str] | None = None) -> None:
+        self.path = Path(path)
+        self._prov = provenance or {}
+        self._header: list[str] | None = None
+        self._f: TextIO | None = None  # opened by the first block (after its formatting)
+        #: data rows written so far
+        self.n_rows = 0
+
+    def write(self, sol: Solution) -> None:
+        """Append the rows of ``sol`` (ValueError: other columns than the first block's)."""
+        header, rows = _csv_header_and_rows(sol)
+        parts: list[str] = []
+        if self._header is None:
+            for key, value in self._prov.items():
+                k = " ".join(str(key).split())
+                v = " ".join(str(value).split())
+                parts.append(f"# {k}: {v}\n")
+            parts.append(",".join(header) + "\n")
+            self._header = header
+        elif header != self._header:
+            raise ValueError(f"{self.path}: block columns differ from the header's")
+        parts.append(rows)
+        try:
+            if self._f is None:
+                self._f = self.path.open("w", encoding="utf-8", newline="\n")
+            self._f.write("".join(parts))
+        except OSError as exc:
+            raise InputFileError(self.path, f"cannot write: {exc.strerror}") from None
+        self.n_rows += len(sol)
+
+    def close(self) -> None:
+        """Close the file (nothing is created when no block was written)."""
+        if self._f is not None:
+            self._f.close()
+
+    def __enter__(self) -> SolutionCsvWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def write_solution_csv(
+    path: str | Path, sol: Solution, provenance: dict[str, str] | None = None
+) -> None:
+    """Write ``sol`` as a solution CSV (see the module docstring for the layout and precision).
+
+    ``provenance`` items are written first as ``# key: value`` lines (see
+    :func:`make_provenance`). Latitude/longitude/height are derived from ``r_eb_e``.
+    Raises ValueError for column names or mode strings that cannot be written as CSV.
+    """
+    with SolutionCsvWriter(path, provenance) as w:
+        w.write(sol)
 
 
 # ============================================================================================
