@@ -175,6 +175,42 @@ def test_tc_beats_spp_and_is_consistent() -> None:
     np.testing.assert_allclose(b_deg_h, [50.0, -50.0, 50.0], atol=15.0)
 
 
+def test_consistency_over_an_ensemble_of_seeds() -> None:
+    """Monte Carlo: 12 realisations of IMU and GNSS errors on the same drive; the average NEES
+    over runs and epochs (ANEES) of position, velocity and attitude within the two-sided 99 %
+    bounds of a χ² with 3 dof per epoch — the realisation of the other tests (seeds 3/4) is a
+    1 % tail in heading (its attitude NEES 5.0; over 100 seeds 2.58, heading z² 0.78 ± 0.12,
+    measured while investigating it)."""
+    nav = _nav()
+    settings = _drive().filter_settings()
+    anees = []
+    for k in range(12):
+        sc = mems_drive(modelled_errors_only=True, nav=nav, imu_seed=100 + k, gnss_seed=200 + k)
+        sol = run_tc(
+            sc.gobs,
+            nav,
+            sc.imu,
+            FilterConfig(**settings),
+            options=sc.options,
+            store_covariance=True,
+        )
+        rt, vt, _, Ct, _ = sc.trajectory.evaluate(sol.t_gps_s)
+        L, lam, _ = ecef_to_geodetic(sol.r_eb_e)
+        C_est = np.swapaxes(C_e_n(L, lam), 1, 2) @ euler321_to_dcm(*sol.rpy_rad.T)
+        errs = (sol.r_eb_e - rt, sol.v_eb_e - vt, log_so3(C_est @ np.swapaxes(Ct, 1, 2)))
+        row = []
+        for e, blk in zip(errs, (slice(6, 9), slice(3, 6), slice(0, 3)), strict=True):
+            P = sol.P_nav[30:, blk, blk]
+            row.append(np.einsum("ni,nij,nj->n", e[30:], np.linalg.inv(P), e[30:]).mean())
+        anees.append(row)
+    a = np.mean(anees, axis=0)
+    print(f"\n[figure] ANEES over 12 seeds (pos, vel, att; 3 = consistent): {np.round(a, 2)}")
+    # epochs are correlated in time: the bound counts each run's time average as one χ²₃
+    # sample (wider than independent epochs): χ²₃₆/12 at 0.5 % and 99.5 %
+    lo, hi = 1.49, 5.13
+    assert np.all((lo < a) & (a < hi)), a
+
+
 def _attitude_nees(sol) -> float:
     e_att = _errors(sol)[2][30:]
     return float(
