@@ -85,7 +85,8 @@ def test_line_of_sight_and_range_rate_against_groves_formulas() -> None:
         assert np.allclose(los.u_as_e[i], d / np.linalg.norm(d), atol=1e-15)
         vj = Ci @ (v_j[i] + Om @ r_j[i])
         assert np.allclose(los.v_ej_rx_e[i], vj, atol=1e-9)
-        rr = d / np.linalg.norm(d) @ (vj - (v_a + Om @ r_a))
+        u = d / np.linalg.norm(d)
+        rr = u @ (vj - (v_a + Om @ r_a)) / (1.0 + u @ vj / C_MPS)  # light-time factor
         assert abs(range_rate(los, r_a, v_a)[i] - rr) < 1e-9
     # elevation/azimuth of the line of sight: those of the Sagnac-rotated satellite positions
     el, az, L, lam, h = elevation_azimuth_from_los(r_a, los.u_as_e)

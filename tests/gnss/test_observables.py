@@ -15,6 +15,7 @@ from tightnav.gnss.observables import (
     ObservableOptions,
     build_observables,
     correct_epoch,
+    light_time_factor,
     line_of_sight,
     range_rate,
 )
@@ -53,20 +54,33 @@ def test_exact_sagnac_matches_linearised_form() -> None:
 
 
 def test_range_rate_is_the_derivative_of_range() -> None:
-    """Groves (8.45) against a numerical derivative of the Sagnac-corrected range of a
-    satellite and a moving receiver (both moving linearly over ±0.5 s)."""
+    """Groves (8.45) with the light-time factor against a numerical derivative of the range a
+    receiver measures: at each reception time t the satellite at its transmit time t − τ(t)
+    (τ iterated, Sagnac rotation included), both moving linearly over ±0.5 s."""
     r_sat = np.array([[15483892.8, -426898.7, 21422541.6]])
-    v_sat = np.array([[903.3, 2604.6, -577.6]])
     r_rx = np.array([4157161.1, 671329.2, 4774767.0])
     v_rx = np.array([-3.9, -0.6, 3.4])
+    # a satellite receding fast along the line of sight (2.5 km/s, more than a real one) makes
+    # the light-time term ρ̇·(u·v_j)/c large: 2 cm/s here, ≤ 3 mm/s for real satellites
+    u0 = (r_sat[0] - r_rx) / np.linalg.norm(r_sat[0] - r_rx)
+    v_sat = (2500.0 * u0 + 0.3 * np.array([903.3, 2604.6, -577.6]))[None, :]
     rr = range_rate(line_of_sight(r_rx, r_sat, v_sat), r_rx, v_rx)
 
+    tau0 = float(line_of_sight(r_rx, r_sat).range_m[0]) / C_MPS  # r_sat: transmit at t = 0
+
     def rho(dt: float) -> float:
-        return float(line_of_sight(r_rx + v_rx * dt, r_sat + v_sat * dt).range_m[0])
+        tau = tau0
+        for _ in range(8):  # transmit time t − τ: the satellite there, range to the receiver
+            los = line_of_sight(r_rx + v_rx * dt, r_sat + v_sat * (dt - tau + tau0))
+            tau = float(los.range_m[0]) / C_MPS
+        return float(los.range_m[0])
 
     numeric = (rho(0.5) - rho(-0.5)) / 1.0
-    # the light-time rate (ρ̇/c · ρ̇) is not in (8.45): a few mm/s
-    assert rr[0] == pytest.approx(numeric, abs=5e-3)
+    assert rr[0] == pytest.approx(numeric, abs=2e-5)
+    # without the factor the derivative is missed by ρ̇·(u·v_j)/c
+    los = line_of_sight(r_rx, r_sat, v_sat)
+    plain = rr[0] / float(light_time_factor(los)[0])
+    assert abs(plain - numeric) > 0.01
 
 
 def test_record_fields_on_the_sample() -> None:
@@ -133,7 +147,9 @@ def test_spirent_record_against_simulator_truth(shared_data: Path, spirent_sat_d
     print(f"\n[figure] Spirent record vs truth over {n_checked} satellite-epochs: {worst}")
     assert n_checked > 400
     assert worst["pr"] < 1e-3
-    assert worst["rr"] < 0.01  # Doppler printed to 1 mHz = 0.2 mm/s; (8.45) omits light-time rate
+    # Doppler printed to 1 mHz = 0.2 mm/s; measured 0.7 mm/s with the light-time factor
+    # (without it up to ~3 mm/s)
+    assert worst["rr"] < 1.5e-3
     assert worst["el"] < 0.005 and worst["az"] < 0.005
 
 

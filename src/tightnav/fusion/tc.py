@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..earth import OMEGA_IE_SKEW
-from ..gnss.observables import EpochMeasurements, line_of_sight, range_rate
+from ..gnss.observables import EpochMeasurements, light_time_factor, line_of_sight, range_rate
 from ..rotation import skew
 from .states import ATT, BG, CLK, CLKD, POS, VEL, FilterConfig
 
@@ -168,7 +168,7 @@ def tc_measurements(
     if config.use_range_rate:
         ok = np.isfinite(meas.range_rate_mps)
         if ok.any():
-            uo = u[ok]
+            uo = u[ok] * light_time_factor(los)[ok, None]  # ∂ρ̇/∂(antenna velocity)
             w_l = C_b_e @ _cross(omega_ib_b, lev)
             H_rr = np.zeros((int(ok.sum()), n))
             H_rr[:, VEL] = uo

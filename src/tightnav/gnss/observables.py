@@ -431,23 +431,37 @@ def _enu_el_az(
     return el, az
 
 
+def light_time_factor(los: LineOfSight) -> np.ndarray:
+    """``1 / (1 + u·v_j/c)``: the rate of the transmit time per receive time seen in a range
+    rate (``a = u · C(v_j + Ω r_j)``; 1 − 3e-6 … 1 + 3e-6), the factor of :func:`range_rate` and
+    of its derivatives."""
+    return 1.0 / (1.0 + _dot3(los.u_as_e, los.v_ej_rx_e) / C_MPS)
+
+
 def range_rate(los: LineOfSight, r_ea_e: np.ndarray, v_ea_e: np.ndarray) -> np.ndarray:
-    """Predicted range rate (m/s) of Groves (8.45): u·[C(v_j + Ω r_j) − (v_a + Ω r_a)]."""
+    """Predicted range rate (m/s) of Groves (8.45) with the light-time factor:
+    ``u·[C(v_j + Ω r_j) − (v_a + Ω r_a)] / (1 + u·C(v_j + Ω r_j)/c)`` — the change of the
+    signal travel time makes the transmit time run at 1 − dτ/dt (up to 3 mm/s;
+    :func:`tightnav.gnss.corrections.range_rate_sagnac` with ``light_time=True``, as the
+    simulators)."""
     r = np.asarray(r_ea_e, dtype=np.float64)
     v = np.asarray(v_ea_e, dtype=np.float64)
+    u = los.u_as_e
+    vj = los.v_ej_rx_e
     if r.shape == (3,) and v.shape == (3,):  # one receiver: plain floats
         rx, ry, _ = r.tolist()
         vx, vy, vz = v.tolist()
-        u = los.u_as_e
-        vj = los.v_ej_rx_e
-        return (
-            u[..., 0] * (vj[..., 0] - (vx + OMEGA_IE_RADPS * -ry))
-            + u[..., 1] * (vj[..., 1] - (vy + OMEGA_IE_RADPS * rx))
-            + u[..., 2] * (vj[..., 2] - (vz + OMEGA_IE_RADPS * 0.0))
+        a = u[..., 0] * vj[..., 0] + u[..., 1] * vj[..., 1] + u[..., 2] * vj[..., 2]
+        b = (
+            u[..., 0] * (vx + OMEGA_IE_RADPS * -ry)
+            + u[..., 1] * (vy + OMEGA_IE_RADPS * rx)
+            + u[..., 2] * vz
         )
+        return (a - b) / (1.0 + a / C_MPS)
     w = np.stack([-r[..., 1], r[..., 0], np.zeros_like(r[..., 0])], axis=-1)
     v_a = v + OMEGA_IE_RADPS * w
-    return _dot3(los.u_as_e, los.v_ej_rx_e - v_a)
+    a = _dot3(u, vj)
+    return (a - _dot3(u, v_a)) / (1.0 + a / C_MPS)
 
 
 def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -43,6 +43,7 @@ from .observables import (
     _enu_el_az,
     _los_components,
     atmospheric_delays,
+    light_time_factor,
     line_of_sight,
     range_rate,
 )
@@ -540,9 +541,10 @@ def _solve_velocity(
     use = sol.used & np.isfinite(b.rr)
     sin_el = np.clip(np.sin(sol.el), 0.05, 1.0)
     var = opt.doppler_sd_mps**2 * (1.0 + 1.0 / sin_el**2) / 2.0
-    H = np.concatenate([-los.u_as_e, np.ones((E, b.valid.shape[1], 1))], axis=2)
-    # predicted range rate without receiver velocity: u · C(v_j + Ω r_j) − u·(Ω r_a)
-    rr0 = range_rate(los, r[:, None, :], np.zeros_like(b.rs))
+    # range rate = k·(u·C(v_j + Ω r_j) − u·(v_a + Ω r_a)) + drift, k the light-time factor
+    k = light_time_factor(los)
+    H = np.concatenate([-los.u_as_e * k[..., None], np.ones((E, b.valid.shape[1], 1))], axis=2)
+    rr0 = range_rate(los, r[:, None, :], np.zeros_like(b.rs))  # without receiver velocity
     v = np.zeros((E, 3))
     drift = np.zeros(E)
     Q = np.tile(np.eye(4), (E, 1, 1))
