@@ -56,7 +56,13 @@ def _add_gnss_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--cn0-mask", type=float, default=0.0, metavar="DBHZ", help="C/N0 mask (default off)"
     )
-    p.add_argument("--iono", choices=("klobuchar", "off"), default="klobuchar")
+    p.add_argument(
+        "--iono",
+        choices=("klobuchar", "off", "iono-free"),
+        default="klobuchar",
+        help="ionosphere: Klobuchar model, none, or the dual-frequency iono-free combination "
+        "(L1 with L2/L5, E1 with E5a/E5b, B1I with B2I/B3I; default: %(default)s)",
+    )
     p.add_argument("--tropo", choices=("saastamoinen", "off"), default="saastamoinen")
     p.add_argument(
         "--weighting",

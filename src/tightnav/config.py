@@ -13,7 +13,8 @@ Schema (units in the names; defaults in brackets)::
     systems = ["G", "E"]                  # [G, E, C, J]
     elevation_mask_deg = 10.0             # [10]
     cn0_mask_dbhz = 0.0                   # [0: off]
-    iono = "klobuchar"                    # klobuchar | off
+    iono = "klobuchar"                    # klobuchar | off | iono-free (dual-frequency
+                                          # combination; raise pseudorange_sd_m ~3x)
     tropo = "saastamoinen"                # saastamoinen | off
     exclude_sats = ["G05"]                # [none]
     [imu]
@@ -245,7 +246,7 @@ def _gnss(t: dict[str, Any], base: Path) -> GnssConfig:
     if "cn0_mask_dbhz" in t:
         kw["cn0_mask_dbhz"] = _num("gnss", "cn0_mask_dbhz", t["cn0_mask_dbhz"], nonneg=True)
     if "iono" in t:
-        kw["iono"] = _choice("gnss", "iono", t["iono"], ("klobuchar", "off"))
+        kw["iono"] = _choice("gnss", "iono", t["iono"], ("klobuchar", "off", "iono-free"))
     if "tropo" in t:
         kw["tropo"] = _choice("gnss", "tropo", t["tropo"], ("saastamoinen", "off"))
     if "exclude_sats" in t:

@@ -149,3 +149,16 @@ def test_seed_elevation_rule_in_R() -> None:
     _, ms3 = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
     assert ms3.m == 2 * meas.n - 1
     assert ms3.select(ms3.kind == KIND_PSEUDORANGE).m == meas.n
+
+
+def test_iono_free_noise_factor_in_R() -> None:
+    """Ionosphere-free pseudoranges: their variance is the configured one times the
+    combination's factor g² + (1 − g)² (the range-rate rows keep theirs)."""
+    meas = _epoch()
+    f1, f2 = 1575.42e6, 1227.60e6
+    g = f1**2 / (f1**2 - f2**2)
+    meas.pr_var_factor = np.full(meas.n, g**2 + (1 - g) ** 2)
+    cfg = st.FilterConfig(pseudorange_sd_m=1.0, range_rate_sd_mps=0.1, elevation_weighting="equal")
+    _, ms = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
+    np.testing.assert_allclose(np.diag(ms.R)[: meas.n], 8.87, atol=0.01)  # (2.98 m)²
+    np.testing.assert_allclose(np.diag(ms.R)[meas.n :], 0.01)

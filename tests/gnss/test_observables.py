@@ -185,3 +185,64 @@ def test_epoch_ranges_and_row_selection() -> None:
             sel.sat[sel.rows(k)], gobs.sat[gobs.rows(k)][keep[gobs.rows(k)]]
         )
     np.testing.assert_array_equal(sel.pseudorange_raw_m, gobs.pseudorange_raw_m[keep])
+
+
+def _with_l2(obs, iono_l1_m: np.ndarray):
+    """The sample's GPS observations with an L1 ionospheric delay (per satellite) added and a
+    synthetic L2
+    code consistent with it and with the broadcast TGD (P2 = P1 + γ·I + (γ − 1)·c·TGD)."""
+    from dataclasses import replace
+
+    from tightnav.gnss import ephemeris
+
+    nav = read_nav([ROSE / "RINEX_GN_Spirent.23N", ROSE / "RINEX_EN_Spirent.23L"])
+    gamma = (1575.42e6 / 1227.60e6) ** 2
+    types = list(obs.header.obs_types["G"])
+    v = obs.values["G"].copy()
+    p1 = v[:, :, types.index("C1C")]
+    tgd = np.zeros_like(p1)
+    for j, sat in enumerate(obs.sats["G"]):
+        t = obs.t_gps_s - 0.07
+        st = ephemeris.satellite_states(nav, np.full(t.shape, sat), t)
+        tgd[:, j] = st.tgd_s
+    p2 = p1 + gamma * iono_l1_m + (gamma - 1.0) * C_MPS * tgd
+    v[:, :, types.index("C1C")] = p1 + iono_l1_m
+    values = dict(obs.values)
+    values["G"] = np.concatenate([v, p2[:, :, None]], axis=2)
+    header = replace(obs.header, obs_types={**obs.header.obs_types, "G": [*types, "C2W"]})
+    return replace(obs, header=header, values=values), nav
+
+
+def test_iono_free_combination_removes_the_ionosphere() -> None:
+    """GPS L1 with 3–10 m of ionosphere (different per satellite) and a consistent synthetic
+    L2: the iono-free SPP equals
+    the iono-free-of-ionosphere single-frequency one (the TGD handled: the combination has the
+    clock's own reference), and the single-frequency solution without a model is off."""
+    from tightnav.gnss.spp import SppOptions, solve_spp
+
+    obs = read_obs(ROSE / "rover.obs")
+    iono = 3.0 + 1.4 * (np.arange(len(obs.sats["G"])) % 6)
+    dual, nav = _with_l2(obs, iono)
+    ref_opt = ObservableOptions(systems=("G",), iono="off", tropo="off")
+    if_opt = ObservableOptions(systems=("G",), iono="iono-free", tropo="off")
+    ref = solve_spp(build_observables(obs, nav, ref_opt), nav, SppOptions(observables=ref_opt))
+    g_if = build_observables(dual, nav, if_opt)
+    assert set(g_if.code2) == {"C2W"}
+    np.testing.assert_allclose(g_if.pr_noise_var_factor, 8.87, atol=0.01)
+    res = solve_spp(g_if, nav, SppOptions(observables=if_opt))
+    ok = ref.valid & res.valid
+    assert ok.mean() > 0.95
+    # sub-mm: the transmit time is estimated from P1 with its delay (≤ 33 ns, 0.1 mm of orbit)
+    assert np.abs(res.r_ea_e[ok] - ref.r_ea_e[ok]).max() < 1e-3
+    bad = solve_spp(build_observables(dual, nav, ref_opt), nav, SppOptions(observables=ref_opt))
+    assert np.linalg.norm(bad.r_ea_e[ok] - ref.r_ea_e[ok], axis=1).mean() > 5.0
+
+
+def test_iono_free_on_single_frequency_data_says_what_is_missing() -> None:
+    obs = read_obs(ROSE / "rover.obs")
+    nav = read_nav([ROSE / "RINEX_GN_Spirent.23N", ROSE / "RINEX_EN_Spirent.23L"])
+    gobs = build_observables(obs, nav, ObservableOptions(systems=("G", "E"), iono="iono-free"))
+    assert gobs.sat.size == 0
+    for s in ("G", "E"):
+        key = next(k for k in gobs.skipped if k.startswith(f"{s}: none of the second-frequency"))
+        assert gobs.skipped[key] == int(np.isfinite(obs.get(s, "C1C")).sum())

@@ -349,6 +349,44 @@ def test_matrtklib_real_receiver(matrtklib, systems, h_max, v_max) -> None:
 
 
 @pytest.mark.shared
+@pytest.mark.parametrize(
+    ("systems", "h_max", "v_max"),
+    [
+        # RTKLIB 2.4.3 rnx2rtkp, single, l1+l2, ionoopt=dual-freq, saas, 10°: G 1.12/0.89 m,
+        # G+E+C+J 0.61/2.71 m (measured 2026-12-14); Klobuchar single frequency: 3.24/2.51,
+        # 2.35/0.48 (test above)
+        (("G",), 1.35, 1.00),
+        (("G", "E"), 1.00, 0.75),
+        (("G", "E", "C", "J"), 0.45, 1.10),
+    ],
+)
+def test_matrtklib_iono_free(matrtklib, systems, h_max, v_max) -> None:
+    """Dual-frequency ionosphere-free SPP on the Septentrio data (L1/L2, E1/E5a, B1I/B2I,
+    L1/L2 QZSS): the combination row by row, and the position against the known point."""
+    obs, nav, truth = matrtklib
+    opt = ObservableOptions(systems=systems, iono="iono-free")
+    gobs = build_observables(obs, nav, opt)
+    assert gobs.code2 is not None and gobs.code2.shape == gobs.sat.shape
+    # the combination of the first GPS row by hand: (f1² P1 − f2² P2)/(f1² − f2²)
+    i = int(np.flatnonzero(gobs.system == "G")[0])
+    k = int(
+        np.searchsorted(
+            obs.t_gps_s, gobs.t_rx_gps_s[np.searchsorted(gobs.epoch_start, i, "right") - 1]
+        )
+    )
+    j = obs.sats["G"].index(str(gobs.sat[i]))
+    p1 = obs.get("G", str(gobs.code[i]))[k, j]
+    p2 = obs.get("G", str(gobs.code2[i]))[k, j]
+    f1, f2 = 1575.42e6, 1227.60e6 if gobs.code2[i][1] == "2" else 1176.45e6
+    assert gobs.pseudorange_raw_m[i] == pytest.approx((f1**2 * p1 - f2**2 * p2) / (f1**2 - f2**2))
+    res = solve_spp(gobs, nav, SppOptions(observables=opt), obs.header.approx_position_m)
+    assert res.valid.all()
+    h, v = _rms(enu_errors(res.r_ea_e, truth))
+    print(f"\n[figure] matrtklib iono-free {''.join(systems)}: hRMS {h:.3f} m, vRMS {v:.3f} m")
+    assert h <= h_max and v <= v_max
+
+
+@pytest.mark.shared
 @pytest.mark.parametrize("station", ["0759", "3040"])
 def test_rinex2_geonet(shared_data: Path, station: str) -> None:
     """RINEX 2.10 GEONET files: SPP mean within 5 m of the header position (no Doppler in the

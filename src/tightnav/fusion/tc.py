@@ -159,6 +159,8 @@ def tc_measurements(
         cn0 = np.where(np.isfinite(meas.cn0_dbhz), meas.cn0_dbhz, config.cn0_ref_dbhz)
         gain = gain * 10.0 ** (np.clip(config.cn0_ref_dbhz - cn0, 0.0, None) / 10.0)
     var_pr = config.pseudorange_sd_m**2 * gain
+    if meas.pr_var_factor is not None:  # iono-free combination: the noise of both signals
+        var_pr = var_pr * meas.pr_var_factor
 
     dz = [meas.pseudorange_m - pr_pred]
     H = [H_pr]

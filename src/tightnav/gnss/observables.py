@@ -30,9 +30,16 @@ import numpy as np
 from ..constants import (
     C_MPS,
     F_B1I_HZ,
+    F_B3I_HZ,
+    F_E5B_HZ,
+    F_E6_HZ,
     F_G1_BASE_HZ,
     F_G1_STEP_HZ,
+    F_G2_BASE_HZ,
+    F_G2_STEP_HZ,
     F_L1_HZ,
+    F_L2_HZ,
+    F_L5_HZ,
     OMEGA_IE_RADPS,
 )
 from ..errors import ConfigError
@@ -51,6 +58,27 @@ DEFAULT_CODES: dict[str, tuple[str, ...]] = {
     "R": ("C1C", "C1", "C1P", "P1"),
 }
 
+#: Second-frequency pseudorange codes of the ionosphere-free combination (``iono =
+#: "iono-free"``), first found wins per satellite and epoch: GPS/QZSS L2 then L5, Galileo E5a
+#: then E5b, BeiDou B2I/B2b then B3I, GLONASS G2.
+DEFAULT_CODES2: dict[str, tuple[str, ...]] = {
+    "G": ("C2W", "C2L", "C2X", "C2S", "C2P", "P2", "C2", "C5Q", "C5X", "C5I"),
+    "E": ("C5Q", "C5X", "C5I", "C7Q", "C7X", "C7I"),
+    "C": ("C7I", "C7X", "C7D", "C6I", "C6X"),
+    "J": ("C2L", "C2X", "C2S", "C5Q", "C5X", "C5I"),
+    "R": ("C2C", "C2P", "P2", "C2"),
+}
+
+#: Carrier frequency (Hz) of a RINEX band number per system (GLONASS FDMA bands separately).
+_BAND_HZ: dict[str, dict[str, float]] = {
+    "G": {"1": F_L1_HZ, "2": F_L2_HZ, "5": F_L5_HZ},
+    "J": {"1": F_L1_HZ, "2": F_L2_HZ, "5": F_L5_HZ, "6": F_E6_HZ},
+    "E": {"1": F_L1_HZ, "5": F_L5_HZ, "7": F_E5B_HZ, "6": F_E6_HZ},
+    "C": {"2": F_B1I_HZ, "1": F_L1_HZ, "7": F_E5B_HZ, "5": F_L5_HZ, "6": F_B3I_HZ},
+}
+
+IONO_CHOICES = ("klobuchar", "off", "iono-free")
+
 
 @dataclass(frozen=True)
 class ObservableOptions:
@@ -59,18 +87,20 @@ class ObservableOptions:
     systems: tuple[str, ...] = ("G", "E", "C", "J")
     elevation_mask_deg: float = 10.0
     cn0_mask_dbhz: float = 0.0
-    iono: str = "klobuchar"  # "klobuchar" | "off"
+    #: "klobuchar" | "off" | "iono-free" (dual-frequency combination, :data:`DEFAULT_CODES2`)
+    iono: str = "klobuchar"
     tropo: str = "saastamoinen"  # "saastamoinen" | "off"
     tropo_mapping: str = "niell"  # "niell" | "cosz" (RTKLIB's 1/cos z)
     exclude_sats: tuple[str, ...] = ()  # satellites never used, e.g. ("G05", "C01")
     codes: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_CODES))
+    codes2: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_CODES2))
 
     def __post_init__(self) -> None:
         for s in self.systems:
             if s not in DEFAULT_CODES:
                 raise ConfigError(f"systems: unknown GNSS system {s!r} (use G, E, C, J, R)")
-        if self.iono not in ("klobuchar", "off"):
-            raise ConfigError(f"iono: {self.iono!r} is not one of klobuchar, off")
+        if self.iono not in IONO_CHOICES:
+            raise ConfigError(f"iono: {self.iono!r} is not one of {', '.join(IONO_CHOICES)}")
         if self.tropo not in ("saastamoinen", "off"):
             raise ConfigError(f"tropo: {self.tropo!r} is not one of saastamoinen, off")
         if self.tropo_mapping not in ("niell", "cosz"):
@@ -109,6 +139,20 @@ class GnssObservables:
     ddt_sv_sps: np.ndarray  #: (M,) satellite clock drift (s/s)
     sv_var_m2: np.ndarray  #: (M,) broadcast accuracy variance (URA/SISA squared)
     skipped: dict[str, int] = field(default_factory=dict)  #: reason -> count
+    #: (M,) second-frequency code of the ionosphere-free combination (None: single frequency;
+    #: ``pseudorange_raw_m`` and ``dt_sv_s`` are then those of the combination)
+    code2: np.ndarray | None = None
+    #: (M,) code-noise variance factor of the combination (None: 1); see pr_noise_var_factor
+    pr_var_factor: np.ndarray | None = None
+
+    @property
+    def pr_noise_var_factor(self) -> np.ndarray:
+        """(M,) factor of the code-noise variance of each pseudorange: 1, or for the
+        ionosphere-free combination ``g² + (1 − g)²`` with ``g = f1²/(f1² − f2²)`` (8.9 for
+        L1/L2, 6.7 for E1/E5a: its noise is that of both signals, amplified)."""
+        if self.pr_var_factor is None:
+            return np.ones(self.sat.shape)
+        return self.pr_var_factor
 
     @property
     def n_epochs(self) -> int:
@@ -179,6 +223,8 @@ class EpochMeasurements:
     iono_m: np.ndarray
     tropo_m: np.ndarray
     sv_var_m2: np.ndarray
+    #: code-noise variance factor per satellite (iono-free combination; None: 1)
+    pr_var_factor: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -255,6 +301,48 @@ def broadcast_variance(nav: NavData, sat: np.ndarray, eph_index: np.ndarray) -> 
     return var
 
 
+def _second_frequency(system: np.ndarray, code2: np.ndarray, f1: np.ndarray) -> np.ndarray:
+    """Carrier frequency (Hz) of each row's second-frequency code (GLONASS: the G2 channel of
+    the satellite's G1 channel ``f1``)."""
+    f2 = np.full(code2.shape, np.nan)
+    digit = np.array([c[1:2] for c in code2.tolist()], dtype="U1")
+    for s_, bands in _BAND_HZ.items():
+        for band, f in bands.items():
+            f2[(system == s_) & (digit == band)] = f
+    glo = system == "R"
+    if glo.any():
+        k = (f1[glo] - F_G1_BASE_HZ) / F_G1_STEP_HZ
+        f2[glo] = F_G2_BASE_HZ + k * F_G2_STEP_HZ
+    return f2
+
+
+def _iono_free_group_delay(
+    nav: NavData,
+    system: np.ndarray,
+    st: ephemeris.SatelliteStates,
+    f1: np.ndarray,
+    f2: np.ndarray,
+) -> np.ndarray:
+    """Group delay (s) to subtract from the broadcast clock for the ionosphere-free pair.
+
+    GPS/QZSS: 0 (the clock refers to the L1/L2 P(Y) combination; C/A–P and L5 inter-signal
+    corrections are not applied, ~1 ns); Galileo: 0 (the I/NAV or F/NAV clock refers to E1/E5b
+    or E1/E5a; the other pairing differs by the BGD difference, ~1 ns); GLONASS: 0; BeiDou:
+    the clock refers to B3I, so ``(f1² TGD1 − f2² TGD2)/(f1² − f2²)`` for B1I/B2I and
+    ``f1² TGD1/(f1² − f3²)`` for B1I/B3I."""
+    out = np.zeros(system.shape)
+    rows = np.flatnonzero((system == "C") & (np.asarray(st.eph_index) >= 0))
+    eph = nav.kepler.get("C")
+    if rows.size and eph is not None:
+        idx = np.asarray(st.eph_index)[rows]
+        t1 = np.nan_to_num(np.asarray(eph.tgd_s, dtype=np.float64)[idx])
+        t2 = np.nan_to_num(np.asarray(eph.tgd2_s, dtype=np.float64)[idx])
+        a, b = f1[rows] ** 2, f2[rows] ** 2
+        t2 = np.where(np.abs(f2[rows] - F_B3I_HZ) < 1.0, 0.0, t2)  # B3I: the reference
+        out[rows] = (a * t1 - b * t2) / (a - b)
+    return out
+
+
 def build_observables(
     obs: ObsData, nav: NavData, options: ObservableOptions | None = None
 ) -> GnssObservables:
@@ -268,6 +356,8 @@ def build_observables(
     ep_list: list[np.ndarray] = []
     sat_list: list[np.ndarray] = []
     cols: dict[str, list[np.ndarray]] = {"pr": [], "dop": [], "snr": [], "code": []}
+    cols2: dict[str, list[np.ndarray]] = {"pr": [], "code": []}  # iono-free: second signal
+    dual = opt.iono == "iono-free"
     for system in opt.systems:
         if system not in obs.sats:
             continue
@@ -277,12 +367,27 @@ def build_observables(
             skipped[f"{system}: none of the codes {'/'.join(codes)} in the file"] = 1
             continue
         pr, dop, snr, which = picked
+        if dual:
+            codes2 = opt.codes2.get(system, DEFAULT_CODES2[system])
+            picked2 = _pick_signal(obs, system, codes2)
+            if picked2 is None:
+                skipped[f"{system}: none of the second-frequency codes {'/'.join(codes2)}"] = int(
+                    np.isfinite(pr).sum()
+                )
+                continue
+            pr2, _, _, which2 = picked2
         sats = np.asarray(obs.sats[system], dtype="U3")
         excluded = np.isin(sats, np.asarray(opt.exclude_sats, dtype="U3"))
         if excluded.any():
             n_ex = int(np.isfinite(pr[:, excluded]).sum())
             skipped[f"excluded by option ({', '.join(sats[excluded])})"] = n_ex
             pr[:, excluded] = np.nan
+        if dual:
+            single = np.isfinite(pr) & ~np.isfinite(pr2)
+            if single.any():
+                key = f"{system}: no second-frequency pseudorange (iono-free)"
+                skipped[key] = skipped.get(key, 0) + int(single.sum())
+                pr[single] = np.nan
         ei, si = np.nonzero(np.isfinite(pr))
         ep_list.append(ei)
         sat_list.append(sats[si])
@@ -290,6 +395,9 @@ def build_observables(
         cols["dop"].append(dop[ei, si])
         cols["snr"].append(snr[ei, si])
         cols["code"].append(np.asarray(codes, dtype="U3")[which[ei, si]])
+        if dual:
+            cols2["pr"].append(pr2[ei, si])
+            cols2["code"].append(np.asarray(codes2, dtype="U3")[which2[ei, si]])
     if ep_list:
         ep = np.concatenate(ep_list)
         sat = np.concatenate(sat_list)
@@ -302,8 +410,16 @@ def build_observables(
         sat = np.zeros(0, dtype="U3")
         pr = dop = snr = np.zeros(0)
         code = np.zeros(0, dtype="U3")
+    if dual and ep_list:
+        pr2 = np.concatenate(cols2["pr"])
+        code2 = np.concatenate(cols2["code"])
+    else:
+        pr2 = np.full(pr.shape, np.nan)
+        code2 = np.full(pr.shape, "", dtype="U3")
     order = np.lexsort((sat, ep))
-    ep, sat, pr, dop, snr, code = (a[order] for a in (ep, sat, pr, dop, snr, code))
+    ep, sat, pr, dop, snr, code, pr2, code2 = (
+        a[order] for a in (ep, sat, pr, dop, snr, code, pr2, code2)
+    )
     system = sat.astype("U1")
     freq = np.full(sat.shape, np.nan)
     for s in np.unique(system):
@@ -317,7 +433,18 @@ def build_observables(
     t_tx = t_tx - (clk.dt_sv_s - clk.tgd_s)
     st = ephemeris.satellite_states(nav, sat, t_tx)
     dt_sv = st.dt_sv_s - st.tgd_s
+    if dual:
+        f2 = _second_frequency(system, code2, freq)
+        g = freq**2 / (freq**2 - f2**2)  # P_IF = g·P1 + (1 − g)·P2
+        pr = g * pr + (1.0 - g) * pr2
+        var_factor = g**2 + (1.0 - g) ** 2
+        dt_sv = st.dt_sv_s - _iono_free_group_delay(nav, system, st, freq, f2)
     keep = np.asarray(st.valid, dtype=bool) & np.isfinite(freq)
+    if dual:
+        no_f2 = keep & ~np.isfinite(pr)
+        if no_f2.any():
+            skipped["second-frequency carrier unknown (iono-free)"] = int(no_f2.sum())
+        keep &= np.isfinite(pr)
     n_noeph = int(np.count_nonzero(~np.asarray(st.valid, dtype=bool)))
     if n_noeph:
         bad = np.unique(sat[~np.asarray(st.valid, dtype=bool)])
@@ -347,6 +474,8 @@ def build_observables(
         ddt_sv_sps=np.asarray(st.ddt_sv_sps)[keep],
         sv_var_m2=np.asarray(sv_var, dtype=np.float64)[keep],
         skipped=skipped,
+        code2=code2[keep] if dual else None,
+        pr_var_factor=var_factor[keep] if dual else None,
     )
 
 
@@ -633,6 +762,7 @@ def correct_epoch(
         iono_m=iono,
         tropo_m=tropo,
         sv_var_m2=gobs.sv_var_m2[sl],
+        pr_var_factor=None if gobs.pr_var_factor is None else gobs.pr_var_factor[sl],
     )
     if not apply_masks:
         return meas

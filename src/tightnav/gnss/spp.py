@@ -186,6 +186,7 @@ class _Batch:
     sv_var: np.ndarray
     sat: np.ndarray  # (B, S) ids
     valid: np.ndarray  # (B, S) bool
+    pr_scale: np.ndarray  # (B, S) code-noise variance factor (iono-free combination)
 
 
 def _make_batch(gobs: GnssObservables, systems: tuple[str, ...]) -> _Batch:
@@ -222,11 +223,12 @@ def _make_batch(gobs: GnssObservables, systems: tuple[str, ...]) -> _Batch:
         sv_var=pad(gobs.sv_var_m2, 0.0),
         sat=pad(gobs.sat.astype("U3"), ""),
         valid=valid,
+        pr_scale=pad(gobs.pr_noise_var_factor, 1.0),
     )
 
 
 #: The fields of :class:`_Batch` that :func:`_wls` reads.
-_WLS_FIELDS = ("t", "rs", "pr", "sys", "sysl", "freq", "sv_var", "valid")
+_WLS_FIELDS = ("t", "rs", "pr", "sys", "sysl", "freq", "sv_var", "valid", "pr_scale")
 
 
 def _take(b: _Batch, rows: np.ndarray, fields: Sequence[str] | None = None) -> _Batch:
@@ -332,7 +334,7 @@ def _wls(
     in_sys_f = in_sys.astype(np.float64)
     sys0 = np.maximum(b.sys, 0)
     has_sys = b.sys >= 0
-    fact = np.where(b.sysl == "R", 1.5**2, 1.0)
+    fact = np.where(b.sysl == "R", 1.5**2, 1.0) * b.pr_scale
     candidate = b.valid & np.isfinite(b.pr)
     diag = np.arange(3, n)
     H = np.empty((B, S, n))
