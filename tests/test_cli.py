@@ -104,6 +104,14 @@ def test_missing_file(tmp_path: Path, capsys) -> None:
     _assert_clean_error(code, err, "nope.obs", "not found")
 
 
+def test_iono_free_on_single_frequency_data(tmp_path: Path, capsys) -> None:
+    """``--iono iono-free`` on the L1-only sample: one line saying why, not an empty file."""
+    argv = ["spp", str(OBS), str(NAV_G), "--iono", "iono-free", "--out", str(tmp_path / "x.csv")]
+    code, _, err = _run(argv, capsys)
+    _assert_clean_error(code, err, "rover.obs", "two frequencies", "C2W")
+    assert not (tmp_path / "x.csv").exists()
+
+
 def test_wrong_file_type(tmp_path: Path, capsys) -> None:
     """A navigation file given as the observation file, and the other way round."""
     code, _, err = _run(["spp", str(NAV_G), str(NAV_G), "--out", str(tmp_path / "x.csv")], capsys)

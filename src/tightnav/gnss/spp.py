@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..constants import C_MPS
-from ..errors import ConfigError
+from ..errors import ConfigError, InputFileError
 from ..frames import C_e_enu, ecef_to_geodetic
 from .observables import (
     GnssObservables,
@@ -659,6 +659,13 @@ def run_spp_files(
     obs = read_obs(obs_path)
     nav = read_nav(list(nav_paths))
     gobs = build_observables(obs, nav, opt.observables)
+    if opt.observables.iono == "iono-free" and gobs.sat.size == 0:
+        why = "; ".join(k for k in gobs.skipped if "second-frequency" in k) or "no pseudoranges"
+        raise InputFileError(
+            obs_path,
+            f"iono-free needs two frequencies per satellite and none has them ({why}); "
+            "use the Klobuchar model for single-frequency data",
+        )
     res = solve_spp_chunked(gobs, nav, opt, r_approx_e=obs.header.approx_position_m)
     warnings = [*obs.warnings, *nav.warnings]
     return SppRun(
