@@ -14,7 +14,7 @@ Schema (units in the names; defaults in brackets)::
     elevation_mask_deg = 10.0             # [10]
     cn0_mask_dbhz = 0.0                   # [0: off]
     iono = "klobuchar"                    # klobuchar | off | iono-free (dual-frequency
-                                          # combination; raise pseudorange_sd_m ~3x)
+                                          # combination; its ~3x noise is in the weights)
     tropo = "saastamoinen"                # saastamoinen | off
     exclude_sats = ["G05"]                # [none]
     [imu]
