@@ -448,6 +448,27 @@ def test_output_at_the_imu_rate() -> None:
     assert sol.to_solution().mode[i + 1] == "ins"
 
 
+def test_tc_with_iono_free_pseudoranges() -> None:
+    """Dual-frequency simulation (L1+L2, E1+E5b, Klobuchar ionosphere in the data) read as
+    the ionosphere-free combination: TC without any ionosphere model, its ~3× code noise in R
+    (standardised pseudorange innovations ≈ 1), horizontal RMS still well below SPP's."""
+    sc = _drive().with_gnss(
+        second_frequency=True, options=ObservableOptions(systems=SYSTEMS, iono="iono-free")
+    )
+    assert sc.gobs.code2 is not None
+    sol = run_tc(sc.gobs, _nav(), _imu(False), _config(), options=sc.options)
+    h = _rms(_horizontal(_errors(sol)[0]))
+    rms_innov = float(np.sqrt(np.nanmean(sol.innov_rms_pr**2)))
+    ok = sc.spp.valid
+    h_spp = _rms(_horizontal(sc.spp.r_ea_e[ok] - sc.sim.r_ea_e[ok]))
+    print(
+        f"\n[figure] iono-free TC horizontal RMS {h:.3f} m (SPP {h_spp:.3f} m), standardised "
+        f"pseudorange innovations RMS {rms_innov:.2f}"
+    )
+    assert h < 0.4 * h_spp
+    assert 0.85 < rms_innov < 1.15
+
+
 def test_rows_to_a_sink_block_by_block() -> None:
     """``row_sink``: every row handed over in blocks, in time order, equal to the rows kept in
     memory without it; the returned solution holds the epoch rows only."""

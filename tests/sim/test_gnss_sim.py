@@ -103,10 +103,41 @@ def test_noise_free_spp_within_1cm(nav, tmp_path: Path) -> None:
     np.testing.assert_allclose(res.t_gps_s, sim.t_true_gps_s, rtol=0, atol=2e-11 + 2.4e-7)
     assert np.max(np.abs(res.clock_m - sim.clock_bias_m)) < 0.005
     assert np.max(np.abs(res.isb_m["E"] - 3.0)) < 0.005
-    # velocity: SPP models the range rate without the light-time factor (≤ ~3 mm/s)
+    # velocity: the light-time factor in both the simulator and SPP
     verr = np.linalg.norm(res.v_ea_e - sim.v_ea_e, axis=1)
-    assert verr.max() < 0.006
-    assert np.max(np.abs(res.clock_drift_mps - sim.clock_drift_mps)) < 0.006
+    print(f"noise-free SPP velocity error max {verr.max() * 1e3:.3f} mm/s")
+    assert verr.max() < 0.001  # measured 0.27 mm/s (up to 3 mm/s without the factor)
+    assert np.max(np.abs(res.clock_drift_mps - sim.clock_drift_mps)) < 0.001
+
+
+def test_second_frequency_iono_free_spp(nav, tmp_path: Path) -> None:
+    """Noise-free GPS + Galileo with a second frequency (L2, E5b) and the Klobuchar ionosphere
+    simulated: the receiver's iono-free combination removes it exactly, mm-level positions
+    without any ionosphere model (and metres off with neither)."""
+    t, r, v = trajectory(moving=True)
+    cfg = GnssSimConfig(
+        pseudorange_sd_m=0.0,
+        doppler_sd_mps=0.0,
+        carrier_phase=False,
+        cn0_sd_dbhz=0.0,
+        second_frequency=True,
+    )
+    sim = simulate_gnss(nav, t, r, v, cfg)
+    assert sim.pseudorange2_m is not None
+    path = write_rinex(tmp_path / "dual.obs", sim)
+    obs = read_obs(path)
+    assert "C2W" in obs.header.obs_types["G"] and "C7Q" in obs.header.obs_types["E"]
+    errs = {}
+    for iono in ("iono-free", "off"):
+        oo = ObservableOptions(systems=("G", "E"), elevation_mask_deg=5.0, iono=iono)
+        res = solve_spp(build_observables(obs, nav, oo), nav, SppOptions(observables=oo))
+        errs[iono] = np.linalg.norm(res.r_ea_e - sim.r_ea_e, axis=1)
+    print(
+        f"noise-free iono-free SPP: 3D max {errs['iono-free'].max() * 1e3:.2f} mm "
+        f"(no ionosphere correction: {errs['off'].mean():.2f} m)"
+    )
+    assert errs["iono-free"].max() < 0.01
+    assert errs["off"].mean() > 1.0
 
 
 def _expected_cov_enu(sim, res, opt: SppOptions) -> tuple[np.ndarray, np.ndarray]:

@@ -71,7 +71,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..constants import C_MPS, F_B1I_HZ, F_G1_BASE_HZ, F_G1_STEP_HZ, F_L1_HZ
+from ..constants import (
+    C_MPS,
+    F_B1I_HZ,
+    F_E5B_HZ,
+    F_G1_BASE_HZ,
+    F_G1_STEP_HZ,
+    F_G2_BASE_HZ,
+    F_G2_STEP_HZ,
+    F_L1_HZ,
+    F_L2_HZ,
+)
 from ..errors import ConfigError
 from ..gnss import corrections, ephemeris
 from ..gnss.observables import (
@@ -100,6 +110,10 @@ SIGNAL_CODES: dict[str, tuple[str, str, str, str]] = {
     "R": ("C1C", "L1C", "D1C", "S1C"),
     "C": ("C2I", "L2I", "D2I", "S2I"),
 }
+#: Second-frequency pseudorange code per system (``second_frequency``): GPS L2 P(Y), QZSS L2C,
+#: Galileo E5b (the pair of the I/NAV clock), GLONASS G2 C/A; BeiDou has none here (its B2I
+#: group delay TGD2 is not carried by the simulation).
+SIGNAL_CODES2: dict[str, str] = {"G": "C2W", "J": "C2L", "E": "C7Q", "R": "C2C"}
 NOISE_MODELS = ("sin", "rtklib", "none")
 _MAX_ROWS = 150_000  # (epoch, satellite) rows processed at once (bounds memory)
 _TAU_TOL_S = 1e-12
@@ -175,6 +189,9 @@ class GnssSimConfig:
     outlier_range_m: tuple[float, float] = (20.0, 100.0)
     outages: tuple[Outage, ...] = ()
     seed: int = 0
+    #: also a second-frequency pseudorange (:data:`SIGNAL_CODES2`; its own noise, the
+    #: ionosphere scaled by (f1/f2)², the group delay γ·TGD; outliers on the first only)
+    second_frequency: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "systems", tuple(self.systems))
@@ -263,6 +280,8 @@ class SimulatedGnss:
     doppler_noise_mps: np.ndarray  #: (E, S) noise added to the range rate
     outlier_m: np.ndarray  #: (E, S) outlier bias added to the pseudorange
     config: GnssSimConfig = field(default_factory=GnssSimConfig)
+    #: (E, S) second-frequency pseudorange (``second_frequency``; NaN otherwise / for BeiDou)
+    pseudorange2_m: np.ndarray | None = None
 
     @property
     def n_epochs(self) -> int:
@@ -616,6 +635,20 @@ def simulate_gnss(
         + outlier
         + pr_noise
     )
+    pr2 = None
+    if cfg.second_frequency:
+        f2 = _second_frequency_hz(system, freq)
+        gamma = (freq / f2) ** 2
+        tgd = out["dt_nogd"] - out["dt_sv"]  # the first signal's group delay (s)
+        pr2 = (
+            out["rho"]
+            + clk_m
+            - C_MPS * (out["dt_nogd"] - gamma * tgd)
+            + gamma * out["iono"]
+            + out["tropo"]
+            + isb
+            + pr_sd * rng.standard_normal(shape)
+        )
     rate = out["rr"] + C_MPS * (drift[:, None] - out["ddt"]) + dop_noise
     doppler = -rate / lam
 
@@ -678,7 +711,19 @@ def simulate_gnss(
         doppler_noise_mps=mask(dop_noise),
         outlier_m=outlier,
         config=cfg,
+        pseudorange2_m=None if pr2 is None else mask(pr2),
     )
+
+
+def _second_frequency_hz(system: np.ndarray, f1: np.ndarray) -> np.ndarray:
+    """Carrier (Hz) of :data:`SIGNAL_CODES2` per column; NaN for a system without one."""
+    f2 = np.full(system.shape, np.nan)
+    f2[system == "G"] = F_L2_HZ
+    f2[system == "J"] = F_L2_HZ
+    f2[system == "E"] = F_E5B_HZ
+    glo = system == "R"
+    f2[glo] = F_G2_BASE_HZ + (f1[glo] - F_G1_BASE_HZ) / F_G1_STEP_HZ * F_G2_STEP_HZ
+    return f2
 
 
 def write_rinex(
@@ -688,7 +733,8 @@ def write_rinex(
     *,
     clock_offset: bool = False,
 ) -> Path:
-    """Write ``sim`` as a RINEX 3.04 observation file (C, L, D, S of one signal per system).
+    """Write ``sim`` as a RINEX 3.04 observation file (C, L, D, S of one signal per system,
+    plus the second-frequency code of :data:`SIGNAL_CODES2` when simulated).
 
     ``info`` defaults to marker ``SIM``, the first true position as APPROX POSITION XYZ and a
     comment naming the simulator and its seed. With ``clock_offset`` the simulated receiver
@@ -728,6 +774,9 @@ def write_rinex(
         if with_phase:
             arrays.append(sim.carrier_phase_cycles[:, cols])
         arrays += [sim.doppler_hz[:, cols], sim.cn0_dbhz[:, cols]]
+        if sim.pseudorange2_m is not None and s in SIGNAL_CODES2:
+            codes = [*codes, SIGNAL_CODES2[s]]
+            arrays.append(sim.pseudorange2_m[:, cols])
         v = np.stack(arrays, axis=2)
         sats[s] = [str(x) for x in sim.sats[cols]]
         types[s] = codes

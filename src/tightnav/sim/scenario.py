@@ -210,18 +210,23 @@ class DriveScenario:
         out.update(overrides)
         return out
 
-    def with_gnss(self, **changes: Any) -> DriveScenario:
+    def with_gnss(self, options: ObservableOptions | None = None, **changes: Any) -> DriveScenario:
         """The same trajectory, IMU record and navigation data with the GNSS simulated again
         with ``changes`` to :attr:`sim`'s :class:`~tightnav.sim.gnss.GnssSimConfig` (its field
-        names: ``outlier_fraction``, ``clock_jumps``, ``outages``, ``isb_m``, ``seed``, …).
-        The systems cannot change (the observable and SPP options follow them)."""
+        names: ``outlier_fraction``, ``clock_jumps``, ``outages``, ``isb_m``, ``seed``,
+        ``second_frequency``, …) and read with ``options`` (default: the scenario's; e.g.
+        ``iono="iono-free"``). The systems cannot change (the SPP options follow them)."""
         if "systems" in changes and tuple(changes["systems"]) != tuple(self.sim.config.systems):
+            raise ValueError("with_gnss: the systems cannot change; build a new mems_drive")
+        opt = self.options if options is None else options
+        if tuple(opt.systems) != tuple(self.options.systems):
             raise ValueError("with_gnss: the systems cannot change; build a new mems_drive")
         cfg = replace(self.sim.config, **changes)
         sim, gobs = _observe(
-            self.nav, self.trajectory, self.lever_arm_m, cfg, self.gnss_interval_s, self.options
+            self.nav, self.trajectory, self.lever_arm_m, cfg, self.gnss_interval_s, opt
         )
-        return replace(self, sim=sim, gobs=gobs)
+        spp_options = replace(self.spp_options, observables=opt)
+        return replace(self, sim=sim, gobs=gobs, options=opt, spp_options=spp_options)
 
 
 def mems_drive(
