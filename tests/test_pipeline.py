@@ -125,3 +125,24 @@ def test_imu_rate_rows_are_written_block_by_block(example: Path) -> None:
     n_epochs = int(m.group(1)) - int(m.group(2))
     assert len(res.solution) == n_epochs and 500 < n_epochs < 620  # moving from ~62 s
     assert int(np.count_nonzero(written.mode == "tc")) == n_epochs
+
+
+def test_compare_variants_table(example: Path, capsys) -> None:
+    """``tightnav compare``: every variant run and written, the seed's table against the
+    configuration's truth; the filters far better than SPP; mistakes are one-line errors."""
+    out = example / "cmp"
+    code = main(["compare", str(example / "run_tc.toml"), "--variants", "spp,lc-kf,tc-kf,tc-mls",
+                 "--out-dir", str(out)])  # fmt: skip
+    text = capsys.readouterr().out
+    assert code == 0, text
+    rows = {
+        ln.split()[0]: ln.split() for ln in text.splitlines() if ln[:3] in ("spp", "lc-", "tc-")
+    }
+    rows = {k: v for k, v in rows.items() if len(v) > 10}
+    assert set(rows) == {"spp", "lc-kf", "tc-kf", "tc-mls"}
+    hrms = {k: float(v[10]) for k, v in rows.items()}
+    assert hrms["tc-mls"] < 0.6 * hrms["spp"] and hrms["lc-kf"] < 0.6 * hrms["spp"]
+    for v in rows:
+        assert (out / f"solution_tc_{v}.csv").exists()
+    assert main(["compare", str(example / "run_tc.toml"), "--variants", "tc-xyz"]) == 2
+    assert "tc-xyz" in capsys.readouterr().err

@@ -161,6 +161,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    """The seed's comparison table of SPP, LC and TC variants on the files of a configuration."""
+    from .config import load_config
+    from .pipeline import compare
+
+    cfg = load_config(args.config)
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    res = compare(cfg, variants, truth=args.truth, out_dir=args.out_dir)
+    print(res.summary())
+    return 0
+
+
 def cmd_ins(args: argparse.Namespace) -> int:
     """INS-only dead reckoning of an IMU file from a given or statically aligned initial state."""
     import numpy as np
@@ -462,6 +474,25 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("config", help="run configuration (TOML)")
     rn.add_argument("--out", metavar="SOL.csv", help="solution CSV (overrides [output] file)")
     rn.set_defaults(func=cmd_run)
+
+    cp = sub.add_parser(
+        "compare",
+        help="the seed's comparison table of SPP, LC and TC variants on a configuration's files",
+        description="Runs each variant (mode and method) of a run configuration on its files, "
+        "writes each solution and prints the seed's error table against a reference "
+        "trajectory (max, mean, std per axis, RMS, availability), with [output] plots the "
+        "error and trajectory PNGs of all variants.",
+    )
+    cp.add_argument("config", help="run configuration (TOML)")
+    cp.add_argument(
+        "--variants",
+        default="spp,lc-kf,tc-kf,tc-iae,tc-mls",
+        help="comma-separated: spp, lc-kf, lc-iae, lc-mls, tc-kf, tc-iae, tc-mls "
+        "(default: %(default)s)",
+    )
+    cp.add_argument("--truth", help="reference trajectory (default: [output] truth)")
+    cp.add_argument("--out-dir", help="folder of the solutions (default: that of [output] file)")
+    cp.set_defaults(func=cmd_compare)
 
     dm = sub.add_parser(
         "demo",

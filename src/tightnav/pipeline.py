@@ -17,7 +17,17 @@ import numpy as np
 from .config import RunConfig
 from .errors import ConfigError, InputFileError
 
-__all__ = ["IMU_CHUNK_ROWS", "RunResult", "filter_config", "observable_options", "run"]
+__all__ = [
+    "DEFAULT_VARIANTS",
+    "IMU_CHUNK_ROWS",
+    "VARIANTS",
+    "CompareResult",
+    "RunResult",
+    "compare",
+    "filter_config",
+    "observable_options",
+    "run",
+]
 
 #: IMU file lines per chunk: the run holds about two chunks (plus the start search's head)
 IMU_CHUNK_ROWS = 16384
@@ -313,3 +323,98 @@ def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202
         excluded=spp.excluded[k:],
     )
     return gobs.epochs(k, gobs.n_epochs), sp2
+
+
+#: Variants of :func:`compare`: label -> (filter.mode, filter.method).
+VARIANTS: dict[str, tuple[str, str]] = {
+    "spp": ("spp", "kf"),
+    "lc-kf": ("lc", "kf"),
+    "lc-iae": ("lc", "iae"),
+    "lc-mls": ("lc", "mls"),
+    "tc-kf": ("tc", "kf"),
+    "tc-iae": ("tc", "iae"),
+    "tc-mls": ("tc", "mls"),
+}
+#: The seed's comparison: SPP, LC and the three TC filters.
+DEFAULT_VARIANTS = ("spp", "lc-kf", "tc-kf", "tc-iae", "tc-mls")
+
+
+@dataclass
+class CompareResult:
+    """What :func:`compare` produced: an error table per variant, the files, a summary."""
+
+    tables: dict[str, object] = field(default_factory=dict)  #: label -> ErrorTable
+    files: dict[str, Path] = field(default_factory=dict)
+    lines: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        """The comparison for the terminal."""
+        return "\n".join(self.lines)
+
+
+def compare(
+    cfg: RunConfig,
+    variants: tuple[str, ...] | list[str] = DEFAULT_VARIANTS,
+    *,
+    truth: str | Path | None = None,
+    out_dir: str | Path | None = None,
+) -> CompareResult:
+    """The seed's comparison table on the files of ``cfg``: each variant of :data:`VARIANTS`
+    run with the rest of the configuration unchanged (:func:`run`), its solution written to
+    ``out_dir`` (default: the folder of ``[output] file``) as ``<stem>_<variant>.csv`` and
+    evaluated against ``truth`` (default ``[output] truth``) over the same span (availability
+    comparable); with ``[output] plots`` also the error and trajectory PNGs of all variants.
+
+    Raises ConfigError for an unknown variant, no reference, or LC/TC without ``imu.file``.
+    """
+    from dataclasses import replace
+
+    from .evaluate import ERROR_TABLE_NOTE, format_error_table, position_errors
+    from .io.solution import read_truth
+
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown or not variants:
+        raise ConfigError(
+            f"variants: {', '.join(unknown) or 'none given'} (choose from {', '.join(VARIANTS)})"
+        )
+    ref = Path(truth) if truth is not None else cfg.output.truth
+    if ref is None:
+        raise ConfigError("compare needs a reference trajectory: [output] truth or --truth")
+    if cfg.imu.file is None and any(VARIANTS[v][0] != "spp" for v in variants):
+        raise ConfigError("imu.file: the lc/tc variants need an IMU file")
+    truth_sol = read_truth(ref)
+    folder = Path(out_dir) if out_dir is not None else cfg.output.file.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    res = CompareResult()
+    sols = {}
+    for v in variants:
+        mode, method = VARIANTS[v]
+        rate = None if mode == "spp" and cfg.output.rate_hz == "imu" else cfg.output.rate_hz
+        c = replace(
+            cfg,
+            filter=replace(cfg.filter, mode=mode, method=method),
+            output=replace(
+                cfg.output, truth=None, plots=False, kml=False, geojson=False, rate_hz=rate
+            ),
+        )
+        t0 = time.perf_counter()
+        run_res = run(c, folder / f"{cfg.output.file.stem}_{v}.csv")
+        sols[v] = run_res.solution
+        res.files[v] = run_res.files["solution"]
+        res.lines.append(f"{v}: {len(run_res.solution)} epochs in {time.perf_counter() - t0:.1f} s")
+    t_all = [s.t_gps_s for s in sols.values() if len(s)]
+    span = (min(float(t[0]) for t in t_all), max(float(t[-1]) for t in t_all)) if t_all else None
+    for v, s in sols.items():
+        res.tables[v] = position_errors(s, truth_sol, span_s=span)
+    res.lines += ["", f"against {ref}:", ERROR_TABLE_NOTE, format_error_table(res.tables)]  # type: ignore[arg-type]
+    if cfg.output.plots:
+        from .plots import plot_errors, plot_trajectory
+
+        stem = cfg.output.file.stem
+        res.files["plot_errors"] = plot_errors(folder / f"{stem}_compare_errors.png", res.tables)  # type: ignore[arg-type]
+        res.files["plot_trajectory"] = plot_trajectory(
+            folder / f"{stem}_compare_trajectory.png", sols
+        )
+    for k, p in res.files.items():
+        res.lines.append(f"wrote {k}: {p}")
+    return res
