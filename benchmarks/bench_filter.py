@@ -1,7 +1,7 @@
 """Speed and memory of the GNSS/INS filter on one simulated hour (the issue's benchmark).
 
 Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_filter.py [--minutes M] [--lc]
-[--smoother] [--stream] [--profile]``. Prints figures only (no assertions).
+[--smoother] [--stream] [--whole-run] [--profile]``. Prints figures only (no assertions).
 
 The job (:func:`tightnav.sim.scenario.mems_drive` on 12 × ``DRIVE_BLOCK``, with the filter
 settings of the scenario): 1 h of 100 Hz IMU (industrial MEMS, the errors the 17 states model)
@@ -22,12 +22,15 @@ the filter is timed:
 - against the reference figure of the issue: *KF-GINS (C++, loosely coupled, 21 states)
   processes such an hour in 7.1 s, streaming in 4.6 MiB; goal at most half that time*.
 
-With ``--stream`` also the run as ``tightnav run`` does it: the IMU written to a canonical IMU
-CSV and read back in chunks (:func:`tightnav.imu.io.open_imu_stream` →
-:class:`tightnav.imu.buffer.ImuBuffer`), timed with the parsing, and its traced peak over the
-first half and the whole span (bounded memory: the same peak). With ``--lc`` also ``run_lc``
-(SPP solved beforehand, not timed, and its time printed separately); with ``--smoother`` also
-``run_tc(smoother=True)``; ``--profile`` prints the cProfile top functions of one TC run.
+With ``--whole-run`` also ``tightnav run`` end to end on the files (``pipeline.run``: RINEX
+read, SPP of all epochs, IMU CSV streamed, TC, solution CSV written), as KF-GINS's figure
+includes its own file reading. With ``--stream`` also the run as ``tightnav run`` does it: the
+IMU written to a canonical IMU CSV and read back in chunks
+(:func:`tightnav.imu.io.open_imu_stream` → :class:`tightnav.imu.buffer.ImuBuffer`), timed
+with the parsing, and its traced peak over the first half and the whole span (bounded
+memory: the same peak). With ``--lc`` also ``run_lc`` (SPP solved beforehand, not timed, and
+its time printed separately); with ``--smoother`` also ``run_tc(smoother=True)``;
+``--profile`` prints the cProfile top functions of one TC run.
 
 Measured on this machine (2 cores shared with other jobs, so ±10 %), one hour, 3596 epochs with
 14 satellites:
@@ -42,6 +45,7 @@ run_tc smoother, now          2.3–2.4     0.33–0.34     45 MiB (3 n×n matri
 run_lc, now (SPP given)       0.8         0.11
 run_tc, IMU in memory         1.96        0.28          11.9 MiB (+ the 22 MiB IMU input)
 run_tc, IMU streamed (file)   2.53        0.36          15.3 MiB over 30 min and over 60 min
+tightnav run, files to CSV    3.06        0.43          32.4 MiB (RINEX, SPP, IMU stream, CSV)
 ============================  ==========  ============  ================================
 
 The streamed run (``--stream``, 2026-12-14) holds at most 16 682 of the 360 000 IMU samples
@@ -91,7 +95,7 @@ KF_GINS_MIB = 4.6
 
 
 def _nav_covering(t_a: float, t_b: float):
-    """(nav, name): the sample nav when every GPS/Galileo satellite in it has an ephemeris
+    """(nav, name, paths): the sample nav when every GPS/Galileo satellite in it has an ephemeris
     within ``MAX_DTOE_S`` of both ends of [t_a, t_b], else the 4-hour Spirent nav; (None, None)
     when neither does."""
     candidates = [
@@ -120,8 +124,8 @@ def _nav_covering(t_a: float, t_b: float):
             + ("all covered over the span" if ok else f"not covered: {', '.join(bad) or 'none'}")
         )
         if ok:
-            return nav, name
-    return None, None
+            return nav, name, paths
+    return None, None, []
 
 
 def _simulate(minutes: float):
@@ -129,11 +133,11 @@ def _simulate(minutes: float):
     states model) and GNSS, on the first nav that covers the span."""
     n = max(1, round(minutes * 60.0 / 300.0))
     span_s = n * sum(seg.duration_s for seg in DRIVE_BLOCK)
-    nav, name = _nav_covering(T0, T0 + span_s)
+    nav, name, paths = _nav_covering(T0, T0 + span_s)
     if nav is None:
         print("no navigation data covers the simulated span: benchmark skipped")
         raise SystemExit(0)
-    return mems_drive(DRIVE_BLOCK * n, modelled_errors_only=True, nav=nav), name
+    return mems_drive(DRIVE_BLOCK * n, modelled_errors_only=True, nav=nav), name, paths
 
 
 def _horizontal_rms(traj, sol) -> float:
@@ -220,6 +224,39 @@ def _streamed(sc, cfg, repeat: int) -> None:
         )
 
 
+def _whole_run(sc, nav_paths: list[Path]) -> None:
+    """``tightnav run`` end to end on files (``pipeline.run``: RINEX reading, SPP of every
+    epoch, IMU CSV streamed, TC, solution CSV written): wall time and traced peak."""
+    from tightnav.config import load_config
+    from tightnav.imu.io import write_imu_csv
+    from tightnav.pipeline import run
+    from tightnav.sim.gnss import write_rinex
+
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        write_imu_csv(folder / "imu.csv", sc.imu)
+        write_rinex(folder / "gnss.obs", sc.sim)
+        s = sc.filter_settings()
+        navs = ", ".join(f'"{p}"' for p in nav_paths)
+        (folder / "run.toml").write_text(
+            f'[gnss]\nobs = "gnss.obs"\nnav = [{navs}]\nsystems = ["G", "E"]\n'
+            f'[imu]\nfile = "imu.csv"\nlever_arm_m = {list(s["lever_arm_m"])}\n'
+            f"gyro_noise_psd_rad2ps = {s['gyro_noise_psd_rad2ps']}\n"
+            f"accel_noise_psd_m2ps3 = {s['accel_noise_psd_m2ps3']}\n"
+            f"gyro_bias_psd_rad2ps3 = {s['gyro_bias_psd_rad2ps3']}\n"
+            f"accel_bias_psd_m2ps5 = {s['accel_bias_psd_m2ps5']}\n"
+            '[filter]\nmode = "tc"\nmethod = "kf"\nelevation_weighting = "equal"\n'
+            '[output]\nfile = "solution.csv"\n'
+        )
+        cfg = load_config(folder / "run.toml")
+        secs, res = _timed(lambda: run(cfg), 1)
+        span = float(sc.imu.t_gps_s[-1] - sc.imu.t_gps_s[0])
+        _report("tightnav run (files to CSV)", secs, sc.imu.n, span, secs * 3600.0 / span)
+        print(f"  {len(res.solution)} epochs written; " + res.lines[-2].strip())
+        peak, rss = _peak_memory(lambda: run(cfg))
+        print(f"  peak {peak:.1f} MiB traced, max RSS +{rss:.1f} MiB (inputs and outputs included)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--minutes", type=float, default=60.0)
@@ -227,6 +264,11 @@ def main() -> None:
     ap.add_argument("--lc", action="store_true")
     ap.add_argument("--smoother", action="store_true")
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument(
+        "--whole-run",
+        action="store_true",
+        help="also `tightnav run` end to end on files (RINEX, SPP, streamed IMU CSV, CSV out)",
+    )
     ap.add_argument(
         "--stream",
         action="store_true",
@@ -236,7 +278,7 @@ def main() -> None:
     args = ap.parse_args()
 
     t = time.perf_counter()
-    sc, nav_name = _simulate(args.minutes)
+    sc, nav_name, nav_paths = _simulate(args.minutes)
     traj, imu, nav, gobs, oo = sc.trajectory, sc.imu, sc.nav, sc.gobs, sc.options
     span = float(imu.t_gps_s[-1] - imu.t_gps_s[0])
     print(
@@ -271,6 +313,8 @@ def main() -> None:
 
     if args.stream:
         _streamed(sc, cfg, args.repeat)
+    if args.whole_run:
+        _whole_run(sc, nav_paths)
 
     if args.smoother:
 
