@@ -78,7 +78,10 @@ def test_demo_prints_the_error_table(tmp_path: Path, capsys) -> None:
     beat the classic KF under the injected outliers (the seed's conclusion)."""
     code, out, _ = _run(["demo", "--out-dir", str(tmp_path)], capsys)
     assert code == 0
-    rows = {ln.split()[0]: ln.split() for ln in out.splitlines() if ln[:3] in ("spp", "tc-", "lc-")}
+    lines = out.splitlines()
+    pos = lines[next(i for i, ln in enumerate(lines) if ln.startswith("solution")) + 1 :]
+    pos = pos[: next(i for i, ln in enumerate(pos) if not ln.strip())]  # the position table
+    rows = {ln.split()[0]: ln.split() for ln in pos}
     hrms = {k: float(v[10]) for k, v in rows.items()}
     hmax = {k: max(float(v[1]), float(v[2])) for k, v in rows.items()}
     assert {"spp", "tc-kf", "tc-iae", "tc-mls"} <= set(hrms)
@@ -87,6 +90,10 @@ def test_demo_prints_the_error_table(tmp_path: Path, capsys) -> None:
     assert hmax["tc-mls"] < hmax["tc-kf"] and hmax["tc-iae"] < hmax["tc-kf"]
     assert float(rows["tc-mls"][14]) > 99.0  # availability through the partial outage
     assert (tmp_path / "demo_tc-mls.csv").exists()
+    # the attitude of the filters against the Spirent truth (roll, pitch within 0.2°)
+    motion = lines[next(i for i, ln in enumerate(lines) if "rms-roll" in ln) :]
+    att = {ln.split()[0]: ln.split() for ln in motion[1:6]}
+    assert att["spp"][5] == "-" and all(float(att[k][5]) < 0.2 for k in ("tc-iae", "tc-mls"))
 
 
 def _assert_clean_error(code: int, err: str, *needles: str) -> None:

@@ -268,3 +268,26 @@ def test_real_rose_rtk_against_pva_truth(shared_data):
     # a one-epoch shift of the truth would show metres (5 m/s): the time alignment is right
     assert t.rms_h_m < 0.02
     assert t.n_velocity == 601 and np.all(t.rms_v_enu_mps < 0.1)
+
+
+def test_motion_table_lists_velocity_and_attitude_rms():
+    """:func:`format_motion_table`: nothing without velocity or attitude; with a trajectory
+    truth the velocity RMS per axis (m/s) and attitude RMS (deg) of a known offset."""
+    from tightnav.evaluate import format_motion_table
+
+    n = 20
+    fixed = position_errors(static_solution(np.zeros((n, 3)), mode="spp"), R_STATIC)
+    assert format_motion_table({"a": fixed}) == ""
+    truth = static_solution(np.zeros((n, 3)), v_eb_e=np.zeros((n, 3)), rpy_rad=np.zeros((n, 3)))
+    v_enu = np.array([0.1, -0.2, 0.3])
+    sol = static_solution(
+        np.zeros((n, 3)),
+        v_eb_e=np.tile(v_enu @ C30, (n, 1)),
+        rpy_rad=np.tile(np.radians([0.5, -1.0, 2.0]), (n, 1)),
+    )
+    table = position_errors(sol, truth)
+    text = format_motion_table({"sol": table})
+    row = text.splitlines()[1].split()
+    assert row[0] == "sol" and row[4] == str(n) and row[8] == str(n)
+    np.testing.assert_allclose([float(x) for x in row[1:4]], np.abs(v_enu), atol=1e-4)
+    np.testing.assert_allclose([float(x) for x in row[5:8]], [0.5, 1.0, 2.0], atol=1e-4)

@@ -135,14 +135,17 @@ def test_compare_variants_table(example: Path, capsys) -> None:
                  "--out-dir", str(out)])  # fmt: skip
     text = capsys.readouterr().out
     assert code == 0, text
-    rows = {
-        ln.split()[0]: ln.split() for ln in text.splitlines() if ln[:3] in ("spp", "lc-", "tc-")
-    }
-    rows = {k: v for k, v in rows.items() if len(v) > 10}
+    lines = text.splitlines()
+    i = next(i for i, ln in enumerate(lines) if ln.startswith("solution") and "max-e" in ln)
+    rows = {ln.split()[0]: ln.split() for ln in lines[i + 1 : i + 5]}
     assert set(rows) == {"spp", "lc-kf", "tc-kf", "tc-mls"}
     hrms = {k: float(v[10]) for k, v in rows.items()}
     assert hrms["tc-mls"] < 0.6 * hrms["spp"] and hrms["lc-kf"] < 0.6 * hrms["spp"]
     for v in rows:
         assert (out / f"solution_tc_{v}.csv").exists()
+    # velocity and attitude against the simulation's truth: the filters' attitude within 1°
+    j = next(i for i, ln in enumerate(lines) if "rms-roll" in ln)
+    att = {ln.split()[0]: ln.split() for ln in lines[j + 1 : j + 5]}
+    assert att["spp"][5] == "-" and float(att["tc-kf"][7]) < 1.0
     assert main(["compare", str(example / "run_tc.toml"), "--variants", "tc-xyz"]) == 2
     assert "tc-xyz" in capsys.readouterr().err

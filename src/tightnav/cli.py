@@ -129,13 +129,22 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     """Print the error table of a solution CSV against a truth file or a fixed point."""
     import json
 
-    from .evaluate import ERROR_TABLE_NOTE, evaluate_files, format_error_table
+    from .evaluate import (
+        ERROR_TABLE_NOTE,
+        evaluate_files,
+        format_error_table,
+        format_motion_table,
+    )
 
     if (args.truth is None) == (args.truth_llh is None):
         raise ConfigError("give exactly one of --truth FILE or --truth-llh LAT,LON,H")
     table = evaluate_files(args.solution, truth_path=args.truth, truth_llh=args.truth_llh)
     print(ERROR_TABLE_NOTE)
     print(format_error_table({Path(args.solution).name: table}))
+    motion = format_motion_table({Path(args.solution).name: table})
+    if motion:
+        print("velocity (m/s) and attitude (deg) RMS errors:")
+        print(motion)
     if args.json:
         Path(args.json).write_text(json.dumps(table.to_dict(), indent=2) + "\n")
         print(f"wrote {args.json}")

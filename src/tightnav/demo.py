@@ -67,7 +67,7 @@ SAMPLE_R_APPROX_E = np.array([4157161.1260, 671329.1980, 4774767.0310])
 
 def run_demo(out_dir: str | Path) -> str:
     """Run the comparison; returns the text to print. Writes CSVs (and PNGs) to ``out_dir``."""
-    from .evaluate import format_error_table, position_errors
+    from .evaluate import format_error_table, format_motion_table, position_errors
     from .fusion import engine
     from .fusion.states import FilterConfig
     from .gnss.observables import ObservableOptions, build_observables
@@ -141,6 +141,9 @@ def run_demo(out_dir: str | Path) -> str:
         "errors in metres, east/north/up against the truth; max = largest |error|; "
         "hRMS = horizontal RMS; avail% = epochs with a solution",
         format_error_table(tables),
+        "",
+        "velocity (m/s) and attitude (deg; the filters) RMS errors against the truth:",
+        format_motion_table(tables),
         "",
         "standardised pseudorange/position innovations (RMS over the run; 1 = consistent; "
         "the outliers raise it), rows down-weighted / rejected by the robust weighting:",

@@ -50,6 +50,7 @@ __all__ = [
     "ErrorTable",
     "evaluate_files",
     "format_error_table",
+    "format_motion_table",
     "position_errors",
 ]
 
@@ -470,6 +471,33 @@ def format_error_table(rows: dict[str, ErrorTable], decimals: int = 4) -> str:
         first = r[0].ljust(widths[0])
         rest = [c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)]
         lines.append("  ".join([first, *rest]).rstrip())
+    return "\n".join(lines)
+
+
+def format_motion_table(rows: dict[str, ErrorTable]) -> str:
+    """Velocity (m/s, east/north/up) and attitude (deg, roll/pitch/yaw) RMS errors per label,
+    with the epochs compared; empty when no row has either (``-`` where one side lacks it)."""
+    if not any(t.n_velocity or t.n_attitude for t in rows.values()):
+        return ""
+
+    def cells(a: np.ndarray | None, scale: float, d: int) -> list[str]:
+        if a is None:
+            return ["-"] * 3
+        return [f"{scale * float(x):.{d}f}" if math.isfinite(x) else "-" for x in a]
+
+    header = ["solution", "rms-ve", "rms-vn", "rms-vu", "n-v", "rms-roll", "rms-pitch",
+              "rms-yaw", "n-att"]  # fmt: skip
+    body = []
+    for label, t in rows.items():
+        v = t.rms_v_enu_mps if t.n_velocity else None
+        a = t.rms_rpy_rad if t.n_attitude else None
+        body.append([str(label), *cells(v, 1.0, 4), str(t.n_velocity),
+                     *cells(a, math.degrees(1.0), 4), str(t.n_attitude)])  # fmt: skip
+    widths = [max(len(r[j]) for r in [header, *body]) for j in range(len(header))]
+    lines = []
+    for r in [header, *body]:
+        rest = [c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)]
+        lines.append("  ".join([r[0].ljust(widths[0]), *rest]).rstrip())
     return "\n".join(lines)
 
 

@@ -101,6 +101,15 @@ def _decimate(t_gps_s: np.ndarray, rate_hz: float | None) -> np.ndarray:
     return idx[first]
 
 
+def _motion_lines(tables: dict) -> list[str]:
+    """The velocity/attitude RMS table of :func:`tightnav.evaluate.format_motion_table`, with
+    its title, or nothing when neither is compared."""
+    from .evaluate import format_motion_table
+
+    text = format_motion_table(tables)
+    return ["velocity (m/s) and attitude (deg) RMS errors:", text] if text else []
+
+
 def _gnss_rate_hz(gobs) -> float:  # noqa: ANN001
     """Nominal GNSS epoch rate (Hz) of the observables (1/median interval; 1 Hz for one epoch)."""
     d = np.diff(gobs.t_rx_gps_s)
@@ -191,6 +200,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
             f"against {cfg.output.truth}:",
             ERROR_TABLE_NOTE,
             format_error_table({label: table}),
+            *_motion_lines({label: table}),
         ]
     if cfg.output.plots:
         from .plots import plot_errors, plot_innovations, plot_satellites, plot_trajectory
@@ -407,6 +417,7 @@ def compare(
     for v, s in sols.items():
         res.tables[v] = position_errors(s, truth_sol, span_s=span)
     res.lines += ["", f"against {ref}:", ERROR_TABLE_NOTE, format_error_table(res.tables)]  # type: ignore[arg-type]
+    res.lines += _motion_lines(res.tables)
     if cfg.output.plots:
         from .plots import plot_errors, plot_trajectory
 
