@@ -426,24 +426,6 @@ def test_epoch_transition_is_the_covariance_propagation() -> None:
         np.testing.assert_allclose(np.diag(flt.Phi[6:9, 3:6]), 1.0, atol=0.02)
 
 
-def test_compiled_transition_equals_the_reference() -> None:
-    """The smoother's compiled Φ (engine._transition_nb) is states.transition_matrix."""
-    from tightnav.constants import OMEGA_IE_RADPS
-    from tightnav.fusion.engine import _transition_nb
-    from tightnav.fusion.states import gravity_gradient_terms, transition_matrix
-
-    rng = np.random.default_rng(5)
-    r = np.array([4157161.1, 671329.2, 4774767.0])
-    grav = gravity_gradient_terms(r)
-    for n in (17, 18, 19):
-        C = euler321_to_dcm(*rng.uniform(-1.0, 1.0, 3))
-        f = rng.normal(0.0, 5.0, 3) + np.array([0.0, 0.0, -9.81])
-        tau = float(rng.uniform(0.01, 0.2))
-        ref = transition_matrix(tau, C, f, r, n, grav)
-        got = _transition_nb(n, tau, C, f, r, grav[0], grav[1], OMEGA_IE_RADPS)
-        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
-
-
 def test_compiled_interval_increments() -> None:
     """engine._interval_nb (the prediction's increments over (t_a, t_b]) against a plain
     overlap computation: every sample's share of the interval, bias-corrected."""

@@ -15,7 +15,7 @@ from tightnav.frames import geodetic_to_ecef
 from tightnav.fusion import states as st
 from tightnav.imu.errors import gyro_noise_psd_rad2ps
 from tightnav.ins.mechanization import nav_equations_ecef
-from tightnav.rotation import exp_so3, log_so3
+from tightnav.rotation import euler321_to_dcm, exp_so3, log_so3
 
 L_B, LAM_B, H_B = np.radians(48.78), np.radians(9.18), 320.0
 R0 = np.asarray(geodetic_to_ecef(L_B, LAM_B, H_B), dtype=np.float64)
@@ -147,3 +147,21 @@ def test_compiled_covariance_step_matches_reference() -> None:
     q_rate = np.diag(st.q_prime(cfg, 1.0, n))
     got = st.covariance_step(P, tau, C0, F_B, R0, grav, q_rate)
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_transition_equals_the_reference() -> None:
+    """The compiled Φ (states.transition_nb: of the covariance step and the smoother) is
+    states.transition_matrix."""
+    from tightnav.constants import OMEGA_IE_RADPS
+    from tightnav.fusion.states import gravity_gradient_terms, transition_matrix, transition_nb
+
+    rng = np.random.default_rng(5)
+    r = np.array([4157161.1, 671329.2, 4774767.0])
+    grav = gravity_gradient_terms(r)
+    for n in (17, 18, 19):
+        C = euler321_to_dcm(*rng.uniform(-1.0, 1.0, 3))
+        f = rng.normal(0.0, 5.0, 3) + np.array([0.0, 0.0, -9.81])
+        tau = float(rng.uniform(0.01, 0.2))
+        ref = transition_matrix(tau, C, f, r, n, grav)
+        got = transition_nb(n, tau, C, f, r, grav[0], grav[1], OMEGA_IE_RADPS)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)

@@ -111,12 +111,13 @@ from .states import (
     POS,
     VEL,
     FilterConfig,
-    covariance_step_nb,
     initial_covariance,
     isb_index,
     n_states,
+    propagate_covariance_nb,
     q_prime,
     systems_order,
+    transition_nb,
 )
 from .tc import KIND_PSEUDORANGE, KIND_RANGE_RATE, MeasurementSet, tc_measurements
 
@@ -840,8 +841,9 @@ def _predict_blocks_nb(
     ``bounds[b]:bounds[b+1]`` of the bias-corrected increments, the strapdown steps (in place on
     ``r``, ``v``, ``C``, ``prev``), the covariance step with Φ from the block's start state and
     mean specific force (gravity terms at the interval's start), the clock prediction (in
-    place on ``x``); with ``track`` the block's Φ (:func:`_transition_nb`) multiplied into
-    ``Phi``. Returns (P⁻, time of the state, Phi)."""
+    place on ``x``); with ``track`` the block's Φ (the same
+    :func:`~tightnav.fusion.states.transition_nb`) multiplied into ``Phi``. Returns (P⁻, time
+    of the state, Phi)."""
     g, r_eS = _gravity_terms_nb(r)
     e3 = np.zeros((0, 3))
     e33 = np.zeros((0, 3, 3))
@@ -863,47 +865,12 @@ def _predict_blocks_nb(
             r, v, C, prev, a[c0:c1], u[c0:c1], d[c0:c1], cs, precise, e3, e3, e33
         )
         t = end[c1 - 1]
-        P = covariance_step_nb(P, tau, C0, f, r0, g, r_eS, q_rate, w_ie)
+        Phi_b = transition_nb(P.shape[0], tau, C0, f, r0, g, r_eS, w_ie)
+        P = propagate_covariance_nb(P, Phi_b, q_rate, tau)
         if track:
-            Phi = _transition_nb(P.shape[0], tau, C0, f, r0, g, r_eS, w_ie) @ Phi
+            Phi = Phi_b @ Phi
         x[CLK] += tau * x[CLKD]
     return P, t, Phi
-
-
-@njit(cache=True)
-def _transition_nb(
-    n: int,
-    tau: float,
-    C: np.ndarray,
-    f_b: np.ndarray,
-    r: np.ndarray,
-    g: np.ndarray,
-    r_eS: float,
-    w_ie: float,
-) -> np.ndarray:
-    """Compiled :func:`~tightnav.fusion.states.transition_matrix` (the seed's first-order Φ,
-    n × n; tested equal to it): the Φ of the covariance step, for the smoother."""
-    Phi = np.eye(n)
-    Phi[0, 1] += w_ie * tau  # ATT: I − Ω_ie τ
-    Phi[1, 0] -= w_ie * tau
-    Phi[3, 4] += 2.0 * w_ie * tau  # VEL: I − 2 Ω_ie τ
-    Phi[4, 3] -= 2.0 * w_ie * tau
-    fe = C @ f_b
-    Phi[3, 1] = tau * fe[2]  # VEL/ATT: −τ [C f ×]
-    Phi[3, 2] = -tau * fe[1]
-    Phi[4, 0] = -tau * fe[2]
-    Phi[4, 2] = tau * fe[0]
-    Phi[5, 0] = tau * fe[1]
-    Phi[5, 1] = -tau * fe[0]
-    k = -2.0 * tau / (r_eS * math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]))
-    for i in range(3):
-        for j in range(3):
-            Phi[i, 12 + j] = C[i, j] * tau  # ATT/BG
-            Phi[3 + i, 9 + j] = C[i, j] * tau  # VEL/BA
-            Phi[3 + i, 6 + j] = k * g[i] * r[j]  # VEL/POS: gravity gradient
-        Phi[6 + i, 3 + i] = tau  # POS/VEL
-    Phi[CLK, CLKD] = tau
-    return Phi
 
 
 def _out_arrays(E: int, n_isb: int) -> dict[str, np.ndarray]:

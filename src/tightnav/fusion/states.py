@@ -29,6 +29,10 @@ Propagation (the seed's sections 6.1, 6.2, 6.4): the first-order transition matr
 
 the process noise ``Q' = diag(S_g τ I, S_a τ I, 0, S_ba τ I, S_bg τ I, S_φ τ, S_f τ, S_isb τ)``
 and the covariance propagation ``P⁻ = Φ (P⁺ + Q'/2) Φᵀ + Q'/2``.
+
+Compiled forms for compiled callers (the filter's prediction kernel,
+:func:`tightnav.fusion.kernels.predict_blocks_nb`): :func:`transition_nb` (the one compiled Φ),
+:func:`propagate_covariance_nb` and :func:`covariance_step_nb` (the two together).
 """
 
 from __future__ import annotations
@@ -69,16 +73,19 @@ __all__ = [
     "FilterConfig",
     "bias_sd_si",
     "covariance_step",
+    "covariance_step_nb",
     "gravity_gradient_terms",
     "initial_covariance",
     "isb_index",
     "n_states",
     "propagate_clock",
     "propagate_covariance",
+    "propagate_covariance_nb",
     "psds_from_datasheet",
     "q_prime",
     "systems_order",
     "transition_matrix",
+    "transition_nb",
 ]
 
 ATT = slice(0, 3)
@@ -324,6 +331,70 @@ def propagate_covariance(P: np.ndarray, Phi: np.ndarray, Q_prime: np.ndarray) ->
 
 
 @njit(cache=True)
+def transition_nb(
+    n: int,
+    tau: float,
+    C: np.ndarray,
+    f_b: np.ndarray,
+    r: np.ndarray,
+    g: np.ndarray,
+    r_eS: float,
+    w_ie: float,
+) -> np.ndarray:
+    """Compiled :func:`transition_matrix`: the seed's first-order Φ (n × n) over ``tau`` (s).
+
+    ``C`` = Ĉ_b^e (3, 3) and ``r`` = r̂_eb^e (m) at the start of the step, ``f_b`` the
+    bias-corrected specific force over it (m/s², FRD), ``g`` gravity (m/s², ECEF) and ``r_eS``
+    the geocentric radius of the ellipsoid (m) there (:func:`gravity_gradient_terms`), ``w_ie``
+    the Earth rate (rad/s). The one compiled Φ: of the covariance step
+    (:func:`covariance_step_nb`) and of the smoother's epoch transition.
+    """
+    Phi = np.eye(n)
+    # ATT/ATT: I − Ω_ie τ, VEL/VEL: I − 2 Ω_ie τ; Ω_ie = [[0, −w, 0], [w, 0, 0], [0, 0, 0]]
+    Phi[0, 1] += w_ie * tau
+    Phi[1, 0] -= w_ie * tau
+    Phi[3, 4] += 2.0 * w_ie * tau
+    Phi[4, 3] -= 2.0 * w_ie * tau
+    fe0 = C[0, 0] * f_b[0] + C[0, 1] * f_b[1] + C[0, 2] * f_b[2]
+    fe1 = C[1, 0] * f_b[0] + C[1, 1] * f_b[1] + C[1, 2] * f_b[2]
+    fe2 = C[2, 0] * f_b[0] + C[2, 1] * f_b[1] + C[2, 2] * f_b[2]
+    # VEL/ATT: −τ [Ĉ f ×]
+    Phi[3, 1] = tau * fe2
+    Phi[3, 2] = -tau * fe1
+    Phi[4, 0] = -tau * fe2
+    Phi[4, 2] = tau * fe0
+    Phi[5, 0] = tau * fe1
+    Phi[5, 1] = -tau * fe0
+    rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    k = -2.0 * tau / (r_eS * rn)
+    for i in range(3):
+        for j in range(3):
+            Phi[i, 12 + j] = C[i, j] * tau  # ATT/BG
+            Phi[3 + i, 9 + j] = C[i, j] * tau  # VEL/BA
+            Phi[3 + i, 6 + j] = k * g[i] * r[j]  # VEL/POS: gravity gradient
+        Phi[6 + i, 3 + i] = tau  # POS/VEL
+    Phi[CLK, CLKD] = tau
+    return Phi
+
+
+@njit(cache=True)
+def propagate_covariance_nb(
+    P: np.ndarray, Phi: np.ndarray, q_rate: np.ndarray, tau: float
+) -> np.ndarray:
+    """Compiled :func:`propagate_covariance` with a diagonal Q' = ``q_rate`` · ``tau``:
+    ``P⁻ = Φ (P + Q'/2) Φᵀ + Q'/2``, symmetrised. ``q_rate``: the diagonal of Q' per second
+    (the PSDs, per state), ``tau`` (s)."""
+    n = P.shape[0]
+    A = P.copy()
+    for i in range(n):
+        A[i, i] += 0.5 * q_rate[i] * tau
+    B = Phi @ A @ Phi.T
+    for i in range(n):
+        B[i, i] += 0.5 * q_rate[i] * tau
+    return 0.5 * (B + B.T)
+
+
+@njit(cache=True)
 def covariance_step_nb(
     P: np.ndarray,
     tau: float,
@@ -338,40 +409,10 @@ def covariance_step_nb(
     """Compiled :func:`covariance_step` (the seed's P⁻ = Φ(P + Q'/2)Φᵀ + Q'/2 over ``tau`` s)
     for compiled callers: ``C`` = C_b_e, ``f_b`` specific force (m/s²), ``r`` position (m),
     ``g`` gravity (m/s²) and ``r_eS`` geocentric radius (m) there, ``q_rate`` the diagonal of
-    Q' per second, ``w_ie`` Earth rate (rad/s). Returns the new P."""
-    n = P.shape[0]
-    Phi = np.eye(n)
-    # Ω_ie = [[0, -w, 0], [w, 0, 0], [0, 0, 0]]
-    Phi[0, 1] += w_ie * tau
-    Phi[1, 0] -= w_ie * tau
-    Phi[3, 4] += 2.0 * w_ie * tau
-    Phi[4, 3] -= 2.0 * w_ie * tau
-    fe0 = C[0, 0] * f_b[0] + C[0, 1] * f_b[1] + C[0, 2] * f_b[2]
-    fe1 = C[1, 0] * f_b[0] + C[1, 1] * f_b[1] + C[1, 2] * f_b[2]
-    fe2 = C[2, 0] * f_b[0] + C[2, 1] * f_b[1] + C[2, 2] * f_b[2]
-    # −τ [f×]
-    Phi[3, 1] = tau * fe2
-    Phi[3, 2] = -tau * fe1
-    Phi[4, 0] = -tau * fe2
-    Phi[4, 2] = tau * fe0
-    Phi[5, 0] = tau * fe1
-    Phi[5, 1] = -tau * fe0
-    rn = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-    k = -2.0 * tau / (r_eS * rn)
-    for i in range(3):
-        for j in range(3):
-            Phi[i, 12 + j] = C[i, j] * tau
-            Phi[3 + i, 9 + j] = C[i, j] * tau
-            Phi[3 + i, 6 + j] = k * g[i] * r[j]
-        Phi[6 + i, 3 + i] = tau
-    Phi[15, 16] = tau
-    A = P.copy()
-    for i in range(n):
-        A[i, i] += 0.5 * q_rate[i] * tau
-    B = Phi @ A @ Phi.T
-    for i in range(n):
-        B[i, i] += 0.5 * q_rate[i] * tau
-    return 0.5 * (B + B.T)
+    Q' per second, ``w_ie`` Earth rate (rad/s). Returns the new P (:func:`transition_nb`,
+    then :func:`propagate_covariance_nb`)."""
+    Phi = transition_nb(P.shape[0], tau, C, f_b, r, g, r_eS, w_ie)
+    return propagate_covariance_nb(P, Phi, q_rate, tau)
 
 
 def covariance_step(
