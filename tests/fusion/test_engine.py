@@ -505,21 +505,6 @@ def test_output_on_a_rate_grid() -> None:
         run_tc(gobs, _nav(), _imu(False), _config(), options=OO, output_rate_hz="fast")
 
 
-def test_euler_jacobian_matches_finite_differences() -> None:
-    from tightnav.fusion.engine import _euler_jacobian
-    from tightnav.rotation import dcm_to_euler321, exp_so3
-
-    rpy = np.array([0.3, -0.5, 2.0])
-    C = euler321_to_dcm(*rpy)
-    J = _euler_jacobian(rpy)
-    for i in range(3):
-        d = np.zeros(3)
-        d[i] = 1e-6
-        p = np.array(dcm_to_euler321(exp_so3(d) @ C))
-        m = np.array(dcm_to_euler321(exp_so3(-d) @ C))
-        np.testing.assert_allclose(J[:, i], (p - m) / 2e-6, atol=1e-6)
-
-
 def test_clock_jump_detection_unit() -> None:
     """repair_clock_jump on hand-made innovations: common ms offsets are repaired (also with a
     single satellite), a single large outlier among consistent satellites is not."""

@@ -1,0 +1,243 @@
+"""The compiled (Numba) kernels of the filter's prediction, update and feedback.
+
+:class:`tightnav.fusion.engine.TcFilter` calls them once per GNSS epoch each (never per IMU
+sample from Python):
+
+- :func:`interval_increments_nb`: the bias-corrected IMU increments over the interval to
+  predict, the straddling samples split at its ends;
+- :func:`block_bounds_nb`: those increments cut into covariance steps of about
+  ``propagation_interval_s``;
+- :func:`predict_blocks_nb`: the whole prediction — strapdown steps
+  (:func:`tightnav.ins.mechanization.integrate_increments_nb`), one covariance step per block
+  with the seed's Φ (:func:`tightnav.fusion.states.transition_nb`), the clock, and the product
+  of the blocks' Φs for the smoother; gravity terms from :func:`gravity_terms_nb`;
+- :func:`kalman_update_nb`: the Kalman update of the state and covariance;
+- :func:`feedback_nb`: the closed-loop correction of the strapdown state.
+
+Units: SI throughout (s, m, m/s, m/s², rad, rad/s); increments in rad and m/s; states as in
+:mod:`tightnav.fusion.states`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..constants import WGS84_A_M, WGS84_E2
+
+# the compiled strapdown and gravity kernels, reused in predict_blocks_nb
+from ..ins.mechanization import gravity_ecef_nb, integrate_increments_nb
+from .states import CLK, CLKD, propagate_covariance_nb, transition_nb
+
+__all__ = [
+    "block_bounds_nb",
+    "feedback_nb",
+    "gravity_terms_nb",
+    "interval_increments_nb",
+    "kalman_update_nb",
+    "predict_blocks_nb",
+]
+
+
+@njit(cache=True)
+def interval_increments_nb(
+    t: np.ndarray,
+    dt: np.ndarray,
+    A: np.ndarray,
+    U: np.ndarray,
+    b_g: np.ndarray,
+    b_a: np.ndarray,
+    t_a: float,
+    t_b: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Bias-corrected IMU increments covering (``t_a``, ``t_b``] (GPS s); compiled
+    :meth:`tightnav.fusion.engine.TcFilter._interval_increments`.
+
+    ``t`` (s): end time of each sample, ``dt`` (s) its interval, ``A`` (rad) and ``U`` (m/s)
+    its angular and velocity increments (N, 3), ``b_g`` (rad/s) and ``b_a`` (m/s²) the bias
+    estimates. The samples ending in (t_a, t_b] and the one straddling ``t_b``, corrected to
+    ``A − b_g dt`` and ``U − b_a dt``, the first and last split linearly at ``t_a``/``t_b``
+    (constant rates over a sample); zero-length pieces dropped. Returns ``(dtheta (m, 3) rad,
+    dvel (m, 3) m/s, dt (m,) s, t_end (m,) GPS s)``, empty when no sample ends after ``t_a``.
+    """
+    n = t.shape[0]
+    i0 = np.searchsorted(t, t_a, side="right")  # first sample ending after t_a
+    if i0 >= n:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+    i1 = min(np.searchsorted(t, t_b, side="left"), n - 1)
+    m = i1 - i0 + 1
+    a = np.empty((m, 3))
+    u = np.empty((m, 3))
+    d = dt[i0 : i1 + 1].copy()
+    end = t[i0 : i1 + 1].copy()
+    for j in range(m):
+        for c in range(3):
+            a[j, c] = A[i0 + j, c] - b_g[c] * d[j]
+            u[j, c] = U[i0 + j, c] - b_a[c] * d[j]
+    for e in range(1 if m == 1 else 2):  # one sample is both the first and the last
+        jj = 0 if e == 0 else m - 1
+        k = i0 + jj
+        s_k = t[k] - dt[k]
+        lo, hi = max(s_k, t_a), min(t[k], t_b)
+        if lo > s_k or hi < t[k]:
+            frac = (hi - lo) / dt[k] if hi > lo else 0.0
+            for c in range(3):
+                a[jj, c] *= frac
+                u[jj, c] *= frac
+            d[jj] = max(hi - lo, 0.0)
+            end[jj] = hi
+    keep = d > 0.0
+    if not keep.all():
+        return a[keep], u[keep], d[keep], end[keep]
+    return a, u, d, end
+
+
+@njit(cache=True)
+def block_bounds_nb(end: np.ndarray, t_a: float, step: float) -> np.ndarray:
+    """Row bounds of the covariance blocks of about ``step`` (s) in the increments ending at
+    ``end`` (GPS s; an interval starting at ``t_a``, GPS s): ``[0, …, len(end)]``, strictly
+    increasing (int64)."""
+    m = end.shape[0]
+    n_blk = max(1, int(round((end[m - 1] - t_a) / step)))
+    out = np.empty(n_blk + 1, dtype=np.int64)
+    out[0] = 0
+    k = 1
+    for i in range(1, n_blk):
+        e = np.searchsorted(end - t_a, step * i - 1e-9, side="left") + 1
+        e = min(max(e, 1), m)
+        if e > out[k - 1]:
+            out[k] = e
+            k += 1
+    if m > out[k - 1]:
+        out[k] = m
+        k += 1
+    return out[:k]
+
+
+@njit(cache=True)
+def kalman_update_nb(
+    x: np.ndarray, P: np.ndarray, H: np.ndarray, dz: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Kalman update: ``K = P Hᵀ (H P Hᵀ + R)⁻¹``, ``x⁺ = x + K δz``, ``P⁺ = (I − K H) P``
+    (symmetrised); returns ``(x⁺, P⁺)``.
+
+    ``x`` (n,) and ``P`` (n, n): the prior state and covariance in the units of
+    :mod:`tightnav.fusion.states`; ``H`` (m, n), ``dz`` (m,) innovations and ``R`` (m, m) their
+    covariance, in the measurement units (m for pseudoranges and positions, m/s for range rates
+    and velocities). All C-contiguous float64.
+    """
+    PHt = P @ H.T
+    S = H @ PHt + R
+    K = np.linalg.solve(S, PHt.T).T
+    xn = x + K @ dz
+    IKH = np.eye(P.shape[0]) - K @ H
+    Pn = IKH @ P
+    return xn, 0.5 * (Pn + Pn.T)
+
+
+@njit(cache=True)
+def feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray) -> None:
+    """Closed-loop correction of the strapdown state in place: ``r −= x[POS]`` (m), ``v −=
+    x[VEL]`` (m/s), ``C ← (I − [δψ×]) C`` with ``δψ = x[ATT]`` (rad), re-orthonormalised
+    (``U Vᵀ`` of its SVD with ``det = +1``, as :func:`tightnav.rotation.orthonormalize`).
+    ``r``, ``v``: ECEF position and velocity; ``C``: C_b_e; ``x``: the state vector."""
+    for i in range(3):
+        r[i] -= x[6 + i]
+        v[i] -= x[3 + i]
+    M = np.eye(3)
+    M[0, 1], M[0, 2] = x[2], -x[1]
+    M[1, 0], M[1, 2] = -x[2], x[0]
+    M[2, 0], M[2, 1] = x[1], -x[0]
+    M = M @ C
+    U, _, Vt = np.linalg.svd(M)
+    if np.linalg.det(U @ Vt) < 0.0:
+        U[:, 2] *= -1.0
+    C[:, :] = U @ Vt
+
+
+@njit(cache=True)
+def gravity_terms_nb(r: np.ndarray) -> tuple[np.ndarray, float]:
+    """Compiled :func:`~tightnav.fusion.states.gravity_gradient_terms`: ECEF gravity (3,)
+    (m/s²) at ``r`` (ECEF, m) and the geocentric radius of the ellipsoid (m) at its geodetic
+    latitude (the same fixed-point latitude iteration as
+    :func:`tightnav.frames.ecef_to_geodetic`)."""
+    x, y, z = r[0], r[1], r[2]
+    p = math.sqrt(x * x + y * y)
+    zk = z
+    for _ in range(8):
+        rho = math.sqrt(p * p + zk * zk)
+        sinp = zk / rho if rho > 0.0 else 0.0
+        zk = z + WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sinp * sinp) * WGS84_E2 * sinp
+    lat = math.atan2(zk, p)
+    sl, cl = math.sin(lat), math.cos(lat)
+    R_E = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
+    r_eS = R_E * math.sqrt(cl * cl + (1.0 - WGS84_E2) ** 2 * sl * sl)
+    gx, gy, gz = gravity_ecef_nb(x, y, z)
+    return np.array([gx, gy, gz]), r_eS
+
+
+@njit(cache=True)
+def predict_blocks_nb(
+    r: np.ndarray,
+    v: np.ndarray,
+    C: np.ndarray,
+    prev: np.ndarray,
+    a: np.ndarray,
+    u: np.ndarray,
+    d: np.ndarray,
+    end: np.ndarray,
+    bounds: np.ndarray,
+    t0: float,
+    P: np.ndarray,
+    q_rate: np.ndarray,
+    x: np.ndarray,
+    cs: bool,
+    precise: bool,
+    w_ie: float,
+    track: bool,
+    Phi: np.ndarray,
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """The prediction of :meth:`tightnav.fusion.engine.TcFilter.predict_to`, compiled.
+
+    For each block ``bounds[b]:bounds[b+1]`` (:func:`block_bounds_nb`) of the bias-corrected
+    increments ``a`` (rad), ``u`` (m/s) over ``d`` (s) ending at ``end`` (GPS s)
+    (:func:`interval_increments_nb`): the strapdown steps in place on ``r`` (ECEF, m), ``v``
+    (m/s), ``C`` (C_b_e) and ``prev`` (the coning/sculling memory, see
+    :func:`tightnav.ins.mechanization.integrate_increments_nb`; ``cs``, ``precise`` as there);
+    the covariance step ``P⁻ = Φ (P + Q'/2) Φᵀ + Q'/2`` with Φ
+    (:func:`~tightnav.fusion.states.transition_nb`) from the block's start state and mean
+    specific force (m/s²), gravity terms at the interval's start, ``Q' = q_rate · τ``
+    (``q_rate``: PSDs per state); the clock prediction ``x[CLK] += τ x[CLKD]`` (m, in place
+    on ``x``). ``t0``: time of the start state (GPS s); ``w_ie``: Earth rate (rad/s). With
+    ``track`` each block's Φ is multiplied into ``Phi`` (the epoch transition for the
+    smoother). Returns ``(P⁻, time of the state (GPS s), Phi)``.
+    """
+    g, r_eS = gravity_terms_nb(r)
+    e3 = np.zeros((0, 3))
+    e33 = np.zeros((0, 3, 3))
+    f = np.zeros(3)
+    t = t0
+    for b in range(bounds.shape[0] - 1):
+        c0, c1 = bounds[b], bounds[b + 1]
+        tau = end[c1 - 1] - t
+        T = 0.0
+        f[:] = 0.0
+        for i in range(c0, c1):
+            T += d[i]
+            for j in range(3):
+                f[j] += u[i, j]
+        f /= T
+        C0 = C.copy()
+        r0 = r.copy()
+        integrate_increments_nb(
+            r, v, C, prev, a[c0:c1], u[c0:c1], d[c0:c1], cs, precise, e3, e3, e33
+        )
+        t = end[c1 - 1]
+        Phi_b = transition_nb(P.shape[0], tau, C0, f, r0, g, r_eS, w_ie)
+        P = propagate_covariance_nb(P, Phi_b, q_rate, tau)
+        if track:
+            Phi = Phi_b @ Phi
+        x[CLK] += tau * x[CLKD]
+    return P, t, Phi

@@ -1,0 +1,41 @@
+"""The compiled kernels of the filter's prediction (:mod:`tightnav.fusion.kernels`) against
+plain NumPy forms."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tightnav.fusion.kernels import block_bounds_nb, interval_increments_nb
+
+
+def test_compiled_interval_increments() -> None:
+    """kernels.interval_increments_nb (the prediction's increments over (t_a, t_b]) against a
+    plain overlap computation: every sample's share of the interval, bias-corrected."""
+    rng = np.random.default_rng(11)
+    n = 50
+    dt = rng.uniform(0.008, 0.012, n)
+    t = 100.0 + np.cumsum(dt)
+    A = rng.normal(0.0, 1e-3, (n, 3))
+    U = rng.normal(0.0, 1e-1, (n, 3))
+    b_g, b_a = np.array([1e-4, -2e-4, 3e-4]), np.array([0.01, -0.02, 0.03])
+    cases = [(100.0, 100.3), (t[3] - 0.002, t[3] - 0.001), (t[5], t[9]), (t[40], 200.0)]
+    cases += [tuple(np.sort(rng.uniform(99.9, t[-1] + 0.1, 2))) for _ in range(20)]
+    for t_a, t_b in cases:
+        a, u, d, end = interval_increments_nb(t, dt, A, U, b_g, b_a, t_a, t_b)
+        lo = np.maximum(t - dt, t_a)
+        hi = np.minimum(t, t_b)
+        share = np.clip(hi - lo, 0.0, None)
+        k = share > 1e-12  # (t − dt of a sample is its predecessor's t only to rounding)
+        frac = share[k] / dt[k]
+        np.testing.assert_allclose(d, share[k], atol=1e-12)
+        np.testing.assert_allclose(end, hi[k], atol=1e-12)
+        np.testing.assert_allclose(a, (A[k] - b_g * dt[k, None]) * frac[:, None], atol=1e-15)
+        np.testing.assert_allclose(u, (U[k] - b_a * dt[k, None]) * frac[:, None], atol=1e-15)
+        if d.size:
+            for step in (0.1, 0.05, 1.0):
+                bounds = block_bounds_nb(end, t_a, step)
+                # the NumPy form the filter used before: blocks of about ``step`` s
+                n_blk = max(1, round((end[-1] - t_a) / step))
+                edges = np.searchsorted(end - t_a, step * np.arange(1, n_blk) - 1e-9) + 1
+                ref = np.unique(np.concatenate([[0], np.clip(edges, 1, d.size), [d.size]]))
+                np.testing.assert_array_equal(bounds, ref)
