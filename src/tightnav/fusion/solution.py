@@ -265,7 +265,12 @@ def store_row(
     n_rej: int,
     status: str,
 ) -> None:
-    """Raw per-epoch state; the derived outputs are computed at the end (:func:`finish_rows`)."""
+    """Store the raw state of the filter ``flt`` as row ``j`` of the block ``out``
+    (:meth:`OutputRows.slot`): state time and receiver tag ``t_tag`` (GPS s), position (m),
+    velocity (m/s), C_b_e, biases (m/s², rad/s), clock (m), drift (m/s), ISBs (m), the 9×9
+    navigation covariance, satellites used ``n_used``, rows rejected ``n_rej``, ``status`` and
+    the summaries of the last update's standardised innovations. The derived outputs (antenna
+    position, Euler angles, sigmas) are computed per block by :func:`finish_rows`."""
     sd = flt.sd
     out["t_gps_s"][j] = sd.t_gps_s
     out["t_rx_gps_s"][j] = t_tag
