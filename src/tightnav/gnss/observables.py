@@ -301,9 +301,10 @@ def broadcast_variance(nav: NavData, sat: np.ndarray, eph_index: np.ndarray) -> 
     return var
 
 
-def _second_frequency(system: np.ndarray, code2: np.ndarray, f1: np.ndarray) -> np.ndarray:
-    """Carrier frequency (Hz) of each row's second-frequency code (GLONASS: the G2 channel of
-    the satellite's G1 channel ``f1``)."""
+def code_frequency_hz(system: np.ndarray, code2: np.ndarray, f1: np.ndarray) -> np.ndarray:
+    """Carrier frequency (Hz) of each row's second-frequency code, from its RINEX band digit
+    (``'C2W'`` → GPS L2; GLONASS band 2: the G2 channel of the satellite's G1 carrier ``f1``);
+    NaN for a band not known for the system."""
     f2 = np.full(code2.shape, np.nan)
     digit = np.array([c[1:2] for c in code2.tolist()], dtype="U1")
     for s_, bands in _BAND_HZ.items():
@@ -434,7 +435,7 @@ def build_observables(
     st = ephemeris.satellite_states(nav, sat, t_tx)
     dt_sv = st.dt_sv_s - st.tgd_s
     if dual:
-        f2 = _second_frequency(system, code2, freq)
+        f2 = code_frequency_hz(system, code2, freq)
         g = freq**2 / (freq**2 - f2**2)  # P_IF = g·P1 + (1 − g)·P2
         pr = g * pr + (1.0 - g) * pr2
         var_factor = g**2 + (1.0 - g) ** 2

@@ -74,19 +74,16 @@ import numpy as np
 from ..constants import (
     C_MPS,
     F_B1I_HZ,
-    F_E5B_HZ,
     F_G1_BASE_HZ,
     F_G1_STEP_HZ,
-    F_G2_BASE_HZ,
-    F_G2_STEP_HZ,
     F_L1_HZ,
-    F_L2_HZ,
 )
 from ..errors import ConfigError
 from ..gnss import corrections, ephemeris
 from ..gnss.observables import (
     ObservableOptions,
     atmospheric_delays,
+    code_frequency_hz,
     elevation_azimuth_from_los,
 )
 from ..gnss.rinex.nav import NavData
@@ -637,7 +634,8 @@ def simulate_gnss(
     )
     pr2 = None
     if cfg.second_frequency:
-        f2 = _second_frequency_hz(system, freq)
+        code2 = np.array([SIGNAL_CODES2.get(str(x), "") for x in system], dtype="U3")
+        f2 = code_frequency_hz(system, code2, freq)
         gamma = (freq / f2) ** 2
         tgd = out["dt_nogd"] - out["dt_sv"]  # the first signal's group delay (s)
         pr2 = (
@@ -713,17 +711,6 @@ def simulate_gnss(
         config=cfg,
         pseudorange2_m=None if pr2 is None else mask(pr2),
     )
-
-
-def _second_frequency_hz(system: np.ndarray, f1: np.ndarray) -> np.ndarray:
-    """Carrier (Hz) of :data:`SIGNAL_CODES2` per column; NaN for a system without one."""
-    f2 = np.full(system.shape, np.nan)
-    f2[system == "G"] = F_L2_HZ
-    f2[system == "J"] = F_L2_HZ
-    f2[system == "E"] = F_E5B_HZ
-    glo = system == "R"
-    f2[glo] = F_G2_BASE_HZ + (f1[glo] - F_G1_BASE_HZ) / F_G1_STEP_HZ * F_G2_STEP_HZ
-    return f2
 
 
 def write_rinex(
