@@ -567,6 +567,6 @@ def test_run_with_plots_writes_innovations_and_no_progress_off_a_terminal(
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     line = next(ln for ln in out.out.splitlines() if "standardised" in ln)
     rms = float(line.split("RMS")[1].split()[0])
-    # measured 1.75: the example simulates σ₀/sin(el) noise, the filter's "seed" weighting
-    # assumes σ₀ above 30° elevation — the innovations show the too-small R
-    assert 0.7 < rms < 2.5, line
+    # measured 1.00: the example's filter weights σ₀/sin(el) as the simulation's noise (with
+    # the seed's rule, σ₀ = 5 m above 30°, it was 1.75: the innovations show a too-small R)
+    assert 0.85 < rms < 1.2, line

@@ -66,10 +66,10 @@ def _add_gnss_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tropo", choices=("saastamoinen", "off"), default="saastamoinen")
     p.add_argument(
         "--weighting",
-        choices=("sin2", "seed", "equal"),
+        choices=("sin2", "sin", "seed", "equal"),
         default="sin2",
         help="pseudorange elevation weighting: sin2 = a²+b²/sin²(el) (default), "
-        "seed = 1/(2 sin el) below 30°, equal",
+        "sin = 1/sin²(el), seed = 1/(2 sin el) below 30°, equal",
     )
     p.add_argument(
         "--pseudorange-sd",

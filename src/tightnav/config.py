@@ -41,7 +41,7 @@ Schema (units in the names; defaults in brackets)::
     k0 = 1.5                              # IGG-III thresholds on standardised residuals
     k1 = 4.0
     chi2_gate = 10.83                     # classic KF innovation gate (χ²₁ quantile) or false
-    elevation_weighting = "seed"          # seed | equal
+    elevation_weighting = "seed"          # seed | sin | sin2 | equal
     cn0_weighting = false
     smoother = false
     clock_phase_psd_m2ps = 0.01           # receiver clock noise PSDs (Groves' TCXO values;
@@ -375,7 +375,10 @@ def _filter(t: dict[str, Any]) -> FilterConfigToml:
             kw["chi2_gate"] = _num("filter", "chi2_gate", g, positive=True)
     if "elevation_weighting" in t:
         kw["elevation_weighting"] = _choice(
-            "filter", "elevation_weighting", t["elevation_weighting"], ("seed", "equal")
+            "filter",
+            "elevation_weighting",
+            t["elevation_weighting"],
+            ("seed", "sin", "sin2", "equal"),
         )
     out = FilterConfigToml(**kw)
     if out.k1 <= out.k0:

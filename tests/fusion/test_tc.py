@@ -162,3 +162,19 @@ def test_iono_free_noise_factor_in_R() -> None:
     _, ms = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
     np.testing.assert_allclose(np.diag(ms.R)[: meas.n], 8.87, atol=0.01)  # (2.98 m)²
     np.testing.assert_allclose(np.diag(ms.R)[meas.n :], 0.01)
+
+
+def test_sin_elevation_rules() -> None:
+    """``sin``: variance 1/sin² el (a σ/sin el noise), ``sin2``: 1 + 1/sin² el, for the
+    pseudorange and the range rate alike (floored at sin el = 0.05)."""
+    el = np.radians([90.0, 30.0, 10.0, 1.0])
+    s2 = np.clip(np.sin(el), 0.05, 1.0) ** 2
+    np.testing.assert_allclose(elevation_gain(el, "sin"), 1.0 / s2)
+    np.testing.assert_allclose(elevation_gain(el, "sin2"), 1.0 + 1.0 / s2)
+    meas = _epoch()
+    meas.el_rad = el[np.array([0, 1, 2, 3, 0, 1])]
+    cfg = st.FilterConfig(pseudorange_sd_m=2.0, range_rate_sd_mps=0.1, elevation_weighting="sin")
+    _, ms = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
+    g = 1.0 / np.clip(np.sin(meas.el_rad), 0.05, 1.0) ** 2
+    np.testing.assert_allclose(np.diag(ms.R)[: meas.n], 4.0 * g)
+    np.testing.assert_allclose(np.diag(ms.R)[meas.n :], 0.01 * g)

@@ -99,7 +99,7 @@ CLKD = 16
 N_BASE = 17
 
 METHODS = ("kf", "iae", "mls")
-ELEVATION_WEIGHTINGS = ("seed", "equal")
+ELEVATION_WEIGHTINGS = ("seed", "sin", "sin2", "equal")
 
 
 def n_states(n_clock_systems: int) -> int:
@@ -147,7 +147,8 @@ class FilterConfig:
     # measurements
     pseudorange_sd_m: float = 3.0
     range_rate_sd_mps: float = 0.1
-    elevation_weighting: str = "seed"  #: "seed": σ² · 1/(2 sin el) below 30°; "equal"
+    #: "seed": σ² · 1/(2 sin el) below 30°; "sin": σ²/sin² el; "sin2": σ²(1 + 1/sin² el); "equal"
+    elevation_weighting: str = "seed"
     cn0_weighting: bool = False  #: σ² · 10^((cn0_ref − C/N0)/10) where C/N0 < cn0_ref
     cn0_ref_dbhz: float = 45.0
     use_range_rate: bool = True

@@ -30,6 +30,7 @@ line of sight ``u``:
 
 Measurement variances (the seed's 6.6): ``σ_ρ² g`` and ``σ_ρ̇² g²`` with the elevation gain
 ``g = 1/(2 sin el)`` below 30° and 1 above (``elevation_weighting = "seed"``; ``"equal"``: 1);
+or ``σ² g`` for both with ``g = 1/sin² el`` (``"sin"``) or ``1 + 1/sin² el`` (``"sin2"``);
 optional C/N0 weighting multiplies both by ``10^((C/N0_ref − C/N0)/10)`` where C/N0 < ref.
 """
 
@@ -107,12 +108,17 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def elevation_gain(el_rad: np.ndarray, rule: str = "seed") -> np.ndarray:
-    """The seed's variance gain: ``1/(2 sin el)`` below 30°, 1 above (``rule="seed"``)."""
+    """Variance gain of the elevation: the seed's ``1/(2 sin el)`` below 30° and 1 above
+    (``"seed"``), ``1/sin² el`` (``"sin"``: a σ/sin el noise), RTKLIB's ``1 + 1/sin² el``
+    (``"sin2"``, as SPP's), or 1 (``"equal"``); sin el is floored at 0.05 for ``sin``/``sin2``."""
     el = np.asarray(el_rad, dtype=np.float64)
     g = np.ones_like(el)
     if rule == "seed":
         low = el < np.radians(30.0)
         g[low] = 1.0 / (2.0 * np.sin(np.clip(el[low], np.radians(1.0), None)))
+    elif rule in ("sin", "sin2"):
+        s2 = np.clip(np.sin(el), 0.05, 1.0) ** 2
+        g = 1.0 / s2 if rule == "sin" else 1.0 + 1.0 / s2
     return g
 
 
@@ -179,7 +185,9 @@ def tc_measurements(
             H_rr[:, CLKD] = 1.0
             dz.append(meas.range_rate_mps[ok] - rr_pred[ok])
             H.append(H_rr)
-            var.append(config.range_rate_sd_mps**2 * gain[ok] ** 2)
+            # the seed squares its gain for the range rate; the sin rules are variance gains
+            g_rr = gain[ok] ** 2 if config.elevation_weighting == "seed" else gain[ok]
+            var.append(config.range_rate_sd_mps**2 * g_rr)
             kind.append(np.full(int(ok.sum()), KIND_RANGE_RATE))
             sat.append(meas.sat[ok])
     v = np.concatenate(var)

@@ -16,7 +16,8 @@ Measurement variance (m²) of a pseudorange, after RTKLIB's error budget::
     σ² = σ_code² · g(el) [+ σ_eph²] + (0.5·I)² + (0.3 / (sin el + 0.1))² + σ_bias²
 
 with ``g(el) = 1 + 1/sin²el`` for ``weighting="sin2"`` (RTKLIB's a² + b²/sin²el with a = b),
-the seed's rule ``g(el) = 1/(2 sin el)`` below 30° and 1 above for ``weighting="seed"``, and
+``g = 1/sin²el`` for ``"sin"`` (a σ/sin el noise), the seed's rule ``g(el) = 1/(2 sin el)``
+below 30° and 1 above for ``weighting="seed"``, and
 ``g = 1`` for ``"equal"``; ``σ_eph`` from the broadcast URA/SISA (only with
 ``use_broadcast_accuracy``), I the ionospheric delay, and
 ``σ_bias`` = 0.3 m for code biases (GLONASS code variance × 1.5², as RTKLIB).
@@ -49,7 +50,7 @@ from .observables import (
 )
 from .rinex.nav import NavData
 
-WEIGHTINGS = ("sin2", "seed", "equal")
+WEIGHTINGS = ("sin2", "sin", "seed", "equal")
 
 #: Systems whose receiver clock is that of another system when both are used.
 SHARED_CLOCK = {"J": "G"}
@@ -254,6 +255,8 @@ def _code_variance_f(
     sin_el = np.clip(np.sin(el), 0.05, 1.0)
     if opt.weighting == "sin2":
         g = 1.0 + 1.0 / sin_el**2
+    elif opt.weighting == "sin":
+        g = 1.0 / sin_el**2
     elif opt.weighting == "seed":
         g = np.where(el < np.radians(30.0), 1.0 / (2.0 * sin_el), 1.0)
     else:
