@@ -566,7 +566,9 @@ def test_run_with_plots_writes_innovations_and_no_progress_off_a_terminal(
     png = ex / "sim_out" / "solution_tc_innovations.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     line = next(ln for ln in out.out.splitlines() if "standardised" in ln)
-    rms = float(line.split("RMS")[1].split()[0])
+    rms = float(line.split("RMS")[1].split()[0].rstrip(","))
+    rr = float(line.split("range-rate/velocity")[1].split()[0])
+    assert 0.8 < rr < 1.2, line  # measured 0.98
     # measured 1.00: the example's filter weights σ₀/sin(el) as the simulation's noise (with
     # the seed's rule, σ₀ = 5 m above 30°, it was 1.75: the innovations show a too-small R)
     assert 0.85 < rms < 1.2, line

@@ -312,9 +312,11 @@ def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, r
         lines.append(f"  receiver clock jump of {shift / 299792.458:.3f} ms repaired at {t:.1f}")
     if np.isfinite(fsol.innov_rms_pr).any():
         rms = float(np.sqrt(np.nanmean(fsol.innov_rms_pr**2)))
-        lines.append(
-            f"  standardised pseudorange/position innovations: RMS {rms:.2f} (1 = consistent)"
-        )
+        text = f"  standardised pseudorange/position innovations: RMS {rms:.2f}"
+        if np.isfinite(fsol.innov_rms_rr).any():
+            rr = float(np.sqrt(np.nanmean(fsol.innov_rms_rr**2)))
+            text += f", range-rate/velocity {rr:.2f}"
+        lines.append(text + " (1 = consistent with the configured sigmas)")
     return fsol.to_solution(), fsol
 
 
