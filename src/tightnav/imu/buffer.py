@@ -44,7 +44,9 @@ class ImuBuffer:
     per-sample correction of the rates (e.g. a calibration) applied as chunks arrive.
     """
 
-    def __init__(self, source: ImuData | Iterable[ImuData], correct: RateCorrection | None = None):
+    def __init__(
+        self, source: ImuData | Iterable[ImuData], correct: RateCorrection | None = None
+    ) -> None:
         self._chunks: Iterator[ImuData] = iter([source] if isinstance(source, ImuData) else source)
         self._correct = correct
         self.t = np.zeros(0)
