@@ -116,8 +116,8 @@ def test_output_at_the_imu_rate(folder: Path) -> None:
     cfg = load_config(_write(folder, FULL.replace("rate_hz = 1.0", 'rate_hz = "imu"')))
     assert cfg.output.rate_hz == "imu"
     text = FULL.replace("rate_hz = 1.0", 'rate_hz = "imu"')
-    with pytest.raises(ConfigError, match='"imu" with filter.smoother = true'):
-        load_config(_write(folder, text.replace("smoother = false", "smoother = true")))
+    smoothed = load_config(_write(folder, text.replace("smoother = false", "smoother = true")))
+    assert smoothed.filter.smoother and smoothed.output.rate_hz == "imu"
     text = text.replace('mode = "tc"', 'mode = "spp"').replace('method = "mls"', 'method = "kf"')
     with pytest.raises(ConfigError, match='"imu" needs filter.mode'):
         load_config(_write(folder, text))

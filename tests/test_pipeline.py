@@ -149,3 +149,29 @@ def test_compare_variants_table(example: Path, capsys) -> None:
     assert att["spp"][5] == "-" and float(att["tc-kf"][7]) < 1.0
     assert main(["compare", str(example / "run_tc.toml"), "--variants", "tc-xyz"]) == 2
     assert "tc-xyz" in capsys.readouterr().err
+
+
+def test_smoothed_rows_at_the_imu_rate(example: Path) -> None:
+    """``smoother = true`` with ``rate_hz = "imu"``: the smoothed epochs and rows between them
+    from the smoothed states (module fusion.densify), written block by block; more accurate
+    than the forward rows at the same rate."""
+    from tightnav.evaluate import evaluate_files
+
+    base = (example / "run_tc.toml").read_text().replace("rate_hz = 1.0", 'rate_hz = "imu"')
+    base = base.replace("kml = true", "kml = false")
+    rms = {}
+    for smooth in ("false", "true"):
+        name = f"dense_{smooth}"
+        (example / f"{name}.toml").write_text(
+            base.replace("smoother = false", f"smoother = {smooth}")
+        )
+        res = pipeline.run(load_config(example / f"{name}.toml"), example / f"{name}.csv")
+        if smooth == "true":
+            assert "smoothed rows between the epochs" in res.summary()
+        table = evaluate_files(example / f"{name}.csv", truth_path=example / "sim_out/truth.csv")
+        assert table.n_evaluated > 50_000
+        rms[smooth] = table.rms_h_m
+    print(
+        f"\n[figure] IMU-rate rows: forward hRMS {rms['false']:.3f} m, smoothed {rms['true']:.3f} m"
+    )
+    assert rms["true"] < 0.8 * rms["false"]

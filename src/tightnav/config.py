@@ -49,9 +49,9 @@ Schema (units in the names; defaults in brackets)::
     [output]
     file = "solution.csv"                 # [solution.csv]
     rate_hz = 1.0                         # [every GNSS epoch]; below the GNSS rate: epochs
-                                          # decimated; above it or "imu": INS-predicted rows
-                                          # between the epochs too (mode "ins"; lc/tc only,
-                                          # not with smoother = true)
+                                          # decimated; above it or "imu": INS rows between
+                                          # the epochs too (mode "ins"; lc/tc only; with
+                                          # smoother = true from the smoothed epochs)
     kml = false
     geojson = false
     plots = false                         # PNGs (trajectory, satellites, innovations, errors)
@@ -427,11 +427,6 @@ def parse_config(doc: dict[str, Any], path: Path) -> RunConfig:
     if out.rate_hz == "imu":
         if flt.mode == "spp":
             raise ConfigError('output.rate_hz: "imu" needs filter.mode = "lc" or "tc"')
-        if flt.smoother:
-            raise ConfigError(
-                'output.rate_hz: "imu" with filter.smoother = true is not supported (the '
-                "smoother runs on the GNSS epochs)"
-            )
     return RunConfig(
         path=path,
         gnss=_gnss(doc["gnss"], base),

@@ -124,11 +124,6 @@ def _filter_output_rate(cfg: RunConfig, gobs) -> float | str | None:  # noqa: AN
     if r is None or cfg.filter.mode == "spp":
         return None
     if r == "imu" or float(r) > 1.001 * _gnss_rate_hz(gobs):
-        if cfg.filter.smoother:
-            raise ConfigError(
-                f"output.rate_hz: {r} is above the GNSS rate ({_gnss_rate_hz(gobs):.3g} Hz); "
-                "rows between epochs cannot be smoothed (filter.smoother = true)"
-            )
         return r
     return None
 
@@ -288,16 +283,31 @@ def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, r
         alignment=alignment,
         static_window_s=cfg.init.static_s,
     )
+    rate = _filter_output_rate(cfg, gobs)
+    dense = bool(cfg.filter.smoother) and rate is not None  # smoothed rows between epochs
     kw = {
         "progress": True,
         "smoother": bool(cfg.filter.smoother),
-        "output_rate_hz": _filter_output_rate(cfg, gobs),
-        "row_sink": row_sink,
+        "output_rate_hz": None if dense else rate,
+        "row_sink": None if dense else row_sink,
+        "store_covariance": dense,
     }
     if cfg.filter.mode == "lc":
         fsol = engine.run_lc(gobs, nav, imu, fcfg, init=init, options=oo, spp=spp, **kw)
     else:
         fsol = engine.run_tc(gobs, nav, imu, fcfg, init=init, options=oo, **kw)
+    if dense:
+        from .fusion.densify import densify
+        from .imu.io import open_imu_stream
+
+        with open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS) as again:  # type: ignore[arg-type]
+            buf = ImuBuffer(again, correct=correct)
+            every = 1 if rate == "imu" else max(1, round(1.0 / (float(rate) * buf.nominal_dt_s)))
+            densify(fsol, buf, fcfg, every=every, row_sink=row_sink)
+        lines.append(
+            f"  smoothed rows between the epochs at every {every} IMU sample(s): strapdown from "
+            "each smoothed epoch, the closure to the next spread over the interval"
+        )
     lines.append(stream.report.summary().rstrip())
     if not imu.exhausted:
         lines.append(
