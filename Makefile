@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint format bench clean
+.PHONY: demo test lint format bench clean clean-cache
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,5 +30,10 @@ format: $(STAMP)
 bench: $(STAMP)
 	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
 
-clean:
+# Numba's on-disk cache does not follow calls across modules: after editing a compiled kernel
+# that a kernel of another module calls, drop the caches (a fresh clone has none).
+clean-cache:
+	find src -path '*__pycache__*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
+
+clean: clean-cache
 	rm -rf $(VENV) .pytest_cache .ruff_cache
