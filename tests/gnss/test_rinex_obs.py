@@ -688,3 +688,44 @@ def test_missing_obs_types_continuation_is_an_error(tmp_path: Path, v3_file: Pat
     p.write_text("\n".join(lines))
     with pytest.raises(InputFileError, match="E: 13 observation types, 15 declared"):
         read_obs(p)
+
+
+def test_keep_codes_drops_the_other_columns() -> None:
+    """``keep_codes``: the kept observables equal the full read's; the others are gone; a
+    system not in the mapping keeps all its codes."""
+    from tightnav.gnss.observables import ObservableOptions, needed_codes
+
+    path = Path(__file__).resolve().parents[2] / "src/tightnav/data/sample/spirent_rose/rover.obs"
+    full = read_obs(path)
+    part = read_obs(path, keep_codes={"G": {"C1C", "D1C"}})
+    assert part.header.obs_types["G"] == ["C1C", "D1C"]
+    assert part.header.obs_types["E"] == full.header.obs_types["E"]
+    for code in ("C1C", "D1C"):
+        np.testing.assert_array_equal(part.get("G", code), full.get("G", code))
+    assert part.get("G", "L1C") is None and part.values["G"].shape[2] == 2
+    need = needed_codes(ObservableOptions(systems=("G",), iono="iono-free"))
+    assert {"C1C", "D1C", "S1C", "C2W", "C5Q"} <= need["G"]
+    assert "L1C" not in need["G"] and "D2W" not in need["G"]
+
+
+def test_keep_codes_gives_the_same_observables(shared_data: Path) -> None:
+    """On the triple-frequency Septentrio file: the observables of the filtered read equal
+    those of the full read (single and dual frequency), with a fraction of the arrays."""
+    from tightnav.gnss.observables import ObservableOptions, build_observables, needed_codes
+    from tightnav.gnss.rinex.nav import read_nav
+
+    d = shared_data / "matrtklib-static"
+    nav = read_nav([d / "base.nav"])
+    full = read_obs(d / "rover.obs")
+    for iono in ("klobuchar", "iono-free"):
+        oo = ObservableOptions(systems=("G", "E", "C", "J"), iono=iono)
+        part = read_obs(d / "rover.obs", keep_codes=needed_codes(oo))
+        a, b = build_observables(full, nav, oo), build_observables(part, nav, oo)
+        np.testing.assert_array_equal(a.pseudorange_raw_m, b.pseudorange_raw_m)
+        np.testing.assert_array_equal(a.doppler_hz, b.doppler_hz)
+        np.testing.assert_array_equal(a.sat, b.sat)
+        size = lambda o: sum(v.nbytes for v in o.values.values())  # noqa: E731
+        print(
+            f"\n[figure] keep_codes ({iono}): arrays {size(part) / size(full):.2f} of the full read"
+        )
+        assert size(part) < (0.35 if iono == "klobuchar" else 0.5) * size(full)

@@ -109,6 +109,20 @@ class ObservableOptions:
             raise ConfigError(f"elevation mask {self.elevation_mask_deg} deg is out of range")
 
 
+def needed_codes(options: ObservableOptions) -> dict[str, set[str]]:
+    """Per system, the observation codes :func:`build_observables` can use with ``options``:
+    the pseudorange candidates, their Doppler and C/N0, and the second-frequency pseudorange
+    codes for the ionosphere-free combination (for :func:`tightnav.gnss.rinex.obs.read_obs`'s
+    ``keep_codes``)."""
+    out: dict[str, set[str]] = {}
+    for s in options.systems:
+        codes = options.codes.get(s, DEFAULT_CODES[s])
+        out[s] = {c for code in codes for c in (code, *_signal_codes(code))}
+        if options.iono == "iono-free":  # the second signal's pseudorange only
+            out[s] |= set(options.codes2.get(s, DEFAULT_CODES2[s]))
+    return out
+
+
 def _signal_codes(code: str) -> tuple[str, str]:
     """Doppler and C/N0 codes that go with a pseudorange code ('C1C' -> 'D1C', 'S1C')."""
     return "D" + code[1:], "S" + code[1:]

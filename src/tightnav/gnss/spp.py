@@ -654,12 +654,12 @@ def run_spp_files(
     obs_path: str | Path, nav_paths: Sequence[str | Path], options: SppOptions | None = None
 ) -> SppRun:
     """Read a RINEX observation file and navigation file(s) and solve SPP for every epoch."""
-    from .observables import build_observables
+    from .observables import build_observables, needed_codes
     from .rinex.nav import read_nav
     from .rinex.obs import read_obs
 
     opt = options or SppOptions()
-    obs = read_obs(obs_path)
+    obs = read_obs(obs_path, keep_codes=needed_codes(opt.observables))
     nav = read_nav(list(nav_paths))
     gobs = build_observables(obs, nav, opt.observables)
     if opt.observables.iono == "iono-free" and gobs.sat.size == 0:

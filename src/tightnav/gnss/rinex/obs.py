@@ -38,6 +38,7 @@ and counted in :attr:`ObsData.warnings`:
 from __future__ import annotations
 
 import math
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -500,11 +501,14 @@ class _Lines:
 # Public entry point
 
 
-def read_obs(path: str | Path) -> ObsData:
+def read_obs(path: str | Path, keep_codes: Mapping[str, Collection[str]] | None = None) -> ObsData:
     """Read a RINEX 2.10/2.11 or 3.0x observation file (plain, gzip or Hatanaka-compressed).
 
     Args:
         path: file name.
+        keep_codes: per system letter, the observation codes to keep (others are dropped after
+            parsing, to hold less for a long file; ``header.obs_types`` then lists the kept
+            ones; a system absent from the mapping keeps all its codes); None keeps all.
 
     Returns:
         :class:`ObsData` with per-system arrays (units as in the file: m, cycles, Hz, dB-Hz)
@@ -567,6 +571,15 @@ def read_obs(path: str | Path) -> ObsData:
         warn.plain.append(f"{bad} epoch(s) not later than the previous one (kept in file order)")
 
     scale = _apply_scale(hp, version, obs_types, values)
+    if keep_codes is not None:
+        for sys_, types in list(obs_types.items()):
+            if sys_ not in keep_codes or sys_ not in values:
+                continue
+            cols = [i for i, c in enumerate(types) if c in keep_codes[sys_]]
+            obs_types[sys_] = [types[i] for i in cols]
+            values[sys_] = np.ascontiguousarray(values[sys_][:, :, cols])
+            lli[sys_] = np.ascontiguousarray(lli[sys_][:, :, cols])
+            ssi[sys_] = np.ascontiguousarray(ssi[sys_][:, :, cols])
     header = ObsHeader(
         path=spath,
         version=version,
