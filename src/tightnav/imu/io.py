@@ -373,20 +373,6 @@ def _first_data_line(data: bytes, head: _Head) -> bytes:
     return data[head.body_offset : len(data) if end < 0 else end]
 
 
-def _data_line_numbers(body: bytes, first_line: int, comment: str | None) -> np.ndarray:
-    """1-based line numbers of the data lines of ``body`` (skipping blank and comment lines)."""
-    cm = comment.encode() if comment else None
-    out = []
-    for i, raw in enumerate(body.split(b"\n")):
-        if cm:
-            j = raw.find(cm)
-            if j >= 0:
-                raw = raw[:j]
-        if raw.strip():
-            out.append(first_line + i)
-    return np.asarray(out, dtype=np.int64)
-
-
 def _parse_body(
     path: str | Path,
     body: bytes,
@@ -431,7 +417,7 @@ def _parse_body(
             # one row per text line: no blank or comment-only lines
             lines = first_line + np.arange(arr.shape[0], dtype=np.int64)
         else:
-            lines = _data_line_numbers(body, first_line, comment)
+            lines = _checked_line_numbers(path, body, first_line, delimiter, comment, None)
         if lines.shape[0] == arr.shape[0]:
             values = arr[:, list(usecols)]
     if values is None and len(usecols) < n_fields:
@@ -476,9 +462,10 @@ def _checked_line_numbers(
     first_line: int,
     delimiter: str | None,
     comment: str | None,
-    n_fields: int,
+    n_fields: int | None,
 ) -> np.ndarray:
-    """Line numbers of the data lines; every one must have ``n_fields`` fields."""
+    """1-based line numbers of the data lines of ``body`` (blank and comment lines skipped);
+    with ``n_fields`` every one must have that many fields (InputFileError naming the line)."""
     cm = comment.encode() if comment else None
     dl = delimiter.encode() if delimiter is not None else None
     out = []
@@ -488,6 +475,9 @@ def _checked_line_numbers(
             if j >= 0:
                 raw = raw[:j]
         if not raw.strip():
+            continue
+        if n_fields is None:
+            out.append(first_line + i)
             continue
         n = raw.count(dl) + 1 if dl is not None else len(raw.split())
         if n != n_fields:
