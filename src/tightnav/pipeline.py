@@ -149,24 +149,25 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     prov = make_provenance(command or " ".join(["tightnav", *sys.argv[1:]]), inputs)
     prov["config"] = str(cfg.path)
     fsol = None  # the filter's TcSolution (innovations) in lc/tc mode
+    rate = _filter_output_rate(cfg, gobs)  # None: the rows are (decimated) epochs
     if cfg.filter.mode == "spp":
         sol = solution_from_spp(spp)
-    elif _filter_output_rate(cfg, gobs) is not None:
+    elif rate is not None:
         # rows between the epochs: written block by block as the filter finishes them; the
         # epoch rows stay in memory for the summary, KML, plots and the error table
         from .io.solution import SolutionCsvWriter
 
         with SolutionCsvWriter(out_path, prov) as writer:
             sol, fsol = _run_filter(
-                cfg, gobs, nav, spp, oo, lines, row_sink=lambda b: writer.write(b.to_solution())
+                cfg, gobs, nav, spp, oo, lines, rate, lambda b: writer.write(b.to_solution())
             )
         lines.append(
             f"  {writer.n_rows} rows written, {writer.n_rows - len(sol)} of them INS-predicted "
             "between the epochs (KML, plots and the error table use the epochs)"
         )
     else:
-        sol, fsol = _run_filter(cfg, gobs, nav, spp, oo, lines)
-    if cfg.filter.mode == "spp" or _filter_output_rate(cfg, gobs) is None:
+        sol, fsol = _run_filter(cfg, gobs, nav, spp, oo, lines, None, None)
+    if rate is None:
         sol = sol.subset(_decimate(sol.t_gps_s, cfg.output.rate_hz))  # type: ignore[arg-type]
         try:
             write_solution_csv(out_path, sol, prov)
@@ -226,25 +227,32 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     return res
 
 
-def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str], row_sink=None):  # noqa: ANN001, ANN202
-    """LC or TC over the IMU file (progress bar on a terminal's stderr); returns the per-epoch
-    Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`.
-    ``row_sink``: receives the rows block by block (``row_sink`` of ``run_tc``)."""
+def _open_imu(cfg: RunConfig):  # noqa: ANN202
+    """The IMU file of ``cfg`` as a stream of chunks (:data:`IMU_CHUNK_ROWS` lines) and the
+    per-sample calibration to apply to it (None without ``imu.calibration``)."""
     from .imu.io import open_imu_stream
 
-    stream = open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS)  # type: ignore[arg-type]
     correct = None
     if cfg.imu.calibration is not None:
         from .imu.calibration import CalibrationResult
 
         correct = CalibrationResult.load(cfg.imu.calibration).correct_rates
+    return open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS), correct  # type: ignore[arg-type]
+
+
+def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str], rate, row_sink):  # noqa: ANN001, ANN202
+    """LC or TC over the IMU file (progress bar on a terminal's stderr); returns the per-epoch
+    Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`.
+    ``rate``: :func:`_filter_output_rate`; ``row_sink``: receives the rows block by block
+    (``row_sink`` of ``run_tc``)."""
+    stream, correct = _open_imu(cfg)
     try:
-        return _run_filter_on(cfg, gobs, nav, spp, oo, lines, stream, correct, row_sink)
+        return _run_filter_on(cfg, gobs, nav, spp, oo, lines, stream, correct, rate, row_sink)
     finally:
         stream.close()
 
 
-def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, row_sink):  # noqa: ANN001, ANN202
+def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, rate, row_sink):  # noqa: ANN001, ANN202
     """:func:`_run_filter` on an open IMU stream (closed by the caller)."""
     from .fusion import engine
     from .imu.buffer import ImuBuffer
@@ -283,7 +291,6 @@ def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, r
         alignment=alignment,
         static_window_s=cfg.init.static_s,
     )
-    rate = _filter_output_rate(cfg, gobs)
     dense = bool(cfg.filter.smoother) and rate is not None  # smoothed rows between epochs
     kw = {
         "progress": True,
@@ -298,9 +305,9 @@ def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, r
         fsol = engine.run_tc(gobs, nav, imu, fcfg, init=init, options=oo, **kw)
     if dense:
         from .fusion.densify import densify
-        from .imu.io import open_imu_stream
 
-        with open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS) as again:  # type: ignore[arg-type]
+        again, _ = _open_imu(cfg)  # a second pass over the file, from the smoothed epochs
+        with again:
             buf = ImuBuffer(again, correct=correct)
             every = 1 if rate == "imu" else max(1, round(1.0 / (float(rate) * buf.nominal_dt_s)))
             densify(fsol, buf, fcfg, every=every, row_sink=row_sink)

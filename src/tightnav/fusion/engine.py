@@ -673,10 +673,8 @@ def _run_loop(
         if smoother:
             raise ValueError("row_sink: smoothed rows are only known at the end (no smoother)")
 
-        def sink(part: dict[str, np.ndarray]) -> None:
-            P = part.get("P_nav")
-            fields = {k: v for k, v in part.items() if k != "P_nav"}
-            row_sink(TcSolution(**fields, clock_systems=flt.systems, P_nav=P))  # type: ignore[arg-type]
+        def sink(part: dict[str, np.ndarray]) -> None:  # P_nav absent unless kept
+            row_sink(TcSolution(**part, clock_systems=flt.systems))  # type: ignore[arg-type]
 
     rows = OutputRows(
         n_isb, flt.config.lever_arm, keep_raw=smoother, keep_P=store_covariance, sink=sink
