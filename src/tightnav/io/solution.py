@@ -32,7 +32,7 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
@@ -598,8 +598,20 @@ def read_solution_csv(path: str | Path) -> Solution:
     return _solution_csv_from_lines(p, lines)
 
 
-def _solution_csv_from_lines(p: Path, lines: list[str]) -> Solution:
-    meta: dict[str, str] = {}
+def _split_csv_table(
+    p: Path,
+    lines: list[str],
+    meta: dict[str, str] | None = None,
+    header_name: Callable[[str], str] = str.strip,
+    strip_fields: bool = False,
+) -> tuple[list[str] | None, int, list[list[str]], list[int]]:
+    """``(header, header line, data rows, their 1-based lines)`` of a comma-separated table.
+
+    Blank lines are skipped; with ``meta`` lines starting with ``#`` are comments (those before
+    the header parsed into ``meta``); the first other line is the header (names through
+    ``header_name``); every data row must have the header's number of fields (InputFileError
+    naming the line). ``header`` is None when there is no header row.
+    """
     header: list[str] | None = None
     header_line = 0
     rows: list[list[str]] = []
@@ -608,13 +620,15 @@ def _solution_csv_from_lines(p: Path, lines: list[str]) -> Solution:
         s = line.strip()
         if not s:
             continue
-        if s.startswith("#"):
+        if meta is not None and s.startswith("#"):
             if header is None:
                 _parse_meta_line(s, meta)
             continue
         fields = s.split(",")
+        if strip_fields:
+            fields = [f.strip() for f in fields]
         if header is None:
-            header = [f.strip() for f in fields]
+            header = [header_name(f) for f in fields]
             header_line = i
             continue
         if len(fields) != len(header):
@@ -623,6 +637,12 @@ def _solution_csv_from_lines(p: Path, lines: list[str]) -> Solution:
             )
         rows.append(fields)
         linenos.append(i)
+    return header, header_line, rows, linenos
+
+
+def _solution_csv_from_lines(p: Path, lines: list[str]) -> Solution:
+    meta: dict[str, str] = {}
+    header, header_line, rows, linenos = _split_csv_table(p, lines, meta)
     if header is None:
         raise InputFileError(p, "no header row (only comments)", len(lines))
     seen: set[str] = set()
@@ -1022,25 +1042,9 @@ def read_spirent_pva(path: str | Path) -> Solution:
 
 
 def _spirent_from_lines(p: Path, lines: list[str]) -> Solution:
-    header: list[str] | None = None
-    header_line = 0
-    rows: list[list[str]] = []
-    linenos: list[int] = []
-    for i, line in enumerate(lines, start=1):
-        s = line.strip()
-        if not s:
-            continue
-        fields = [f.strip() for f in s.split(",")]
-        if header is None:
-            header = [_norm_header_name(f) for f in fields]
-            header_line = i
-            continue
-        if len(fields) != len(header):
-            raise InputFileError(
-                p, f"expected {len(header)} comma-separated fields, found {len(fields)}", i
-            )
-        rows.append(fields)
-        linenos.append(i)
+    header, header_line, rows, linenos = _split_csv_table(
+        p, lines, header_name=_norm_header_name, strip_fields=True
+    )
     assert header is not None  # _read_lines rejects empty files
     idx = {nm: j for j, nm in enumerate(header)}
 
