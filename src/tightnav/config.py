@@ -45,7 +45,7 @@ Schema (units in the names; defaults in brackets)::
     cn0_weighting = false
     smoother = false
     clock_phase_psd_m2ps = 0.01           # receiver clock noise PSDs (Groves' TCXO values;
-    clock_freq_psd_m2ps3 = 0.04           # a u-blox receiver measured <= 3e-4 m²/s³)
+    clock_freq_psd_m2ps3 = 0.04           # a Septentrio receiver: <= 3e-4 m²/s³)
     [output]
     file = "solution.csv"                 # [solution.csv]
     rate_hz = 1.0                         # [every GNSS epoch]; below the GNSS rate: epochs

@@ -150,6 +150,25 @@ def test_initial_state_from_spp_moving_alignment() -> None:
     assert init.clock_m == pytest.approx(float(spp.clock_m[0]))
 
 
+def test_default_clock_psds_fit_the_simulated_clock() -> None:
+    """The filter's default receiver-clock PSDs (Groves' TCXO, as the simulated clock) give
+    standardised range-rate innovations near 1; the former default (1, 1) gave far less."""
+    gobs, _, _ = _gnss()
+    rms = {}
+    for name, kw in (
+        ("default", {}),
+        ("former", {"clock_phase_psd_m2ps": 1.0, "clock_freq_psd_m2ps3": 1.0}),
+    ):
+        defaults = {
+            k: getattr(FilterConfig(), k) for k in ("clock_phase_psd_m2ps", "clock_freq_psd_m2ps3")
+        }
+        sol = run_tc(gobs, _nav(), _imu(False), _config(**{**defaults, **kw}), options=OO)
+        rms[name] = float(np.sqrt(np.nanmean(sol.innov_rms_rr**2)))
+    print(f"\n[figure] range-rate innovations RMS: default clock PSDs {rms['default']:.3f}, "
+          f"former (1, 1) {rms['former']:.3f}")  # fmt: skip
+    assert 0.9 < rms["default"] < 1.1 and rms["former"] < 0.4
+
+
 def test_tc_beats_spp_and_is_consistent() -> None:
     sol = _run("kf")
     assert np.all(sol.status == STATUS_TC) and sol.n > 290

@@ -349,6 +349,23 @@ def test_matrtklib_real_receiver(matrtklib, systems, h_max, v_max) -> None:
 
 
 @pytest.mark.shared
+def test_real_receiver_clock_drift_below_the_default_psd(matrtklib) -> None:
+    """The SPP clock drift of the Septentrio receiver changes over 60 s by a variance per
+    second (an upper bound of its frequency random-walk PSD: SPP noise included) well below
+    the filter's default ``clock_freq_psd_m2ps3`` (0.04 m²/s³)."""
+    from tightnav.fusion.states import FilterConfig
+
+    obs, nav, _ = matrtklib
+    opt = ObservableOptions(systems=("G", "E", "C", "J"))
+    res = solve_spp(build_observables(obs, nav, opt), nav, SppOptions(observables=opt))
+    ok = res.valid & np.isfinite(res.clock_drift_mps)
+    drift = res.clock_drift_mps[ok]
+    q = {tau: float(np.var(np.diff(drift[::tau])) / tau) for tau in (1, 10, 60)}
+    print(f"\n[figure] Septentrio clock drift change variance per s (m²/s³) by lag: {q}")
+    assert q[60] < 5e-4 < 0.1 * FilterConfig().clock_freq_psd_m2ps3
+
+
+@pytest.mark.shared
 @pytest.mark.parametrize(
     ("systems", "h_max", "v_max"),
     [

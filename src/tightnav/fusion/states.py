@@ -122,9 +122,10 @@ class FilterConfig:
     converts datasheet values. Defaults are Groves' example values for a tactical-grade IMU and
     a TCXO clock (``gyro_noise_psd`` = (0.02 deg/√h)², ``accel_noise_psd`` = (200 µg/√Hz)², …),
     except that the measurement sigmas follow the issue (3 m, 0.1 m/s). The clock PSDs (TCXO:
-    0.01 m²/s phase, 0.04 m²/s³ frequency) bound a real receiver's: on the u-blox data of
+    0.01 m²/s phase, 0.04 m²/s³ frequency) bound a real receiver's: on the Septentrio data of
     ``../shared/data/matrtklib-static`` the SPP drift changes by at most 3e-4 m²/s³ per second
-    over 60 s (the former default 1 m²/s³ gave standardised range-rate innovations of 0.2).
+    over 60 s (``tests/gnss/test_spp.py::test_real_receiver_clock_drift_below_the_default_psd``;
+    the former default 1 m²/s³ gave standardised range-rate innovations of 0.2).
     """
 
     # process noise
