@@ -244,8 +244,8 @@ def test_tc_with_full_mems_error_model() -> None:
     The preset's misalignment (1 mrad, antisymmetric: a rotation of each triad against the
     body frame) is a mounting error the filter cannot tell from attitude — its attitude is the
     sensors' — so the error against the body truth keeps ~1 mrad per axis while the sigma
-    shrinks. Measured mean attitude NEES (3 dof): modelled errors only 5.0, with the scale
-    factors (500 ppm) 5.2, with the misalignments 26.6, both 27.7; the record corrected with
+    shrinks. Measured mean attitude NEES (3 dof): modelled errors only 5.1, with the scale
+    factors (500 ppm) 5.2, with the misalignments 26.6, both 27.6; the record corrected with
     the model's ``(K (I + S))⁻¹`` (what ``tightnav calibrate`` estimates) 5.0.
     """
     sol = _run("kf", full=True)
@@ -259,12 +259,24 @@ def test_tc_with_full_mems_error_model() -> None:
     gobs, _, _ = _gnss()
     sol_c = run_tc(gobs, _nav(), calibrated, _config(), options=OO, store_covariance=True)
     nees_cal = _attitude_nees(sol_c)
+    # one error kind at a time: the scale factors alone, the misalignments alone
+    alone = {}
+    for kind, drop in (
+        ("scale", {"gyro_misalignment_rad": 0.0, "accel_misalignment_rad": 0.0}),
+        ("misalignment", {"gyro_scale_ppm": 0.0, "accel_scale_ppm": 0.0}),
+    ):
+        sc = mems_drive(imu_model=replace(m, **drop), nav=_nav())
+        alone[kind] = _attitude_nees(
+            run_tc(gobs, _nav(), sc.imu, _config(), options=OO, store_covariance=True)
+        )
     print(
-        f"\n[figure] attitude NEES: modelled {nees_ref:.1f}, full MEMS {nees_full:.1f}, "
-        f"full MEMS calibrated {nees_cal:.1f}"
+        f"\n[figure] attitude NEES: modelled {nees_ref:.1f}, scale factors only "
+        f"{alone['scale']:.1f}, misalignments only {alone['misalignment']:.1f}, full MEMS "
+        f"{nees_full:.1f}, full MEMS calibrated {nees_cal:.1f}"
     )
     assert nees_full > 3.0 * nees_ref
     assert nees_cal < 1.2 * nees_ref
+    assert alone["scale"] < 1.2 * nees_ref and alone["misalignment"] > 3.0 * nees_ref
 
 
 def test_robust_methods_cut_outliers() -> None:
