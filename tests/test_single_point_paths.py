@@ -15,7 +15,7 @@ from tightnav.frames import (
     elevation_azimuth,
     geodetic_to_ecef,
 )
-from tightnav.fusion.tc import antenna_state
+from tightnav.fusion.models.base import antenna_state
 from tightnav.gnss.observables import (
     GnssObservables,
     ObservableOptions,

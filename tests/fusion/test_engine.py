@@ -36,7 +36,8 @@ from tightnav.fusion.engine import (
     initial_state_from_spp,
     run_tc,
 )
-from tightnav.fusion.states import ATT, FilterConfig
+from tightnav.fusion.layout import ATT
+from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.imu.buffer import ImuBuffer
@@ -536,55 +537,27 @@ def test_output_on_a_rate_grid() -> None:
         run_tc(gobs, _nav(), _imu(False), _config(), options=OO, output_rate_hz="fast")
 
 
-def test_clock_jump_detection_unit() -> None:
-    """repair_clock_jump on hand-made innovations: common ms offsets are repaired (also with a
-    single satellite), a single large outlier among consistent satellites is not."""
-    from tightnav.fusion.engine import MS_M, TcFilter
-    from tightnav.fusion.tc import KIND_PSEUDORANGE, MeasurementSet
+def test_isb_columns_of_the_configured_systems() -> None:
+    """The layout of a configuration's systems: QZSS on the GPS clock, own clock otherwise."""
+    from tightnav.fusion.engine import filter_layout
+    from tightnav.fusion.models.pseudorange import isb_columns
 
-    gobs, spp, _ = _gnss()
-    init = initial_state_from_spp(gobs, _nav(), _imu(False), _config(), OO, spp=spp)
-    flt = TcFilter(_config(), init, _imu(False))
-
-    def mset(dz):
-        m = len(dz)
-        return MeasurementSet(
-            np.asarray(dz, float),
-            np.zeros((m, flt.n)),
-            np.eye(m) * 9.0,
-            np.full(m, KIND_PSEUDORANGE),
-            np.array([f"G{i:02d}" for i in range(m)]),
-        )
-
-    c0 = flt.x[15]
-    assert flt.repair_clock_jump(mset(MS_M + np.array([3.0, -2.0, 1.0, 5.0]))) == MS_M
-    assert flt.x[15] == pytest.approx(c0 + MS_M)
-    assert flt.repair_clock_jump(mset([-2 * MS_M + 40.0])) == -2 * MS_M  # one satellite
-    assert flt.repair_clock_jump(mset([5e4])) == 0.0  # one satellite, not whole ms
-    assert flt.repair_clock_jump(mset([1.0, -3.0, 2.0, MS_M])) == 0.0  # one outlier
-    # a common offset that is not whole ms (clock reset to an arbitrary value)
-    assert flt.repair_clock_jump(mset(np.array([1.0, 2.0, 3.0]) + 12345.0)) == 12347.0
-    flt.config = replace(flt.config, clock_jump_repair=False)
-    assert flt.repair_clock_jump(mset(MS_M + np.zeros(5))) == 0.0
-
-
-@pytest.mark.parametrize(
-    ("systems", "n", "expect"),
-    [
+    for systems, n, expect in (
         (("G", "E", "J"), 18, {"G": -1, "E": 17, "J": -1}),  # QZSS on the GPS clock
         (("E", "G", "J"), 18, {"E": -1, "G": 17, "J": 17}),
         (("E", "J"), 18, {"E": -1, "J": 17}),  # no GPS: QZSS has its own clock
         (("G", "E", "C"), 19, {"G": -1, "E": 17, "C": 18}),
-    ],
-)
-def test_isb_columns(systems, n, expect) -> None:
-    from tightnav.fusion.engine import InitialState, TcFilter
+    ):
+        lay = filter_layout(_config(systems=systems))
+        assert lay.n == n
+        sys = np.array(list(expect))
+        np.testing.assert_array_equal(isb_columns(lay, sys), list(expect.values()))
 
-    init = InitialState(0.0, np.array([6.4e6, 0, 0]), np.zeros(3), np.eye(3))
-    flt = TcFilter(_config(systems=systems), init, _imu(False))
-    assert flt.n == n and flt.P.shape == (n, n)
-    sys = np.array(list(expect))
-    np.testing.assert_array_equal(flt.isb_columns(sys), list(expect.values()))
+
+def test_clock_jump_repair_can_be_switched_off() -> None:
+    sc = _scenario(jumps=True)
+    sol = run_tc(sc.gobs, _nav(), _imu(False), _config(clock_jump_repair=False), options=OO)
+    assert sol.clock_jumps == []
 
 
 def test_output_stops_at_the_end_of_the_imu_data() -> None:

@@ -42,12 +42,13 @@ from tightnav.fusion.engine import (
     STATUS_LC,
     STATUS_PREDICTED,
     STATUS_TC,
-    TcFilter,
+    filter_layout,
     initial_state_from_spp,
     lc_spp_options,
     run_lc,
     run_tc,
 )
+from tightnav.fusion.filter import ErrorStateFilter
 from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions
 from tightnav.gnss.rinex.nav import read_nav
@@ -402,7 +403,7 @@ def test_epoch_transition_is_the_covariance_propagation() -> None:
     gobs, spp, _ = _gnss()
     cfg = _config()
     init = initial_state_from_spp(gobs, _nav(), _imu(), cfg, OO, spp=spp)
-    flt = TcFilter(cfg, init, _imu())
+    flt = ErrorStateFilter(cfg, filter_layout(cfg), init, _imu())
     flt.track_transition = True
     t = init.t_gps_s
     for step in range(3):  # a few intervals, with covariance built up by the propagation

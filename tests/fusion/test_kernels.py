@@ -10,7 +10,8 @@ from tightnav.fusion.kernels import block_bounds_nb, interval_increments_nb
 
 def test_compiled_interval_increments() -> None:
     """kernels.interval_increments_nb (the prediction's increments over (t_a, t_b]) against a
-    plain overlap computation: every sample's share of the interval, bias-corrected."""
+    plain overlap computation: every sample's share of the interval, bias-corrected, and with
+    scale factors ``(A − b dt) / (1 + s)``."""
     rng = np.random.default_rng(11)
     n = 50
     dt = rng.uniform(0.008, 0.012, n)
@@ -20,8 +21,13 @@ def test_compiled_interval_increments() -> None:
     b_g, b_a = np.array([1e-4, -2e-4, 3e-4]), np.array([0.01, -0.02, 0.03])
     cases = [(100.0, 100.3), (t[3] - 0.002, t[3] - 0.001), (t[5], t[9]), (t[40], 200.0)]
     cases += [tuple(np.sort(rng.uniform(99.9, t[-1] + 0.1, 2))) for _ in range(20)]
+    s_g, s_a = np.array([1e-3, -2e-3, 5e-4]), np.array([-1e-3, 3e-3, 2e-4])
+    z = np.zeros(3)
     for t_a, t_b in cases:
-        a, u, d, end = interval_increments_nb(t, dt, A, U, b_g, b_a, t_a, t_b)
+        a, u, d, end = interval_increments_nb(t, dt, A, U, b_g, b_a, z, z, t_a, t_b)
+        a_s, u_s, _, _ = interval_increments_nb(t, dt, A, U, b_g, b_a, s_g, s_a, t_a, t_b)
+        np.testing.assert_allclose(a_s, a / (1.0 + s_g), rtol=1e-14, atol=1e-20)
+        np.testing.assert_allclose(u_s, u / (1.0 + s_a), rtol=1e-14, atol=1e-20)
         lo = np.maximum(t - dt, t_a)
         hi = np.minimum(t, t_b)
         share = np.clip(hi - lo, 0.0, None)

@@ -1,6 +1,6 @@
 """The compiled (Numba) kernels of the filter's prediction, update and feedback.
 
-:class:`tightnav.fusion.engine.TcFilter` calls them once per GNSS epoch each (never per IMU
+:class:`tightnav.fusion.filter.ErrorStateFilter` calls them once per GNSS epoch each (never per IMU
 sample from Python):
 
 - :func:`interval_increments_nb`: the bias-corrected IMU increments over the interval to
@@ -9,13 +9,13 @@ sample from Python):
   ``propagation_interval_s``;
 - :func:`predict_blocks_nb`: the whole prediction — strapdown steps
   (:func:`tightnav.ins.mechanization.integrate_increments_nb`), one covariance step per block
-  with the seed's Φ (:func:`tightnav.fusion.states.transition_nb`), the clock, and the product
+  with the seed's Φ (:func:`tightnav.fusion.dynamics.transition_nb`), the clock, and the product
   of the blocks' Φs for the smoother; gravity terms from :func:`gravity_terms_nb`;
 - :func:`kalman_update_nb`: the Kalman update of the state and covariance;
 - :func:`feedback_nb`: the closed-loop correction of the strapdown state.
 
 Units: SI throughout (s, m, m/s, m/s², rad, rad/s); increments in rad and m/s; states as in
-:mod:`tightnav.fusion.states`.
+:mod:`tightnav.fusion.layout`.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from ..constants import WGS84_A_M, WGS84_E2
 
 # the compiled strapdown and gravity kernels, reused in predict_blocks_nb
 from ..ins.mechanization import gravity_ecef_nb, integrate_increments_nb
-from .states import CLK, CLKD, propagate_covariance_nb, transition_nb
+from .dynamics import propagate_covariance_nb, transition_nb
 
 __all__ = [
     "block_bounds_nb",
@@ -49,16 +49,20 @@ def interval_increments_nb(
     U: np.ndarray,
     b_g: np.ndarray,
     b_a: np.ndarray,
+    s_g: np.ndarray,
+    s_a: np.ndarray,
     t_a: float,
     t_b: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Bias-corrected IMU increments covering (``t_a``, ``t_b``] (GPS s); compiled
-    :meth:`tightnav.fusion.engine.TcFilter._interval_increments`.
+    """Corrected IMU increments covering (``t_a``, ``t_b``] (GPS s); compiled
+    :meth:`tightnav.fusion.filter.ErrorStateFilter.interval_increments`.
 
     ``t`` (s): end time of each sample, ``dt`` (s) its interval, ``A`` (rad) and ``U`` (m/s)
     its angular and velocity increments (N, 3), ``b_g`` (rad/s) and ``b_a`` (m/s²) the bias
-    estimates. The samples ending in (t_a, t_b] and the one straddling ``t_b``, corrected to
-    ``A − b_g dt`` and ``U − b_a dt``, the first and last split linearly at ``t_a``/``t_b``
+    estimates, ``s_g`` and ``s_a`` the scale-factor estimates (dimensionless, per axis). The
+    samples ending in (t_a, t_b] and the one straddling ``t_b``, corrected to
+    ``(A − b_g dt)/(1 + s_g)`` and ``(U − b_a dt)/(1 + s_a)``, the first and last split
+    linearly at ``t_a``/``t_b``
     (constant rates over a sample); zero-length pieces dropped. Returns ``(dtheta (m, 3) rad,
     dvel (m, 3) m/s, dt (m,) s, t_end (m,) GPS s)``, empty when no sample ends after ``t_a``.
     """
@@ -74,8 +78,8 @@ def interval_increments_nb(
     end = t[i0 : i1 + 1].copy()
     for j in range(m):
         for c in range(3):
-            a[j, c] = A[i0 + j, c] - b_g[c] * d[j]
-            u[j, c] = U[i0 + j, c] - b_a[c] * d[j]
+            a[j, c] = (A[i0 + j, c] - b_g[c] * d[j]) / (1.0 + s_g[c])
+            u[j, c] = (U[i0 + j, c] - b_a[c] * d[j]) / (1.0 + s_a[c])
     for e in range(1 if m == 1 else 2):  # one sample is both the first and the last
         jj = 0 if e == 0 else m - 1
         k = i0 + jj
@@ -124,7 +128,7 @@ def kalman_update_nb(
     (symmetrised); returns ``(x⁺, P⁺)``.
 
     ``x`` (n,) and ``P`` (n, n): the prior state and covariance in the units of
-    :mod:`tightnav.fusion.states`; ``H`` (m, n), ``dz`` (m,) innovations and ``R`` (m, m) their
+    :mod:`tightnav.fusion.layout`; ``H`` (m, n), ``dz`` (m,) innovations and ``R`` (m, m) their
     covariance, in the measurement units (m for pseudoranges and positions, m/s for range rates
     and velocities). All C-contiguous float64.
     """
@@ -138,18 +142,20 @@ def kalman_update_nb(
 
 
 @njit(cache=True)
-def feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray) -> None:
+def feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray, ix: np.ndarray) -> None:
     """Closed-loop correction of the strapdown state in place: ``r −= x[POS]`` (m), ``v −=
     x[VEL]`` (m/s), ``C ← (I − [δψ×]) C`` with ``δψ = x[ATT]`` (rad), re-orthonormalised
     (``U Vᵀ`` of its SVD with ``det = +1``, as :func:`tightnav.rotation.orthonormalize`).
-    ``r``, ``v``: ECEF position and velocity; ``C``: C_b_e; ``x``: the state vector."""
+    ``r``, ``v``: ECEF position and velocity; ``C``: C_b_e; ``x``: the state vector; ``ix``:
+    the layout's kernel index."""
+    a, vi, p = ix[0], ix[1], ix[2]
     for i in range(3):
-        r[i] -= x[6 + i]
-        v[i] -= x[3 + i]
+        r[i] -= x[p + i]
+        v[i] -= x[vi + i]
     M = np.eye(3)
-    M[0, 1], M[0, 2] = x[2], -x[1]
-    M[1, 0], M[1, 2] = -x[2], x[0]
-    M[2, 0], M[2, 1] = x[1], -x[0]
+    M[0, 1], M[0, 2] = x[a + 2], -x[a + 1]
+    M[1, 0], M[1, 2] = -x[a + 2], x[a]
+    M[2, 0], M[2, 1] = x[a + 1], -x[a]
     M = M @ C
     U, _, Vt = np.linalg.svd(M)
     if np.linalg.det(U @ Vt) < 0.0:
@@ -159,7 +165,7 @@ def feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray) -> N
 
 @njit(cache=True)
 def gravity_terms_nb(r: np.ndarray) -> tuple[np.ndarray, float]:
-    """Compiled :func:`~tightnav.fusion.states.gravity_gradient_terms`: ECEF gravity (3,)
+    """Compiled :func:`~tightnav.fusion.dynamics.gravity_gradient_terms`: ECEF gravity (3,)
     (m/s²) at ``r`` (ECEF, m) and the geocentric radius of the ellipsoid (m) at its geodetic
     latitude (the same fixed-point latitude iteration as
     :func:`tightnav.frames.ecef_to_geodetic`)."""
@@ -198,8 +204,9 @@ def predict_blocks_nb(
     w_ie: float,
     track: bool,
     Phi: np.ndarray,
+    ix: np.ndarray,
 ) -> tuple[np.ndarray, float, np.ndarray]:
-    """The prediction of :meth:`tightnav.fusion.engine.TcFilter.predict_to`, compiled.
+    """The prediction of :meth:`tightnav.fusion.filter.ErrorStateFilter.predict_to`, compiled.
 
     For each block ``bounds[b]:bounds[b+1]`` (:func:`block_bounds_nb`) of the bias-corrected
     increments ``a`` (rad), ``u`` (m/s) over ``d`` (s) ending at ``end`` (GPS s)
@@ -207,10 +214,11 @@ def predict_blocks_nb(
     (m/s), ``C`` (C_b_e) and ``prev`` (the coning/sculling memory, see
     :func:`tightnav.ins.mechanization.integrate_increments_nb`; ``cs``, ``precise`` as there);
     the covariance step ``P⁻ = Φ (P + Q'/2) Φᵀ + Q'/2`` with Φ
-    (:func:`~tightnav.fusion.states.transition_nb`) from the block's start state and mean
-    specific force (m/s²), gravity terms at the interval's start, ``Q' = q_rate · τ``
-    (``q_rate``: PSDs per state); the clock prediction ``x[CLK] += τ x[CLKD]`` (m, in place
-    on ``x``). ``t0``: time of the start state (GPS s); ``w_ie``: Earth rate (rad/s). With
+    (:func:`~tightnav.fusion.dynamics.transition_nb`) from the block's start state and mean
+    specific force (m/s²) and angular rate (rad/s), gravity terms at the interval's start,
+    ``Q' = q_rate · τ`` (``q_rate``: PSDs per state); the clock prediction
+    ``x[CLK] += τ x[CLKD]`` (m, in place on ``x``; ``ix``: the layout's kernel index).
+    ``t0``: time of the start state (GPS s); ``w_ie``: Earth rate (rad/s). With
     ``track`` each block's Φ is multiplied into ``Phi`` (the epoch transition for the
     smoother). Returns ``(P⁻, time of the state (GPS s), Phi)``.
     """
@@ -218,26 +226,32 @@ def predict_blocks_nb(
     e3 = np.zeros((0, 3))
     e33 = np.zeros((0, 3, 3))
     f = np.zeros(3)
+    w = np.zeros(3)
+    clk, clkd = ix[7], ix[8]
     t = t0
     for b in range(bounds.shape[0] - 1):
         c0, c1 = bounds[b], bounds[b + 1]
         tau = end[c1 - 1] - t
         T = 0.0
         f[:] = 0.0
+        w[:] = 0.0
         for i in range(c0, c1):
             T += d[i]
             for j in range(3):
                 f[j] += u[i, j]
+                w[j] += a[i, j]
         f /= T
+        w /= T
         C0 = C.copy()
         r0 = r.copy()
         integrate_increments_nb(
             r, v, C, prev, a[c0:c1], u[c0:c1], d[c0:c1], cs, precise, e3, e3, e33
         )
         t = end[c1 - 1]
-        Phi_b = transition_nb(P.shape[0], tau, C0, f, r0, g, r_eS, w_ie)
+        Phi_b = transition_nb(P.shape[0], tau, C0, f, w, r0, g, r_eS, w_ie, ix)
         P = propagate_covariance_nb(P, Phi_b, q_rate, tau)
         if track:
             Phi = Phi_b @ Phi
-        x[CLK] += tau * x[CLKD]
+        if clk >= 0:
+            x[clk] += tau * x[clkd]
     return P, t, Phi

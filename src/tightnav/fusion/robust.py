@@ -21,19 +21,33 @@ the measurement is dropped). The filter uses :data:`REJECTED_GAIN` in place of i
   ``σ₀`` is floored at 1 so that a well-fitting epoch is not made to look worse than its prior.
 - Classic KF gate: a measurement with ``δz²/S > chi2_gate`` (``S = diag(H P⁻ Hᵀ + R)``) is
   rejected (:func:`chi2_gate`).
+
+The filter's weighting is one :class:`Weighting` chosen once per run (:func:`make_weighting`):
+:class:`KfWeighting`, :class:`IaeWeighting` or :class:`MlsWeighting`, applied to the rows of
+every update, whatever model made them. Rows of a kind registered with ``robust=False``
+(:class:`tightnav.fusion.models.base.Kind`) keep their nominal variance and are never gated.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
 __all__ = [
     "REJECTED_GAIN",
+    "IaeWeighting",
+    "KfWeighting",
+    "MlsWeighting",
+    "Weighting",
     "chi2_gate",
     "iae_gain",
     "igg3_gain",
     "igg3_weight",
+    "make_weighting",
     "mls_standardised_residuals",
+    "weighted_R",
 ]
 
 #: Variance inflation standing for "rejected" (the seed's "huge value").
@@ -96,3 +110,128 @@ def chi2_gate(
     """Boolean (m,): measurements that pass ``δz²/(HPHᵀ + R)_ii ≤ threshold``."""
     S = np.einsum("ij,jk,ik->i", H, P, H) + np.diag(R)
     return dz * dz / S <= threshold
+
+
+def weighted_R(R: np.ndarray, gains: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """``R`` of the rows ``use`` with variances inflated by ``gains``: ``G½ R G½`` (for a
+    diagonal ``R`` the variances times the gains; correlations kept otherwise)."""
+    s = np.sqrt(gains[use])
+    return R[np.ix_(use, use)] * s[:, None] * s[None, :]
+
+
+#: ``solve(ms, gains) -> (x⁺, P⁺)``: the Kalman update of the filter's prior with the rows of
+#: ``ms`` and their variances times ``gains``
+#: (:meth:`~tightnav.fusion.filter.ErrorStateFilter.solve`)
+Solve = Callable[[object, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _fixed_rows(ms: object) -> np.ndarray | None:
+    """Rows whose kind is not robustly weighted (None when there are none)."""
+    from .models.base import KINDS
+
+    codes = {c for c, k in KINDS.items() if not k.robust}
+    if not codes:
+        return None
+    fixed = np.isin(ms.kind, list(codes))  # type: ignore[attr-defined]
+    return fixed if fixed.any() else None
+
+
+class Weighting(Protocol):
+    """A robust weighting strategy: the update of the prior ``P`` with the rows ``ms``."""
+
+    def solve(
+        self, ms: object, P: np.ndarray, solve: Solve
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x⁺, P⁺, gains)``: the updated state and covariance and each row's final
+        variance gain (:data:`REJECTED_GAIN`: rejected)."""
+        ...
+
+
+class KfWeighting:
+    """The classic KF: nominal variances; with ``chi2_gate`` a row with ``δz²/S`` above it is
+    rejected (:func:`chi2_gate`)."""
+
+    def __init__(self, chi2_gate: float | None = None) -> None:
+        self.chi2_gate = chi2_gate
+
+    def solve(
+        self, ms: object, P: np.ndarray, solve: Solve
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        gains = np.ones(ms.m)  # type: ignore[attr-defined]
+        if self.chi2_gate is not None:
+            ok = chi2_gate(ms.dz, ms.H, P, ms.R, self.chi2_gate)  # type: ignore[attr-defined]
+            fixed = _fixed_rows(ms)
+            if fixed is not None:
+                ok |= fixed
+            gains[~ok] = REJECTED_GAIN
+        x, Pn = solve(ms, gains)
+        return x, Pn, gains
+
+
+class IaeWeighting:
+    """IAE-KF: variances inflated by the IGG-III gain of the standardised innovations, one
+    update (:func:`iae_gain`)."""
+
+    def __init__(self, k0: float, k1: float) -> None:
+        self.k0, self.k1 = k0, k1
+
+    def solve(
+        self, ms: object, P: np.ndarray, solve: Solve
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        gains = iae_gain(ms.dz, ms.H, P, ms.R, self.k0, self.k1)  # type: ignore[attr-defined]
+        fixed = _fixed_rows(ms)
+        if fixed is not None:
+            gains[fixed] = 1.0
+        x, Pn = solve(ms, gains)
+        return x, Pn, gains
+
+
+class MlsWeighting:
+    """M-LS-KF: update, standardised post-fit residuals (with the variances of that update),
+    gains multiplied by their IGG-III gain, re-update from the same prior; until the gains
+    stop changing or ``iterations`` re-updates (:func:`mls_standardised_residuals`)."""
+
+    def __init__(self, k0: float, k1: float, iterations: int) -> None:
+        self.k0, self.k1, self.iterations = k0, k1, iterations
+
+    def solve(
+        self, ms: object, P: np.ndarray, solve: Solve
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        m = ms.m  # type: ignore[attr-defined]
+        gains = np.ones(m)
+        fixed = _fixed_rows(ms)
+        x, Pn = solve(ms, gains)
+        for _ in range(self.iterations):
+            use = gains < REJECTED_GAIN
+            if use.sum() == 0:
+                break
+            R_used = weighted_R(ms.R, gains, use)  # type: ignore[attr-defined]
+            v, _ = mls_standardised_residuals(
+                ms.dz[use],  # type: ignore[attr-defined]
+                ms.H[use],  # type: ignore[attr-defined]
+                P,
+                R_used,
+            )
+            new = gains.copy()
+            new[use] = gains[use] * igg3_gain(v, self.k0, self.k1)
+            new = np.minimum(new, REJECTED_GAIN)
+            if fixed is not None:
+                new[fixed] = 1.0
+            if np.allclose(new, gains):
+                break
+            gains = new
+            x, Pn = solve(ms, gains)
+        return x, Pn, gains
+
+
+def make_weighting(
+    method: str, k0: float, k1: float, mls_iterations: int, chi2_gate: float | None
+) -> Weighting:
+    """The :class:`Weighting` of ``method`` (``kf``, ``iae`` or ``mls``)."""
+    if method == "kf":
+        return KfWeighting(chi2_gate)
+    if method == "iae":
+        return IaeWeighting(k0, k1)
+    if method == "mls":
+        return MlsWeighting(k0, k1, mls_iterations)
+    raise ValueError(f"method: {method!r} is not one of kf, iae, mls")

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..rotation import skew
-from .states import ATT, POS, VEL
+from .layout import ATT, POS, VEL
 
 __all__ = ["apply_smoothed_errors", "rts_errors"]
 

@@ -21,11 +21,11 @@ from ..frames import C_e_enu, C_e_n, ecef_to_geodetic
 from ..imu.buffer import ImuBuffer
 from ..rotation import dcm_to_euler321
 from . import robust
-from .states import ATT, CLK, CLKD, N_BASE, POS, VEL
-from .tc import KIND_PSEUDORANGE, KIND_RANGE_RATE
+from .layout import ATT, POS, VEL
+from .models.base import KINDS
 
-if TYPE_CHECKING:  # the filter imports this module
-    from .engine import TcFilter
+if TYPE_CHECKING:
+    from .filter import ErrorStateFilter
 
 __all__ = [
     "ROWS_BLOCK",
@@ -259,7 +259,7 @@ def output_times_fn(
 def store_row(
     out: dict[str, np.ndarray],
     j: int,
-    flt: TcFilter,
+    flt: ErrorStateFilter,
     t_tag: float,
     n_used: int,
     n_rej: int,
@@ -272,6 +272,7 @@ def store_row(
     the summaries of the last update's standardised innovations. The derived outputs (antenna
     position, Euler angles, sigmas) are computed per block by :func:`finish_rows`."""
     sd = flt.sd
+    lay = flt.layout
     out["t_gps_s"][j] = sd.t_gps_s
     out["t_rx_gps_s"][j] = t_tag
     out["r_eb_e"][j] = sd.r_eb_e
@@ -279,9 +280,10 @@ def store_row(
     out["C_b_e"][j] = sd.C_b_e
     out["accel_bias_mps2"][j] = flt.b_a
     out["gyro_bias_radps"][j] = flt.b_g
-    out["clock_m"][j] = flt.x[CLK]
-    out["clock_drift_mps"][j] = flt.x[CLKD]
-    out["isb_m"][j] = flt.x[N_BASE:]
+    if lay.has_clock:
+        out["clock_m"][j] = flt.x[lay.index("CLK")]
+        out["clock_drift_mps"][j] = flt.x[lay.index("CLKD")]
+        out["isb_m"][j] = flt.x[lay.isb]
     out["P_nav"][j] = flt.P[:9, :9]
     out["num_sats"][j] = n_used
     out["num_rejected"][j] = n_rej
@@ -289,8 +291,8 @@ def store_row(
     v = flt.last_innov
     if v is not None and v.size:
         kind = flt.last_kind
-        for key, kd in (("innov_rms_pr", KIND_PSEUDORANGE), ("innov_rms_rr", KIND_RANGE_RATE)):
-            vk = v[kind == kd]
+        for key, group in (("innov_rms_pr", "pr"), ("innov_rms_rr", "rr")):
+            vk = v[np.isin(kind, [c for c, kd in KINDS.items() if kd.summary == group])]
             if vk.size:
                 out[key][j] = math.sqrt(float(vk @ vk) / vk.size)
         out["innov_max_abs"][j] = float(np.abs(v).max())

@@ -1,6 +1,6 @@
 """A sliding window of IMU increments over a whole record or a stream of chunks.
 
-The filter (:class:`tightnav.fusion.engine.TcFilter`) reads its IMU data through an
+The filter (:class:`tightnav.fusion.filter.ErrorStateFilter`) reads its IMU data through an
 :class:`ImuBuffer`: the samples as increments with their exact interval lengths, extended chunk
 by chunk on demand (:meth:`ImuBuffer.extend_to`) and released behind the filter's time
 (:meth:`ImuBuffer.release_before`), so that a long run holds only about two chunks of IMU data

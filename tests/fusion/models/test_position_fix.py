@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from tightnav.fusion.lc import lc_measurements
-from tightnav.fusion.states import ATT, BG, POS, VEL
-from tightnav.fusion.tc import antenna_state
+from tightnav.fusion.layout import ATT, BG, POS, VEL, StateLayout
+from tightnav.fusion.models.base import antenna_state
+from tightnav.fusion.models.position_fix import lc_measurements
 from tightnav.rotation import euler321_to_dcm, skew
+
+LAY = StateLayout(("G",))
 
 
 def test_h_matches_finite_differences() -> None:
@@ -20,7 +22,7 @@ def test_h_matches_finite_differences() -> None:
     w = np.array([0.02, -0.01, 0.3])
     lever = np.array([0.8, -0.3, -1.5])
     r_a, v_a = antenna_state(r, v, C, w, lever)
-    n = 17
+    n = LAY.n
     for _ in range(5):
         x = np.zeros(n)
         x[ATT] = rng.normal(0, 1e-4, 3)
@@ -31,7 +33,7 @@ def test_h_matches_finite_differences() -> None:
         # bias states are corrections (b = b̂ + x[BG]), so the bias-corrected rate of the
         # estimate is ω̂ = ω_meas − b̂ = ω + x[BG]
         ms = lc_measurements(
-            r + x[POS], v + x[VEL], C_hat, w + x[BG], lever, r_a, np.eye(3), n, v_a, np.eye(3)
+            r + x[POS], v + x[VEL], C_hat, w + x[BG], lever, r_a, np.eye(3), LAY, v_a, np.eye(3)
         )
         pred = ms.H @ x
         np.testing.assert_allclose(ms.dz, pred, atol=3e-6)  # second-order terms ~ |ψ|²·|l|
@@ -47,7 +49,7 @@ def test_position_only_when_no_velocity() -> None:
         np.zeros(3),
         r + 1.0,
         4.0 * np.eye(3),
-        17,
+        LAY,
         np.array([np.nan] * 3),
         np.eye(3),
     )
@@ -71,8 +73,8 @@ def test_rows_in_a_local_frame() -> None:
     cov_r = T.T @ np.diag([1.0, 4.0, 9.0]) @ T
     cov_v = T.T @ np.diag([0.01, 0.04, 0.09]) @ T
     r_m, v_m = r + np.array([1.0, -2.0, 3.0]), v + np.array([0.1, 0.2, -0.3])
-    ms_e = lc_measurements(r, v, C, w, lever, r_m, cov_r, 17, v_m, cov_v)
-    ms_l = lc_measurements(r, v, C, w, lever, r_m, cov_r, 17, v_m, cov_v, C_e_m=T)
+    ms_e = lc_measurements(r, v, C, w, lever, r_m, cov_r, LAY, v_m, cov_v)
+    ms_l = lc_measurements(r, v, C, w, lever, r_m, cov_r, LAY, v_m, cov_v, C_e_m=T)
     np.testing.assert_allclose(ms_l.dz[:3], T @ ms_e.dz[:3], atol=1e-12)
     np.testing.assert_allclose(ms_l.dz[3:], T @ ms_e.dz[3:], atol=1e-12)
     np.testing.assert_allclose(ms_l.H[3:], T @ ms_e.H[3:], atol=1e-12)

@@ -1,18 +1,22 @@
 """TC measurement model: H against finite differences of the predicted pseudoranges and
-range rates (lever arm included), the lever-arm kinematics and the seed's R."""
+range rates (lever arm and gyro scale factors included), the lever-arm kinematics and the
+seed's R."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from tightnav.constants import C_MPS
 from tightnav.frames import C_e_enu, geodetic_to_ecef
 from tightnav.fusion import states as st
-from tightnav.fusion.tc import (
+from tightnav.fusion.layout import StateLayout
+from tightnav.fusion.models.base import antenna_state
+from tightnav.fusion.models.pseudorange import (
     KIND_PSEUDORANGE,
     KIND_RANGE_RATE,
-    antenna_state,
     elevation_gain,
+    isb_columns,
     tc_measurements,
 )
 from tightnav.gnss.observables import EpochMeasurements
@@ -54,38 +58,47 @@ def _epoch(n_sat: int = 6) -> EpochMeasurements:
     )
 
 
-def _predict(meas, r, v, C, w, x, isb_col, cfg):
+G = StateLayout(("G",))
+
+
+def _predict(meas, r, v, C, w, x, isb_col, cfg, lay=G):
     """Predicted pseudoranges and range rates (measurements set to 0: dz = −prediction)."""
-    ms = tc_measurements(meas, r, v, C, w, x, isb_col, cfg)
+    ms = tc_measurements(meas, r, v, C, w, x, isb_col, cfg, lay)
     return -ms.dz, ms
 
 
-def test_H_matches_finite_differences_with_lever_arm() -> None:
+@pytest.mark.parametrize("scale_factors", [False, True])
+def test_H_matches_finite_differences_with_lever_arm(scale_factors) -> None:
     meas = _epoch()
     cfg = st.FilterConfig(lever_arm_m=tuple(LEVER), systems=("G", "E"))
-    n = st.n_states(2)
-    isb_col = np.where(meas.system == "E", st.isb_index(1), -1)
+    lay = StateLayout(("G", "E"), scale_factors=scale_factors)
+    n = lay.n
+    isb_col = isb_columns(lay, meas.system)
+    clk = lay.index("CLK")
     x0 = np.zeros(n)
-    x0[st.CLK], x0[st.CLKD], x0[17] = 3000.0, 50.0, 7.0
-    h0, ms = _predict(meas, R0, V0, C0, W0, x0, isb_col, cfg)
+    x0[clk], x0[clk + 1], x0[clk + 2] = 3000.0, 50.0, 7.0
+    h0, ms = _predict(meas, R0, V0, C0, W0, x0, isb_col, cfg, lay)
     H = ms.H
     assert ms.m == 2 * meas.n
-    steps = np.array([1e-3] * 3 + [1e-1] * 3 + [10.0] * 3 + [0.0] * 3 + [1e-3] * 3 + [1.0] * 3)
+    steps = [1e-3] * 3 + [1e-1] * 3 + [10.0] * 3 + [0.0] * 3 + [1e-3] * 3
+    steps += ([0.0] * 3 + [1e-2] * 3 if scale_factors else []) + [1.0] * 3
     for j in range(n):
-        if steps[j] == 0.0:  # accelerometer biases do not enter the measurements
+        if steps[j] == 0.0:  # accelerometer biases/scale factors do not enter the rows
             assert np.all(H[:, j] == 0.0)
             continue
 
         def truth(s: float, j=j):
             x = np.zeros(n)
             x[j] = s
-            r = R0 - x[st.POS]
-            v = V0 - x[st.VEL]
-            C = exp_so3(-x[st.ATT]) @ C0
-            w = W0 - x[st.BG]
+            r = R0 - x[lay["POS"]]
+            v = V0 - x[lay["VEL"]]
+            C = exp_so3(-x[lay["ATT"]]) @ C0
+            w = W0 - x[lay["BG"]]  # the truth's rate (module test of test_dynamics)
+            if scale_factors:
+                w = w - W0 * x[lay["SG"]]
             xc = x0.copy()
-            xc[st.CLK :] += x[st.CLK :]
-            return _predict(meas, r, v, C, w, xc, isb_col, cfg)[0]
+            xc[lay.clock] += x[lay.clock]
+            return _predict(meas, r, v, C, w, xc, isb_col, cfg, lay)[0]
 
         num = (truth(steps[j]) - truth(-steps[j])) / (2 * steps[j])
         pr, rr = ms.kind == KIND_PSEUDORANGE, ms.kind == KIND_RANGE_RATE
@@ -95,16 +108,17 @@ def test_H_matches_finite_differences_with_lever_arm() -> None:
         tol = 5e-4 if j in range(0, 9) else 1e-5  # ATT moves the antenna too
         np.testing.assert_allclose(H[rr, j], num[rr], atol=tol, err_msg=f"rr col {j}")
     # the lever arm really enters: attitude columns are non-zero
-    assert np.abs(H[:, st.ATT]).max() > 0.5
-    assert np.all(H[: meas.n][meas.system == "E", 17] == 1.0)
-    assert np.all(H[: meas.n - 2, 17] == 0.0)
+    assert np.abs(H[:, lay["ATT"]]).max() > 0.5
+    isb = lay.isb_index("E")
+    assert np.all(H[: meas.n][meas.system == "E", isb] == 1.0)
+    assert np.all(H[: meas.n - 2, isb] == 0.0)
 
 
 def test_prediction_without_lever_arm_is_range_plus_clock() -> None:
     meas = _epoch()
     cfg = st.FilterConfig()
     x = np.zeros(17)
-    x[st.CLK] = 100.0
+    x[G.index("CLK")] = 100.0
     h, ms = _predict(meas, R0, V0, C0, W0, x, np.full(meas.n, -1), cfg)
     # exact Sagnac: rotate the satellite by ω τ
     d = meas.r_ej_e - R0

@@ -1,0 +1,272 @@
+"""The error-state Kalman filter: nominal strapdown state, state vector and covariance, and
+its steps — :meth:`ErrorStateFilter.predict_to`, :meth:`~ErrorStateFilter.update`,
+:meth:`~ErrorStateFilter.snapshot`.
+
+The filter knows the state layout (:class:`~tightnav.fusion.layout.StateLayout`) and nothing
+of the measurements: models (:mod:`tightnav.fusion.models`) turn a :class:`NavSnapshot` into
+rows, the robust weighting (:mod:`tightnav.fusion.robust`) decides their variances, the
+engine (:mod:`tightnav.fusion.engine`) drives the loop.
+
+1. **Prediction** to a time: the IMU increments, corrected by the current bias (and
+   scale-factor) estimates, are integrated by the strapdown
+   (:class:`tightnav.ins.mechanization.Strapdown`) up to that time (the straddling IMU sample
+   is split there); the covariance is propagated with the seed's Φ and Q' every
+   ``propagation_interval_s`` (Φ from the state at the start of each step and the mean
+   specific force and angular rate over it); the clock with its drift — all in one compiled
+   call (:func:`tightnav.fusion.kernels.predict_blocks_nb`).
+2. **Update** with rows ``(dz, H, R)`` and a weighting: ``K = P Hᵀ (H P Hᵀ + R)⁻¹``,
+   ``x⁺ = x⁻ + K δz``, ``P⁺ = (I − K H) P⁻`` (compiled).
+3. **Closed-loop correction** (the seed's 6.11): ``C ← (I − [δψ×]) C`` (re-orthonormalised),
+   ``v ← v − δv``, ``r ← r − δr``, biases and scale factors ``+= x``; the error states reset
+   to 0 (:attr:`~tightnav.fusion.layout.StateLayout.error_mask`).
+
+Units: SI (GPS s, m, m/s, rad); states as in :mod:`tightnav.fusion.layout`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..constants import OMEGA_IE_RADPS
+from ..imu.buffer import ImuBuffer
+from ..imu.data import ImuData
+from ..ins.mechanization import Strapdown
+from . import robust
+from .dynamics import initial_covariance, process_noise_rate
+from .initial import InitialState
+from .kernels import (
+    block_bounds_nb,
+    feedback_nb,
+    interval_increments_nb,
+    kalman_update_nb,
+    predict_blocks_nb,
+)
+from .layout import StateLayout
+from .models.base import MeasurementSet, NavSnapshot, StateReset
+from .states import FilterConfig, block_initial_sds, block_psds
+
+__all__ = ["ErrorStateFilter"]
+
+
+class ErrorStateFilter:
+    """The filter state and its steps (module docstring).
+
+    Holds the strapdown nominal state, the IMU-error estimates (biases, scale factors), the
+    state vector ``x`` (only the total-value blocks — clock, drift, ISBs — non-zero between
+    updates) and the covariance ``P``, over the IMU samples of ``imu`` (a whole record or an
+    :class:`~tightnav.imu.buffer.ImuBuffer` over a stream of chunks).
+    """
+
+    def __init__(
+        self,
+        config: FilterConfig,
+        layout: StateLayout,
+        init: InitialState,
+        imu: ImuData | ImuBuffer,
+    ) -> None:
+        self.config = config
+        self.layout = layout
+        self.n = layout.n
+        self.sd = Strapdown(
+            init.r_eb_e,
+            init.v_eb_e,
+            init.C_b_e,
+            init.t_gps_s,
+            coning_sculling=config.coning_sculling,
+            precise=True,
+        )
+        self.b_a = np.array(init.accel_bias_mps2, dtype=np.float64)
+        self.b_g = np.array(init.gyro_bias_radps, dtype=np.float64)
+        #: scale-factor estimates (dimensionless; zero without scale-factor states)
+        self.s_a = np.zeros(3)
+        self.s_g = np.zeros(3)
+        self.x = np.zeros(self.n)
+        if layout.has_clock:
+            self.x[layout.index("CLK")] = init.clock_m
+            self.x[layout.index("CLKD")] = init.clock_drift_mps
+            for s in layout.clock_systems[1:]:
+                self.x[layout.isb_index(s)] = init.isb_m.get(s, 0.0)
+        self.P = initial_covariance(layout, block_initial_sds(config))
+        self._q_rate = process_noise_rate(layout, block_psds(config))
+        #: the IMU samples around the filter time (a whole record or a stream of chunks)
+        self.imu = imu if isinstance(imu, ImuBuffer) else ImuBuffer(imu)
+        #: accumulate the product of the sub-step Φs in :attr:`Phi` (for the smoother)
+        self.track_transition = False
+        #: transition since the last :meth:`reset_transition` (when tracked)
+        self.Phi = np.eye(self.n)
+        #: the last update's correction ``x⁺ − x⁻`` (before feedback; None: no update since
+        #: :meth:`forget_update`) and its prior covariance
+        self.last_dx: np.ndarray | None = np.zeros(self.n)
+        self.last_P_prior = self.P
+        #: the last update's standardised innovations ``δz / √diag(H P⁻ Hᵀ + R)`` (nominal R,
+        #: all rows, before any robust weighting), their kinds and the final robust gains;
+        #: None before the first update
+        self.last_innov: np.ndarray | None = None
+        self.last_kind: np.ndarray | None = None
+        self.last_gains: np.ndarray | None = None
+
+    # -- state --------------------------------------------------------------------------------
+
+    @property
+    def t_gps_s(self) -> float:
+        """Time of the nominal state (GPS s)."""
+        return self.sd.t_gps_s
+
+    @property
+    def imu_gaps(self) -> list[tuple[float, float]]:
+        """(start, end) GPS s of every IMU gap met so far (bridged; see :mod:`..imu.buffer`)."""
+        return self.imu.gaps
+
+    def imu_covers(self, t_gps_s: float) -> bool:
+        """True when the IMU data reach ``t_gps_s`` (reading further chunks when needed)."""
+        return self.imu.extend_to(t_gps_s)
+
+    def mean_rates(self, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
+        """Corrected mean (f_ib_b m/s², omega_ib_b rad/s) of the samples ending in
+        (t_a, t_b] (at least one sample: the one ending after ``t_a``)."""
+        b = self.imu
+        i0 = int(np.searchsorted(b.t, t_a, side="right"))
+        i1 = int(np.searchsorted(b.t, t_b, side="right"))
+        i0 = min(i0, b.t.shape[0] - 1)
+        i1 = max(i1, i0 + 1)
+        T = float(b.dt[i0:i1].sum())
+        f = (b.u[i0:i1].sum(axis=0) / T - self.b_a) / (1.0 + self.s_a)
+        w = (b.a[i0:i1].sum(axis=0) / T - self.b_g) / (1.0 + self.s_g)
+        return f, w
+
+    def snapshot(self) -> NavSnapshot:
+        """The current nominal state for the measurement models (copies)."""
+        sd = self.sd
+        f, w = self.mean_rates(sd.t_gps_s - 1e-6, sd.t_gps_s)
+        return NavSnapshot(
+            t_gps_s=sd.t_gps_s,
+            r_eb_e=sd.r_eb_e.copy(),
+            v_eb_e=sd.v_eb_e.copy(),
+            C_b_e=sd.C_b_e.copy(),
+            omega_ib_b=w,
+            f_ib_b=f,
+            x=self.x.copy(),
+            P=self.P.copy(),
+            layout=self.layout,
+            mean_rates=self.mean_rates,
+        )
+
+    # -- prediction ------------------------------------------------------------------------
+
+    def interval_increments(
+        self, t_a: float, t_b: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Corrected increments ``(dtheta, dvel, dt, t_end)`` covering (t_a, t_b]: the samples
+        inside, the straddling ones split linearly (constant rates over a sample)."""
+        b = self.imu
+        return interval_increments_nb(
+            b.t, b.dt, b.a, b.u, self.b_g, self.b_a, self.s_g, self.s_a, t_a, t_b
+        )
+
+    def predict_to(self, t_end_gps_s: float) -> bool:
+        """Propagate the nominal state, clock and covariance to ``t_end_gps_s`` (GPS s).
+
+        The IMU increments of the interval (edge samples split,
+        :func:`~tightnav.fusion.kernels.interval_increments_nb`) are
+        integrated in blocks of about ``propagation_interval_s``; after each block the
+        covariance is propagated with Φ from the block's start state and its mean specific
+        force and angular rate, and with :attr:`track_transition` the block's Φ is multiplied
+        into :attr:`Phi` — all in one compiled call
+        (:func:`~tightnav.fusion.kernels.predict_blocks_nb`). Returns False (stopping at the
+        end of the data) when the IMU record ends before ``t_end_gps_s``.
+        """
+        t_end = float(t_end_gps_s)
+        sd = self.sd
+        t_a = sd.t_gps_s
+        if t_end <= t_a:
+            return True
+        self.imu.extend_to(t_end)
+        self.imu.release_before(t_a)
+        a, u, d, end = self.interval_increments(t_a, t_end)
+        if d.size == 0:
+            return False
+        bounds = block_bounds_nb(end, float(t_a), float(self.config.propagation_interval_s))
+        self.P, t_b, self.Phi = predict_blocks_nb(
+            sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd.prev_increments, a, u, d, end, bounds, float(t_a),
+            self.P, self._q_rate, self.x, sd.coning_sculling, sd.precise, OMEGA_IE_RADPS,
+            self.track_transition, self.Phi, self.layout.kernel_index,
+        )  # fmt: skip
+        sd.t_gps_s = float(t_b)
+        return bool(sd.t_gps_s >= t_end - 1e-9)
+
+    def reset_transition(self) -> None:
+        """Restart the accumulated transition :attr:`Phi` at the identity."""
+        self.Phi = np.eye(self.n)
+
+    # -- update ------------------------------------------------------------------------------
+
+    def apply_reset(self, reset: StateReset) -> None:
+        """Set the states of ``reset`` (their covariance rows/columns replaced)."""
+        i = reset.index
+        self.x[i] = reset.value
+        P = self.P.copy()
+        P[i, :] = 0.0
+        P[:, i] = 0.0
+        P[np.ix_(i, i)] = reset.P_block
+        self.P = P
+
+    def shift_clock(self, shift_m: float) -> None:
+        """Add ``shift_m`` (m) to the receiver clock state (a repaired clock jump)."""
+        self.x[self.layout.index("CLK")] += shift_m
+
+    def solve(self, ms: MeasurementSet, gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Kalman update of the prior (x, P) with the rows of ``ms``, their variances inflated
+        by ``gains`` (rows at :data:`~tightnav.fusion.robust.REJECTED_GAIN` dropped); returns
+        ``(x⁺, P⁺)`` without changing the filter."""
+        use = gains < robust.REJECTED_GAIN
+        if use.all() and (gains == 1.0).all():
+            H, dz, R = ms.H, ms.dz, ms.R
+        else:
+            H = ms.H[use]
+            dz = ms.dz[use]
+            R = robust.weighted_R(ms.R, gains, use)
+        if H.shape[0] == 0:
+            return self.x.copy(), self.P.copy()
+        return kalman_update_nb(
+            self.x,
+            self.P,
+            np.ascontiguousarray(H, dtype=np.float64),
+            np.ascontiguousarray(dz, dtype=np.float64),
+            np.ascontiguousarray(R, dtype=np.float64),
+        )
+
+    def update(self, ms: MeasurementSet, weighting: robust.Weighting) -> np.ndarray:
+        """Measurement update of ``ms`` with the robust ``weighting``
+        (:mod:`tightnav.fusion.robust`), then the closed-loop feedback; returns the mask of
+        the accepted rows. Records the standardised innovations, the kinds, the gains, the
+        correction ``x⁺ − x⁻`` and the prior covariance (for the smoother)."""
+        HP = ms.H @ self.P
+        s2 = np.einsum("ij,ij->i", HP, ms.H) + np.diag(ms.R)
+        self.last_innov = ms.dz / np.sqrt(np.maximum(s2, 1e-300))
+        self.last_kind = ms.kind
+        x, P, gains = weighting.solve(ms, self.P, self.solve)
+        self.last_dx = x - self.x
+        self.last_P_prior = self.P
+        self.last_gains = gains
+        self.x, self.P = x, P
+        self.feedback()
+        return gains < robust.REJECTED_GAIN
+
+    def forget_update(self) -> None:
+        """Mark that no update happened yet at the current epoch (:attr:`last_dx` None, no
+        innovations)."""
+        self.last_dx = None
+        self.last_innov = self.last_kind = self.last_gains = None
+
+    def feedback(self) -> None:
+        """Closed-loop correction of the nominal state and IMU errors; error states → 0."""
+        x = self.x
+        lay = self.layout
+        # in place on the strapdown state: r ← r − δr, v ← v − δv, C ← orth((I − [δψ×]) C)
+        feedback_nb(self.sd.r_eb_e, self.sd.v_eb_e, self.sd.C_b_e, x, lay.kernel_index)
+        self.b_a = self.b_a + x[lay["BA"]]
+        self.b_g = self.b_g + x[lay["BG"]]
+        if lay.scale_factors:
+            self.s_a = self.s_a + x[lay["SA"]]
+            self.s_g = self.s_g + x[lay["SG"]]
+        x[lay.error_mask] = 0.0

@@ -1,0 +1,1 @@
+"""Measurement models of the filter (:mod:`.base`: the protocol; one module per model)."""

@@ -1,0 +1,227 @@
+"""Loosely coupled model: a GNSS antenna position and velocity fix (e.g. SPP's) as measurements.
+
+One :class:`~tightnav.fusion.models.base.MeasurementSet` ``(dz, H, R)`` per epoch for the
+current nominal (INS) state, with the error conventions of :mod:`tightnav.fusion.layout`
+(``x = estimate − truth``; ``Ĉ_b^e = (I + [δψ×]) C_b^e``). Row kinds ``position`` (m) and
+``velocity`` (m/s).
+
+With the antenna at ``r_ea = r_eb + C l`` and ``v_ea = v_eb + C (ω × l) − Ω C l``
+(:func:`~tightnav.fusion.models.base.antenna_state`), the innovations ``dz = measured −
+predicted`` linearise as ``dz ≈ H x`` with
+
+- position rows: ``H[POS] = −I``, ``H[ATT] = [(Ĉ l)×]``;
+- velocity rows: ``H[VEL] = −I``, ``H[ATT] = [(Ĉ (ω × l))×] − Ω_ie [(Ĉ l)×]``,
+  ``H[BG] = Ĉ [l×]``.
+
+The receiver clock is not observed by these measurements (SPP has solved it already).
+
+``C_e_m`` expresses the rows in another frame m (``dz → C dz``, ``H → C H``, ``R → C R Cᵀ``
+per block), e.g. the local ENU frame in which an SPP solution states its sigmas:
+:class:`PositionFixModel` uses ENU rows so that ``R`` is diagonal and the robust weighting
+standardises east, north and up separately.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...constants import C_MPS
+from ...earth import OMEGA_IE_SKEW
+from ...frames import C_e_enu, ecef_to_geodetic
+from ...gnss.spp import SppOptions, SppResult
+from ...rotation import skew
+from ..layout import StateLayout
+from ..states import FilterConfig
+from .base import MeasurementSet, NavSnapshot, StateReset, antenna_state, register_kind
+
+__all__ = ["KIND_POSITION", "KIND_VELOCITY", "PositionFixModel", "lc_measurements"]
+
+KIND_POSITION = register_kind("position", "m", summary="pr")
+KIND_VELOCITY = register_kind("velocity", "m/s", summary="rr")
+
+#: Status of an epoch updated with a position/velocity fix (loosely coupled).
+STATUS_LC = "lc"
+
+
+def lc_measurements(
+    r_eb_e: np.ndarray,
+    v_eb_e: np.ndarray,
+    C_b_e: np.ndarray,
+    omega_ib_b: np.ndarray,
+    l_ba_b: np.ndarray,
+    r_ea_meas_e: np.ndarray,
+    cov_r_e: np.ndarray,
+    layout: StateLayout,
+    v_ea_meas_e: np.ndarray | None = None,
+    cov_v_e: np.ndarray | None = None,
+    C_e_m: np.ndarray | None = None,
+) -> MeasurementSet:
+    """Position (and velocity, when given and finite) measurement rows of one epoch.
+
+    ``r_ea_meas_e`` (3,) m and ``v_ea_meas_e`` (3,) m/s are the GNSS antenna solution in ECEF,
+    ``cov_r_e``/``cov_v_e`` (3, 3) their covariances (m², m²/s²); the nominal IMU state is
+    ``r_eb_e``, ``v_eb_e``, ``C_b_e`` with the bias-corrected rate ``omega_ib_b`` (rad/s) and
+    the lever arm ``l_ba_b`` (body FRD, IMU → antenna, m). ``C_e_m`` (3, 3): rows in frame m
+    instead of ECEF (module docstring); ``sat`` then names them ``pos_0..2``/``vel_0..2``.
+    """
+    l = np.asarray(l_ba_b, dtype=np.float64)
+    A, V, P_, BG = (layout[b] for b in ("ATT", "VEL", "POS", "BG"))
+    r_ea, v_ea = antenna_state(r_eb_e, v_eb_e, C_b_e, omega_ib_b, l)
+    Cl = C_b_e @ l
+    use_v = v_ea_meas_e is not None and cov_v_e is not None and np.all(np.isfinite(v_ea_meas_e))
+    m = 6 if use_v else 3
+    H = np.zeros((m, layout.n))
+    dz = np.zeros(m)
+    R = np.zeros((m, m))
+    H[0:3, P_] = -np.eye(3)
+    H[0:3, A] = skew(Cl)
+    dz[0:3] = np.asarray(r_ea_meas_e, dtype=np.float64) - r_ea
+    R[0:3, 0:3] = cov_r_e
+    if use_v:
+        H[3:6, V] = -np.eye(3)
+        H[3:6, A] = skew(C_b_e @ np.cross(omega_ib_b, l)) - OMEGA_IE_SKEW @ skew(Cl)
+        H[3:6, BG] = C_b_e @ skew(l)
+        if layout.scale_factors:
+            H[3:6, layout["SG"]] = (C_b_e @ skew(l)) * np.asarray(omega_ib_b)[None, :]
+        dz[3:6] = np.asarray(v_ea_meas_e, dtype=np.float64) - v_ea
+        R[3:6, 3:6] = cov_v_e
+    kind = np.array([KIND_POSITION] * 3 + [KIND_VELOCITY] * (m - 3))
+    axes = "xyz"
+    if C_e_m is not None:
+        T = np.zeros((m, m))
+        for b in range(m // 3):
+            T[3 * b : 3 * b + 3, 3 * b : 3 * b + 3] = C_e_m
+        dz, H, R = T @ dz, T @ H, T @ R @ T.T
+        R = 0.5 * (R + R.T)
+        axes = "012"
+    sat = np.array([f"pos_{a}" for a in axes] + [f"vel_{a}" for a in axes][: m - 3])
+    return MeasurementSet(dz=dz, H=H, R=R, kind=kind, sat=sat)
+
+
+def lc_spp_options(config: FilterConfig, observables: object) -> SppOptions:
+    """The SPP options a loosely coupled run solves with when no SPP result is given: the
+    filter's pseudorange and range-rate sigmas, its elevation weighting, no extra code-bias
+    variance — so that the SPP covariance is already in the filter's measurement units (scale
+    1)."""
+    return SppOptions(
+        observables=observables,  # type: ignore[arg-type]
+        weighting=config.elevation_weighting,
+        pseudorange_sd_m=config.pseudorange_sd_m,
+        doppler_sd_mps=config.range_rate_sd_mps,
+        code_bias_sd_m=0.0,
+    )
+
+
+class PositionFixModel:
+    """Position and velocity fixes of the GNSS antenna as measurements (module docstring).
+
+    Built from an SPP result (:meth:`from_spp`). Measurement covariance: SPP states only ENU
+    sigmas ``sd_enu_m``, ``sd_v_enu_mps``, computed with its own a-priori sigmas; they are
+    scaled to the filter's::
+
+        R_pos = diag((k_ρ · sd_enu)²),   k_ρ = σ_ρ,filter / √(σ_ρ,spp² + σ_bias,spp²)
+        R_vel = diag((k_ρ̇ · sd_v_enu)²), k_ρ̇ = σ_ρ̇,filter / σ_D,spp
+
+    in ENU (i.e. ``C_enu_e R C_e_enu`` in ECEF), with ``σ_ρ,filter = config.pseudorange_sd_m``,
+    ``σ_ρ̇,filter = config.range_rate_sd_mps`` and the SPP options' ``pseudorange_sd_m``,
+    ``code_bias_sd_m`` and ``doppler_sd_mps`` (the elevation-independent part of SPP's
+    a-priori variances). With :func:`lc_spp_options` both factors are 1.
+
+    Epochs without a valid fix (``SppResult.valid`` false, non-finite position or sigmas) have
+    no rows (INS only). The receiver clock is not a measurement here: the clock and ISB states
+    take SPP's values at every valid epoch (their covariance reset to the initial sigmas,
+    :class:`~tightnav.fusion.models.base.StateReset`) and are otherwise predicted with the
+    drift; the epoch's state time is SPP's solution time. ``num_sats`` is SPP's number of
+    satellites.
+    """
+
+    name = "lc"
+    status = STATUS_LC
+    records = True
+
+    def __init__(
+        self,
+        spp: SppResult,
+        spp_options: SppOptions,
+        config: FilterConfig,
+        layout: StateLayout,
+        P_clock0: np.ndarray,
+    ) -> None:
+        self.spp, self.config, self.layout = spp, config, layout
+        self._k_r = config.pseudorange_sd_m / math.hypot(
+            spp_options.pseudorange_sd_m, spp_options.code_bias_sd_m
+        )
+        self._k_v = config.range_rate_sd_mps / spp_options.doppler_sd_mps
+        self.valid = (
+            spp.valid
+            & np.all(np.isfinite(spp.r_ea_e), axis=1)
+            & np.all(np.isfinite(spp.sd_enu_m) & (spp.sd_enu_m > 0.0), axis=1)
+        )
+        self._P_clk0 = P_clock0
+        self._lever = config.lever_arm
+
+    @property
+    def n_epochs(self) -> int:
+        """Number of epochs of the SPP result."""
+        return int(self.spp.t_rx_gps_s.shape[0])
+
+    @property
+    def epoch_tags(self) -> np.ndarray:
+        """Receiver time tags of all epochs (GPS s)."""
+        return self.spp.t_rx_gps_s
+
+    def epoch_tag(self, k: int) -> float | None:
+        return float(self.spp.t_rx_gps_s[k]) if k < self.n_epochs else None
+
+    def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
+        return float(self.spp.t_gps_s[k]) if self.valid[k] else t_tag - clock_pred_m / C_MPS
+
+    def _clock_reset(self, k: int, x: np.ndarray) -> StateReset | None:
+        """The clock and ISB states set to SPP's values (the drift and ISBs kept where SPP has
+        none)."""
+        lay, spp = self.layout, self.spp
+        if not lay.has_clock:
+            return None
+        idx = np.arange(lay.clock.start, lay.clock.stop)
+        val = x[idx].copy()
+        val[0] = spp.clock_m[k]
+        if np.isfinite(spp.clock_drift_mps[k]):
+            val[1] = spp.clock_drift_mps[k]
+        for s in lay.clock_systems[1:]:
+            v = spp.isb_m.get(s)
+            if v is not None and np.isfinite(v[k]):
+                val[lay.isb_index(s) - lay.clock.start] = v[k]
+        return StateReset(idx, val, self._P_clk0)
+
+    def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
+        if not self.valid[k]:
+            return None
+        spp, cfg = self.spp, self.config
+        r_m = spp.r_ea_e[k]
+        L, lam, _ = ecef_to_geodetic(r_m)
+        Cenu = C_e_enu(float(L), float(lam))
+        cov_r = Cenu.T @ np.diag((self._k_r * spp.sd_enu_m[k]) ** 2) @ Cenu
+        v_m = spp.v_ea_e[k]
+        sd_v = spp.sd_v_enu_mps[k]
+        has_v = cfg.use_range_rate and bool(
+            np.all(np.isfinite(v_m)) and np.all(np.isfinite(sd_v) & (sd_v > 0.0))
+        )
+        cov_v = Cenu.T @ np.diag((self._k_v * sd_v) ** 2) @ Cenu if has_v else None
+        ms = lc_measurements(
+            snap.r_eb_e,
+            snap.v_eb_e,
+            snap.C_b_e,
+            snap.omega_ib_b,
+            self._lever,
+            r_m,
+            cov_r,
+            self.layout,
+            v_m if has_v else None,
+            cov_v,
+            C_e_m=Cenu,
+        )
+        ms.num_sats = int(spp.num_sats[k])
+        ms.reset = self._clock_reset(k, snap.x)
+        return ms
