@@ -319,3 +319,149 @@ def test_device_ticks_to_gps_directly(tmp_path):
     t, fit = device_ticks_to_gps(tag, dev, starts, time_offset_s=0.5)
     np.testing.assert_allclose(t, t_exp + 0.5, rtol=0, atol=1e-6)
     assert fit.n_lines == 3000
+
+
+# --------------------------------------------------------------------------------------------
+# the real drive (rtklibexplorer GNSS_IMU, ../shared/data)
+# --------------------------------------------------------------------------------------------
+
+DRIVE = "rtklibexplorer-drive"
+
+
+@pytest.fixture(scope="module")
+def drive(shared_data):
+    d = shared_data / DRIVE
+    return d, read_imu_with_timetag(d / "imu_1934.csv")
+
+
+@pytest.mark.shared
+def test_real_tag_files(shared_data):
+    d = shared_data / DRIVE
+    imu_tag = read_rtklib_timetag(d / "imu_1934.csv.tag")
+    gnss_tag = read_rtklib_timetag(d / "gnss_1934.ubx.tag")
+    assert imu_tag.label == gnss_tag.label == "TIMETAG RTKLIB demo5"
+    assert (imu_tag.n_records, imu_tag.n_trailing_bytes) == (37632, 0)
+    assert (gnss_tag.n_records, gnss_tag.n_trailing_bytes) == (7036, 0)
+    assert imu_tag.header_calendar() == "2025-07-08 19:34:21.854 GPST"
+    assert gnss_tag.header_calendar() == "2025-07-08 19:34:18.701 GPST"
+    assert (imu_tag.tick_f_ms, gnss_tag.tick_f_ms) == (1132621244, 1132618085)
+    # the two opening ticks are 3159 ms apart, the two header clocks 3153 ms: the clock read at
+    # the opening is coarser than the tick (Windows system time)
+    assert imu_tag.tick_f_ms - gnss_tag.tick_f_ms == 3159
+    assert (imu_tag.t0_gps_s - gnss_tag.t0_gps_s) * 1e3 == pytest.approx(3153.0, abs=0.01)
+    # the tag counts CRLF line ends; the stored CSV has LF only
+    raw = (d / "imu_1934.csv").read_bytes()
+    assert b"\r" not in raw
+    assert int(imu_tag.file_pos[-1]) == len(raw) + raw.count(b"\n")
+
+
+@pytest.mark.shared
+def test_real_imu_lines_rate_and_span(drive):
+    d, (imu, rep) = drive
+    raw = (d / "imu_1934.csv").read_bytes()
+    assert raw.endswith(b"\n")  # the last line is whole here, only the first is skipped
+    assert rep.n_lines == raw.count(b"\n") == 54860
+    assert (rep.n_skipped_first, rep.n_skipped_last, rep.n_blank_lines) == (1, 0, 0)
+    assert rep.n_read == imu.n == rep.n_lines - rep.n_skipped_first == 54859  # no silent loss
+    assert rep.line_ends == "crlf-to-lf" and rep.n_without_arrival == 0
+    assert rep.n_duplicates_dropped == 0 and rep.gaps == []
+    dt = np.diff(imu.t_gps_s)
+    assert (imu.n - 1) / (imu.t_gps_s[-1] - imu.t_gps_s[0]) == pytest.approx(100.0, abs=0.01)
+    assert np.median(dt) == pytest.approx(0.010, abs=1e-5)
+    assert 0.0079 < dt.min() and dt.max() < 0.0111  # device ticks step 8..11 ms
+    assert imu.t_gps_s[-1] - imu.t_gps_s[0] == pytest.approx(548.59, abs=0.01)
+    # the first sample arrived 134 ms after the log was opened
+    assert imu.t_gps_s[0] - rep.tag.t0_gps_s == pytest.approx(0.134, abs=0.005)
+
+
+@pytest.mark.shared
+def test_real_clock_drift_is_measured(drive):
+    d, (imu, rep) = drive
+    c = rep.clock
+    assert c.rate_fitted and c.n_windows == 55 and c.n_rejected == 0
+    assert c.rate_ppm == pytest.approx(13.6, abs=1.0)
+    assert c.residual_rms_ms < 0.5 and c.residual_max_ms < 1.0
+    assert c.latency_median_ms == pytest.approx(8.5, abs=1.5) and c.latency_p99_ms < 20.0
+    # without the rate the windows scatter by the drift: 13.6 ppm over 549 s = 7.5 ms
+    _, const = read_imu_with_timetag(d / "imu_1934.csv", fit_rate=False)
+    assert const.clock.residual_max_ms > 3.0 and const.clock.residual_rms_ms > 1.5
+
+
+@pytest.mark.shared
+def test_real_overlap_with_the_rtk_solution(drive):
+    from tightnav.io.solution import read_rtklib_pos
+
+    d, (imu, rep) = drive
+    ts = read_rtklib_pos(d / "gnss_1934_sf.pos").t_gps_s
+    t = imu.t_gps_s
+    assert t[0] - ts[0] == pytest.approx(3.49, abs=0.05)
+    assert t[-1] - ts[-1] == pytest.approx(3.08, abs=0.05)
+    overlap = min(t[-1], ts[-1]) - max(t[0], ts[0])
+    assert overlap / (ts[-1] - ts[0]) > 0.99
+
+
+@pytest.mark.shared
+def test_real_static_start(drive):
+    d, (imu, rep) = drive
+    w, f = imu.rates()
+    still = imu.t_gps_s < imu.t_gps_s[0] + 10.0
+    norm = np.linalg.norm(f[still], axis=1).mean()
+    # 9.934 m/s² (1.013 g), not the local 9.797: a 14 mg accelerometer error, the file's g
+    # values themselves average 1.013 in norm
+    assert norm == pytest.approx(9.934, abs=0.01)
+    np.testing.assert_allclose(f[still].mean(0), [1.154, 0.302, 9.862], atol=0.01)
+    bias_dps = np.degrees(w[still].mean(0))
+    np.testing.assert_allclose(bias_dps, [0.002, -0.072, 0.175], atol=0.03)
+    # idling engine: gyro x/y noisy, z quiet
+    assert np.degrees(w[still, 2].std()) < 0.1 < 0.5 < np.degrees(w[still, 0].std())
+
+
+@pytest.mark.shared
+def test_real_yaw_rate_matches_rtk_course_with_a_constant_offset(drive):
+    """IMU yaw rate against the course rate from RTK positions: one time offset (≈ −0.235 s)
+    fits both halves of the drive, i.e. the mapped times carry no scale error."""
+    from tightnav.io.solution import read_rtklib_pos
+
+    d, _ = drive
+    imu, _ = read_imu_with_timetag(d / "imu_1934.csv", mounting="BRU")
+    sol = read_rtklib_pos(d / "gnss_1934_sf.pos")
+    ts = sol.t_gps_s
+    lat, lon, _h = (a[0] for a in sol.geodetic())
+    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    en = (sol.r_eb_e - sol.r_eb_e[0]) @ np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl]]).T
+    v = np.gradient(en, ts, axis=0)
+    course_rate = np.gradient(np.unwrap(np.arctan2(v[:, 0], v[:, 1])), ts)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    t = imu.t_gps_s
+    yaw = np.concatenate([[0.0], np.cumsum(imu.omega_ib_b_radps[1:, 2] * np.diff(t))])
+
+    def mean_rate(a, b):
+        return (np.interp(b, t, yaw) - np.interp(a, t, yaw)) / (b - a)
+
+    use = (speed > 3.0) & (ts > t[0] + 1) & (ts < t[-1] - 1)
+    use[1:-1] &= (speed[:-2] > 3.0) & (speed[2:] > 3.0)
+
+    def best_offset(m):
+        taus = np.arange(-0.4, 0.1, 0.005)
+        rms = []
+        for tau in taus:
+            # the course rate at ts spans ±0.5 s (two central differences): a matching window
+            x = np.mean(
+                [
+                    mean_rate(ts[m] - 0.25 - tau + s, ts[m] + 0.25 - tau + s)
+                    for s in (-0.25, 0.0, 0.0, 0.25)
+                ],
+                axis=0,
+            )
+            A = np.c_[x, np.ones_like(x)]
+            r = course_rate[m] - A @ np.linalg.lstsq(A, course_rate[m], rcond=None)[0]
+            rms.append(np.sqrt(np.mean(r**2)))
+        return taus[int(np.argmin(rms))], min(rms)
+
+    mid = ts[use].mean()
+    tau_all, rms_all = best_offset(use)
+    tau_1, _ = best_offset(use & (ts < mid))
+    tau_2, _ = best_offset(use & (ts >= mid))
+    assert tau_all == pytest.approx(-0.235, abs=0.02)
+    assert abs(tau_1 - tau_2) < 0.02
+    assert np.degrees(rms_all) < 0.8
