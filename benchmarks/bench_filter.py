@@ -76,7 +76,6 @@ sys.path.insert(0, str(REPO / "src"))
 
 from tightnav.frames import C_e_enu, ecef_to_geodetic  # noqa: E402
 from tightnav.fusion.engine import lc_spp_options, run_lc, run_tc  # noqa: E402
-from tightnav.fusion.states import FilterConfig  # noqa: E402
 from tightnav.gnss.ephemeris import MAX_DTOE_S  # noqa: E402
 from tightnav.gnss.rinex.nav import read_nav  # noqa: E402
 from tightnav.gnss.spp import solve_spp  # noqa: E402
@@ -191,7 +190,7 @@ def _streamed(sc, cfg, repeat: int) -> None:
     from tightnav.imu.io import open_imu_stream, write_imu_csv
     from tightnav.pipeline import IMU_CHUNK_ROWS
 
-    imu, gobs, nav, oo = sc.imu, sc.gobs, sc.nav, sc.options
+    imu, gobs, nav = sc.imu, sc.gobs, sc.nav
     span = float(imu.t_gps_s[-1] - imu.t_gps_s[0])
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "imu.csv"
@@ -205,7 +204,7 @@ def _streamed(sc, cfg, repeat: int) -> None:
         def run(n_epochs: int):
             with open_imu_stream(path, chunk_rows=IMU_CHUNK_ROWS) as st:
                 buf = ImuBuffer(st)
-                sol = run_tc(gobs.epochs(0, n_epochs), nav, buf, cfg, options=oo)
+                sol = run_tc(gobs.epochs(0, n_epochs), nav, buf, cfg)
             return sol, buf
 
         E = gobs.n_epochs
@@ -236,7 +235,8 @@ def _whole_run(sc, nav_paths: list[Path]) -> None:
         folder = Path(d)
         write_imu_csv(folder / "imu.csv", sc.imu)
         write_rinex(folder / "gnss.obs", sc.sim)
-        s = sc.filter_settings()
+        o = sc.filter_options()
+        s = {**vars(o.imu)}
         navs = ", ".join(f'"{p}"' for p in nav_paths)
         (folder / "run.toml").write_text(
             f'[gnss]\nobs = "gnss.obs"\nnav = [{navs}]\nsystems = ["G", "E"]\n'
@@ -279,23 +279,23 @@ def main() -> None:
 
     t = time.perf_counter()
     sc, nav_name, nav_paths = _simulate(args.minutes)
-    traj, imu, nav, gobs, oo = sc.trajectory, sc.imu, sc.nav, sc.gobs, sc.options
+    traj, imu, nav, gobs = sc.trajectory, sc.imu, sc.nav, sc.gobs
     span = float(imu.t_gps_s[-1] - imu.t_gps_s[0])
     print(
         f"simulated {span / 60:.1f} min: {imu.n} IMU samples at 100 Hz, {gobs.n_epochs} GNSS "
         f"epochs, {gobs.sat.size / gobs.n_epochs:.1f} satellites per epoch (nav: {nav_name}); "
         f"{time.perf_counter() - t:.1f} s"
     )
-    cfg = FilterConfig(**sc.filter_settings())
+    cfg = sc.filter_options()
 
     # warm-up on one minute (Numba compilation / cache load)
     t = time.perf_counter()
     short = imu.slice(imu.t_gps_s <= T0 + 60.0)
-    run_tc(gobs, nav, short, cfg, options=oo)
+    run_tc(gobs, nav, short, cfg)
     print(f"warm-up (1 min run, compilation / cache load): {time.perf_counter() - t:.2f} s")
 
     def tc():
-        return run_tc(gobs, nav, imu, cfg, options=oo)
+        return run_tc(gobs, nav, imu, cfg)
 
     secs, sol = _timed(tc, args.repeat)
     per_hour = secs * 3600.0 / span
@@ -319,7 +319,7 @@ def main() -> None:
     if args.smoother:
 
         def tcs():
-            return run_tc(gobs, nav, imu, cfg, options=oo, smoother=True)
+            return run_tc(gobs, nav, imu, cfg, smoother=True)
 
         secs_s, sol_s = _timed(tcs, 1)
         _report("run_tc smoother", secs_s, imu.n, span, secs_s * 3600.0 / span)
@@ -329,12 +329,12 @@ def main() -> None:
 
     if args.lc:
         t = time.perf_counter()
-        spp_opt = lc_spp_options(cfg, oo)
+        spp_opt = lc_spp_options(cfg)
         spp = solve_spp(gobs, nav, spp_opt)
         print(f"SPP of all epochs (input of LC): {time.perf_counter() - t:.2f} s")
 
         def lc():
-            return run_lc(gobs, nav, imu, cfg, options=oo, spp=spp, spp_options=spp_opt)
+            return run_lc(gobs, nav, imu, cfg, spp=spp, spp_options=spp_opt)
 
         secs_l, sol_l = _timed(lc, args.repeat)
         _report("run_lc", secs_l, imu.n, span, secs_l * 3600.0 / span)

@@ -34,9 +34,7 @@ T0 = DRIVE_T0_GPS_S
 
 def _config(sc, method: str = "kf", **kw):  # noqa: ANN001, ANN202
     """The filter options of the scenario (the one place that builds them here)."""
-    from tightnav.fusion.states import FilterConfig
-
-    return FilterConfig(**sc.filter_settings(method, **kw))
+    return sc.filter_options(method, **kw)
 
 
 def _arrays(sol) -> dict[str, np.ndarray]:  # noqa: ANN001
@@ -61,16 +59,16 @@ def cases() -> dict[str, Callable[[], dict[str, np.ndarray]]]:
     def tc(scn, method="kf", **kw):  # noqa: ANN001, ANN202
         def f() -> dict[str, np.ndarray]:
             run_kw = {k: kw.pop(k) for k in list(kw) if k in _RUN_KW}
-            return _arrays(run_tc(scn.gobs, scn.nav, scn.imu, _config(scn, method, **kw),
-                                  options=scn.options, **run_kw))  # fmt: skip
+            cfg = _config(scn, method, **kw)
+            return _arrays(run_tc(scn.gobs, scn.nav, scn.imu, cfg, **run_kw))
 
         return f
 
     def lc(scn, method="kf", **kw):  # noqa: ANN001, ANN202
         def f() -> dict[str, np.ndarray]:
             run_kw = {k: kw.pop(k) for k in list(kw) if k in _RUN_KW}
-            return _arrays(run_lc(scn.gobs, scn.nav, scn.imu, _config(scn, method, **kw),
-                                  options=scn.options, spp=scn.spp, **run_kw))  # fmt: skip
+            cfg = _config(scn, method, **kw)
+            return _arrays(run_lc(scn.gobs, scn.nav, scn.imu, cfg, spp=scn.spp, **run_kw))
 
         return f
 

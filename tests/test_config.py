@@ -62,8 +62,8 @@ def test_issue_example_is_valid(folder: Path) -> None:
     # 0.3 °/√h = 0.3·π/180/60 rad/√s → PSD in rad²/s
     assert cfg.imu.gyro_noise_psd_rad2ps == pytest.approx((0.3 * math.pi / 180 / 60) ** 2)
     assert cfg.imu.accel_noise_psd_m2ps3 == pytest.approx((0.1 / 60) ** 2)
-    assert cfg.imu.gyro_bias_sd_radps == pytest.approx(50 * math.pi / 180 / 3600)
-    assert cfg.imu.accel_bias_sd_mps2 == pytest.approx(3e-3 * 9.80665)
+    assert cfg.imu.init_gyro_bias_sd_radps == pytest.approx(50 * math.pi / 180 / 3600)
+    assert cfg.imu.init_accel_bias_sd_mps2 == pytest.approx(3e-3 * 9.80665)
     assert cfg.filter.mode == "tc" and cfg.filter.method == "mls"
     assert cfg.output.file == folder / "solution.csv" and cfg.output.rate_hz == 1.0
     assert (cfg.filter.clock_phase_psd_m2ps, cfg.filter.clock_freq_psd_m2ps3) == (0.01, 0.04)

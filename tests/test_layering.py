@@ -28,6 +28,9 @@ CORE_ONLY_ALLOWED: dict[str, tuple[str, ...]] = {
     "tightnav.frames": ("tightnav.constants",),
     "tightnav.rotation": ("tightnav.constants",),
     "tightnav.earth": ("tightnav.constants",),
+    "tightnav.units": ("tightnav.constants",),
+    # the one options tree: read by every layer, so it imports nothing above the core
+    "tightnav.options": ("tightnav.constants", "tightnav.units"),
 }
 
 #: module prefix -> prefixes it must not import.

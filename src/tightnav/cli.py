@@ -170,6 +170,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_options(args: argparse.Namespace) -> int:
+    """Every run-configuration key with its default, unit and meaning."""
+    from .config import schema
+
+    print(schema())
+    return 0
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     """The seed's comparison table of SPP, LC and TC variants on the files of a configuration."""
     from .config import load_config
@@ -474,7 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
     rn = sub.add_parser(
         "run",
         help="run SPP, LC or TC as a TOML configuration says",
-        description="Configuration-driven processing (schema: the docstring of tightnav.config, "
+        description="Configuration-driven processing (every key: `tightnav options`; "
         "example: examples/run_tc.toml): RINEX obs + nav and an IMU file (streamed in chunks), "
         "mode spp | lc | tc, method kf | iae | mls, lever arm, initial alignment, output CSV at "
         "the GNSS epochs, decimated or at the IMU rate (+ KML, GeoJSON, plots, the error table "
@@ -483,6 +491,14 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("config", help="run configuration (TOML)")
     rn.add_argument("--out", metavar="SOL.csv", help="solution CSV (overrides [output] file)")
     rn.set_defaults(func=cmd_run)
+
+    op = sub.add_parser(
+        "options",
+        help="every run-configuration key with its default, unit and meaning",
+        description="Prints the options tree of a run configuration: each [section], its keys "
+        "with default, unit, choices and meaning, and the datasheet forms a file may use.",
+    )
+    op.set_defaults(func=cmd_options)
 
     cp = sub.add_parser(
         "compare",

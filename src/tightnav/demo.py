@@ -69,7 +69,6 @@ def run_demo(out_dir: str | Path) -> str:
     """Run the comparison; returns the text to print. Writes CSVs (and PNGs) to ``out_dir``."""
     from .evaluate import format_error_table, format_motion_table, position_errors
     from .fusion import engine
-    from .fusion.states import FilterConfig
     from .gnss.observables import ObservableOptions, build_observables
     from .gnss.rinex.nav import read_nav
     from .gnss.rinex.obs import read_obs
@@ -77,6 +76,7 @@ def run_demo(out_dir: str | Path) -> str:
     from .imu.errors import filter_psds, preset
     from .io.results import solution_from_spp
     from .io.solution import read_truth, write_solution_csv
+    from .options import Options
     from .sim.imu import simulate_imu
     from .sim.trajectory import trajectory_from_file
 
@@ -103,19 +103,19 @@ def run_demo(out_dir: str | Path) -> str:
     )
     spp = solve_spp(gobs, nav, SppOptions(observables=oo, pseudorange_sd_m=NOISE_M))
     psd = filter_psds(model)
-    cfg = FilterConfig(
+    cfg = Options(gnss=oo).with_(
         gyro_noise_psd_rad2ps=float(np.mean(psd["gyro_noise_psd_rad2ps"])),
         accel_noise_psd_m2ps3=float(np.mean(psd["accel_noise_psd_m2ps3"])),
         gyro_bias_psd_rad2ps3=float(np.mean(psd["gyro_bias_psd_rad2ps3"])),
         accel_bias_psd_m2ps5=float(np.mean(psd["accel_bias_psd_m2ps5"])),
-        init_gyro_bias_sd_radps=np.radians(100.0 / 3600.0),
+        init_gyro_bias_sd_radps=float(np.radians(100.0 / 3600.0)),
         init_accel_bias_sd_mps2=5e-3 * 9.80665,
         pseudorange_sd_m=NOISE_M,
         range_rate_sd_mps=0.1,
         elevation_weighting="equal",
-        systems=SYSTEMS,
+        alignment="moving",
     )
-    init = engine.initial_state_from_spp(gobs, nav, imu, cfg, oo, spp=spp, alignment="moving")
+    init = engine.initial_state_from_spp(gobs, nav, imu, cfg, spp=spp)
     sols = {"spp": solution_from_spp(spp)}
     fsols = {}  # the filters' TcSolutions (innovation summaries)
     runs: list[tuple[str, str, str]] = [
@@ -125,11 +125,11 @@ def run_demo(out_dir: str | Path) -> str:
         ("tc-mls", "tc", "mls"),
     ]
     for label, mode, method in runs:
-        c = replace(cfg, method=method)
+        c = cfg.with_(method=method)
         if mode == "lc":
-            fs = engine.run_lc(gobs, nav, imu, c, init=init, options=oo, spp=spp)
+            fs = engine.run_lc(gobs, nav, imu, c, init=init, spp=spp)
         else:
-            fs = engine.run_tc(gobs, nav, imu, c, init=init, options=oo)
+            fs = engine.run_tc(gobs, nav, imu, c, init=init)
         sols[label] = fs.to_solution()
         fsols[label] = fs
     span = (float(gobs.t_rx_gps_s[0]), float(gobs.t_rx_gps_s[-1]))

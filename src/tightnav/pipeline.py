@@ -1,6 +1,6 @@
 """Configuration-driven runs (``tightnav run CONFIG.toml``): files in, solution files out.
 
-:func:`run` reads the RINEX and IMU files of a :class:`~tightnav.config.RunConfig`, solves SPP
+:func:`run` reads the RINEX and IMU files of an :class:`~tightnav.options.Options`, solves SPP
 (always: it initialises the filters), then the configured mode — ``spp``, ``lc`` or ``tc`` with
 the configured method — and writes the solution CSV (plus KML, GeoJSON and plots on request).
 """
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import RunConfig
 from .errors import ConfigError, InputFileError
+from .options import Options
 
 __all__ = [
     "DEFAULT_VARIANTS",
@@ -24,8 +24,6 @@ __all__ = [
     "CompareResult",
     "RunResult",
     "compare",
-    "filter_config",
-    "observable_options",
     "run",
 ]
 
@@ -44,48 +42,6 @@ class RunResult:
     def summary(self) -> str:
         """The run's report for the terminal."""
         return "\n".join(self.lines)
-
-
-def observable_options(cfg: RunConfig):  # noqa: ANN201 - gnss type imported lazily
-    """The :class:`~tightnav.gnss.observables.ObservableOptions` of ``[gnss]``."""
-    from .gnss.observables import ObservableOptions
-
-    g = cfg.gnss
-    return ObservableOptions(
-        systems=g.systems,
-        elevation_mask_deg=g.elevation_mask_deg,
-        cn0_mask_dbhz=g.cn0_mask_dbhz,
-        iono=g.iono,
-        tropo=g.tropo,
-        exclude_sats=g.exclude_sats,
-    )
-
-
-def filter_config(cfg: RunConfig):  # noqa: ANN201 - fusion type imported lazily
-    """The :class:`~tightnav.fusion.states.FilterConfig` of ``[imu]`` and ``[filter]``."""
-    from .fusion.states import FilterConfig
-
-    i, f = cfg.imu, cfg.filter
-    return FilterConfig(
-        gyro_noise_psd_rad2ps=i.gyro_noise_psd_rad2ps,
-        accel_noise_psd_m2ps3=i.accel_noise_psd_m2ps3,
-        gyro_bias_psd_rad2ps3=i.gyro_bias_psd_rad2ps3,
-        accel_bias_psd_m2ps5=i.accel_bias_psd_m2ps5,
-        init_gyro_bias_sd_radps=i.gyro_bias_sd_radps,
-        init_accel_bias_sd_mps2=i.accel_bias_sd_mps2,
-        pseudorange_sd_m=f.pseudorange_sd_m,
-        range_rate_sd_mps=f.range_rate_sd_mps,
-        elevation_weighting=f.elevation_weighting,
-        cn0_weighting=f.cn0_weighting,
-        lever_arm_m=i.lever_arm_m,
-        method=f.method,
-        k0=f.k0,
-        k1=f.k1,
-        chi2_gate=f.chi2_gate,
-        clock_phase_psd_m2ps=f.clock_phase_psd_m2ps,
-        clock_freq_psd_m2ps3=f.clock_freq_psd_m2ps3,
-        systems=cfg.gnss.systems,
-    )
 
 
 def _decimate(t_gps_s: np.ndarray, rate_hz: float | None) -> np.ndarray:
@@ -117,7 +73,7 @@ def _gnss_rate_hz(gobs) -> float:  # noqa: ANN001
     return 1.0 / float(np.median(d)) if d.size else 1.0
 
 
-def _filter_output_rate(cfg: RunConfig, gobs) -> float | str | None:  # noqa: ANN001
+def _filter_output_rate(cfg: Options, gobs) -> float | str | None:  # noqa: ANN001
     """``output.rate_hz`` when the filter must output rows between the GNSS epochs ("imu" or a
     rate above the GNSS rate, lc/tc), else None (rows decimated from the epochs)."""
     r = cfg.output.rate_hz
@@ -128,7 +84,7 @@ def _filter_output_rate(cfg: RunConfig, gobs) -> float | str | None:  # noqa: AN
     return None
 
 
-def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = None) -> RunResult:
+def run(cfg: Options, out: str | Path | None = None, *, command: str | None = None) -> RunResult:
     """Process the files of ``cfg``; write the solution (``out`` overrides ``[output] file``)."""
     from .gnss.spp import SppOptions, run_spp_files
     from .io.results import solution_from_spp
@@ -137,8 +93,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     t_start = time.perf_counter()
     res = RunResult(solution=None)
     lines = res.lines
-    oo = observable_options(cfg)
-    spp_opt = SppOptions(observables=oo, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
+    spp_opt = SppOptions(observables=cfg.gnss, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
     spp_run = run_spp_files(cfg.gnss.obs, list(cfg.gnss.nav), spp_opt)
     spp, gobs, nav = spp_run.result, spp_run.observables, spp_run.nav
     lines.append(spp_run.summary())
@@ -159,14 +114,14 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
 
         with SolutionCsvWriter(out_path, prov) as writer:
             sol, fsol = _run_filter(
-                cfg, gobs, nav, spp, oo, lines, rate, lambda b: writer.write(b.to_solution())
+                cfg, gobs, nav, spp, lines, rate, lambda b: writer.write(b.to_solution())
             )
         lines.append(
             f"  {writer.n_rows} rows written, {writer.n_rows - len(sol)} of them INS-predicted "
             "between the epochs (KML, plots and the error table use the epochs)"
         )
     else:
-        sol, fsol = _run_filter(cfg, gobs, nav, spp, oo, lines, None, None)
+        sol, fsol = _run_filter(cfg, gobs, nav, spp, lines, None, None)
     if rate is None:
         sol = sol.subset(_decimate(sol.t_gps_s, cfg.output.rate_hz))  # type: ignore[arg-type]
         try:
@@ -227,7 +182,7 @@ def run(cfg: RunConfig, out: str | Path | None = None, *, command: str | None = 
     return res
 
 
-def _open_imu(cfg: RunConfig):  # noqa: ANN202
+def _open_imu(cfg: Options):  # noqa: ANN202
     """The IMU file of ``cfg`` as a stream of chunks (:data:`IMU_CHUNK_ROWS` lines) and the
     per-sample calibration to apply to it (None without ``imu.calibration``)."""
     from .imu.io import open_imu_stream
@@ -240,19 +195,19 @@ def _open_imu(cfg: RunConfig):  # noqa: ANN202
     return open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS), correct  # type: ignore[arg-type]
 
 
-def _run_filter(cfg: RunConfig, gobs, nav, spp, oo, lines: list[str], rate, row_sink):  # noqa: ANN001, ANN202
+def _run_filter(cfg: Options, gobs, nav, spp, lines: list[str], rate, row_sink):  # noqa: ANN001, ANN202
     """LC or TC over the IMU file (progress bar on a terminal's stderr); returns the per-epoch
     Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`.
     ``rate``: :func:`_filter_output_rate`; ``row_sink``: receives the rows block by block
     (``row_sink`` of ``run_tc``)."""
     stream, correct = _open_imu(cfg)
     try:
-        return _run_filter_on(cfg, gobs, nav, spp, oo, lines, stream, correct, rate, row_sink)
+        return _run_filter_on(cfg, gobs, nav, spp, lines, stream, correct, rate, row_sink)
     finally:
         stream.close()
 
 
-def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, rate, row_sink):  # noqa: ANN001, ANN202
+def _run_filter_on(cfg: Options, gobs, nav, spp, lines, stream, correct, rate, row_sink):  # noqa: ANN001, ANN202
     """:func:`_run_filter` on an open IMU stream (closed by the caller)."""
     from .fusion import engine
     from .imu.buffer import ImuBuffer
@@ -277,20 +232,7 @@ def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, r
             f"IMU and GNSS do not overlap in time: {cfg.imu.file} covers GPS s "
             f"{imu.t_start_gps_s:.1f}–{end}, {cfg.gnss.obs} {t_gnss[0]:.1f}–{t_gnss[1]:.1f}"
         )
-    fcfg = filter_config(cfg)
-    rpy = np.radians(cfg.init.attitude_deg) if cfg.init.attitude_deg is not None else None
-    alignment = {"given": "auto", "moving": "moving", "static": "static"}[cfg.init.alignment]
-    init = engine.initial_state_from_spp(
-        gobs,
-        nav,
-        imu,
-        fcfg,
-        oo,
-        rpy_rad=rpy,
-        spp=spp,
-        alignment=alignment,
-        static_window_s=cfg.init.static_s,
-    )
+    init = engine.initial_state_from_spp(gobs, nav, imu, cfg, spp=spp)
     dense = bool(cfg.filter.smoother) and rate is not None  # smoothed rows between epochs
     kw = {
         "progress": True,
@@ -300,9 +242,9 @@ def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, r
         "store_covariance": dense,
     }
     if cfg.filter.mode == "lc":
-        fsol = engine.run_lc(gobs, nav, imu, fcfg, init=init, options=oo, spp=spp, **kw)
+        fsol = engine.run_lc(gobs, nav, imu, cfg, init=init, spp=spp, **kw)
     else:
-        fsol = engine.run_tc(gobs, nav, imu, fcfg, init=init, options=oo, **kw)
+        fsol = engine.run_tc(gobs, nav, imu, cfg, init=init, **kw)
     if dense:
         from .fusion.densify import densify
 
@@ -310,7 +252,7 @@ def _run_filter_on(cfg: RunConfig, gobs, nav, spp, oo, lines, stream, correct, r
         with again:
             buf = ImuBuffer(again, correct=correct)
             every = 1 if rate == "imu" else max(1, round(1.0 / (float(rate) * buf.nominal_dt_s)))
-            densify(fsol, buf, fcfg, every=every, row_sink=row_sink)
+            densify(fsol, buf, cfg, every=every, row_sink=row_sink)
         lines.append(
             f"  smoothed rows between the epochs at every {every} IMU sample(s): strapdown from "
             "each smoothed epoch, the closure to the next spread over the interval"
@@ -382,7 +324,7 @@ class CompareResult:
 
 
 def compare(
-    cfg: RunConfig,
+    cfg: Options,
     variants: tuple[str, ...] | list[str] = DEFAULT_VARIANTS,
     *,
     truth: str | Path | None = None,

@@ -11,7 +11,6 @@ import pytest
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
 from tightnav.fusion.densify import densify
 from tightnav.fusion.engine import STATUS_PREDICTED, run_tc
-from tightnav.fusion.states import FilterConfig
 from tightnav.rotation import euler321_to_dcm, log_so3
 from tightnav.sim.scenario import SAMPLE_NAV_PATHS, mems_drive
 
@@ -26,10 +25,8 @@ def _drive():
 @cache
 def _smoothed():
     sc = _drive()
-    cfg = FilterConfig(**sc.filter_settings())
-    sol = run_tc(
-        sc.gobs, sc.nav, sc.imu, cfg, options=sc.options, smoother=True, store_covariance=True
-    )
+    cfg = sc.filter_options()
+    sol = run_tc(sc.gobs, sc.nav, sc.imu, cfg, smoother=True, store_covariance=True)
     return sc, cfg, sol
 
 
@@ -83,5 +80,5 @@ def test_blocks_to_a_sink_and_decimation() -> None:
     n_pred = sum(int((b.status == STATUS_PREDICTED).sum()) for b in blocks)
     assert 8 * (sol.n - 1) <= n_pred <= 10 * (sol.n - 1)  # 10 Hz from 100 Hz
     with pytest.raises(ValueError, match="store_covariance"):
-        run = run_tc(sc.gobs, sc.nav, sc.imu, cfg, options=sc.options, smoother=True)
+        run = run_tc(sc.gobs, sc.nav, sc.imu, cfg, smoother=True)
         densify(run, sc.imu, cfg)

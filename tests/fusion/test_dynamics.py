@@ -13,13 +13,11 @@ import numpy as np
 import pytest
 
 from tightnav.constants import OMEGA_IE_RADPS
-from tightnav.errors import ConfigError
 from tightnav.frames import geodetic_to_ecef
 from tightnav.fusion import dynamics as dy
-from tightnav.fusion import states as st
 from tightnav.fusion.layout import StateLayout
-from tightnav.imu.errors import gyro_noise_psd_rad2ps
 from tightnav.ins.mechanization import nav_equations_ecef
+from tightnav.options import Options
 from tightnav.rotation import euler321_to_dcm, exp_so3, log_so3
 
 L_B, LAM_B, H_B = np.radians(48.78), np.radians(9.18), 320.0
@@ -97,7 +95,7 @@ def test_clock_transition_and_isb_layout() -> None:
 
 
 def test_process_noise_and_propagation() -> None:
-    cfg = st.FilterConfig(
+    cfg = Options().with_(
         gyro_noise_psd_rad2ps=1e-7,
         accel_noise_psd_m2ps3=1e-4,
         clock_phase_psd_m2ps=0.5,
@@ -105,7 +103,7 @@ def test_process_noise_and_propagation() -> None:
         isb_psd_m2ps=1e-3,
     )
     lay = StateLayout(("G", "E"))
-    q = dy.process_noise_rate(lay, st.block_psds(cfg))
+    q = dy.process_noise_rate(lay, dy.block_psds(cfg))
     Q = np.diag(q * 0.5)
     np.testing.assert_allclose(np.diag(Q)[:3], 0.5e-7)
     np.testing.assert_allclose(np.diag(Q)[3:6], 0.5e-4)
@@ -114,7 +112,7 @@ def test_process_noise_and_propagation() -> None:
     assert Q[c, c] == 0.25 and Q[d, d] == pytest.approx(0.1)
     assert Q[17, 17] == pytest.approx(5e-4)
     # clock: P⁻ = Φ(P + Q/2)Φᵀ + Q/2, by hand for the 2x2 block
-    P = dy.initial_covariance(lay, st.block_initial_sds(cfg))
+    P = dy.initial_covariance(lay, dy.block_initial_sds(cfg))
     Phi = dy.transition_matrix(0.5, np.eye(3), F_B, R0, lay)
     Pm = dy.propagate_covariance(P, Phi, Q)
     p11, p22 = 10.0**2 + 0.125, 0.1**2 + 0.05
@@ -123,38 +121,16 @@ def test_process_noise_and_propagation() -> None:
     np.testing.assert_allclose(Pm, Pm.T)
 
 
-def test_psds_from_datasheet_units() -> None:
-    p = st.psds_from_datasheet(0.3, 0.1, 10.0, 0.1, bias_corr_time_s=100.0)
-    assert p["gyro_noise_psd_rad2ps"] == pytest.approx((0.3 * np.pi / 180 / 60) ** 2)
-    assert p["gyro_noise_psd_rad2ps"] == pytest.approx(float(gyro_noise_psd_rad2ps(0.3)))
-    assert p["accel_noise_psd_m2ps3"] == pytest.approx((0.1 / 60) ** 2)
-    assert p["gyro_bias_psd_rad2ps3"] == pytest.approx(2 * (10 * np.pi / 180 / 3600) ** 2 / 100)
-    assert p["accel_bias_psd_m2ps5"] == pytest.approx(2 * (0.1e-3 * 9.80665) ** 2 / 100)
-    b = st.bias_sd_si(36.0, 1.0)
-    assert b["init_gyro_bias_sd_radps"] == pytest.approx(np.radians(0.01))
-    assert b["init_accel_bias_sd_mps2"] == pytest.approx(9.80665e-3)
-
-
-def test_config_validation() -> None:
-    with pytest.raises(ConfigError, match="method"):
-        st.FilterConfig(method="ukf")
-    with pytest.raises(ConfigError, match="k0"):
-        st.FilterConfig(k0=3.0, k1=2.0)
-    with pytest.raises(ConfigError, match="lever_arm"):
-        st.FilterConfig(lever_arm_m=(1.0, 2.0))
-    assert st.FilterConfig(init_att_sd_rad=0.1).init_att_sd_rad == (0.1, 0.1, 0.1)
-
-
 @pytest.mark.parametrize("lay", [StateLayout(("G", "E")), SF], ids=["18", "21"])
 def test_compiled_covariance_step_matches_reference(lay) -> None:
-    cfg = st.FilterConfig(isb_psd_m2ps=1e-3)
+    cfg = Options().with_(isb_psd_m2ps=1e-3)
     n = lay.n
     rng = np.random.default_rng(0)
     A = rng.standard_normal((n, n))
     P = A @ A.T + np.eye(n)
     tau = 0.1
     grav = dy.gravity_gradient_terms(R0)
-    q = dy.process_noise_rate(lay, st.block_psds(cfg))
+    q = dy.process_noise_rate(lay, dy.block_psds(cfg))
     Phi = dy.transition_matrix(tau, C0, F_B, R0, lay, omega_ib_b=W_B, gravity_terms=grav)
     ref = dy.propagate_covariance(P, Phi, np.diag(q * tau))
     got = dy.covariance_step(P, tau, C0, F_B, R0, grav, q, lay, omega_ib_b=W_B)

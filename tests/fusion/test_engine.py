@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 
 from tightnav.constants import C_MPS
+from tightnav.errors import ConfigError
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
 from tightnav.fusion.engine import (
     ROWS_BLOCK,
@@ -37,10 +38,10 @@ from tightnav.fusion.engine import (
     run_tc,
 )
 from tightnav.fusion.layout import ATT
-from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.imu.buffer import ImuBuffer
+from tightnav.options import FilterOptions, Options
 from tightnav.rotation import euler321_to_dcm, log_so3
 from tightnav.sim.gnss import Outage
 from tightnav.sim.scenario import (
@@ -100,14 +101,14 @@ def _gnss(**kw):
     return sc.gobs, sc.spp, sc.sim
 
 
-def _config(method: str = "kf", **kw) -> FilterConfig:
-    return FilterConfig(**_drive().filter_settings(method, **kw))
+def _config(method: str = "kf", **kw) -> Options:
+    return _drive().filter_options(method, **kw)
 
 
 @cache
 def _run(method: str = "kf", full: bool = False, **gnss_kw):
     gobs, _, _ = _gnss(**gnss_kw)
-    return run_tc(gobs, _nav(), _imu(full), _config(method), options=OO, store_covariance=True)
+    return run_tc(gobs, _nav(), _imu(full), _config(method), store_covariance=True)
 
 
 def _enu():
@@ -142,7 +143,7 @@ def _rms(x):
 
 def test_initial_state_from_spp_moving_alignment() -> None:
     gobs, spp, _ = _gnss()
-    init = initial_state_from_spp(gobs, _nav(), _imu(False), _config(), OO, spp=spp)
+    init = initial_state_from_spp(gobs, _nav(), _imu(False), _config(), spp=spp)
     rt, vt, _, Ct, _ = _trajectory().evaluate(init.t_gps_s)
     assert np.linalg.norm(init.r_eb_e - rt[0]) < 15.0
     assert np.linalg.norm(init.v_eb_e - vt[0]) < 1.0
@@ -161,9 +162,9 @@ def test_default_clock_psds_fit_the_simulated_clock() -> None:
         ("former", {"clock_phase_psd_m2ps": 1.0, "clock_freq_psd_m2ps3": 1.0}),
     ):
         defaults = {
-            k: getattr(FilterConfig(), k) for k in ("clock_phase_psd_m2ps", "clock_freq_psd_m2ps3")
+            k: getattr(FilterOptions(), k) for k in ("clock_phase_psd_m2ps", "clock_freq_psd_m2ps3")
         }
-        sol = run_tc(gobs, _nav(), _imu(False), _config(**{**defaults, **kw}), options=OO)
+        sol = run_tc(gobs, _nav(), _imu(False), _config(**{**defaults, **kw}))
         rms[name] = float(np.sqrt(np.nanmean(sol.innov_rms_rr**2)))
     print(f"\n[figure] range-rate innovations RMS: default clock PSDs {rms['default']:.3f}, "
           f"former (1, 1) {rms['former']:.3f}")  # fmt: skip
@@ -202,7 +203,7 @@ def test_consistency_over_an_ensemble_of_seeds() -> None:
     1 % tail in heading (its attitude NEES 5.0; over 100 seeds 2.58, heading z² 0.78 ± 0.12,
     measured while investigating it)."""
     nav = _nav()
-    settings = _drive().filter_settings()
+    settings = _drive().filter_options()
     anees = []
     for k in range(12):
         sc = mems_drive(modelled_errors_only=True, nav=nav, imu_seed=100 + k, gnss_seed=200 + k)
@@ -210,8 +211,7 @@ def test_consistency_over_an_ensemble_of_seeds() -> None:
             sc.gobs,
             nav,
             sc.imu,
-            FilterConfig(**settings),
-            options=sc.options,
+            settings,
             store_covariance=True,
         )
         rt, vt, _, Ct, _ = sc.trajectory.evaluate(sol.t_gps_s)
@@ -258,7 +258,7 @@ def test_tc_with_full_mems_error_model() -> None:
     Mg, Ma = np.linalg.inv(m.gyro_matrix()), np.linalg.inv(m.accel_matrix())
     calibrated = ImuBuffer(_imu(True), correct=lambda w, f: (w @ Mg.T, f @ Ma.T))
     gobs, _, _ = _gnss()
-    sol_c = run_tc(gobs, _nav(), calibrated, _config(), options=OO, store_covariance=True)
+    sol_c = run_tc(gobs, _nav(), calibrated, _config(), store_covariance=True)
     nees_cal = _attitude_nees(sol_c)
     # one error kind at a time: the scale factors alone, the misalignments alone
     alone = {}
@@ -267,9 +267,7 @@ def test_tc_with_full_mems_error_model() -> None:
         ("misalignment", {"gyro_scale_ppm": 0.0, "accel_scale_ppm": 0.0}),
     ):
         sc = mems_drive(imu_model=replace(m, **drop), nav=_nav())
-        alone[kind] = _attitude_nees(
-            run_tc(gobs, _nav(), sc.imu, _config(), options=OO, store_covariance=True)
-        )
+        alone[kind] = _attitude_nees(run_tc(gobs, _nav(), sc.imu, _config(), store_covariance=True))
     print(
         f"\n[figure] attitude NEES: modelled {nees_ref:.1f}, scale factors only "
         f"{alone['scale']:.1f}, misalignments only {alone['misalignment']:.1f}, full MEMS "
@@ -299,7 +297,7 @@ def test_robust_methods_cut_outliers() -> None:
 
 def test_chi2_gate_rejects_outliers_in_classic_kf() -> None:
     gobs, _, _ = _gnss(outliers=0.05)
-    sol = run_tc(gobs, _nav(), _imu(False), _config("kf", chi2_gate=16.0), options=OO)
+    sol = run_tc(gobs, _nav(), _imu(False), _config("kf", chi2_gate=16.0))
     h = _horizontal(_errors(sol)[0])
     h_kf = _horizontal(_errors(_run("kf", outliers=0.05))[0])
     assert h.max() < 0.6 * h_kf.max()
@@ -381,19 +379,19 @@ def test_start_at_rest_waits_for_motion() -> None:
         nav=_nav(),
     )
     traj, imu, gobs, sim = sc.trajectory, sc.imu, sc.gobs, sc.sim
-    init = initial_state_from_spp(gobs, _nav(), imu, _config(), OO, alignment="moving")
+    init = initial_state_from_spp(gobs, _nav(), imu, _config(alignment="moving"))
     assert T0 + 21.0 < init.t_gps_s < T0 + 26.0  # first epoch above 2 m/s
     _, _, _, Ct, _ = traj.evaluate(init.t_gps_s)
     assert np.degrees(np.linalg.norm(log_so3(init.C_b_e @ Ct[0].T))) < 2.0
-    sol = run_tc(gobs, _nav(), imu, _config(), init=init, options=OO)
+    sol = run_tc(gobs, _nav(), imu, _config(), init=init)
     rt = traj.evaluate(sol.t_gps_s)[0]
     spp = sc.spp  # equal weighting
     ok = spp.valid
     assert _rms(_horizontal(sol.r_eb_e - rt)) < 0.5 * _rms(
         _horizontal(spp.r_ea_e[ok] - sim.r_ea_e[ok])
     )
-    with pytest.raises(ValueError, match="alignment"):
-        initial_state_from_spp(gobs, _nav(), imu, _config(), OO, alignment="wrong")
+    with pytest.raises(ConfigError, match="alignment"):
+        initial_state_from_spp(gobs, _nav(), imu, _config(alignment="wrong"))
 
 
 def test_imu_gap_is_bridged_and_reported() -> None:
@@ -402,7 +400,7 @@ def test_imu_gap_is_bridged_and_reported() -> None:
     keep = ~((t > T0 + 100.0) & (t <= T0 + 100.5))  # 50 samples lost
     gap_imu = imu.slice(keep)
     gobs, _, _ = _gnss()
-    sol = run_tc(gobs, _nav(), gap_imu, _config(), options=OO)
+    sol = run_tc(gobs, _nav(), gap_imu, _config())
     assert len(sol.imu_gaps) == 1
     a, b = sol.imu_gaps[0]
     assert a == pytest.approx(T0 + 100.0, abs=1e-6) and b == pytest.approx(T0 + 100.51, abs=1e-6)
@@ -423,7 +421,7 @@ def test_streamed_imu_gives_the_whole_record_result() -> None:
     imu = _imu(False)
     ref = _run("kf")
     buf = ImuBuffer(_chunks(imu, 997))
-    sol = run_tc(gobs, _nav(), buf, _config(), options=OO, store_covariance=True)
+    sol = run_tc(gobs, _nav(), buf, _config(), store_covariance=True)
     assert sol.n == ref.n
     for name in ("t_gps_s", "r_eb_e", "v_eb_e", "rpy_rad", "P_nav", "clock_m"):
         assert np.array_equal(getattr(sol, name), getattr(ref, name)), name
@@ -441,9 +439,9 @@ def test_imu_gap_at_a_chunk_boundary_is_bridged_like_the_whole_record() -> None:
     gap_imu = imu.slice(keep)
     k = int(np.searchsorted(gap_imu.t_gps_s, T0 + 100.0, side="right"))  # first after the gap
     gobs, _, _ = _gnss()
-    ref = run_tc(gobs, _nav(), gap_imu, _config(), options=OO)
+    ref = run_tc(gobs, _nav(), gap_imu, _config())
     parts = [gap_imu.slice(slice(0, k)), gap_imu.slice(slice(k, None))]
-    sol = run_tc(gobs, _nav(), ImuBuffer(parts), _config(), options=OO)
+    sol = run_tc(gobs, _nav(), ImuBuffer(parts), _config())
     assert sol.imu_gaps == ref.imu_gaps and len(sol.imu_gaps) == 1
     assert np.array_equal(sol.r_eb_e, ref.r_eb_e)
 
@@ -454,7 +452,7 @@ def test_output_at_the_imu_rate() -> None:
     gobs, _, _ = _gnss()
     imu = _imu(False)
     ref = _run("kf")
-    sol = run_tc(gobs, _nav(), imu, _config(), options=OO, output_rate_hz="imu")
+    sol = run_tc(gobs, _nav(), imu, _config(), output_rate_hz="imu")
     pred = sol.status == STATUS_PREDICTED
     ep = ~pred
     assert np.array_equal(sol.t_rx_gps_s[ep], ref.t_rx_gps_s)
@@ -488,7 +486,7 @@ def test_tc_with_iono_free_pseudoranges() -> None:
         second_frequency=True, options=ObservableOptions(systems=SYSTEMS, iono="iono-free")
     )
     assert sc.gobs.code2 is not None
-    sol = run_tc(sc.gobs, _nav(), _imu(False), _config(), options=sc.options)
+    sol = run_tc(sc.gobs, _nav(), _imu(False), sc.filter_options())
     h = _rms(_horizontal(_errors(sol)[0]))
     rms_innov = float(np.sqrt(np.nanmean(sol.innov_rms_pr**2)))
     ok = sc.spp.valid
@@ -506,11 +504,9 @@ def test_rows_to_a_sink_block_by_block() -> None:
     memory without it; the returned solution holds the epoch rows only."""
     gobs, _, _ = _gnss()
     imu = _imu(False)
-    ref = run_tc(gobs, _nav(), imu, _config(), options=OO, output_rate_hz="imu")
+    ref = run_tc(gobs, _nav(), imu, _config(), output_rate_hz="imu")
     blocks = []
-    sol = run_tc(
-        gobs, _nav(), imu, _config(), options=OO, output_rate_hz="imu", row_sink=blocks.append
-    )
+    sol = run_tc(gobs, _nav(), imu, _config(), output_rate_hz="imu", row_sink=blocks.append)
     assert len(blocks) > 5 and max(b.n for b in blocks) == ROWS_BLOCK
     t = np.concatenate([b.t_gps_s for b in blocks])
     np.testing.assert_array_equal(t, ref.t_gps_s)
@@ -520,21 +516,21 @@ def test_rows_to_a_sink_block_by_block() -> None:
     np.testing.assert_array_equal(sol.t_gps_s, ref.t_gps_s[ep])
     np.testing.assert_array_equal(sol.rpy_rad, ref.rpy_rad[ep])
     with pytest.raises(ValueError, match="smooth"):
-        run_tc(gobs, _nav(), imu, _config(), options=OO, smoother=True, row_sink=blocks.append)
+        run_tc(gobs, _nav(), imu, _config(), smoother=True, row_sink=blocks.append)
 
 
 def test_output_on_a_rate_grid() -> None:
     gobs, _, _ = _gnss()
-    sol = run_tc(gobs, _nav(), _imu(False), _config(), options=OO, output_rate_hz=10.0)
+    sol = run_tc(gobs, _nav(), _imu(False), _config(), output_rate_hz=10.0)
     t_p = sol.t_gps_s[sol.status == STATUS_PREDICTED]
     assert np.abs(t_p - np.round(t_p * 10.0) / 10.0).max() < 1e-6  # float64 near 1.4e9 s
     assert np.all(np.diff(sol.t_gps_s) > 0.0)
     n_ep = int((sol.status != STATUS_PREDICTED).sum())
     assert 8 * n_ep <= t_p.size <= 9 * n_ep + 9  # 9 per second, less those next to an epoch
     with pytest.raises(ValueError, match="smoothed"):
-        run_tc(gobs, _nav(), _imu(False), _config(), options=OO, output_rate_hz=10.0, smoother=True)
+        run_tc(gobs, _nav(), _imu(False), _config(), output_rate_hz=10.0, smoother=True)
     with pytest.raises(ValueError, match="output_rate_hz"):
-        run_tc(gobs, _nav(), _imu(False), _config(), options=OO, output_rate_hz="fast")
+        run_tc(gobs, _nav(), _imu(False), _config(), output_rate_hz="fast")
 
 
 def test_isb_columns_of_the_configured_systems() -> None:
@@ -556,7 +552,7 @@ def test_isb_columns_of_the_configured_systems() -> None:
 
 def test_clock_jump_repair_can_be_switched_off() -> None:
     sc = _scenario(jumps=True)
-    sol = run_tc(sc.gobs, _nav(), _imu(False), _config(clock_jump_repair=False), options=OO)
+    sol = run_tc(sc.gobs, _nav(), _imu(False), _config(clock_jump_repair=False))
     assert sol.clock_jumps == []
 
 
@@ -564,20 +560,20 @@ def test_output_stops_at_the_end_of_the_imu_data() -> None:
     imu = _imu(False)
     gobs, spp, _ = _gnss()
     short = imu.slice(imu.t_gps_s <= T0 + 60.0)
-    sol = run_tc(gobs, _nav(), short, _config(), options=OO)
+    sol = run_tc(gobs, _nav(), short, _config())
     assert sol.n > 50 and sol.t_gps_s[-1] <= T0 + 60.0
     assert np.all(np.isfinite(sol.sd_rpy_rad)) and sol.P_nav is None
     # start state at the very end: nothing to process, an empty but well-formed solution
-    init = initial_state_from_spp(gobs, _nav(), short, _config(), OO, spp=spp)
+    init = initial_state_from_spp(gobs, _nav(), short, _config(), spp=spp)
     init.t_rx_gps_s = float(gobs.t_rx_gps_s[-1])
-    empty = run_tc(gobs, _nav(), short, _config(), init=init, options=OO)
+    empty = run_tc(gobs, _nav(), short, _config(), init=init)
     assert empty.n == 0 and empty.rpy_rad.shape == (0, 3) and len(empty.to_solution()) == 0
 
 
 def test_gps_only_filter_ignores_galileo_rows() -> None:
     gobs, _, _ = _gnss()
     cfg = _config(systems=("G",))
-    sol = run_tc(gobs, _nav(), _imu(False), cfg, options=OO)
+    sol = run_tc(gobs, _nav(), _imu(False), cfg)
     assert sol.isb_m.shape == (sol.n, 0)
     n_gps = np.array([np.sum(gobs.system[gobs.rows(k)] == "G") for k in range(gobs.n_epochs)])
     assert sol.num_sats.max() <= n_gps.max() < 13
@@ -595,7 +591,7 @@ def test_thirty_minute_drive() -> None:
     sc = mems_drive(DRIVE_BLOCK * 6, modelled_errors_only=True, nav=_nav())
     traj, imu, gobs, spp, sim = sc.trajectory, sc.imu, sc.gobs, sc.spp, sc.sim
     assert traj.duration_s == 1800.0
-    sol = run_tc(gobs, _nav(), imu, _config(), options=OO, store_covariance=True)
+    sol = run_tc(gobs, _nav(), imu, _config(), store_covariance=True)
     assert sol.n > 1790
 
     rt, vt, _, Ct, _ = traj.evaluate(sol.t_gps_s)
@@ -665,7 +661,7 @@ def test_progress_bar_only_on_a_terminal(capfd, monkeypatch) -> None:
     """``progress=True``: nothing when stderr is not a terminal (as under pytest); on a
     terminal a one-line bar redrawn at most ~100 times, ending at 100 %."""
     gobs, _, _ = _gnss()
-    sol = run_tc(gobs, _nav(), _imu(False), _config("kf"), options=OO, progress=True)
+    sol = run_tc(gobs, _nav(), _imu(False), _config("kf"), progress=True)
     out = capfd.readouterr()
     assert out.err == "" and out.out == ""
     for tqdm_available in (False, True):
@@ -676,7 +672,7 @@ def test_progress_bar_only_on_a_terminal(capfd, monkeypatch) -> None:
             pytest.importorskip("tqdm")
         fake = _FakeTty()
         monkeypatch.setattr(sys, "stderr", fake)
-        sol2 = run_tc(gobs, _nav(), _imu(False), _config("kf"), options=OO, progress=True)
+        sol2 = run_tc(gobs, _nav(), _imu(False), _config("kf"), progress=True)
         monkeypatch.undo()
         text = fake.getvalue()
         assert text.endswith("\n") and text.count("\n") == 1, text
@@ -693,7 +689,7 @@ def test_lc_standardised_innovations_near_one() -> None:
     from tightnav.fusion.engine import run_lc
 
     gobs, _, _ = _gnss()
-    sol = run_lc(gobs, _nav(), _imu(False), _config("kf"), options=OO)
+    sol = run_lc(gobs, _nav(), _imu(False), _config("kf"))
     assert np.isfinite(sol.innov_rms_pr).mean() > 0.95
     assert 0.7 < _rms(sol.innov_rms_pr[np.isfinite(sol.innov_rms_pr)]) < 1.2
     assert 0.6 < _rms(sol.innov_rms_rr[np.isfinite(sol.innov_rms_rr)]) < 1.2

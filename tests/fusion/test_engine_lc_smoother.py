@@ -49,10 +49,10 @@ from tightnav.fusion.engine import (
     run_tc,
 )
 from tightnav.fusion.filter import ErrorStateFilter
-from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.gnss.spp import SppOptions, solve_spp
+from tightnav.options import Options
 from tightnav.rotation import euler321_to_dcm, log_so3
 from tightnav.sim.gnss import Outage
 from tightnav.sim.scenario import (
@@ -95,12 +95,12 @@ def _imu():
 def _gnss(outage: bool = False):
     """Simulated RINEX read back: (gobs, spp, sim); SPP with the filter's sigmas."""
     sc = _drive(outage)
-    spp = solve_spp(sc.gobs, _nav(), lc_spp_options(_config(), OO))
+    spp = solve_spp(sc.gobs, _nav(), lc_spp_options(_config()))
     return sc.gobs, spp, sc.sim
 
 
-def _config(method: str = "kf", **kw) -> FilterConfig:
-    return FilterConfig(**_drive().filter_settings(method, **kw))
+def _config(method: str = "kf", **kw) -> Options:
+    return _drive().filter_options(method, **kw)
 
 
 @cache
@@ -108,10 +108,10 @@ def _run(mode: str, method: str = "kf", outage: bool = False):
     gobs, spp, _ = _gnss(outage)
     if mode == "lc":
         return run_lc(
-            gobs, _nav(), _imu(), _config(method), options=OO, spp=spp, store_covariance=True,
-            spp_options=lc_spp_options(_config(), OO),
+            gobs, _nav(), _imu(), _config(method), spp=spp, store_covariance=True,
+            spp_options=lc_spp_options(_config()),
         )  # fmt: skip
-    return run_tc(gobs, _nav(), _imu(), _config(method), options=OO, store_covariance=True)
+    return run_tc(gobs, _nav(), _imu(), _config(method), store_covariance=True)
 
 
 def _enu():
@@ -217,26 +217,26 @@ def test_spp_covariance_scaling_rule() -> None:
     0.3 m code bias, 0.1 m/s) give k_ρ = 3/0.42; without options the filter's sigmas
     (:func:`lc_spp_options`) are assumed."""
     gobs, spp, _ = _gnss()
-    base = lc_spp_options(_config(), OO)
+    base = lc_spp_options(_config())
     ref = _run("lc")
     # run_lc solves its own SPP with lc_spp_options when none is given (k = 1)
-    own = run_lc(gobs, _nav(), _imu(), _config(), options=OO)
+    own = run_lc(gobs, _nav(), _imu(), _config())
     np.testing.assert_allclose(own.r_eb_e, ref.r_eb_e, atol=1e-9)
     half = replace(base, pseudorange_sd_m=1.5, doppler_sd_mps=0.05)
-    a = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp, spp_options=half)
+    a = run_lc(gobs, _nav(), _imu(), _config(), spp=spp, spp_options=half)
     cfg2 = _config(pseudorange_sd_m=6.0, range_rate_sd_mps=0.2)
-    b = run_lc(gobs, _nav(), _imu(), cfg2, options=OO, spp=spp, spp_options=base)
+    b = run_lc(gobs, _nav(), _imu(), cfg2, spp=spp, spp_options=base)
     np.testing.assert_allclose(a.r_eb_e, b.r_eb_e, atol=1e-9)
     assert np.abs(a.r_eb_e - ref.r_eb_e).max() > 0.01
     assert np.all(a.sd_enu_m[30:] > ref.sd_enu_m[30:])
     # without options the SPP is taken as solved with the filter's sigmas (lc_spp_options)
-    c = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp)
+    c = run_lc(gobs, _nav(), _imu(), _config(), spp=spp)
     np.testing.assert_allclose(c.r_eb_e, ref.r_eb_e, atol=1e-9)
     # SppOptions() defaults (0.3 m + 0.3 m code bias, 0.1 m/s) declared: k_ρ = 3/0.42
     k_r = 3.0 / np.hypot(0.3, 0.3)
     cfg3 = _config(pseudorange_sd_m=3.0 * k_r)  # k_ρ̇ = 0.1/0.1 = 1 either way
-    d = run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=spp, spp_options=SppOptions())
-    e = run_lc(gobs, _nav(), _imu(), cfg3, options=OO, spp=spp, spp_options=base)
+    d = run_lc(gobs, _nav(), _imu(), _config(), spp=spp, spp_options=SppOptions())
+    e = run_lc(gobs, _nav(), _imu(), cfg3, spp=spp, spp_options=base)
     np.testing.assert_allclose(d.r_eb_e, e.r_eb_e, atol=1e-9)
 
 
@@ -253,10 +253,8 @@ def test_lc_output_between_epochs() -> None:
     """LC with ``output_rate_hz=10``: predicted rows on the 0.1 s grid between the LC epochs,
     as close to the truth as the epochs (the INS bridges 1 s), the epochs as without them."""
     gobs, spp, _ = _gnss()
-    opt = lc_spp_options(_config(), OO)
-    sol = run_lc(
-        gobs, _nav(), _imu(), _config(), options=OO, spp=spp, spp_options=opt, output_rate_hz=10.0
-    )
+    opt = lc_spp_options(_config())
+    sol = run_lc(gobs, _nav(), _imu(), _config(), spp=spp, spp_options=opt, output_rate_hz=10.0)
     ref = _run("lc")
     pred = sol.status == STATUS_PREDICTED
     assert np.array_equal(sol.status[~pred], ref.status)
@@ -272,7 +270,7 @@ def test_lc_rejects_mismatched_spp() -> None:
     gobs, spp, _ = _gnss()
     short = replace(spp, t_rx_gps_s=spp.t_rx_gps_s[:-1])
     with pytest.raises(ValueError, match="epochs"):
-        run_lc(gobs, _nav(), _imu(), _config(), options=OO, spp=short)
+        run_lc(gobs, _nav(), _imu(), _config(), spp=short)
 
 
 def test_chunked_spp_and_start_state_equal_the_whole_file_ones() -> None:
@@ -297,16 +295,14 @@ def test_chunked_spp_and_start_state_equal_the_whole_file_ones() -> None:
     np.testing.assert_array_equal(part.sat, gobs.sat[gobs.epoch_start[10] : gobs.epoch_start[20]])
     # start state: moving alignment needs the neighbouring epochs (GNSS acceleration)
     for alignment in ("moving", "auto"):
-        a = initial_state_from_spp(gobs, _nav(), _imu(), _config(), OO, alignment=alignment)
-        b = initial_state_from_spp(
-            gobs, _nav(), _imu(), _config(), OO, spp=full, alignment=alignment
-        )
+        a = initial_state_from_spp(gobs, _nav(), _imu(), _config(alignment=alignment))
+        b = initial_state_from_spp(gobs, _nav(), _imu(), _config(alignment=alignment), spp=full)
         assert a.t_rx_gps_s == b.t_rx_gps_s
         np.testing.assert_allclose(a.r_eb_e, b.r_eb_e, atol=1e-6)
         np.testing.assert_allclose(a.C_b_e, b.C_b_e, atol=1e-12)
     # an IMU record that starts late: the search goes on chunk by chunk
     late = _imu().slice(_imu().t_gps_s > T0 + 200.0)
-    c = initial_state_from_spp(gobs, _nav(), late, _config(), OO)
+    c = initial_state_from_spp(gobs, _nav(), late, _config())
     assert T0 + 201.0 < c.t_gps_s < T0 + 203.5
     with pytest.raises(ValueError, match="no epoch"):
         initial_state_from_spp(gobs, _nav(), _imu().slice(_imu().t_gps_s > T0 + 297.5), _config())
@@ -320,11 +316,9 @@ def _pair(mode: str, outage: bool = False):
     """(forward, smoothed) solutions of one run."""
     gobs, spp, _ = _gnss(outage)
     run = run_tc if mode == "tc" else run_lc
-    kw = {"spp": spp, "spp_options": lc_spp_options(_config(), OO)} if mode == "lc" else {}
-    fw = run(gobs, _nav(), _imu(), _config(), options=OO, store_covariance=True, **kw)
-    sm = run(
-        gobs, _nav(), _imu(), _config(), options=OO, store_covariance=True, smoother=True, **kw
-    )
+    kw = {"spp": spp, "spp_options": lc_spp_options(_config())} if mode == "lc" else {}
+    fw = run(gobs, _nav(), _imu(), _config(), store_covariance=True, **kw)
+    sm = run(gobs, _nav(), _imu(), _config(), store_covariance=True, smoother=True, **kw)
     return fw, sm
 
 
@@ -402,7 +396,7 @@ def test_epoch_transition_is_the_covariance_propagation() -> None:
     non-negative, with the white-noise diagonal ``S τ`` on attitude and velocity."""
     gobs, spp, _ = _gnss()
     cfg = _config()
-    init = initial_state_from_spp(gobs, _nav(), _imu(), cfg, OO, spp=spp)
+    init = initial_state_from_spp(gobs, _nav(), _imu(), cfg, spp=spp)
     flt = ErrorStateFilter(cfg, filter_layout(cfg), init, _imu())
     flt.track_transition = True
     t = init.t_gps_s
@@ -415,10 +409,10 @@ def test_epoch_transition_is_the_covariance_propagation() -> None:
         # non-negative up to the second-order terms the sub-step form leaves out
         d = np.sqrt(np.abs(np.diag(flt.P)))
         assert np.linalg.eigvalsh(Q / np.outer(d, d)).min() > -1e-6
-        np.testing.assert_allclose(np.diag(Q)[0:3], cfg.gyro_noise_psd_rad2ps, rtol=0.05)
+        np.testing.assert_allclose(np.diag(Q)[0:3], cfg.imu.gyro_noise_psd_rad2ps, rtol=0.05)
         # velocity: S_a τ plus the attitude noise through the specific force (|f|² S_g τ³/3)
         q_v = np.diag(Q)[3:6]
-        S_a, S_g = cfg.accel_noise_psd_m2ps3, cfg.gyro_noise_psd_rad2ps
+        S_a, S_g = cfg.imu.accel_noise_psd_m2ps3, cfg.imu.gyro_noise_psd_rad2ps
         assert np.all(q_v > S_a) and np.all(q_v < S_a + 1.2 * 9.81**2 * S_g / 3.0), q_v
         # position: only the integrated noise; a Φ missing the 1 s of velocity would leave
         # the velocity variance (~P0[VEL]) here

@@ -17,12 +17,12 @@ import pytest
 
 from tightnav.frames import ecef_to_enu, ecef_to_geodetic, geodetic_to_ecef
 from tightnav.fusion.engine import STATUS_TC, initial_state_from_spp, run_tc
-from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.gnss.rinex.obs import read_obs
 from tightnav.gnss.spp import SppOptions, solve_spp
 from tightnav.imu.errors import filter_psds, preset
+from tightnav.options import Options
 from tightnav.sim.imu import simulate_imu
 from tightnav.sim.trajectory import Start, Static, build_trajectory
 
@@ -51,7 +51,7 @@ def test_tc_on_real_septentrio_rinex(shared_data: Path, iono: str) -> None:
     oo = ObservableOptions(systems=systems, iono=iono)
     gobs = build_observables(obs, nav, oo)
     spp = solve_spp(gobs, nav, SppOptions(observables=oo), obs.header.approx_position_m)
-    cfg = FilterConfig(
+    cfg = Options(gnss=oo).with_(
         gyro_noise_psd_rad2ps=float(psd["gyro_noise_psd_rad2ps"].max()),
         accel_noise_psd_m2ps3=float(psd["accel_noise_psd_m2ps3"].max()),
         gyro_bias_psd_rad2ps3=float(psd["gyro_bias_psd_rad2ps3"].max()),
@@ -62,12 +62,11 @@ def test_tc_on_real_septentrio_rinex(shared_data: Path, iono: str) -> None:
         pseudorange_sd_m=1.0,
         range_rate_sd_mps=0.05,
         elevation_weighting="sin2",
-        systems=systems,
     )
     init = initial_state_from_spp(
-        gobs, nav, imu, cfg, oo, spp=spp, rpy_rad=np.radians([0.0, 0.0, 30.0])
+        gobs, nav, imu, cfg.with_(alignment="given", attitude_deg=(0.0, 0.0, 30.0)), spp=spp
     )
-    sol = run_tc(gobs, nav, imu, cfg, init=init, options=oo)
+    sol = run_tc(gobs, nav, imu, cfg, init=init)
     assert sol.n == 300 and np.all(sol.status == STATUS_TC) and not sol.clock_jumps
     L, lam, _ = ecef_to_geodetic(truth)
     e = ecef_to_enu(sol.r_eb_e - truth, L, lam)

@@ -12,12 +12,12 @@ import pytest
 
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
 from tightnav.fusion.engine import STATUS_TC, initial_state_from_spp, run_tc
-from tightnav.fusion.states import FilterConfig
 from tightnav.gnss.observables import ObservableOptions, build_observables
 from tightnav.gnss.rinex.nav import read_nav
 from tightnav.gnss.rinex.obs import read_obs
 from tightnav.gnss.spp import SppOptions, solve_spp
 from tightnav.imu.errors import filter_psds, preset
+from tightnav.options import Options
 from tightnav.rotation import dcm_to_euler321
 from tightnav.sim.imu import simulate_imu
 from tightnav.sim.trajectory import trajectory_from_file
@@ -50,7 +50,7 @@ def test_tc_on_spirent_rose(rose, grade: str) -> None:
     model = preset(grade)
     imu = simulate_imu(traj, model, seed=1, rate_hz=100.0)
     psd = filter_psds(model)
-    cfg = FilterConfig(
+    cfg = Options(gnss=OO).with_(
         gyro_noise_psd_rad2ps=float(psd["gyro_noise_psd_rad2ps"][0]),
         accel_noise_psd_m2ps3=float(psd["accel_noise_psd_m2ps3"][0]),
         gyro_bias_psd_rad2ps3=float(psd["gyro_bias_psd_rad2ps3"][0]),
@@ -63,10 +63,9 @@ def test_tc_on_spirent_rose(rose, grade: str) -> None:
         pseudorange_sd_m=3.0,
         range_rate_sd_mps=0.1,
         elevation_weighting="equal",
-        systems=("G", "E"),
     )
-    init = initial_state_from_spp(gobs, nav, imu, cfg, OO, spp=spp, alignment="moving")
-    sol = run_tc(gobs, nav, imu, cfg, init=init, options=OO)
+    init = initial_state_from_spp(gobs, nav, imu, cfg.with_(alignment="moving"), spp=spp)
+    sol = run_tc(gobs, nav, imu, cfg, init=init)
     assert sol.n > 590 and np.all(sol.status == STATUS_TC)
     rt, _, _, Ct, _ = traj.evaluate(sol.t_gps_s)
     L, lam, _ = ecef_to_geodetic(rt[0])

@@ -353,7 +353,7 @@ def test_real_receiver_clock_drift_below_the_default_psd(matrtklib) -> None:
     """The SPP clock drift of the Septentrio receiver changes over 60 s by a variance per
     second (an upper bound of its frequency random-walk PSD: SPP noise included) well below
     the filter's default ``clock_freq_psd_m2ps3`` (0.04 m²/s³)."""
-    from tightnav.fusion.states import FilterConfig
+    from tightnav.options import FilterOptions
 
     obs, nav, _ = matrtklib
     opt = ObservableOptions(systems=("G", "E", "C", "J"))
@@ -362,7 +362,7 @@ def test_real_receiver_clock_drift_below_the_default_psd(matrtklib) -> None:
     drift = res.clock_drift_mps[ok]
     q = {tau: float(np.var(np.diff(drift[::tau])) / tau) for tau in (1, 10, 60)}
     print(f"\n[figure] Septentrio clock drift change variance per s (m²/s³) by lag: {q}")
-    assert q[60] < 5e-4 < 0.1 * FilterConfig().clock_freq_psd_m2ps3
+    assert q[60] < 5e-4 < 0.1 * FilterOptions().clock_freq_psd_m2ps3
 
 
 @pytest.mark.shared

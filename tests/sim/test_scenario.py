@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from tightnav.constants import C_MPS
+from tightnav.errors import ConfigError
 from tightnav.frames import C_e_enu, ecef_to_geodetic
-from tightnav.fusion.states import FilterConfig
 from tightnav.imu.errors import ImuErrorModel, filter_psds, preset
 from tightnav.sim.gnss import Outage
 from tightnav.sim.scenario import (
@@ -163,9 +163,9 @@ def test_with_gnss_keeps_the_imu_and_trajectory() -> None:
         sc.with_gnss(systems=("G",))
 
 
-def test_filter_settings_match_the_model_and_the_simulation() -> None:
+def test_filter_options_match_the_model_and_the_simulation() -> None:
     sc = _short(pseudorange_sd_m=2.0, doppler_sd_mps=0.05, lever_arm_m=(0.1, 0.0, -0.5))
-    s = sc.filter_settings("iae", chi2_gate=9.0)
+    o = sc.filter_options("iae", chi2_gate=9.0)
     psd = filter_psds(preset("industrial-mems"))
     for name in (
         "gyro_noise_psd_rad2ps",
@@ -173,17 +173,16 @@ def test_filter_settings_match_the_model_and_the_simulation() -> None:
         "gyro_bias_psd_rad2ps3",
         "accel_bias_psd_m2ps5",
     ):
-        assert s[name] == float(psd[name][0]), name
+        assert getattr(o.imu, name) == float(psd[name][0]), name
     # independent numbers: the industrial-MEMS ARW of 0.15 deg/√h (rad²/s)
-    assert s["gyro_noise_psd_rad2ps"] == pytest.approx((np.radians(0.15) / 60.0) ** 2, rel=1e-12)
-    assert s["pseudorange_sd_m"] == 2.0 and s["range_rate_sd_mps"] == 0.05
-    assert s["lever_arm_m"] == (0.1, 0.0, -0.5) and s["systems"] == ("G", "E")
-    assert s["method"] == "iae" and s["chi2_gate"] == 9.0
-    cfg = FilterConfig(**s)
-    assert cfg.method == "iae" and cfg.lever_arm_m == (0.1, 0.0, -0.5)
-    assert cfg.init_gyro_bias_sd_radps == pytest.approx(np.radians(100.0 / 3600.0))
-    with pytest.raises(TypeError):
-        FilterConfig(**sc.filter_settings(no_such_option=1))
+    assert o.imu.gyro_noise_psd_rad2ps == pytest.approx((np.radians(0.15) / 60.0) ** 2, rel=1e-12)
+    assert o.filter.pseudorange_sd_m == 2.0 and o.filter.range_rate_sd_mps == 0.05
+    assert o.imu.lever_arm_m == (0.1, 0.0, -0.5) and o.gnss.systems == ("G", "E")
+    assert o.gnss is sc.options
+    assert o.filter.method == "iae" and o.filter.chi2_gate == 9.0
+    assert o.imu.init_gyro_bias_sd_radps == pytest.approx(np.radians(100.0 / 3600.0))
+    with pytest.raises(ConfigError, match="no_such_option: no such option"):
+        sc.filter_options(no_such_option=1)
 
 
 def test_nav_given_as_paths_or_data() -> None:

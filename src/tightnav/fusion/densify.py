@@ -26,10 +26,10 @@ from ..frames import C_e_n, ecef_to_geodetic
 from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
 from ..ins.mechanization import integrate_increments_nb
+from ..options import Options
 from ..rotation import euler321_to_dcm, exp_so3, log_so3
 from .kernels import interval_increments_nb
 from .solution import STATUS_PREDICTED, TcSolution, finish_rows
-from .states import FilterConfig
 
 __all__ = ["densify"]
 
@@ -40,7 +40,7 @@ def _C_b_e(sol: TcSolution, k: int) -> np.ndarray:
 
 
 def _interval_rows(
-    sol: TcSolution, k: int, imu: ImuBuffer, config: FilterConfig, every: int
+    sol: TcSolution, k: int, imu: ImuBuffer, options: Options, every: int
 ) -> dict[str, np.ndarray] | None:
     """The raw rows strictly between epochs ``k`` and ``k+1`` (None when there are none)."""
     t_a, t_b = float(sol.t_gps_s[k]), float(sol.t_gps_s[k + 1])
@@ -60,7 +60,7 @@ def _interval_rows(
     prev = np.zeros(7)
     out_r, out_v, out_C = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3, 3))
     integrate_increments_nb(
-        r, v, C, prev, a, u, d, config.coning_sculling, True, out_r, out_v, out_C
+        r, v, C, prev, a, u, d, options.filter.coning_sculling, True, out_r, out_v, out_C
     )
     # closure to the next smoothed epoch, spread linearly over the interval
     dr = sol.r_eb_e[k + 1] - r
@@ -104,7 +104,7 @@ def _epoch_row(sol: TcSolution, k: int) -> dict[str, np.ndarray]:
 def densify(
     sol: TcSolution,
     imu: ImuData | ImuBuffer,
-    config: FilterConfig,
+    options: Options,
     *,
     every: int = 1,
     row_sink: Callable[[TcSolution], None] | None = None,
@@ -122,7 +122,7 @@ def densify(
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
     buf = imu if isinstance(imu, ImuBuffer) else ImuBuffer(imu)
-    lever = np.asarray(config.lever_arm_m, dtype=np.float64)
+    lever = np.asarray(options.imu.lever_arm_m, dtype=np.float64)
     parts: list[TcSolution] = []
     pending: list[dict[str, np.ndarray]] = []
 
@@ -157,7 +157,7 @@ def densify(
             epoch.pop(key, None)
         pending.append(epoch)
         if k + 1 < sol.n:
-            rows = _interval_rows(sol, k, buf, config, every)
+            rows = _interval_rows(sol, k, buf, options, every)
             if rows is not None:
                 pending.append(rows)
         if (k + 1) % block_epochs == 0:

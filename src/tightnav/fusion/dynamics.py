@@ -35,9 +35,12 @@ from numba import njit
 from ..constants import OMEGA_IE_RADPS
 from ..earth import OMEGA_IE_SKEW, gravity_ecef
 from ..frames import ecef_to_geodetic, geocentric_radius
+from ..options import Options
 from .layout import StateLayout
 
 __all__ = [
+    "block_initial_sds",
+    "block_psds",
     "covariance_step",
     "covariance_step_nb",
     "gravity_gradient_terms",
@@ -48,6 +51,37 @@ __all__ = [
     "transition_matrix",
     "transition_nb",
 ]
+
+
+def block_psds(options: Options) -> dict[str, float]:
+    """The process-noise PSD of each state block of ``options`` (block names of
+    :class:`~tightnav.fusion.layout.StateLayout`; ``ATT``: gyro noise, ``VEL``: accelerometer
+    noise; ``ISB``: every ISB block) for :func:`process_noise_rate`."""
+    i, f = options.imu, options.filter
+    return {
+        "ATT": i.gyro_noise_psd_rad2ps,
+        "VEL": i.accel_noise_psd_m2ps3,
+        "BA": i.accel_bias_psd_m2ps5,
+        "BG": i.gyro_bias_psd_rad2ps3,
+        "CLK": f.clock_phase_psd_m2ps,
+        "CLKD": f.clock_freq_psd_m2ps3,
+        "ISB": f.isb_psd_m2ps,
+    }
+
+
+def block_initial_sds(options: Options) -> dict[str, float | tuple[float, ...]]:
+    """The initial 1σ of each state block of ``options`` for :func:`initial_covariance`."""
+    i, f, s = options.imu, options.filter, options.init
+    return {
+        "ATT": s.init_att_sd_rad,
+        "VEL": s.init_vel_sd_mps,
+        "POS": s.init_pos_sd_m,
+        "BA": i.init_accel_bias_sd_mps2,
+        "BG": i.init_gyro_bias_sd_radps,
+        "CLK": f.init_clock_sd_m,
+        "CLKD": f.init_clock_drift_sd_mps,
+        "ISB": f.init_isb_sd_m,
+    }
 
 
 def process_noise_rate(layout: StateLayout, psd: Mapping[str, float]) -> np.ndarray:

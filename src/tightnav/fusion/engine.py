@@ -19,7 +19,7 @@ filter and the models and call it.
    coupled fix's clock) applied first.
 4. **Clock-jump repair** (:mod:`tightnav.fusion.clock_jump`) on the rows of the clock-common
    kinds: the clock state shifted and the epoch re-linearised.
-5. **Update** with the weighting of ``config.method`` (``kf`` with an optional χ² gate,
+5. **Update** with the weighting of ``filter.method`` (``kf`` with an optional χ² gate,
    ``iae``, ``mls``) and closed-loop feedback.
 
 Output (:class:`~tightnav.fusion.solution.TcSolution`) per recorded epoch, memory O(epochs):
@@ -58,14 +58,15 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..gnss.observables import GnssObservables, ObservableOptions
+from ..gnss.observables import GnssObservables
 from ..gnss.rinex.nav import NavData
-from ..gnss.spp import SppOptions, SppResult, solve_spp_chunked
+from ..gnss.spp import SppOptions, SppResult, clock_systems, solve_spp_chunked
 from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
+from ..options import Options
 from . import robust
 from .clock_jump import MS_M, clock_jump
-from .dynamics import initial_covariance
+from .dynamics import block_initial_sds, initial_covariance
 from .filter import ErrorStateFilter
 from .initial import ALIGNMENTS, InitialState, initial_state_from_spp
 from .layout import StateLayout
@@ -87,7 +88,6 @@ from .solution import (
     output_times_fn,
     store_row,
 )
-from .states import FilterConfig, block_initial_sds, systems_order
 
 __all__ = [
     "ALIGNMENTS",
@@ -109,25 +109,23 @@ __all__ = [
 ]
 
 
-def filter_layout(config: FilterConfig) -> StateLayout:
-    """The state layout of ``config``: the base states and one clock per clock system of
-    ``config.systems`` (:func:`~tightnav.fusion.states.systems_order`)."""
-    return StateLayout(systems_order(config.systems))
+def filter_layout(options: Options) -> StateLayout:
+    """The state layout of ``options``: the base states and one clock per clock system of
+    ``gnss.systems`` (:func:`tightnav.gnss.spp.clock_systems`: QZSS on the GPS clock)."""
+    return StateLayout(clock_systems(options.gnss.systems))
 
 
-def _weighting(config: FilterConfig) -> robust.Weighting:
-    return robust.make_weighting(
-        config.method, config.k0, config.k1, config.mls_iterations, config.chi2_gate
-    )
+def _weighting(options: Options) -> robust.Weighting:
+    f = options.filter
+    return robust.make_weighting(f.method, f.k0, f.k1, f.mls_iterations, f.chi2_gate)
 
 
 def run_tc(
     gobs: GnssObservables,
     nav: NavData,
     imu: ImuData | ImuBuffer,
-    config: FilterConfig,
+    options: Options,
     init: InitialState | None = None,
-    options: ObservableOptions | None = None,
     store_covariance: bool = False,
     smoother: bool = False,
     progress: bool = False,
@@ -139,9 +137,10 @@ def run_tc(
     ``gobs``/``nav``: GNSS observables and navigation data; ``imu``: FRD IMU record in GPS time,
     whole or as an :class:`~tightnav.imu.buffer.ImuBuffer` over a stream of chunks (then only
     about two chunks are held at a time);
-    ``init``: start state (default :func:`initial_state_from_spp`); ``options``: the observable
-    options (elevation mask, atmosphere) used for the per-epoch corrections. Satellites of
-    systems not in ``config.systems`` are not used (they would have no clock state).
+    ``options``: the run's options (:class:`tightnav.options.Options`; ``options.gnss`` are
+    the observable options of the per-epoch corrections; satellites of other systems than
+    ``gnss.systems`` are not used); ``init``: start state (default
+    :func:`initial_state_from_spp`).
     ``store_covariance``: keep the 9×9 navigation covariance per epoch (``P_nav``);
     ``smoother``: return the RTS-smoothed epochs; ``progress``: show a progress bar on stderr
     when it is a terminal (nothing otherwise; :class:`~tightnav.fusion.progress.ProgressBar`).
@@ -152,12 +151,11 @@ def run_tc(
     memory — or, with ``row_sink``, handed to it block by block as :class:`TcSolution` pieces
     (all rows, in time order) while the returned solution keeps only the epoch rows.
     """
-    opt = options or ObservableOptions(systems=config.systems)
     if init is None:
-        init = initial_state_from_spp(gobs, nav, imu, config, opt)
-    layout = filter_layout(config)
-    flt = ErrorStateFilter(config, layout, init, imu)
-    models: list[MeasurementModel] = [PseudorangeModel(gobs, nav, opt, config, layout)]
+        init = initial_state_from_spp(gobs, nav, imu, options)
+    layout = filter_layout(options)
+    flt = ErrorStateFilter(options, layout, init, imu)
+    models: list[MeasurementModel] = [PseudorangeModel(gobs, nav, options, layout)]
     return run_models(
         flt, models, init, store_covariance=store_covariance, smoother=smoother,
         bar=progress_bar(progress, "tc"), output_times=output_times_fn(output_rate_hz, flt.imu),
@@ -169,9 +167,8 @@ def run_lc(
     gobs: GnssObservables,
     nav: NavData,
     imu: ImuData | ImuBuffer,
-    config: FilterConfig,
+    options: Options,
     init: InitialState | None = None,
-    options: ObservableOptions | None = None,
     spp: SppResult | None = None,
     store_covariance: bool = False,
     smoother: bool = False,
@@ -183,7 +180,7 @@ def run_lc(
     """Loosely coupled GNSS/INS: the SPP antenna position and velocity as measurements.
 
     The same filter and loop as :func:`run_tc` (prediction, robust update of
-    ``config.method``, closed-loop feedback, smoother) with the rows of
+    ``filter.method``, closed-loop feedback, smoother) with the rows of
     :class:`~tightnav.fusion.models.position_fix.PositionFixModel` (lever arm included; its
     docstring says how R is scaled and how the clock is kept) in the local ENU frame of the SPP
     solution. ``spp``: the SPP result of ``gobs`` (one row per epoch of ``gobs``), solved here
@@ -193,8 +190,7 @@ def run_lc(
     coasting); updated epochs have status ``lc``. ``progress``, ``output_rate_hz``,
     ``row_sink``: as :func:`run_tc`.
     """
-    opt = options or ObservableOptions(systems=config.systems)
-    spp_opt = spp_options or lc_spp_options(config, opt)
+    spp_opt = spp_options or lc_spp_options(options)
     if spp is None:
         spp = solve_spp_chunked(gobs, nav, spp_opt)
     if spp.t_rx_gps_s.shape[0] != gobs.n_epochs:
@@ -202,11 +198,11 @@ def run_lc(
             f"spp has {spp.t_rx_gps_s.shape[0]} epochs, the observables {gobs.n_epochs}"
         )
     if init is None:
-        init = initial_state_from_spp(gobs, nav, imu, config, opt, spp=spp)
-    layout = filter_layout(config)
-    flt = ErrorStateFilter(config, layout, init, imu)
-    P_clk0 = initial_covariance(layout, block_initial_sds(config))[layout.clock, layout.clock]
-    models: list[MeasurementModel] = [PositionFixModel(spp, spp_opt, config, layout, P_clk0)]
+        init = initial_state_from_spp(gobs, nav, imu, options, spp=spp)
+    layout = filter_layout(options)
+    flt = ErrorStateFilter(options, layout, init, imu)
+    P_clk0 = initial_covariance(layout, block_initial_sds(options))[layout.clock, layout.clock]
+    models: list[MeasurementModel] = [PositionFixModel(spp, spp_opt, options, layout, P_clk0)]
     return run_models(
         flt, models, init, store_covariance=store_covariance, smoother=smoother,
         bar=progress_bar(progress, "lc"), output_times=output_times_fn(output_rate_hz, flt.imu),
@@ -252,7 +248,7 @@ def run_models(
     """
     if smoother and output_times is not None:
         raise ValueError("rows between epochs (output_rate_hz) cannot be smoothed")
-    cfg = flt.config
+    cfg = flt.options
     lay = flt.layout
     weighting = _weighting(cfg)
     t_start = init.t_rx_gps_s if init.t_rx_gps_s is not None else init.t_gps_s
@@ -279,7 +275,7 @@ def run_models(
     node_of_row: list[int] = []
     flt.track_transition = smoother
     clock_jumps: list[tuple[float, float]] = []
-    repair = cfg.clock_jump_repair and lay.has_clock
+    repair = cfg.filter.clock_jump_repair and lay.has_clock
     t_prev_tag = t_start
     j = 0  # recorded rows
     if bar is not None:
@@ -385,7 +381,7 @@ def _update(
         flt.apply_reset(ms.reset)
     if repair:
         c = flt.layout.index("CLK")
-        shift = clock_jump(ms, float(flt.P[c, c]), flt.config.clock_jump_threshold_m)
+        shift = clock_jump(ms, float(flt.P[c, c]), flt.options.filter.clock_jump_threshold_m)
         if shift != 0.0:
             flt.shift_clock(shift)
             clock_jumps.append((t_tag, shift))

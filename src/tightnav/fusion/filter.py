@@ -31,8 +31,9 @@ from ..constants import OMEGA_IE_RADPS
 from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
 from ..ins.mechanization import Strapdown
+from ..options import Options
 from . import robust
-from .dynamics import initial_covariance, process_noise_rate
+from .dynamics import block_initial_sds, block_psds, initial_covariance, process_noise_rate
 from .initial import InitialState
 from .kernels import (
     block_bounds_nb,
@@ -43,7 +44,6 @@ from .kernels import (
 )
 from .layout import StateLayout
 from .models.base import MeasurementSet, NavSnapshot, StateReset
-from .states import FilterConfig, block_initial_sds, block_psds
 
 __all__ = ["ErrorStateFilter"]
 
@@ -59,12 +59,12 @@ class ErrorStateFilter:
 
     def __init__(
         self,
-        config: FilterConfig,
+        options: Options,
         layout: StateLayout,
         init: InitialState,
         imu: ImuData | ImuBuffer,
     ) -> None:
-        self.config = config
+        self.options = options
         self.layout = layout
         self.n = layout.n
         self.sd = Strapdown(
@@ -72,7 +72,7 @@ class ErrorStateFilter:
             init.v_eb_e,
             init.C_b_e,
             init.t_gps_s,
-            coning_sculling=config.coning_sculling,
+            coning_sculling=options.filter.coning_sculling,
             precise=True,
         )
         self.b_a = np.array(init.accel_bias_mps2, dtype=np.float64)
@@ -86,8 +86,8 @@ class ErrorStateFilter:
             self.x[layout.index("CLKD")] = init.clock_drift_mps
             for s in layout.clock_systems[1:]:
                 self.x[layout.isb_index(s)] = init.isb_m.get(s, 0.0)
-        self.P = initial_covariance(layout, block_initial_sds(config))
-        self._q_rate = process_noise_rate(layout, block_psds(config))
+        self.P = initial_covariance(layout, block_initial_sds(options))
+        self._q_rate = process_noise_rate(layout, block_psds(options))
         #: the IMU samples around the filter time (a whole record or a stream of chunks)
         self.imu = imu if isinstance(imu, ImuBuffer) else ImuBuffer(imu)
         #: accumulate the product of the sub-step Φs in :attr:`Phi` (for the smoother)
@@ -185,7 +185,7 @@ class ErrorStateFilter:
         a, u, d, end = self.interval_increments(t_a, t_end)
         if d.size == 0:
             return False
-        bounds = block_bounds_nb(end, float(t_a), float(self.config.propagation_interval_s))
+        bounds = block_bounds_nb(end, float(t_a), float(self.options.filter.propagation_interval_s))
         self.P, t_b, self.Phi = predict_blocks_nb(
             sd.r_eb_e, sd.v_eb_e, sd.C_b_e, sd.prev_increments, a, u, d, end, bounds, float(t_a),
             self.P, self._q_rate, self.x, sd.coning_sculling, sd.precise, OMEGA_IE_RADPS,

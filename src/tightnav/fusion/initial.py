@@ -16,14 +16,14 @@ import numpy as np
 
 from ..constants import OMEGA_IE_RADPS
 from ..frames import C_e_n, ecef_to_geodetic
-from ..gnss.observables import GnssObservables, ObservableOptions
+from ..gnss.observables import GnssObservables
 from ..gnss.rinex.nav import NavData
-from ..gnss.spp import SPP_CHUNK_EPOCHS, SppOptions, SppResult, solve_spp
+from ..gnss.spp import SPP_CHUNK_EPOCHS, SppOptions, SppResult, clock_systems, solve_spp
 from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static
+from ..options import ALIGNMENTS, Options
 from ..rotation import euler321_to_dcm
-from .states import FilterConfig, systems_order
 
 __all__ = [
     "ALIGNMENTS",
@@ -50,8 +50,6 @@ class InitialState:
     t_rx_gps_s: float | None = None  #: receiver tag of the start epoch (not re-processed)
 
 
-#: Alignment choices of :func:`initial_state_from_spp`.
-ALIGNMENTS = ("auto", "moving", "static")
 #: Horizontal speed (m/s) above which the GNSS track gives the heading.
 MOVING_ALIGNMENT_SPEED_MPS = 2.0
 
@@ -64,23 +62,20 @@ def initial_state_from_spp(
     gobs: GnssObservables,
     nav: NavData,
     imu: ImuData | ImuBuffer,
-    config: FilterConfig,
-    options: ObservableOptions | None = None,
-    rpy_rad: np.ndarray | None = None,
+    options: Options,
     spp: SppResult | None = None,
-    alignment: str = "auto",
-    static_window_s: float = 60.0,
 ) -> InitialState:
     """Start state from SPP at the first suitable epoch inside the IMU record.
 
-    ``rpy_rad``: attitude w.r.t. NED when known (rad); the start is then the first epoch with a
-    valid SPP position and velocity. Otherwise ``alignment``:
+    ``options.init``: with ``alignment = "given"`` the attitude ``attitude_deg`` (roll, pitch,
+    yaw w.r.t. NED); the start is then the first epoch with a valid SPP position and velocity.
+    Otherwise ``alignment``:
 
     - ``"moving"``: the first such epoch with a horizontal speed above
       :data:`MOVING_ALIGNMENT_SPEED_MPS`; heading from the GNSS track, roll and pitch from the
       accelerometers over the last second less the GNSS acceleration (differenced SPP
       velocities; :func:`tightnav.ins.alignment.align_moving`);
-    - ``"static"``: levelling and gyrocompassing over up to ``static_window_s`` of IMU data
+    - ``"static"``: levelling and gyrocompassing over up to ``static_s`` of IMU data
       before the first epoch (:func:`tightnav.ins.alignment.align_static`) — only meaningful
       for gyros that resolve the Earth rate (tactical grade and better; a MEMS gyro's bias
       makes the heading arbitrary);
@@ -94,24 +89,39 @@ def initial_state_from_spp(
     :data:`INIT_HEAD_S` seconds of the samples it holds, doubled until a start is found or the
     data end (the samples read stay in the buffer for the filter).
     """
-    if alignment not in ALIGNMENTS:
-        raise ValueError(f"alignment must be one of {', '.join(ALIGNMENTS)}, got {alignment!r}")
+    ini = options.init
+    rpy_rad = np.radians(ini.attitude_deg) if ini.attitude_deg is not None else None
+    alignment = "auto" if ini.alignment == "given" else ini.alignment
+    return _initial_state(gobs, nav, imu, options, rpy_rad, spp, alignment, ini.static_s)
+
+
+def _initial_state(
+    gobs: GnssObservables,
+    nav: NavData,
+    imu: ImuData | ImuBuffer,
+    options: Options,
+    rpy_rad: np.ndarray | None,
+    spp: SppResult | None,
+    alignment: str,
+    static_window_s: float,
+) -> InitialState:
+    """:func:`initial_state_from_spp` with its options unpacked."""
     if isinstance(imu, ImuBuffer):
         t_first = float(imu.t[0] - imu.dt[0])  # of the samples held
         span = INIT_HEAD_S
         while True:
             head = imu.head(t_first + span)
             try:
-                return initial_state_from_spp(
-                    gobs, nav, head, config, options, rpy_rad, spp, alignment, static_window_s
+                return _initial_state(
+                    gobs, nav, head, options, rpy_rad, spp, alignment, static_window_s
                 )
             except ValueError:
                 if imu.exhausted and imu.t_end_gps_s <= t_first + span:
                     raise
                 span *= 2.0
-    opt = options or ObservableOptions(systems=config.systems)
+    opt = options.gnss
     t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
-    args = (imu, config, rpy_rad, alignment, static_window_s)
+    args = (imu, options, rpy_rad, alignment, static_window_s)
     if spp is not None:
         k = _start_epoch(spp, imu, rpy_rad, alignment, 0, spp.t_gps_s.shape[0])
         if k is not None:
@@ -161,7 +171,7 @@ def _initial_state_at(
     res: SppResult,
     k: int,
     imu: ImuData,
-    config: FilterConfig,
+    options: Options,
     rpy_rad: np.ndarray | None,
     alignment: str,
     static_window_s: float,
@@ -192,10 +202,10 @@ def _initial_state_at(
             dur = min(static_window_s, t0 - t_imu0)
             C_b_n = align_static(imu, L, h, t_start=t0 - dur, duration_s=dur).C_b_n
     C_b_e = Cen.T @ C_b_n
-    lev = config.lever_arm
+    lev = options.lever_arm
     r_b = r_a - C_b_e @ lev
     v_b = v_a - C_b_e @ np.cross(w_mean - C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS]), lev)
-    systems = systems_order(config.systems)
+    systems = clock_systems(options.gnss.systems)
     isb = {
         s: float(res.isb_m[s][k])
         for s in systems[1:]

@@ -17,7 +17,7 @@ the measurement is dropped). The filter uses :data:`REJECTED_GAIN` in place of i
 - M-LS (robust M-estimation): after an update, post-fit residuals ``v = (I − H K) δz``, the
   unit-weight variance ``σ₀² = δzᵀ (H P⁻ Hᵀ + R)⁻¹ δz / n`` and the residual covariance
   ``Q_v = R − H P⁺ Hᵀ`` give ``ṽ = v / σ₀ / √diag(Q_v)`` (:func:`mls_standardised_residuals`);
-  the filter then re-solves with ``R · MGain`` and iterates (``FilterConfig.mls_iterations``).
+  the filter then re-solves with ``R · MGain`` and iterates (``filter.mls_iterations``).
   ``σ₀`` is floored at 1 so that a well-fitting epoch is not made to look worse than its prior.
 - Classic KF gate: a measurement with ``δz²/S > chi2_gate`` (``S = diag(H P⁻ Hᵀ + R)``) is
   rejected (:func:`chi2_gate`).

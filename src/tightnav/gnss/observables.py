@@ -42,8 +42,8 @@ from ..constants import (
     F_L5_HZ,
     OMEGA_IE_RADPS,
 )
-from ..errors import ConfigError
 from ..frames import C_e_enu, ecef_to_geodetic
+from ..options import GnssOptions
 from . import corrections, ephemeris
 from .rinex.nav import NavData
 from .rinex.obs import ObsData
@@ -77,36 +77,9 @@ _BAND_HZ: dict[str, dict[str, float]] = {
     "C": {"2": F_B1I_HZ, "1": F_L1_HZ, "7": F_E5B_HZ, "5": F_L5_HZ, "6": F_B3I_HZ},
 }
 
-IONO_CHOICES = ("klobuchar", "off", "iono-free")
-
-
-@dataclass(frozen=True)
-class ObservableOptions:
-    """Which signals to use and which measurements to keep."""
-
-    systems: tuple[str, ...] = ("G", "E", "C", "J")
-    elevation_mask_deg: float = 10.0
-    cn0_mask_dbhz: float = 0.0
-    #: "klobuchar" | "off" | "iono-free" (dual-frequency combination, :data:`DEFAULT_CODES2`)
-    iono: str = "klobuchar"
-    tropo: str = "saastamoinen"  # "saastamoinen" | "off"
-    tropo_mapping: str = "niell"  # "niell" | "cosz" (RTKLIB's 1/cos z)
-    exclude_sats: tuple[str, ...] = ()  # satellites never used, e.g. ("G05", "C01")
-    codes: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_CODES))
-    codes2: dict[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_CODES2))
-
-    def __post_init__(self) -> None:
-        for s in self.systems:
-            if s not in DEFAULT_CODES:
-                raise ConfigError(f"systems: unknown GNSS system {s!r} (use G, E, C, J, R)")
-        if self.iono not in IONO_CHOICES:
-            raise ConfigError(f"iono: {self.iono!r} is not one of {', '.join(IONO_CHOICES)}")
-        if self.tropo not in ("saastamoinen", "off"):
-            raise ConfigError(f"tropo: {self.tropo!r} is not one of saastamoinen, off")
-        if self.tropo_mapping not in ("niell", "cosz"):
-            raise ConfigError(f"tropo mapping: {self.tropo_mapping!r} is not one of niell, cosz")
-        if not -90.0 <= self.elevation_mask_deg <= 90.0:
-            raise ConfigError(f"elevation mask {self.elevation_mask_deg} deg is out of range")
+#: The observable options: :class:`tightnav.options.GnssOptions` (the ``[gnss]`` section of
+#: the options tree, declared once there).
+ObservableOptions = GnssOptions
 
 
 def needed_codes(options: ObservableOptions) -> dict[str, set[str]]:

@@ -18,12 +18,11 @@
   back and turned into per-epoch observables, as a real receiver file would be;
 - :attr:`DriveScenario.spp`, the single point solution of those observables (equal weighting),
   solved on first use;
-- :meth:`DriveScenario.filter_settings`: keyword arguments for
-  ``tightnav.fusion.states.FilterConfig`` that match the simulation (process noise from
-  :func:`tightnav.imu.errors.filter_psds` of the IMU model, measurement sigmas of the GNSS
-  simulation, the lever arm, the systems). They are returned as a dict rather than a
-  ``FilterConfig`` because ``sim`` must not import ``fusion`` (the truth is made independently
-  of the estimator it tests): ``FilterConfig(**scenario.filter_settings("iae"))``.
+- :meth:`DriveScenario.filter_options`: the run options (:class:`tightnav.options.Options`,
+  the one options tree that ``sim`` and ``fusion`` both read; ``sim`` imports no ``fusion``)
+  that match the simulation (process noise from :func:`tightnav.imu.errors.filter_psds` of
+  the IMU model, measurement sigmas of the GNSS simulation, the lever arm, the systems):
+  ``run_tc(sc.gobs, sc.nav, sc.imu, sc.filter_options("iae"))``.
 
 Everything is seeded (``imu_seed``, ``gnss_seed``): the same arguments give the same records bit
 for bit. :meth:`DriveScenario.with_gnss` re-simulates only the GNSS (outliers, clock jumps,
@@ -32,12 +31,10 @@ outages, …) on the same trajectory and IMU record.
 Example::
 
     from tightnav.fusion.engine import run_tc
-    from tightnav.fusion.states import FilterConfig
     from tightnav.sim.scenario import mems_drive
 
     sc = mems_drive(outliers=0.05)
-    sol = run_tc(sc.gobs, sc.nav, sc.imu, FilterConfig(**sc.filter_settings("mls")),
-                 options=sc.options)
+    sol = run_tc(sc.gobs, sc.nav, sc.imu, sc.filter_options("mls"))
 """
 
 from __future__ import annotations
@@ -57,6 +54,7 @@ from ..gnss.rinex.obs import read_obs
 from ..gnss.spp import SppOptions, SppResult, solve_spp
 from ..imu.data import ImuData
 from ..imu.errors import ImuErrorModel, filter_psds, preset
+from ..options import Options
 from ..time import calendar_to_gps_seconds
 from .gnss import GnssSimConfig, Outage, SimulatedGnss, simulate_gnss, write_rinex
 from .imu import simulate_imu
@@ -91,7 +89,7 @@ DRIVE_BLOCK: tuple[Segment, ...] = (Straight(60), *DRIVE_SEGMENTS[1:-1], Straigh
 #: Lever arm from the IMU to the antenna, body FRD (m): 1.2 m, antenna above and ahead.
 DRIVE_LEVER_ARM_M = (0.5, 0.2, -1.0)
 
-#: Initial filter uncertainties of :meth:`DriveScenario.filter_settings`, sized for the
+#: Initial filter uncertainties of :meth:`DriveScenario.filter_options`, sized for the
 #: ``industrial-mems`` preset (50 deg/h, 2 mg turn-on biases) and an SPP start.
 INITIAL_SIGMAS: dict[str, Any] = {
     "init_gyro_bias_sd_radps": float(np.radians(100.0 / 3600.0)),
@@ -100,7 +98,7 @@ INITIAL_SIGMAS: dict[str, Any] = {
     "init_pos_sd_m": 5.0,
     "init_vel_sd_mps": 0.2,
 }
-#: Receiver clock process noise of :meth:`DriveScenario.filter_settings` (m²/s, m²/s³): above
+#: Receiver clock process noise of :meth:`DriveScenario.filter_options` (m²/s, m²/s³): above
 #: the simulated clock's (0.01, 0.04).
 CLOCK_PSDS: dict[str, float] = {"clock_phase_psd_m2ps": 0.1, "clock_freq_psd_m2ps3": 0.1}
 
@@ -175,16 +173,17 @@ class DriveScenario:
         compare it with ``sim.r_ea_e``, the antenna truth at the true reception times)."""
         return solve_spp(self.gobs, self.nav, self.spp_options)
 
-    def filter_settings(self, method: str = "kf", **overrides: Any) -> dict[str, Any]:
-        """Keyword arguments of ``tightnav.fusion.states.FilterConfig`` matching this scenario.
+    def filter_options(self, method: str = "kf", **overrides: Any) -> Options:
+        """The run options (:class:`tightnav.options.Options`) matching this scenario.
 
-        Process noise from :func:`tightnav.imu.errors.filter_psds` of :attr:`model` (largest
-        axis; scale factors and misalignments have no PSD), the initial sigmas
-        :data:`INITIAL_SIGMAS`, the clock PSDs :data:`CLOCK_PSDS`, the simulated pseudorange
-        and range-rate sigmas (m, m/s) with equal elevation weighting, the lever arm, the
-        simulated systems and the robust ``method`` (``kf``, ``iae``, ``mls``). ``overrides``
-        replace any of these or add other ``FilterConfig`` fields (an unknown name fails in
-        ``FilterConfig``).
+        ``gnss``: the scenario's observable options (:attr:`options`); process noise from
+        :func:`tightnav.imu.errors.filter_psds` of :attr:`model` (largest axis; scale factors
+        and misalignments have no PSD), the initial sigmas :data:`INITIAL_SIGMAS`, the clock
+        PSDs :data:`CLOCK_PSDS`, the simulated pseudorange and range-rate sigmas (m, m/s) with
+        equal elevation weighting, the lever arm and the robust ``method`` (``kf``, ``iae``,
+        ``mls``). ``overrides`` change any option (:meth:`tightnav.options.Options.with_`: a
+        name unique in the tree, e.g. ``chi2_gate=10.83``; an unknown name is a
+        ConfigError).
         """
         psd = filter_psds(self.model)
         cfg = self.sim.config
@@ -204,11 +203,9 @@ class DriveScenario:
             range_rate_sd_mps=float(cfg.doppler_sd_mps),
             elevation_weighting="equal",
             lever_arm_m=tuple(self.lever_arm_m),
-            systems=tuple(cfg.systems),
             method=method,
         )
-        out.update(overrides)
-        return out
+        return Options(gnss=self.options).with_(out).with_(overrides)
 
     def with_gnss(self, options: ObservableOptions | None = None, **changes: Any) -> DriveScenario:
         """The same trajectory, IMU record and navigation data with the GNSS simulated again

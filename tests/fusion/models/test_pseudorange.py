@@ -9,7 +9,6 @@ import pytest
 
 from tightnav.constants import C_MPS
 from tightnav.frames import C_e_enu, geodetic_to_ecef
-from tightnav.fusion import states as st
 from tightnav.fusion.layout import StateLayout
 from tightnav.fusion.models.base import antenna_state
 from tightnav.fusion.models.pseudorange import (
@@ -20,6 +19,7 @@ from tightnav.fusion.models.pseudorange import (
     tc_measurements,
 )
 from tightnav.gnss.observables import EpochMeasurements
+from tightnav.options import Options
 from tightnav.rotation import exp_so3, skew
 
 L_B, LAM_B = np.radians(48.78), np.radians(9.18)
@@ -70,7 +70,7 @@ def _predict(meas, r, v, C, w, x, isb_col, cfg, lay=G):
 @pytest.mark.parametrize("scale_factors", [False, True])
 def test_H_matches_finite_differences_with_lever_arm(scale_factors) -> None:
     meas = _epoch()
-    cfg = st.FilterConfig(lever_arm_m=tuple(LEVER), systems=("G", "E"))
+    cfg = Options().with_(lever_arm_m=tuple(LEVER), systems=("G", "E"))
     lay = StateLayout(("G", "E"), scale_factors=scale_factors)
     n = lay.n
     isb_col = isb_columns(lay, meas.system)
@@ -116,7 +116,7 @@ def test_H_matches_finite_differences_with_lever_arm(scale_factors) -> None:
 
 def test_prediction_without_lever_arm_is_range_plus_clock() -> None:
     meas = _epoch()
-    cfg = st.FilterConfig()
+    cfg = Options()
     x = np.zeros(17)
     x[G.index("CLK")] = 100.0
     h, ms = _predict(meas, R0, V0, C0, W0, x, np.full(meas.n, -1), cfg)
@@ -150,12 +150,12 @@ def test_seed_elevation_rule_in_R() -> None:
     )
     meas = _epoch()
     meas.el_rad = el[np.array([0, 1, 2, 3, 3, 0])]
-    cfg = st.FilterConfig(pseudorange_sd_m=2.0, range_rate_sd_mps=0.2)
+    cfg = Options().with_(pseudorange_sd_m=2.0, range_rate_sd_mps=0.2)
     _, ms = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
     gs = elevation_gain(meas.el_rad)
     np.testing.assert_allclose(np.diag(ms.R)[: meas.n], 4.0 * gs)
     np.testing.assert_allclose(np.diag(ms.R)[meas.n :], 0.04 * gs**2)
-    cn = st.FilterConfig(cn0_weighting=True, cn0_ref_dbhz=45.0, elevation_weighting="equal")
+    cn = Options().with_(cn0_weighting=True, cn0_ref_dbhz=45.0, elevation_weighting="equal")
     _, ms2 = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cn)
     np.testing.assert_allclose(np.diag(ms2.R)[: meas.n], 9.0 * 10**0.5)
     # missing Doppler: no range-rate row
@@ -172,7 +172,7 @@ def test_iono_free_noise_factor_in_R() -> None:
     f1, f2 = 1575.42e6, 1227.60e6
     g = f1**2 / (f1**2 - f2**2)
     meas.pr_var_factor = np.full(meas.n, g**2 + (1 - g) ** 2)
-    cfg = st.FilterConfig(pseudorange_sd_m=1.0, range_rate_sd_mps=0.1, elevation_weighting="equal")
+    cfg = Options().with_(pseudorange_sd_m=1.0, range_rate_sd_mps=0.1, elevation_weighting="equal")
     _, ms = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
     np.testing.assert_allclose(np.diag(ms.R)[: meas.n], 8.87, atol=0.01)  # (2.98 m)²
     np.testing.assert_allclose(np.diag(ms.R)[meas.n :], 0.01)
@@ -187,7 +187,7 @@ def test_sin_elevation_rules() -> None:
     np.testing.assert_allclose(elevation_gain(el, "sin2"), 1.0 + 1.0 / s2)
     meas = _epoch()
     meas.el_rad = el[np.array([0, 1, 2, 3, 0, 1])]
-    cfg = st.FilterConfig(pseudorange_sd_m=2.0, range_rate_sd_mps=0.1, elevation_weighting="sin")
+    cfg = Options().with_(pseudorange_sd_m=2.0, range_rate_sd_mps=0.1, elevation_weighting="sin")
     _, ms = _predict(meas, R0, V0, C0, W0, np.zeros(17), np.full(meas.n, -1), cfg)
     g = 1.0 / np.clip(np.sin(meas.el_rad), 0.05, 1.0) ** 2
     np.testing.assert_allclose(np.diag(ms.R)[: meas.n], 4.0 * g)

@@ -31,9 +31,9 @@ from ...constants import C_MPS
 from ...earth import OMEGA_IE_SKEW
 from ...frames import C_e_enu, ecef_to_geodetic
 from ...gnss.spp import SppOptions, SppResult
+from ...options import Options
 from ...rotation import skew
 from ..layout import StateLayout
-from ..states import FilterConfig
 from .base import MeasurementSet, NavSnapshot, StateReset, antenna_state, register_kind
 
 __all__ = ["KIND_POSITION", "KIND_VELOCITY", "PositionFixModel", "lc_measurements"]
@@ -100,16 +100,16 @@ def lc_measurements(
     return MeasurementSet(dz=dz, H=H, R=R, kind=kind, sat=sat)
 
 
-def lc_spp_options(config: FilterConfig, observables: object) -> SppOptions:
+def lc_spp_options(options: Options) -> SppOptions:
     """The SPP options a loosely coupled run solves with when no SPP result is given: the
     filter's pseudorange and range-rate sigmas, its elevation weighting, no extra code-bias
     variance — so that the SPP covariance is already in the filter's measurement units (scale
     1)."""
     return SppOptions(
-        observables=observables,  # type: ignore[arg-type]
-        weighting=config.elevation_weighting,
-        pseudorange_sd_m=config.pseudorange_sd_m,
-        doppler_sd_mps=config.range_rate_sd_mps,
+        observables=options.gnss,
+        weighting=options.filter.elevation_weighting,
+        pseudorange_sd_m=options.filter.pseudorange_sd_m,
+        doppler_sd_mps=options.filter.range_rate_sd_mps,
         code_bias_sd_m=0.0,
     )
 
@@ -124,8 +124,8 @@ class PositionFixModel:
         R_pos = diag((k_ρ · sd_enu)²),   k_ρ = σ_ρ,filter / √(σ_ρ,spp² + σ_bias,spp²)
         R_vel = diag((k_ρ̇ · sd_v_enu)²), k_ρ̇ = σ_ρ̇,filter / σ_D,spp
 
-    in ENU (i.e. ``C_enu_e R C_e_enu`` in ECEF), with ``σ_ρ,filter = config.pseudorange_sd_m``,
-    ``σ_ρ̇,filter = config.range_rate_sd_mps`` and the SPP options' ``pseudorange_sd_m``,
+    in ENU (i.e. ``C_enu_e R C_e_enu`` in ECEF), with ``σ_ρ,filter = filter.pseudorange_sd_m``,
+    ``σ_ρ̇,filter = filter.range_rate_sd_mps`` and the SPP options' ``pseudorange_sd_m``,
     ``code_bias_sd_m`` and ``doppler_sd_mps`` (the elevation-independent part of SPP's
     a-priori variances). With :func:`lc_spp_options` both factors are 1.
 
@@ -145,22 +145,22 @@ class PositionFixModel:
         self,
         spp: SppResult,
         spp_options: SppOptions,
-        config: FilterConfig,
+        options: Options,
         layout: StateLayout,
         P_clock0: np.ndarray,
     ) -> None:
-        self.spp, self.config, self.layout = spp, config, layout
-        self._k_r = config.pseudorange_sd_m / math.hypot(
+        self.spp, self.options, self.layout = spp, options, layout
+        self._k_r = options.filter.pseudorange_sd_m / math.hypot(
             spp_options.pseudorange_sd_m, spp_options.code_bias_sd_m
         )
-        self._k_v = config.range_rate_sd_mps / spp_options.doppler_sd_mps
+        self._k_v = options.filter.range_rate_sd_mps / spp_options.doppler_sd_mps
         self.valid = (
             spp.valid
             & np.all(np.isfinite(spp.r_ea_e), axis=1)
             & np.all(np.isfinite(spp.sd_enu_m) & (spp.sd_enu_m > 0.0), axis=1)
         )
         self._P_clk0 = P_clock0
-        self._lever = config.lever_arm
+        self._lever = options.lever_arm
 
     @property
     def n_epochs(self) -> int:
@@ -198,14 +198,14 @@ class PositionFixModel:
     def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
         if not self.valid[k]:
             return None
-        spp, cfg = self.spp, self.config
+        spp, cfg = self.spp, self.options
         r_m = spp.r_ea_e[k]
         L, lam, _ = ecef_to_geodetic(r_m)
         Cenu = C_e_enu(float(L), float(lam))
         cov_r = Cenu.T @ np.diag((self._k_r * spp.sd_enu_m[k]) ** 2) @ Cenu
         v_m = spp.v_ea_e[k]
         sd_v = spp.sd_v_enu_mps[k]
-        has_v = cfg.use_range_rate and bool(
+        has_v = cfg.filter.use_range_rate and bool(
             np.all(np.isfinite(v_m)) and np.all(np.isfinite(sd_v) & (sd_v > 0.0))
         )
         cov_v = Cenu.T @ np.diag((self._k_v * sd_v) ** 2) @ Cenu if has_v else None

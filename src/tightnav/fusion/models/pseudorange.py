@@ -43,7 +43,6 @@ from ...earth import OMEGA_IE_SKEW
 from ...gnss.observables import (
     EpochMeasurements,
     GnssObservables,
-    ObservableOptions,
     correct_epoch,
     light_time_factor,
     line_of_sight,
@@ -52,9 +51,9 @@ from ...gnss.observables import (
 )
 from ...gnss.rinex.nav import NavData
 from ...gnss.spp import SHARED_CLOCK
+from ...options import Options
 from ...rotation import skew
 from ..layout import StateLayout
-from ..states import FilterConfig
 from .base import MeasurementSet, NavSnapshot, antenna_state, cross3, register_kind
 
 __all__ = [
@@ -108,7 +107,7 @@ def tc_measurements(
     omega_ib_b: np.ndarray,
     x: np.ndarray,
     isb_col: np.ndarray,
-    config: FilterConfig,
+    options: Options,
     layout: StateLayout,
     dt_s: float = 0.0,
 ) -> MeasurementSet:
@@ -124,7 +123,7 @@ def tc_measurements(
     n = layout.n
     A, V, P_, BG = (layout[b] for b in ("ATT", "VEL", "POS", "BG"))
     clk, clkd = layout.index("CLK"), layout.index("CLKD")
-    lev = np.asarray(config.lever_arm_m, dtype=np.float64)
+    lev = np.asarray(options.imu.lever_arm_m, dtype=np.float64)
     r_ea, v_ea = antenna_state(r_eb_e, v_eb_e, C_b_e, omega_ib_b, lev)
     r_ea = r_ea - v_ea * dt_s
     los = line_of_sight(r_ea, meas.r_ej_e, meas.v_ej_e)
@@ -146,11 +145,11 @@ def tc_measurements(
     rows = np.flatnonzero(isb_col >= 0)
     H_pr[rows, isb_col[rows]] = 1.0
 
-    gain = elevation_gain(meas.el_rad, config.elevation_weighting)
-    if config.cn0_weighting:
-        cn0 = np.where(np.isfinite(meas.cn0_dbhz), meas.cn0_dbhz, config.cn0_ref_dbhz)
-        gain = gain * 10.0 ** (np.clip(config.cn0_ref_dbhz - cn0, 0.0, None) / 10.0)
-    var_pr = config.pseudorange_sd_m**2 * gain
+    gain = elevation_gain(meas.el_rad, options.filter.elevation_weighting)
+    if options.filter.cn0_weighting:
+        cn0 = np.where(np.isfinite(meas.cn0_dbhz), meas.cn0_dbhz, options.filter.cn0_ref_dbhz)
+        gain = gain * 10.0 ** (np.clip(options.filter.cn0_ref_dbhz - cn0, 0.0, None) / 10.0)
+    var_pr = options.filter.pseudorange_sd_m**2 * gain
     if meas.pr_var_factor is not None:  # iono-free combination: the noise of both signals
         var_pr = var_pr * meas.pr_var_factor
 
@@ -159,7 +158,7 @@ def tc_measurements(
     var = [var_pr]
     kind = [np.full(m_sat, KIND_PSEUDORANGE)]
     sat = [meas.sat]
-    if config.use_range_rate:
+    if options.filter.use_range_rate:
         ok = np.isfinite(meas.range_rate_mps)
         if ok.any():
             uo = u[ok] * light_time_factor(los)[ok, None]  # ∂ρ̇/∂(antenna velocity)
@@ -175,8 +174,8 @@ def tc_measurements(
             dz.append(meas.range_rate_mps[ok] - rr_pred[ok])
             H.append(H_rr)
             # the seed squares its gain for the range rate; the sin rules are variance gains
-            g_rr = gain[ok] ** 2 if config.elevation_weighting == "seed" else gain[ok]
-            var.append(config.range_rate_sd_mps**2 * g_rr)
+            g_rr = gain[ok] ** 2 if options.filter.elevation_weighting == "seed" else gain[ok]
+            var.append(options.filter.range_rate_sd_mps**2 * g_rr)
             kind.append(np.full(int(ok.sum()), KIND_RANGE_RATE))
             sat.append(meas.sat[ok])
     v = np.concatenate(var)
@@ -192,9 +191,9 @@ def tc_measurements(
 class PseudorangeModel:
     """The tightly coupled GNSS model over a file's observables (module docstring).
 
-    ``gobs``/``nav``: GNSS observables and navigation data; ``options``: the observable
-    options (elevation mask, atmosphere) of the per-epoch corrections; satellites of systems
-    without a clock state in ``layout`` are not used.
+    ``gobs``/``nav``: GNSS observables and navigation data; ``options``: the run's options
+    (``options.gnss``: elevation mask and atmosphere of the per-epoch corrections; the
+    satellites of other systems than ``options.gnss.systems`` are not used).
     """
 
     name = "tc"
@@ -205,14 +204,13 @@ class PseudorangeModel:
         self,
         gobs: GnssObservables,
         nav: NavData,
-        options: ObservableOptions,
-        config: FilterConfig,
+        options: Options,
         layout: StateLayout,
     ) -> None:
-        self.gobs, self.nav, self.options = gobs, nav, options
-        self.config, self.layout = config, layout
-        self._allowed = set(config.systems)
-        self._lever = config.lever_arm
+        self.gobs, self.nav = gobs, nav
+        self.options, self.layout = options, layout
+        self._allowed = set(options.gnss.systems)
+        self._lever = options.lever_arm
         self._meas: tuple[int, EpochMeasurements] | None = None
 
     @property
@@ -240,9 +238,9 @@ class PseudorangeModel:
         if gobs.epoch_start[k + 1] <= gobs.epoch_start[k]:
             return None
         r_a = snap.r_eb_e + snap.C_b_e @ self._lever  # antenna position (as antenna_state)
-        meas = correct_epoch(gobs, k, self.nav, r_a, self.options)
+        meas = correct_epoch(gobs, k, self.nav, r_a, self.options.gnss)
         if not self._allowed.issuperset(meas.system.tolist()):
-            meas = select(meas, np.isin(meas.system, self.config.systems))
+            meas = select(meas, np.isin(meas.system, self.options.gnss.systems))
         self._meas = (k, meas)
         return meas
 
@@ -260,7 +258,7 @@ class PseudorangeModel:
             snap.omega_ib_b,
             snap.x,
             isb_columns(lay, meas.system),
-            self.config,
+            self.options,
             lay,
             dt_s=snap.t_gps_s - t_true,
         )
