@@ -12,7 +12,7 @@ closure is millimetres to centimetres.
 Covariances between the epochs are interpolated linearly between the two smoothed epoch
 covariances (the true smoothed covariance bulges slightly between updates: the sigmas of these
 rows are a little optimistic in the middle of an interval). Biases, clock and drift are those of
-epoch ``k``; the rows have status :data:`~tightnav.fusion.solution.STATUS_PREDICTED` (mode
+epoch ``k``; the rows have status :data:`~tightnav.fusion.recorder.STATUS_PREDICTED` (mode
 ``ins`` in the solution CSV).
 """
 
@@ -29,7 +29,15 @@ from ..ins.mechanization import integrate_increments_nb
 from ..options import Options
 from ..rotation import euler321_to_dcm, exp_so3, log_so3
 from .kernels import interval_increments_nb
-from .solution import STATUS_PREDICTED, TcSolution, finish_rows
+from .recorder import (
+    COLUMNS,
+    STATUS_PREDICTED,
+    TcSolution,
+    finish_rows,
+    held_columns,
+    new_rows,
+    solution_arrays,
+)
 
 __all__ = ["densify"]
 
@@ -71,34 +79,29 @@ def _interval_rows(
     if keep.size == 0:
         return None
     f = (end[keep] - t_a) / (t_b - t_a)
-    rows: dict[str, np.ndarray] = {
-        "t_gps_s": end[keep],
-        "t_rx_gps_s": end[keep],
-        "r_eb_e": out_r[keep] + f[:, None] * dr,
-        "v_eb_e": out_v[keep] + f[:, None] * dv,
-        "C_b_e": exp_so3(f[:, None] * dpsi) @ out_C[keep],
-    }
     n = keep.size
-    for name in ("accel_bias_mps2", "gyro_bias_radps", "clock_m", "clock_drift_mps", "isb_m"):
+    rows = new_rows(n, sol.isb_m.shape[1])
+    rows["t_gps_s"] = end[keep]
+    rows["t_rx_gps_s"] = end[keep]
+    rows["r_eb_e"] = out_r[keep] + f[:, None] * dr
+    rows["v_eb_e"] = out_v[keep] + f[:, None] * dv
+    rows["C_b_e"] = exp_so3(f[:, None] * dpsi) @ out_C[keep]
+    for name in held_columns():  # biases, clocks …: epoch k's
         rows[name] = np.repeat(getattr(sol, name)[k : k + 1], n, axis=0)
     assert sol.P_nav is not None
     rows["P_nav"] = (1.0 - f)[:, None, None] * sol.P_nav[k] + f[:, None, None] * sol.P_nav[k + 1]
-    rows["num_sats"] = np.zeros(n, dtype=np.int64)
-    rows["num_rejected"] = np.zeros(n, dtype=np.int64)
-    rows["status"] = np.full(n, STATUS_PREDICTED, dtype="U10")
-    for name in ("innov_rms_pr", "innov_rms_rr", "innov_max_abs"):
-        rows[name] = np.full(n, np.nan)
-    rows["num_downweighted"] = np.zeros(n, dtype=np.int64)
+    rows["status"][:] = STATUS_PREDICTED
     return rows
 
 
 def _epoch_row(sol: TcSolution, k: int) -> dict[str, np.ndarray]:
-    fields = {
-        name: getattr(sol, name)[k : k + 1]
-        for name in TcSolution.__dataclass_fields__
-        if isinstance(getattr(sol, name), np.ndarray) and name != "P_nav"
-    }
-    return fields
+    """Epoch ``k`` of ``sol`` as a raw row (attitude matrix and covariance restored)."""
+    raw = {c.name for c in COLUMNS if c.stage == "raw"} - {"P_nav"}
+    row = {name: a[k : k + 1] for name, a in solution_arrays(sol).items() if name in raw}
+    row["C_b_e"] = _C_b_e(sol, k)[None]
+    assert sol.P_nav is not None
+    row["P_nav"] = sol.P_nav[k : k + 1]
+    return row
 
 
 def densify(
@@ -129,11 +132,7 @@ def densify(
     def flush() -> None:
         if not pending:
             return
-        raw = {
-            key: np.concatenate([p[key] for p in pending]) for key in pending[0] if key != "C_b_e"
-        }
-        C = np.concatenate([p["C_b_e"] for p in pending])
-        raw["C_b_e"] = C
+        raw = {key: np.concatenate([p[key] for p in pending]) for key in pending[0]}
         finish_rows(raw, lever)
         block = TcSolution(**raw, clock_systems=sol.clock_systems, smoothed=sol.smoothed)  # type: ignore[arg-type]
         pending.clear()
@@ -143,19 +142,7 @@ def densify(
             parts.append(block)
 
     for k in range(sol.n):
-        epoch = _epoch_row(sol, k)
-        epoch["C_b_e"] = _C_b_e(sol, k)[None]
-        epoch["P_nav"] = sol.P_nav[k : k + 1]
-        for key in (
-            "r_ea_e",
-            "rpy_rad",
-            "sd_enu_m",
-            "sd_v_enu_mps",
-            "sd_att_ned_rad",
-            "sd_rpy_rad",
-        ):
-            epoch.pop(key, None)
-        pending.append(epoch)
+        pending.append(_epoch_row(sol, k))
         if k + 1 < sol.n:
             rows = _interval_rows(sol, k, buf, options, every)
             if rows is not None:
@@ -168,8 +155,6 @@ def densify(
     if not parts:
         return sol
     merged = {
-        key: np.concatenate([getattr(p, key) for p in parts])
-        for key in TcSolution.__dataclass_fields__
-        if isinstance(getattr(parts[0], key), np.ndarray)
+        key: np.concatenate([getattr(p, key) for p in parts]) for key in solution_arrays(parts[0])
     }
     return TcSolution(**merged, clock_systems=sol.clock_systems, smoothed=sol.smoothed)  # type: ignore[arg-type]

@@ -22,7 +22,7 @@ filter and the models and call it.
 5. **Update** with the weighting of ``filter.method`` (``kf`` with an optional χ² gate,
    ``iae``, ``mls``) and closed-loop feedback.
 
-Output (:class:`~tightnav.fusion.solution.TcSolution`) per recorded epoch, memory O(epochs):
+Output (:class:`~tightnav.fusion.recorder.TcSolution`) per recorded epoch, memory O(epochs):
 time, IMU position/velocity, antenna position, roll/pitch/yaw, biases, clock, drift, ISBs, ENU
 sigmas of position/velocity, attitude sigmas (about N/E/D and of roll/pitch/yaw), satellites
 used and rejected, status, repaired clock jumps, IMU gaps; per-epoch summaries of the
@@ -47,7 +47,7 @@ Memory: the IMU is read through an :class:`~tightnav.imu.buffer.ImuBuffer` — a
 or a stream of chunks of which about two are held at a time; the GNSS observables are held
 whole (O(epochs)); output rows are kept finished in blocks (~0.4 kB per row).
 
-The public names of :mod:`~tightnav.fusion.initial` and :mod:`~tightnav.fusion.solution` that
+The public names of :mod:`~tightnav.fusion.initial` and :mod:`~tightnav.fusion.recorder` that
 users import from here (``STATUS_*``, ``TcSolution``, ``InitialState``,
 ``initial_state_from_spp``, ``ALIGNMENTS``, ``ROWS_BLOCK``) are re-exported.
 """
@@ -74,8 +74,7 @@ from .models.base import KINDS, MeasurementModel
 from .models.position_fix import PositionFixModel, lc_spp_options
 from .models.pseudorange import PseudorangeModel
 from .progress import ProgressBar, progress_bar
-from .smoother import apply_smoothed_errors, rts_errors
-from .solution import (
+from .recorder import (
     ROWS_BLOCK,
     STATUS_IMU_END,
     STATUS_INS,
@@ -84,10 +83,12 @@ from .solution import (
     STATUS_TC,
     OutputRows,
     TcSolution,
+    apply_smoothed,
     finish_rows,
     output_times_fn,
-    store_row,
+    record,
 )
+from .smoother import apply_smoothed_errors, rts_errors
 
 __all__ = [
     "ALIGNMENTS",
@@ -147,7 +148,7 @@ def run_tc(
     ``output_rate_hz``: rows between the epochs too, with status :data:`STATUS_PREDICTED` (the
     INS prediction and its propagated covariance): ``"imu"`` at every IMU sample, a number on
     the grid of multiples of ``1/output_rate_hz`` GPS s (not with ``smoother``); rows are
-    finished in blocks (:class:`~tightnav.fusion.solution.OutputRows`), ~0.4 kB per row in
+    finished in blocks (:class:`~tightnav.fusion.recorder.OutputRows`), ~0.4 kB per row in
     memory — or, with ``row_sink``, handed to it block by block as :class:`TcSolution` pieces
     (all rows, in time order) while the returned solution keeps only the epoch rows.
     """
@@ -241,9 +242,9 @@ def run_models(
     when any row was accepted, else ``ins``; satellites used; rows rejected), with ``smoother``
     also as a smoother node, as is every update of an auxiliary model. ``bar``: a progress bar
     advanced every ~1 % of the recorded epochs. ``output_times``: the times of the predicted
-    rows between the state and the next epoch (:func:`~tightnav.fusion.solution.output_times_fn`);
+    rows between the state and the next epoch (:func:`~tightnav.fusion.recorder.output_times_fn`);
     ``row_sink``: receives the finished rows block by block
-    (:class:`~tightnav.fusion.solution.OutputRows`). Stops at the end of the IMU data or of
+    (:class:`~tightnav.fusion.recorder.OutputRows`). Stops at the end of the IMU data or of
     the recording models' epochs.
     """
     if smoother and output_times is not None:
@@ -321,7 +322,7 @@ def run_models(
                 for t_o in output_times(flt.t_gps_s, t_target):
                     flt.predict_to(float(t_o))
                     out, r = rows.slot()
-                    store_row(out, r, flt, flt.t_gps_s, 0, 0, STATUS_PREDICTED)
+                    record(out, r, flt.output_state(), flt.t_gps_s, 0, 0, STATUS_PREDICTED)
                     rows.commit()
             if not flt.predict_to(t_target):
                 break
@@ -334,7 +335,7 @@ def run_models(
                     store_node()
                 continue
             out, r = rows.slot()
-            store_row(out, r, flt, t_tag, n_used, n_rej, status)
+            record(out, r, flt.output_state(), t_tag, n_used, n_rej, status)
             rows.commit()
             if nodes is not None:
                 node_of_row.append(len(nodes["dx"]))
@@ -414,7 +415,8 @@ def _smooth(
     back as ``r ← r − x``), the bias states ``x = truth − nominal`` (``b ← b + x``), the clock
     and ISB states the values themselves (``clk⁺ = clk⁻ + dx``). So the smoothed states are the
     forward ones corrected exactly as the feedback corrects: position, velocity, attitude by
-    :func:`~tightnav.fusion.smoother.apply_smoothed_errors`, biases, clock, drift and ISBs by
+    :func:`~tightnav.fusion.smoother.apply_smoothed_errors`, the columns declared with a state
+    block (biases, clock, drift, ISBs; :func:`~tightnav.fusion.recorder.apply_smoothed`) by
     ``+ e``; ``P_nav`` and hence every sigma from ``P^s``. Only recorded rows are smoothed
     (the filter stores no IMU-rate states).
     """
@@ -423,10 +425,5 @@ def _smooth(
     sol["r_eb_e"], sol["v_eb_e"], sol["C_b_e"] = apply_smoothed_errors(
         sol["r_eb_e"], sol["v_eb_e"], sol["C_b_e"], e
     )
-    sol["accel_bias_mps2"] = sol["accel_bias_mps2"] + e[:, layout["BA"]]
-    sol["gyro_bias_radps"] = sol["gyro_bias_radps"] + e[:, layout["BG"]]
-    if layout.has_clock:
-        sol["clock_m"] = sol["clock_m"] + e[:, layout.index("CLK")]
-        sol["clock_drift_mps"] = sol["clock_drift_mps"] + e[:, layout.index("CLKD")]
-        sol["isb_m"] = sol["isb_m"] + e[:, layout.isb]
+    apply_smoothed(sol, e, layout)
     sol["P_nav"] = Ps[:, :9, :9].copy()

@@ -25,6 +25,8 @@ Units: SI (GPS s, m, m/s, rad); states as in :mod:`tightnav.fusion.layout`.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ..constants import OMEGA_IE_RADPS
@@ -45,7 +47,27 @@ from .kernels import (
 from .layout import StateLayout
 from .models.base import MeasurementSet, NavSnapshot, StateReset
 
-__all__ = ["ErrorStateFilter"]
+__all__ = ["ErrorStateFilter", "OutputState"]
+
+
+class OutputState(NamedTuple):
+    """What the filter shows the output recorder (:func:`tightnav.fusion.recorder.record`)."""
+
+    t_gps_s: float  #: time of the state (GPS s)
+    r_eb_e: np.ndarray  #: (3,) IMU position (m, ECEF)
+    v_eb_e: np.ndarray  #: (3,) IMU velocity (m/s, ECEF)
+    C_b_e: np.ndarray  #: (3, 3) body-to-ECEF
+    accel_bias_mps2: np.ndarray  #: (3,)
+    gyro_bias_radps: np.ndarray  #: (3,)
+    accel_scale: np.ndarray | None  #: (3,) scale-factor estimates; None without such states
+    gyro_scale: np.ndarray | None  #: (3,)
+    clock_m: float | None  #: receiver clock of the reference system; None without a clock
+    clock_drift_mps: float | None
+    isb_m: np.ndarray | None  #: (n_isb,)
+    P_nav: np.ndarray  #: (9, 9) covariance of ATT, VEL, POS
+    innov: np.ndarray | None  #: the last update's standardised innovations (None: no update)
+    innov_kind: np.ndarray | None  #: their row kinds
+    gains: np.ndarray | None  #: their final robust gains
 
 
 class ErrorStateFilter:
@@ -149,6 +171,29 @@ class ErrorStateFilter:
             P=self.P.copy(),
             layout=self.layout,
             mean_rates=self.mean_rates,
+        )
+
+    def output_state(self) -> OutputState:
+        """The state as the output recorder reads it (views, not copies: record at once)."""
+        sd, lay, x = self.sd, self.layout, self.x
+        clk = lay.has_clock
+        sf = lay.scale_factors
+        return OutputState(
+            sd.t_gps_s,
+            sd.r_eb_e,
+            sd.v_eb_e,
+            sd.C_b_e,
+            self.b_a,
+            self.b_g,
+            self.s_a if sf else None,
+            self.s_g if sf else None,
+            x[lay.index("CLK")] if clk else None,
+            x[lay.index("CLKD")] if clk else None,
+            x[lay.isb] if clk else None,
+            self.P[:9, :9],
+            self.last_innov,
+            self.last_kind,
+            self.last_gains,
         )
 
     # -- prediction ------------------------------------------------------------------------
