@@ -30,7 +30,7 @@ CORE_ONLY_ALLOWED: dict[str, tuple[str, ...]] = {
     "tightnav.earth": ("tightnav.constants",),
     "tightnav.units": ("tightnav.constants",),
     # the one options tree: read by every layer, so it imports nothing above the core
-    "tightnav.options": ("tightnav.constants", "tightnav.units"),
+    "tightnav.options": ("tightnav.constants", "tightnav.units", "tightnav.rotation"),
 }
 
 #: module prefix -> prefixes it must not import.

@@ -2,8 +2,9 @@
 default, limits and meaning.
 
 :class:`Options` holds the sections :class:`GnssOptions` (``[gnss]``), :class:`ImuOptions`
-(``[imu]``), :class:`InitOptions` (``[init]``), :class:`FilterOptions` (``[filter]``) and
-:class:`OutputOptions` (``[output]``). The configuration file (:mod:`tightnav.config`) maps a
+(``[imu]``), :class:`InitOptions` (``[init]``), :class:`FilterOptions` (``[filter]``),
+:class:`ZuptOptions` (``[zupt]``), :class:`NhcOptions` (``[nhc]``) and :class:`OutputOptions`
+(``[output]``). The configuration file (:mod:`tightnav.config`) maps a
 TOML document onto it key for key; the pipeline, the filter (:mod:`tightnav.fusion`), SPP's
 observables (:mod:`tightnav.gnss.observables`: ``ObservableOptions`` is :class:`GnssOptions`)
 and the simulator's matching settings (:meth:`tightnav.sim.scenario.DriveScenario.filter_options`)
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from .errors import ConfigError
+from .rotation import euler321_to_dcm, mounting_matrix
 from .units import (
     accel_bias_psd_m2ps5,
     accel_noise_psd_m2ps3,
@@ -52,8 +54,10 @@ __all__ = [
     "GnssOptions",
     "ImuOptions",
     "InitOptions",
+    "NhcOptions",
     "Options",
     "OutputOptions",
+    "ZuptOptions",
     "check_number",
     "option",
     "sections",
@@ -310,6 +314,52 @@ class ImuOptions(_Section):
         float(mg_to_mps2(3.0)), unit="m/s²", lo=0.0, lo_open=True,
         doc="initial accelerometer bias sigma (datasheet form accel_bias_sd_mg, default 3)",
     )  # fmt: skip
+    scale_factors: bool = option(
+        False, doc="estimate gyro and accelerometer scale factors (6 more states, as KF-GINS)"
+    )
+    init_gyro_scale_sd_ppm: float = option(
+        1000.0, unit="ppm", lo=0.0, lo_open=True, hi=1e5, doc="initial gyro scale-factor sigma"
+    )
+    init_accel_scale_sd_ppm: float = option(
+        1000.0, unit="ppm", lo=0.0, lo_open=True, hi=1e5,
+        doc="initial accelerometer scale-factor sigma",
+    )  # fmt: skip
+    scale_psd_ppm2ps: float = option(
+        10.0, unit="ppm²/s", lo=0.0, doc="random walk of the scale-factor states"
+    )
+    mounting: str | tuple[tuple[float, float, float], ...] = option(
+        "FRD", kind="any",
+        doc="sensor axes in body (vehicle) axes: letters (FRD, FLU, RFU …) or a 3×3 C_s_b",
+    )  # fmt: skip
+    mounting_rpy_deg: tuple[float, float, float] | None = option(
+        None, unit="deg", length=3, lo=-360.0, hi=360.0, optional=True,
+        doc="a further rotation of the sensor frame (roll, pitch, yaw), after mounting",
+    )  # fmt: skip
+
+    def _check(self) -> None:
+        m = self.mounting
+        if not isinstance(m, str):
+            try:
+                m = tuple(tuple(float(x) for x in row) for row in m)  # type: ignore[union-attr]
+            except TypeError:
+                raise ConfigError(
+                    f"imu.mounting: {m!r} is neither letters nor a 3x3 matrix"
+                ) from None
+            object.__setattr__(self, "mounting", m)
+        try:
+            mounting_matrix(m)
+        except ConfigError as exc:
+            raise ConfigError(f"imu.{exc}") from None
+
+    @property
+    def C_s_b(self) -> Any:
+        """The sensor-to-body rotation of ``mounting`` and ``mounting_rpy_deg``
+        (``v_b = C_s_b v_s``; the Euler angles are those of the sensor axes relative to the
+        axes the letters give, 3-2-1 as a body's attitude)."""
+        C = mounting_matrix(self.mounting)
+        if self.mounting_rpy_deg is not None:
+            C = C @ euler321_to_dcm(*(math.radians(a) for a in self.mounting_rpy_deg))
+        return C
 
 
 @dataclass(frozen=True)
@@ -440,11 +490,63 @@ class OutputOptions(_Section):
         object.__setattr__(self, "rate_hz", x)
 
 
+@dataclass(frozen=True)
+class ZuptOptions(_Section):
+    """``[zupt]``: zero-velocity (ZUPT) and zero-angular-rate (ZARU) updates whenever the IMU
+    is detected still (:mod:`tightnav.fusion.models.zupt`)."""
+
+    SECTION: ClassVar[str] = "zupt"
+
+    enabled: bool = option(False, doc="ZUPT/ZARU updates while the IMU is still")
+    rate_hz: float = option(
+        5.0, unit="Hz", lo=0.0, lo_open=True, hi=100.0, doc="candidate update rate"
+    )
+    velocity_sd_mps: float = option(
+        0.02, unit="m/s", lo=0.0, lo_open=True, doc="zero-velocity sigma per axis"
+    )
+    zaru: bool = option(True, doc="also the zero angular rate (gyro biases)")
+    angular_rate_sd_radps: float = option(
+        2e-4, unit="rad/s", lo=0.0, lo_open=True,
+        doc="zero-rate sigma floor (the window mean's standard error is added)",
+    )  # fmt: skip
+    window_s: float = option(
+        1.0, unit="s", lo=0.05, hi=10.0, doc="still-detector window ending at the update"
+    )
+
+
+@dataclass(frozen=True)
+class NhcOptions(_Section):
+    """``[nhc]``: non-holonomic constraint of a wheeled vehicle — no sideways and no vertical
+    velocity in the vehicle frame (:mod:`tightnav.fusion.models.nhc`)."""
+
+    SECTION: ClassVar[str] = "nhc"
+
+    enabled: bool = option(False, doc="NHC updates (vehicles only, not pedestrians)")
+    rate_hz: float = option(2.0, unit="Hz", lo=0.0, lo_open=True, hi=100.0, doc="update rate")
+    lateral_sd_mps: float = option(
+        0.1, unit="m/s", lo=0.0, lo_open=True, doc="sideways-velocity sigma"
+    )
+    vertical_sd_mps: float = option(
+        0.1, unit="m/s", lo=0.0, lo_open=True, doc="vertical-velocity sigma"
+    )
+    misalignment_rpy_deg: tuple[float, float, float] = option(
+        (0.0, 0.0, 0.0), unit="deg", length=3, lo=-180.0, hi=180.0,
+        doc="vehicle frame relative to the IMU body frame (roll, pitch, yaw)",
+    )  # fmt: skip
+    point_m: tuple[float, float, float] = option(
+        (0.0, 0.0, 0.0), unit="m", length=3, lo=-100.0, hi=100.0,
+        doc="IMU -> the point without side slip (rear axle centre), body FRD",
+    )  # fmt: skip
+    min_speed_mps: float = option(0.5, unit="m/s", lo=0.0, doc="no NHC update below this speed")
+
+
 _SECTIONS: dict[str, type[_Section]] = {
     "gnss": GnssOptions,
     "imu": ImuOptions,
     "init": InitOptions,
     "filter": FilterOptions,
+    "zupt": ZuptOptions,
+    "nhc": NhcOptions,
     "output": OutputOptions,
 }
 
@@ -458,6 +560,8 @@ class Options:
     imu: ImuOptions = field(default_factory=ImuOptions)
     init: InitOptions = field(default_factory=InitOptions)
     filter: FilterOptions = field(default_factory=FilterOptions)
+    zupt: ZuptOptions = field(default_factory=ZuptOptions)
+    nhc: NhcOptions = field(default_factory=NhcOptions)
     output: OutputOptions = field(default_factory=OutputOptions)
     path: Path | None = None
 

@@ -184,14 +184,19 @@ def run(cfg: Options, out: str | Path | None = None, *, command: str | None = No
 
 def _open_imu(cfg: Options):  # noqa: ANN202
     """The IMU file of ``cfg`` as a stream of chunks (:data:`IMU_CHUNK_ROWS` lines) and the
-    per-sample calibration to apply to it (None without ``imu.calibration``)."""
+    per-sample correction to apply to it: ``imu.calibration`` (in sensor axes), then the
+    mounting (``imu.mounting``, ``imu.mounting_rpy_deg``) to body axes; None when neither."""
+    from .imu.buffer import axes_rotation, chained
     from .imu.io import open_imu_stream
 
-    correct = None
+    calibrate = None
     if cfg.imu.calibration is not None:
         from .imu.calibration import CalibrationResult
 
-        correct = CalibrationResult.load(cfg.imu.calibration).correct_rates
+        calibrate = CalibrationResult.load(cfg.imu.calibration).correct_rates
+    C = cfg.imu.C_s_b
+    mount = None if np.array_equal(C, np.eye(3)) else axes_rotation(C)
+    correct = chained(calibrate, mount)
     return open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS), correct  # type: ignore[arg-type]
 
 
@@ -262,8 +267,10 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, lines, stream, correct, rate, r
         lines.append(
             f"  (read up to GPS s {imu.t_end_gps_s:.3f}: the rest follows the last GNSS epoch)"
         )
-    if correct is not None:
+    if cfg.imu.calibration is not None:
         lines.append(f"  calibration {cfg.imu.calibration} applied")
+    if not np.array_equal(cfg.imu.C_s_b, np.eye(3)):
+        lines.append(f"  mounting {cfg.imu.mounting} (+ rpy {cfg.imu.mounting_rpy_deg}) applied")
     lines.append(f"  IMU samples held at most: {imu.max_held} of {imu.n_seen} read")
     for a, b in getattr(fsol, "imu_gaps", []):
         lines.append(f"  IMU gap {b - a:.3f} s at GPS s {a:.3f}: bridged")

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from ..constants import C_MPS
-from .models.base import KINDS, MeasurementSet
+from .models.base import MeasurementSet, kinds_with
 
 __all__ = ["MS_M", "clock_jump"]
 
@@ -33,8 +33,7 @@ def clock_jump(ms: MeasurementSet, var_clock_m2: float, threshold_m: float) -> f
     ``var_clock_m2``: the predicted variance of the clock state (m²); ``threshold_m``: the
     smallest common innovation taken for a jump (module docstring).
     """
-    codes = [c for c, k in KINDS.items() if k.clock_common]
-    rows = np.isin(ms.kind, codes)
+    rows = kinds_with(clock_common=True)[ms.kind]
     if rows.sum() == 0:
         return 0.0
     dz = ms.dz[rows]

@@ -57,8 +57,8 @@ def _interval_rows(
     imu.release_before(t_a)
     b_g = np.ascontiguousarray(sol.gyro_bias_radps[k], dtype=np.float64)
     b_a = np.ascontiguousarray(sol.accel_bias_mps2[k], dtype=np.float64)
-    z = np.zeros(3)
-    a, u, d, end = interval_increments_nb(imu.t, imu.dt, imu.a, imu.u, b_g, b_a, z, z, t_a, t_b)
+    s_g, s_a = (np.nan_to_num(getattr(sol, n)[k]) for n in ("gyro_scale", "accel_scale"))
+    a, u, d, end = interval_increments_nb(imu.t, imu.dt, imu.a, imu.u, b_g, b_a, s_g, s_a, t_a, t_b)
     m = d.shape[0]
     if m < 2:
         return None

@@ -70,7 +70,7 @@ from .dynamics import block_initial_sds, initial_covariance
 from .filter import ErrorStateFilter
 from .initial import ALIGNMENTS, InitialState, initial_state_from_spp
 from .layout import StateLayout
-from .models.base import KINDS, MeasurementModel
+from .models.base import MeasurementModel, kinds_with
 from .models.position_fix import PositionFixModel, lc_spp_options
 from .models.pseudorange import PseudorangeModel
 from .progress import ProgressBar, progress_bar
@@ -111,9 +111,10 @@ __all__ = [
 
 
 def filter_layout(options: Options) -> StateLayout:
-    """The state layout of ``options``: the base states and one clock per clock system of
-    ``gnss.systems`` (:func:`tightnav.gnss.spp.clock_systems`: QZSS on the GPS clock)."""
-    return StateLayout(clock_systems(options.gnss.systems))
+    """The state layout of ``options``: the base states, the scale factors when
+    ``imu.scale_factors``, and one clock per clock system of ``gnss.systems``
+    (:func:`tightnav.gnss.spp.clock_systems`: QZSS on the GPS clock)."""
+    return StateLayout(clock_systems(options.gnss.systems), scale_factors=options.imu.scale_factors)
 
 
 def _weighting(options: Options) -> robust.Weighting:
@@ -395,7 +396,7 @@ def _update(
         return 0, n_rej, STATUS_INS
     if ms.num_sats is not None:
         return ms.num_sats, n_rej, model.status
-    common = np.isin(ms.kind, [c for c, kd in KINDS.items() if kd.clock_common])
+    common = kinds_with(clock_common=True)[ms.kind]
     return int(np.unique(ms.sat[ok & common]).size), n_rej, model.status
 
 

@@ -27,7 +27,7 @@ from ..imu.buffer import ImuBuffer
 from ..rotation import dcm_to_euler321
 from . import robust
 from .layout import ATT, POS, VEL, StateLayout
-from .models.base import KINDS
+from .models.base import kinds_with
 
 if TYPE_CHECKING:
     from .filter import OutputState
@@ -100,7 +100,7 @@ COLUMNS: tuple[Column, ...] = (
         csv="accel_bias_{axis}_mps2",
         smooth_block="BA",
         held=True,
-    ),  # fmt: skip
+    ),
     Column(
         "gyro_bias_radps",
         (3,),
@@ -109,7 +109,29 @@ COLUMNS: tuple[Column, ...] = (
         csv="gyro_bias_{axis}_radps",
         smooth_block="BG",
         held=True,
-    ),  # fmt: skip
+    ),
+    Column(
+        "accel_scale",
+        (3,),
+        "",
+        "accelerometer scale-factor estimate (NaN: not estimated)",
+        csv="accel_scale_{axis}_ppm",
+        csv_scale=1e6,
+        smooth_block="SA",
+        held=True,
+        optional=True,
+    ),
+    Column(
+        "gyro_scale",
+        (3,),
+        "",
+        "gyro scale-factor estimate (NaN: not estimated)",
+        csv="gyro_scale_{axis}_ppm",
+        csv_scale=1e6,
+        smooth_block="SG",
+        held=True,
+        optional=True,
+    ),
     Column(
         "clock_m",
         (),
@@ -118,7 +140,7 @@ COLUMNS: tuple[Column, ...] = (
         csv="clock_m",
         smooth_block="CLK",
         held=True,
-    ),  # fmt: skip
+    ),
     Column(
         "clock_drift_mps",
         (),
@@ -127,7 +149,7 @@ COLUMNS: tuple[Column, ...] = (
         csv="clock_drift_mps",
         smooth_block="CLKD",
         held=True,
-    ),  # fmt: skip
+    ),
     Column(
         "isb_m",
         ("isb",),
@@ -136,7 +158,7 @@ COLUMNS: tuple[Column, ...] = (
         csv="isb_{system}_m",
         smooth_block="ISB",
         held=True,
-    ),  # fmt: skip
+    ),
     Column("P_nav", (9, 9), "", "covariance of the ATT, VEL, POS errors (ECEF)"),
     Column("num_sats", (), "", "satellites with an accepted measurement", dtype="i8"),
     Column("num_rejected", (), "", "measurement rows rejected (gate / zero weight)", dtype="i8"),
@@ -146,14 +168,14 @@ COLUMNS: tuple[Column, ...] = (
         "",
         "tc / lc (updated), ins (coasting), predicted (between epochs)",
         dtype="U10",
-    ),  # fmt: skip
+    ),
     Column(
         "innov_rms_pr",
         (),
         "",
         "RMS standardised innovation of the 'pr' kinds "
         "(pseudoranges, positions); ~1 when consistent, NaN without an update",
-    ),  # fmt: skip
+    ),
     Column("innov_rms_rr", (), "", "the same for the 'rr' kinds (range rates, velocities)"),
     Column("innov_max_abs", (), "", "largest |standardised innovation| of the epoch"),
     Column(
@@ -162,15 +184,13 @@ COLUMNS: tuple[Column, ...] = (
         "",
         "rows down-weighted, not rejected, by the robust weighting",
         dtype="i8",
-    ),  # fmt: skip
+    ),
     Column("r_ea_e", (3,), "m", "antenna position, ECEF", stage="derived"),
     Column("rpy_rad", (3,), "rad", "roll, pitch, yaw w.r.t. NED", stage="derived"),
     Column("sd_enu_m", (3,), "m", "position sigmas east, north, up", stage="derived"),
     Column("sd_v_enu_mps", (3,), "m/s", "velocity sigmas east, north, up", stage="derived"),
     Column("sd_att_ned_rad", (3,), "rad", "attitude-error sigmas about N, E, D", stage="derived"),
-    Column(
-        "sd_rpy_rad", (3,), "rad", "sigmas of roll, pitch, yaw (first order)", stage="derived"
-    ),  # fmt: skip
+    Column("sd_rpy_rad", (3,), "rad", "sigmas of roll, pitch, yaw (first order)", stage="derived"),
 )
 _BY_NAME = {c.name: c for c in COLUMNS}
 _RAW = tuple(c for c in COLUMNS if c.stage in ("raw", "internal"))
@@ -391,6 +411,9 @@ def record(
     out["C_b_e"][j] = st.C_b_e
     out["accel_bias_mps2"][j] = st.accel_bias_mps2
     out["gyro_bias_radps"][j] = st.gyro_bias_radps
+    if st.accel_scale is not None:
+        out["accel_scale"][j] = st.accel_scale
+        out["gyro_scale"][j] = st.gyro_scale
     if st.clock_m is not None:
         out["clock_m"][j] = st.clock_m
         out["clock_drift_mps"][j] = st.clock_drift_mps
@@ -403,7 +426,7 @@ def record(
     if v is not None and v.size:
         kind = st.innov_kind
         for key, group in _SUMMARIES:
-            vk = v[np.isin(kind, [c for c, kd in KINDS.items() if kd.summary == group])]
+            vk = v[kinds_with(summary=group)[kind]]
             if vk.size:
                 out[key][j] = math.sqrt(float(vk @ vk) / vk.size)
         out["innov_max_abs"][j] = float(np.abs(v).max())

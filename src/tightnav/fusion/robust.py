@@ -127,12 +127,9 @@ Solve = Callable[[object, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 def _fixed_rows(ms: object) -> np.ndarray | None:
     """Rows whose kind is not robustly weighted (None when there are none)."""
-    from .models.base import KINDS
+    from .models.base import kinds_with
 
-    codes = {c for c, k in KINDS.items() if not k.robust}
-    if not codes:
-        return None
-    fixed = np.isin(ms.kind, list(codes))  # type: ignore[attr-defined]
+    fixed = kinds_with(robust=False)[ms.kind]  # type: ignore[attr-defined]
     return fixed if fixed.any() else None
 
 

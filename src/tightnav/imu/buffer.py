@@ -35,6 +35,33 @@ KEEP_BEHIND_S = 1.0
 RateCorrection = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
+def axes_rotation(C_s_b: np.ndarray) -> RateCorrection:
+    """A :data:`RateCorrection` that turns sensor-axis rates into body axes:
+    ``ω_b = C_s_b ω_s``, ``f_b = C_s_b f_s`` (a mounting)."""
+    C = np.array(C_s_b, dtype=np.float64)
+
+    def rotate(w: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return w @ C.T, f @ C.T
+
+    return rotate
+
+
+def chained(*corrections: RateCorrection | None) -> RateCorrection | None:
+    """The corrections applied one after the other (None entries skipped; None when none)."""
+    cs = [c for c in corrections if c is not None]
+    if not cs:
+        return None
+    if len(cs) == 1:
+        return cs[0]
+
+    def apply(w: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        for c in cs:
+            w, f = c(w, f)
+        return w, f
+
+    return apply
+
+
 class ImuBuffer:
     """Increments ``a`` (rad), ``u`` (m/s), intervals ``dt`` (s) and end tags ``t`` (GPS s)
     of the samples from a little before the release time to the end of the data read so far.

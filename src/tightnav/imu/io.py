@@ -69,6 +69,7 @@ from typing import Any, BinaryIO, NamedTuple
 import numpy as np
 
 from ..errors import ConfigError, InputFileError
+from ..rotation import mounting_matrix
 from ..time import SECONDS_PER_WEEK, unix_to_gps, week_tow
 from .data import ImuData
 
@@ -962,53 +963,7 @@ def write_imu_csv(
 # mapped text layouts
 # --------------------------------------------------------------------------------------------
 
-_MOUNT_AXES = {
-    "F": (0, 1.0),
-    "B": (0, -1.0),
-    "R": (1, 1.0),
-    "L": (1, -1.0),
-    "D": (2, 1.0),
-    "U": (2, -1.0),
-}
-
-
-def mounting_matrix(mounting: str | Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
-    """C_s_b: the 3×3 rotation from sensor axes to FRD body axes (``v_b = C_s_b @ v_s``).
-
-    Args:
-        mounting: three letters giving the vehicle direction of the sensor x, y and z axes
-            (F/B forward/back, R/L right/left, D/U down/up), e.g. ``"FRD"`` (identity),
-            ``"FLU"``, ``"RFU"``; or a 3×3 matrix C_s_b (orthonormal, determinant +1).
-
-    Raises:
-        ConfigError: not a right-handed axis triple or not a rotation matrix.
-    """
-    if isinstance(mounting, str):
-        code = mounting.strip().upper()
-        if len(code) != 3 or any(c not in _MOUNT_AXES for c in code):
-            raise ConfigError(
-                f"mounting {mounting!r}: give three letters from F/B, R/L, D/U (e.g. FLU)"
-            )
-        C = np.zeros((3, 3))
-        for col, c in enumerate(code):
-            row, sign = _MOUNT_AXES[c]
-            C[row, col] = sign
-        if sorted(_MOUNT_AXES[c][0] for c in code) != [0, 1, 2]:
-            raise ConfigError(f"mounting {mounting!r}: two sensor axes point along one body axis")
-        if np.linalg.det(C) < 0:
-            raise ConfigError(
-                f"mounting {mounting!r} is left-handed; flip an axis with a negative scale"
-            )
-        return C
-    try:
-        C = np.asarray(mounting, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ConfigError(f"mounting: {mounting!r} is neither a letter code nor a matrix") from None
-    if C.shape != (3, 3) or not np.all(np.isfinite(C)):
-        raise ConfigError(f"mounting matrix: shape {C.shape}, expected 3x3 finite numbers")
-    if not np.allclose(C @ C.T, np.eye(3), atol=1e-6) or np.linalg.det(C) <= 0:
-        raise ConfigError("mounting matrix C_s_b is not a rotation (orthonormal, det +1)")
-    return C
+# the mounting matrix lives in tightnav.rotation (the options tree checks mountings too)
 
 
 def _norm_unit(u: str) -> str:

@@ -37,6 +37,7 @@ __all__ = [
     "antenna_state",
     "cross3",
     "kind_code",
+    "kinds_with",
     "register_kind",
 ]
 
@@ -83,6 +84,23 @@ def register_kind(
     code = len(KINDS)
     KINDS[code] = Kind(name, code, unit, clock_common, summary, robust)
     return code
+
+
+_FLAGS: dict[tuple[tuple[str, object], ...], np.ndarray] = {}
+
+
+def kinds_with(**props: object) -> np.ndarray:
+    """A lookup table over the kind codes: ``kinds_with(clock_common=True)[ms.kind]`` is the
+    mask of the rows of ``ms`` whose kind has those properties (cached; fast per epoch)."""
+    key = (*sorted(props.items()), ("_n", len(KINDS)))
+    table = _FLAGS.get(key)
+    if table is None:
+        table = np.array(
+            [all(getattr(KINDS[c], p) == v for p, v in props.items()) for c in range(len(KINDS))],
+            dtype=bool,
+        )
+        _FLAGS[key] = table
+    return table
 
 
 def kind_code(name: str) -> int:

@@ -34,7 +34,14 @@ from ...gnss.spp import SppOptions, SppResult
 from ...options import Options
 from ...rotation import skew
 from ..layout import StateLayout
-from .base import MeasurementSet, NavSnapshot, StateReset, antenna_state, register_kind
+from .base import (
+    MeasurementSet,
+    NavSnapshot,
+    StateReset,
+    antenna_state,
+    cross3,
+    register_kind,
+)
 
 __all__ = ["KIND_POSITION", "KIND_VELOCITY", "PositionFixModel", "lc_measurements"]
 
@@ -81,7 +88,7 @@ def lc_measurements(
     R[0:3, 0:3] = cov_r_e
     if use_v:
         H[3:6, V] = -np.eye(3)
-        H[3:6, A] = skew(C_b_e @ np.cross(omega_ib_b, l)) - OMEGA_IE_SKEW @ skew(Cl)
+        H[3:6, A] = skew(C_b_e @ cross3(omega_ib_b, l)) - OMEGA_IE_SKEW @ skew(Cl)
         H[3:6, BG] = C_b_e @ skew(l)
         if layout.scale_factors:
             H[3:6, layout["SG"]] = (C_b_e @ skew(l)) * np.asarray(omega_ib_b)[None, :]
