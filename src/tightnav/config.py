@@ -59,6 +59,7 @@ RunConfig = Options
 _INPUT_FILES = {
     ("gnss", "obs"),
     ("gnss", "nav"),
+    ("gnss", "fixes"),
     ("imu", "file"),
     ("imu", "calibration"),
     ("output", "truth"),
@@ -135,9 +136,14 @@ def parse_config(doc: dict[str, Any], path: Path) -> Options:
     if "gnss" not in doc:
         raise ConfigError("gnss: missing section [gnss]")
     kw = {s: _section(s, doc.get(s, {}), base) for s in secs}
-    for k in ("obs", "nav"):
-        if k not in kw["gnss"]:
-            raise ConfigError(f"gnss.{k}: missing (required)")
+    mode = kw["filter"].get("mode", "tc")
+    if "fixes" in kw["gnss"]:
+        if mode != "lc":
+            raise ConfigError(f'gnss.fixes: only with filter.mode = "lc" (mode is {mode!r})')
+    else:
+        for k in ("obs", "nav"):
+            if k not in kw["gnss"]:
+                raise ConfigError(f"gnss.{k}: missing (required)")
     kw["output"].setdefault("file", base / "solution.csv")
     built = {s: secs[s](**kw[s]) for s in secs}
     opts = Options(**built, path=path)  # type: ignore[arg-type]

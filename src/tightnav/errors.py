@@ -26,3 +26,8 @@ class InputFileError(TightnavError):
 
 class ConfigError(TightnavError):
     """A configuration key or command-line option has an invalid value."""
+
+
+class DataError(TightnavError):
+    """The data cannot do what was asked (no epoch to start from, no alignment possible …);
+    the message says what is missing and which option would help."""

@@ -54,6 +54,7 @@ __all__ = [
     "GnssOptions",
     "ImuOptions",
     "InitOptions",
+    "IntegrityOptions",
     "NhcOptions",
     "Options",
     "OutputOptions",
@@ -261,6 +262,30 @@ class GnssOptions(_Section):
     codes2: dict[str, tuple[str, ...]] = option(default_factory=dict, kind="any")
     obs: Path | None = option(None, kind="file", doc="RINEX observation file")
     nav: tuple[Path, ...] = option((), kind="files", doc="RINEX navigation file(s)")
+    fixes: Path | None = option(
+        None, kind="file",
+        doc="lc from a solution file (RTKLIB .pos, solution CSV) instead of SPP of obs/nav",
+    )  # fmt: skip
+    outage_s: float = option(
+        0.0, unit="s", lo=0.0, doc="simulated GNSS outages of this length (0: none), to test"
+    )
+    outage_every_s: float = option(
+        90.0, unit="s", lo=0.0, lo_open=True, doc="one simulated outage every …"
+    )
+    outage_first_s: float = option(
+        40.0, unit="s", lo=0.0, doc="first simulated outage this long after the first epoch"
+    )
+
+    def outage_mask(self, t_gps_s: Any) -> Any:
+        """True for the epochs at ``t_gps_s`` (GPS s) inside a simulated outage: from
+        ``outage_first_s`` after the first epoch, ``outage_s`` long, every ``outage_every_s``."""
+        import numpy as np
+
+        t = np.asarray(t_gps_s, dtype=np.float64)
+        if self.outage_s <= 0.0 or t.size == 0:
+            return np.zeros(t.shape, dtype=bool)
+        d = t - float(t[0]) - self.outage_first_s
+        return (d >= 0.0) & (np.mod(d, self.outage_every_s) < self.outage_s)
 
     def _check(self) -> None:
         if not self.systems:
@@ -370,8 +395,8 @@ class InitOptions(_Section):
 
     alignment: str = option(
         "auto", choices=ALIGNMENTS,
-        doc="moving (GNSS track), static (levelling + gyrocompassing), given, or auto "
-        "(moving when the first epoch moves, else static)",
+        doc="moving (waits for the GNSS course), static (levelling; gyrocompass or unknown "
+        "heading), given, or auto (moving when the first epoch moves, else static)",
     )  # fmt: skip
     attitude_deg: tuple[float, float, float] | None = option(
         None, unit="deg", length=3, lo=-360.0, hi=360.0, optional=True,
@@ -380,7 +405,23 @@ class InitOptions(_Section):
     start_tow_s: float | None = option(
         None, unit="s", lo=0.0, hi=604800.0, optional=True, doc="first epoch (time of week)"
     )
-    static_s: float = option(60.0, unit="s", lo=0.0, lo_open=True, doc="static alignment window")
+    static_s: float = option(
+        60.0, unit="s", lo=0.0, lo_open=True,
+        doc="static alignment: at most this much still IMU data around the first epoch",
+    )  # fmt: skip
+    moving_speed_mps: float = option(
+        0.5, unit="m/s", lo=0.05, hi=100.0,
+        doc="GNSS horizontal speed from which the heading is the GNSS course",
+    )  # fmt: skip
+    gyrocompass_max_sd_deg: float = option(
+        10.0, unit="deg", lo=0.0, hi=180.0,
+        doc="static start: gyrocompass only when its heading sigma (gyro bias / Earth rate) "
+        "is below this; else the heading is unknown until the GNSS course gives it",
+    )  # fmt: skip
+    course_heading_sd_deg: float = option(
+        5.0, unit="deg", lo=0.0, lo_open=True, hi=90.0,
+        doc="heading sigma when the heading is taken from the GNSS course",
+    )  # fmt: skip
     init_att_sd_rad: tuple[float, float, float] = option(
         (_DEG, _DEG, _DEG), unit="rad", length=3, lo=0.0, lo_open=True, hi=math.pi,
         doc="initial roll/pitch/yaw-error sigma",
@@ -509,8 +550,40 @@ class ZuptOptions(_Section):
         2e-4, unit="rad/s", lo=0.0, lo_open=True,
         doc="zero-rate sigma floor (the window mean's standard error is added)",
     )  # fmt: skip
+    max_speed_mps: float = option(
+        1.0, unit="m/s", lo=0.0, lo_open=True,
+        doc="no ZUPT while the filter's own speed is above this (an IMU cannot tell constant "
+        "velocity from rest)",
+    )  # fmt: skip
+    # the still detector (tightnav.ins.still): thresholds for a window of window_s
     window_s: float = option(
-        1.0, unit="s", lo=0.05, hi=10.0, doc="still-detector window ending at the update"
+        1.0, unit="s", lo=0.0, lo_open=True, hi=10.0,
+        doc="still-detector window ending at the update (the force change needs two)",
+    )  # fmt: skip
+    gyro_mean_max_radps: float = option(
+        math.radians(1.0), unit="rad/s", lo=0.0, lo_open=True,
+        doc="largest norm of the window's mean angular rate (above MEMS gyro biases)",
+    )  # fmt: skip
+    angle_wander_max_rad: float = option(
+        math.radians(0.1), unit="rad", lo=0.0, lo_open=True,
+        doc="largest RMS attitude excursion from a constant rate",
+    )  # fmt: skip
+    vel_wander_max_mps: float = option(
+        0.01, unit="m/s", lo=0.0, lo_open=True,
+        doc="largest RMS velocity excursion from a constant specific force",
+    )  # fmt: skip
+    f_change_max_mps2: float = option(
+        0.05, unit="m/s²", lo=0.0, lo_open=True,
+        doc="largest change of the mean specific force from the previous window",
+    )  # fmt: skip
+    gnss_speed_max_mps: float = option(
+        0.3, unit="m/s", lo=0.0, lo_open=True, doc="with a GNSS speed: the largest still"
+    )
+    noise_factor: float = option(
+        3.0, lo=0.0, lo_open=True, doc="thresholds at least this × the sensor noise's RMS"
+    )
+    min_coverage: float = option(
+        0.9, lo=0.0, lo_open=True, hi=1.0, doc="share of each window the samples must cover"
     )
 
 
@@ -540,6 +613,33 @@ class NhcOptions(_Section):
     min_speed_mps: float = option(0.5, unit="m/s", lo=0.0, doc="no NHC update below this speed")
 
 
+@dataclass(frozen=True)
+class IntegrityOptions(_Section):
+    """``[integrity]``: divergence detection and reset from the GNSS fix
+    (:mod:`tightnav.fusion.integrity`)."""
+
+    SECTION: ClassVar[str] = "integrity"
+
+    enabled: bool = option(True, doc="detect divergence and reset the filter from the GNSS fix")
+    max_speed_mps: float = option(
+        150.0, unit="m/s", lo=0.0, lo_open=True, doc="a faster filter has diverged"
+    )
+    max_accel_mps2: float = option(
+        50.0, unit="m/s²", lo=0.0, lo_open=True,
+        doc="a larger velocity change between recorded epochs means divergence",
+    )  # fmt: skip
+    max_nis: float = option(
+        100.0, lo=1.0,
+        doc="mean squared standardised pseudorange/position innovation over the window",
+    )  # fmt: skip
+    window_epochs: int = option(10, lo=2, hi=10000, doc="epochs of that mean")
+    starved_share: float = option(
+        0.5, lo=0.0, lo_open=True, hi=1.0,
+        doc="IAE/M-LS: when they reject more than this share of an epoch's rows, the prior "
+        "is inflated to the innovations and the epoch updated with the KF gate instead",
+    )  # fmt: skip
+
+
 _SECTIONS: dict[str, type[_Section]] = {
     "gnss": GnssOptions,
     "imu": ImuOptions,
@@ -547,6 +647,7 @@ _SECTIONS: dict[str, type[_Section]] = {
     "filter": FilterOptions,
     "zupt": ZuptOptions,
     "nhc": NhcOptions,
+    "integrity": IntegrityOptions,
     "output": OutputOptions,
 }
 
@@ -562,6 +663,7 @@ class Options:
     filter: FilterOptions = field(default_factory=FilterOptions)
     zupt: ZuptOptions = field(default_factory=ZuptOptions)
     nhc: NhcOptions = field(default_factory=NhcOptions)
+    integrity: IntegrityOptions = field(default_factory=IntegrityOptions)
     output: OutputOptions = field(default_factory=OutputOptions)
     path: Path | None = None
 

@@ -66,20 +66,20 @@ def _motion_lines(tables: dict) -> list[str]:
     return ["velocity (m/s) and attitude (deg) RMS errors:", text] if text else []
 
 
-def _gnss_rate_hz(gobs) -> float:  # noqa: ANN001
-    """Nominal GNSS epoch rate (Hz) of the observables (1/median interval; 1 Hz for one epoch)."""
-    d = np.diff(gobs.t_rx_gps_s)
+def _gnss_rate_hz(t_tags: np.ndarray) -> float:
+    """Nominal GNSS epoch rate (Hz) of the epoch tags (1/median interval; 1 Hz for one)."""
+    d = np.diff(t_tags)
     d = d[d > 0]
     return 1.0 / float(np.median(d)) if d.size else 1.0
 
 
-def _filter_output_rate(cfg: Options, gobs) -> float | str | None:  # noqa: ANN001
+def _filter_output_rate(cfg: Options, t_tags: np.ndarray) -> float | str | None:
     """``output.rate_hz`` when the filter must output rows between the GNSS epochs ("imu" or a
     rate above the GNSS rate, lc/tc), else None (rows decimated from the epochs)."""
     r = cfg.output.rate_hz
     if r is None or cfg.filter.mode == "spp":
         return None
-    if r == "imu" or float(r) > 1.001 * _gnss_rate_hz(gobs):
+    if r == "imu" or float(r) > 1.001 * _gnss_rate_hz(t_tags):
         return r
     return None
 
@@ -93,18 +93,34 @@ def run(cfg: Options, out: str | Path | None = None, *, command: str | None = No
     t_start = time.perf_counter()
     res = RunResult(solution=None)
     lines = res.lines
-    spp_opt = SppOptions(observables=cfg.gnss, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
-    spp_run = run_spp_files(cfg.gnss.obs, list(cfg.gnss.nav), spp_opt)
-    spp, gobs, nav = spp_run.result, spp_run.observables, spp_run.nav
-    lines.append(spp_run.summary())
-    inputs: list[Path] = [cfg.gnss.obs, *cfg.gnss.nav]
+    if cfg.gnss.fixes is not None:  # lc on a solution file's fixes: no RINEX, no SPP
+        from .fusion.models.position_fix import Fixes
+        from .io.solution import read_solution
+
+        fix_sol = read_solution(cfg.gnss.fixes)
+        fixes = Fixes.from_solution(fix_sol)
+        lines.append(
+            f"{cfg.gnss.fixes}: {fixes.n} fixes, {int(fixes.valid.sum())} usable "
+            f"(modes {', '.join(sorted(set(np.asarray(fix_sol.mode).tolist())))})"
+        )
+        spp = gobs = nav = None
+        inputs: list[Path] = [cfg.gnss.fixes]
+        tags = fixes.t_tag
+    else:
+        fixes = None
+        spp_opt = SppOptions(observables=cfg.gnss, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
+        spp_run = run_spp_files(cfg.gnss.obs, list(cfg.gnss.nav), spp_opt)
+        spp, gobs, nav = spp_run.result, spp_run.observables, spp_run.nav
+        lines.append(spp_run.summary())
+        inputs = [cfg.gnss.obs, *cfg.gnss.nav]  # type: ignore[list-item]
+        tags = gobs.t_rx_gps_s
     if cfg.filter.mode != "spp":
         inputs.append(cfg.imu.file)  # type: ignore[arg-type]
     out_path = Path(out) if out is not None else cfg.output.file
     prov = make_provenance(command or " ".join(["tightnav", *sys.argv[1:]]), inputs)
     prov["config"] = str(cfg.path)
     fsol = None  # the filter's TcSolution (innovations) in lc/tc mode
-    rate = _filter_output_rate(cfg, gobs)  # None: the rows are (decimated) epochs
+    rate = _filter_output_rate(cfg, tags)  # None: the rows are (decimated) epochs
     if cfg.filter.mode == "spp":
         sol = solution_from_spp(spp)
     elif rate is not None:
@@ -114,14 +130,14 @@ def run(cfg: Options, out: str | Path | None = None, *, command: str | None = No
 
         with SolutionCsvWriter(out_path, prov) as writer:
             sol, fsol = _run_filter(
-                cfg, gobs, nav, spp, lines, rate, lambda b: writer.write(b.to_solution())
+                cfg, gobs, nav, spp, fixes, lines, rate, lambda b: writer.write(b.to_solution())
             )
         lines.append(
             f"  {writer.n_rows} rows written, {writer.n_rows - len(sol)} of them INS-predicted "
             "between the epochs (KML, plots and the error table use the epochs)"
         )
     else:
-        sol, fsol = _run_filter(cfg, gobs, nav, spp, lines, None, None)
+        sol, fsol = _run_filter(cfg, gobs, nav, spp, fixes, lines, None, None)
     if rate is None:
         sol = sol.subset(_decimate(sol.t_gps_s, cfg.output.rate_hz))  # type: ignore[arg-type]
         try:
@@ -200,28 +216,32 @@ def _open_imu(cfg: Options):  # noqa: ANN202
     return open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS), correct  # type: ignore[arg-type]
 
 
-def _run_filter(cfg: Options, gobs, nav, spp, lines: list[str], rate, row_sink):  # noqa: ANN001, ANN202
+def _run_filter(cfg: Options, gobs, nav, spp, fixes, lines: list[str], rate, row_sink):  # noqa: ANN001, ANN202
     """LC or TC over the IMU file (progress bar on a terminal's stderr); returns the per-epoch
     Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`.
     ``rate``: :func:`_filter_output_rate`; ``row_sink``: receives the rows block by block
     (``row_sink`` of ``run_tc``)."""
     stream, correct = _open_imu(cfg)
     try:
-        return _run_filter_on(cfg, gobs, nav, spp, lines, stream, correct, rate, row_sink)
+        return _run_filter_on(cfg, gobs, nav, spp, fixes, lines, stream, correct, rate, row_sink)
     finally:
         stream.close()
 
 
-def _run_filter_on(cfg: Options, gobs, nav, spp, lines, stream, correct, rate, row_sink):  # noqa: ANN001, ANN202
+def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, rate, row_sink):  # noqa: ANN001, ANN202
     """:func:`_run_filter` on an open IMU stream (closed by the caller)."""
     from .fusion import engine
     from .imu.buffer import ImuBuffer
 
     imu = ImuBuffer(stream, correct=correct)
-    ok = spp.valid
+    src = cfg.gnss.fixes if fixes is not None else cfg.gnss.obs
+    ok = fixes.valid if fixes is not None else spp.valid
     if not ok.any():
-        raise ConfigError(f"{cfg.gnss.obs}: no epoch with an SPP solution to start the filter from")
-    t_gnss = (float(spp.t_gps_s[ok][0]), float(spp.t_gps_s[ok][-1]))
+        raise ConfigError(f"{src}: no epoch with a GNSS fix to start the filter from")
+    t_fix = fixes.t_fix if fixes is not None else spp.t_gps_s
+    t_gnss = (float(t_fix[ok][0]), float(t_fix[ok][-1]))
+    if cfg.init.start_tow_s is not None and fixes is not None:
+        raise ConfigError("init.start_tow_s: not with gnss.fixes (cut the solution file)")
     if cfg.init.start_tow_s is not None:
         week = np.floor(t_gnss[0] / 604800.0)
         t0 = week * 604800.0 + cfg.init.start_tow_s
@@ -230,14 +250,18 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, lines, stream, correct, rate, r
             raise ConfigError(f"init.start_tow_s: {cfg.init.start_tow_s} is after the last epoch")
         gobs, spp = _from_epoch(gobs, spp, int(np.argmax(keep)))
     # IMU data long before the first epoch are not needed (beyond the static alignment window)
-    imu.release_before(float(gobs.t_rx_gps_s[0]) - cfg.init.static_s - 2.0)
+    imu.release_before(t_gnss[0] - cfg.init.static_s - 2.0)
     if t_gnss[1] < imu.t_start_gps_s or not imu.extend_to(t_gnss[0]):
         end = f"{imu.t_end_gps_s:.1f}" if imu.exhausted else "…"
         raise ConfigError(
             f"IMU and GNSS do not overlap in time: {cfg.imu.file} covers GPS s "
-            f"{imu.t_start_gps_s:.1f}–{end}, {cfg.gnss.obs} {t_gnss[0]:.1f}–{t_gnss[1]:.1f}"
+            f"{imu.t_start_gps_s:.1f}–{end}, {src} {t_gnss[0]:.1f}–{t_gnss[1]:.1f}"
         )
-    init = engine.initial_state_from_spp(gobs, nav, imu, cfg, spp=spp)
+    if fixes is not None:
+        init = engine.initial_state_from_fixes(fixes, imu, cfg)
+    else:
+        init = engine.initial_state_from_spp(gobs, nav, imu, cfg, spp=spp)
+    lines.append(f"  start at GPS s {init.t_gps_s:.2f}: {init.how}")
     dense = bool(cfg.filter.smoother) and rate is not None  # smoothed rows between epochs
     kw = {
         "progress": True,
@@ -245,11 +269,17 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, lines, stream, correct, rate, r
         "output_rate_hz": None if dense else rate,
         "row_sink": None if dense else row_sink,
         "store_covariance": dense,
+        # at or below the GNSS rate: a fixed grid, INS rows through outages to the IMU's end
+        "grid_hz": None if rate is not None else (cfg.output.rate_hz or _gnss_rate_hz(t_fix)),
     }
-    if cfg.filter.mode == "lc":
+    if fixes is not None:
+        fsol = engine.run_lc_fixes(fixes, imu, cfg, init=init, **kw)
+    elif cfg.filter.mode == "lc":
         fsol = engine.run_lc(gobs, nav, imu, cfg, init=init, spp=spp, **kw)
     else:
-        fsol = engine.run_tc(gobs, nav, imu, cfg, init=init, **kw)
+        fsol = engine.run_tc(gobs, nav, imu, cfg, init=init, spp=spp, **kw)
+    for t, what in fsol.events:
+        lines.append(f"  at GPS s {t:.2f}: {what}")
     if dense:
         from .fusion.densify import densify
 

@@ -364,11 +364,11 @@ def test_solution_table_and_csv(tmp_path: Path) -> None:
     )
 
 
-def test_start_at_rest_waits_for_motion() -> None:
-    """alignment="moving" on a drive that starts at rest: the filter starts during the
-    acceleration (tilt corrected with the GNSS acceleration) and beats SPP."""
+@cache
+def _rest_start() -> DriveScenario:
+    """A drive that starts with 20 s at rest, then accelerates at 1.5 m/s²."""
     segs = [Static(20), Accelerate(10, 15.0), Straight(30), Turn(20, 90, bank_deg=5), Straight(40)]
-    sc = mems_drive(
+    return mems_drive(
         segs,
         Start(48.78, 9.18, 320.0, heading_deg=-30.0, t_gps_s=T0),
         modelled_errors_only=True,
@@ -378,11 +378,24 @@ def test_start_at_rest_waits_for_motion() -> None:
         gnss_seed=9,
         nav=_nav(),
     )
+
+
+def test_start_at_rest_waits_for_motion() -> None:
+    """alignment="moving" on a drive that starts at rest: the filter starts at the first epoch
+    faster than init.moving_speed_mps (0.5 m/s; 2 m/s asked too), heading within 3σ of the
+    truth (the course at low speed is noisier: its sigma says so), and beats SPP."""
+    sc = _rest_start()
     traj, imu, gobs, sim = sc.trajectory, sc.imu, sc.gobs, sc.sim
+    for v_min, t_lo, t_hi in ((0.5, 20.5, 22.0), (2.0, 21.0, 23.5)):
+        init = initial_state_from_spp(
+            gobs, _nav(), imu, _config(alignment="moving", moving_speed_mps=v_min)
+        )
+        assert T0 + t_lo < init.t_gps_s < T0 + t_hi, v_min  # first epoch above v_min
+        _, _, _, Ct, _ = traj.evaluate(init.t_gps_s)
+        err = log_so3(init.C_b_e @ Ct[0].T)
+        assert np.linalg.norm(err) < 3.0 * init.att_sd_rad[2], v_min
+        assert init.heading_known and "moving alignment" in init.how
     init = initial_state_from_spp(gobs, _nav(), imu, _config(alignment="moving"))
-    assert T0 + 21.0 < init.t_gps_s < T0 + 26.0  # first epoch above 2 m/s
-    _, _, _, Ct, _ = traj.evaluate(init.t_gps_s)
-    assert np.degrees(np.linalg.norm(log_so3(init.C_b_e @ Ct[0].T))) < 2.0
     sol = run_tc(gobs, _nav(), imu, _config(), init=init)
     rt = traj.evaluate(sol.t_gps_s)[0]
     spp = sc.spp  # equal weighting

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tightnav.errors import DataError
 from tightnav.frames import C_e_enu, C_e_n, ecef_to_geodetic
 from tightnav.fusion.engine import (
     STATUS_INS,
@@ -303,8 +304,8 @@ def test_chunked_spp_and_start_state_equal_the_whole_file_ones() -> None:
     # an IMU record that starts late: the search goes on chunk by chunk
     late = _imu().slice(_imu().t_gps_s > T0 + 200.0)
     c = initial_state_from_spp(gobs, _nav(), late, _config())
-    assert T0 + 201.0 < c.t_gps_s < T0 + 203.5
-    with pytest.raises(ValueError, match="no epoch"):
+    assert T0 + 200.5 < c.t_gps_s < T0 + 203.5  # starts 0.5 s into the IMU data
+    with pytest.raises(DataError, match="no epoch with a valid SPP"):
         initial_state_from_spp(gobs, _nav(), _imu().slice(_imu().t_gps_s > T0 + 297.5), _config())
 
 

@@ -54,7 +54,9 @@ users import from here (``STATUS_*``, ``TcSolution``, ``InitialState``,
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -63,16 +65,26 @@ from ..gnss.rinex.nav import NavData
 from ..gnss.spp import SppOptions, SppResult, clock_systems, solve_spp_chunked
 from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
+from ..io.solution import Solution
 from ..options import Options
 from . import robust
 from .clock_jump import MS_M, clock_jump
 from .dynamics import block_initial_sds, initial_covariance
 from .filter import ErrorStateFilter
-from .initial import ALIGNMENTS, InitialState, initial_state_from_spp
+from .initial import (
+    ALIGNMENTS,
+    HeadingAligner,
+    InitialState,
+    initial_state_from_fixes,
+    initial_state_from_spp,
+)
+from .integrity import InnovationReport, IntegrityMonitor
 from .layout import StateLayout
 from .models.base import MeasurementModel, kinds_with
-from .models.position_fix import PositionFixModel, lc_spp_options
+from .models.nhc import NhcModel
+from .models.position_fix import Fixes, PositionFixModel, lc_spp_options
 from .models.pseudorange import PseudorangeModel
+from .models.zupt import ZuptModel
 from .progress import ProgressBar, progress_bar
 from .recorder import (
     ROWS_BLOCK,
@@ -104,7 +116,10 @@ __all__ = [
     "filter_layout",
     "initial_state_from_spp",
     "lc_spp_options",
+    "GridModel",
+    "aux_models",
     "run_lc",
+    "run_lc_fixes",
     "run_models",
     "run_tc",
 ]
@@ -118,8 +133,9 @@ def filter_layout(options: Options) -> StateLayout:
 
 
 def _weighting(options: Options) -> robust.Weighting:
-    f = options.filter
-    return robust.make_weighting(f.method, f.k0, f.k1, f.mls_iterations, f.chi2_gate)
+    f, i = options.filter, options.integrity
+    starved = i.starved_share if i.enabled else None
+    return robust.make_weighting(f.method, f.k0, f.k1, f.mls_iterations, f.chi2_gate, starved)
 
 
 def run_tc(
@@ -133,6 +149,8 @@ def run_tc(
     progress: bool = False,
     output_rate_hz: float | str | None = None,
     row_sink: Callable[[TcSolution], None] | None = None,
+    spp: SppResult | None = None,
+    grid_hz: float | None = None,
 ) -> TcSolution:
     """Tightly coupled GNSS/INS over the whole record (module docstring).
 
@@ -152,16 +170,27 @@ def run_tc(
     finished in blocks (:class:`~tightnav.fusion.recorder.OutputRows`), ~0.4 kB per row in
     memory — or, with ``row_sink``, handed to it block by block as :class:`TcSolution` pieces
     (all rows, in time order) while the returned solution keeps only the epoch rows.
+    ``spp``: the SPP result of ``gobs`` (one row per epoch), used for the start and, when the
+    start's heading is unknown, for the heading alignment from the GNSS course (solved here
+    when needed and not given). ``grid_hz``: INS rows on the grid of multiples of
+    ``1/grid_hz`` GPS s wherever no epoch is recorded (GNSS outages) and to the end of the
+    IMU data (:class:`GridModel`; not with ``output_rate_hz``).
     """
     if init is None:
-        init = initial_state_from_spp(gobs, nav, imu, options)
+        init = initial_state_from_spp(gobs, nav, imu, options, spp=spp)
     layout = filter_layout(options)
     flt = ErrorStateFilter(options, layout, init, imu)
-    models: list[MeasurementModel] = [PseudorangeModel(gobs, nav, options, layout)]
+    outages = options.gnss.outage_mask(gobs.t_rx_gps_s)
+    models: list[MeasurementModel] = [PseudorangeModel(gobs, nav, options, layout, outages)]
+    models += aux_models(options, layout, flt, init)
+    models += _grid(grid_hz, output_rate_hz, init, [gobs.t_rx_gps_s])
+    if spp is None and (not init.heading_known or options.integrity.enabled):
+        spp = solve_spp_chunked(gobs, nav, SppOptions(observables=options.gnss))
+    sup = _supervisors(options, flt, init, Fixes.from_spp(spp) if spp is not None else None, spp)
     return run_models(
         flt, models, init, store_covariance=store_covariance, smoother=smoother,
         bar=progress_bar(progress, "tc"), output_times=output_times_fn(output_rate_hz, flt.imu),
-        row_sink=row_sink,
+        row_sink=row_sink, supervisors=sup,
     )  # fmt: skip
 
 
@@ -178,6 +207,7 @@ def run_lc(
     progress: bool = False,
     output_rate_hz: float | str | None = None,
     row_sink: Callable[[TcSolution], None] | None = None,
+    grid_hz: float | None = None,
 ) -> TcSolution:
     """Loosely coupled GNSS/INS: the SPP antenna position and velocity as measurements.
 
@@ -190,7 +220,7 @@ def run_lc(
     with, for the scaling of its sigmas (default: :func:`lc_spp_options`, i.e. an SPP run with
     the filter's sigmas). Epochs without a valid SPP solution are INS only (status ``ins``,
     coasting); updated epochs have status ``lc``. ``progress``, ``output_rate_hz``,
-    ``row_sink``: as :func:`run_tc`.
+    ``row_sink``, ``grid_hz``: as :func:`run_tc`.
     """
     spp_opt = spp_options or lc_spp_options(options)
     if spp is None:
@@ -204,12 +234,141 @@ def run_lc(
     layout = filter_layout(options)
     flt = ErrorStateFilter(options, layout, init, imu)
     P_clk0 = initial_covariance(layout, block_initial_sds(options))[layout.clock, layout.clock]
-    models: list[MeasurementModel] = [PositionFixModel(spp, spp_opt, options, layout, P_clk0)]
+    outages = options.gnss.outage_mask(spp.t_rx_gps_s)
+    model = PositionFixModel.for_spp(spp, spp_opt, options, layout, P_clk0, outages)
+    models: list[MeasurementModel] = [model, *aux_models(options, layout, flt, init)]
+    models += _grid(grid_hz, output_rate_hz, init, [spp.t_rx_gps_s])
+    sup = _supervisors(options, flt, init, model.fixes, spp)
     return run_models(
         flt, models, init, store_covariance=store_covariance, smoother=smoother,
         bar=progress_bar(progress, "lc"), output_times=output_times_fn(output_rate_hz, flt.imu),
-        row_sink=row_sink,
+        row_sink=row_sink, supervisors=sup,
     )  # fmt: skip
+
+
+def run_lc_fixes(
+    fixes: Fixes | Solution,
+    imu: ImuData | ImuBuffer,
+    options: Options,
+    init: InitialState | None = None,
+    store_covariance: bool = False,
+    smoother: bool = False,
+    progress: bool = False,
+    output_rate_hz: float | str | None = None,
+    row_sink: Callable[[TcSolution], None] | None = None,
+    grid_hz: float | None = None,
+) -> TcSolution:
+    """Loosely coupled GNSS/INS on position (and velocity) fixes of a solution file — e.g. an
+    RTK ``.pos`` — instead of SPP (``[gnss] fixes``). The filter has no clock states; the
+    fixes' sigmas are used as they are (``sd_enu_m``, ``sd_v_enu_mps`` of the file); velocity
+    rows where the file has velocities and ``filter.use_range_rate``. ``init``: default
+    :func:`~tightnav.fusion.initial.initial_state_from_fixes`. ``options.gnss.outage_*``:
+    simulated outages (the fixes inside are left out). Other arguments as :func:`run_tc`.
+    """
+    fx = fixes if isinstance(fixes, Fixes) else Fixes.from_solution(fixes)
+    fx = fx.without(options.gnss.outage_mask(fx.t_tag))
+    if init is None:
+        init = initial_state_from_fixes(fx, imu, options)
+    layout = StateLayout(clock=False, scale_factors=options.imu.scale_factors)
+    flt = ErrorStateFilter(options, layout, init, imu)
+    models: list[MeasurementModel] = [PositionFixModel(fx, options, layout)]
+    models += aux_models(options, layout, flt, init)
+    models += _grid(grid_hz, output_rate_hz, init, [fx.t_tag])
+    sup = _supervisors(options, flt, init, fx, None)
+    return run_models(
+        flt, models, init, store_covariance=store_covariance, smoother=smoother,
+        bar=progress_bar(progress, "lc"), output_times=output_times_fn(output_rate_hz, flt.imu),
+        row_sink=row_sink, supervisors=sup,
+    )  # fmt: skip
+
+
+class GridModel:
+    """Rows on a fixed time grid (every ``step_s`` GPS s) wherever the recording models have
+    no epoch within half a step — through GNSS outages and to the end of the IMU data: INS
+    rows (status ``ins``), never an update (smoother nodes without correction)."""
+
+    name = "grid"
+    status = STATUS_INS
+    records = True
+
+    def __init__(self, step_s: float, t0_gps_s: float, tags: Sequence[np.ndarray]) -> None:
+        self.step_s = float(step_s)
+        self.t0 = math.floor(t0_gps_s / self.step_s) * self.step_s
+        self._tags = np.sort(np.concatenate([np.asarray(t, dtype=np.float64) for t in tags]))
+
+    def epoch_tag(self, k: int) -> float | None:
+        return self.t0 + (k + 1) * self.step_s
+
+    def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
+        return t_tag
+
+    def wants(self, k: int, t_tag: float) -> bool:
+        """No epoch of the recording models within half a step of ``t_tag``."""
+        i = int(np.searchsorted(self._tags, t_tag))
+        h = 0.5 * self.step_s
+        near = (i < self._tags.size and self._tags[i] - t_tag < h) or (
+            i > 0 and t_tag - self._tags[i - 1] < h
+        )
+        return not near
+
+    def rows(self, k: int, t_tag: float, snap: object) -> None:
+        return None
+
+
+def _grid(
+    grid_hz: float | None,
+    output_rate_hz: float | str | None,
+    init: InitialState,
+    tags: list[np.ndarray],
+) -> list[MeasurementModel]:
+    """The :class:`GridModel` of ``grid_hz`` (none without it)."""
+    if grid_hz is None:
+        return []
+    if output_rate_hz is not None:
+        raise ValueError("grid_hz: not with output_rate_hz (rows between the epochs already)")
+    if not grid_hz > 0.0:
+        raise ValueError(f"grid_hz must be positive, got {grid_hz!r}")
+    return [GridModel(1.0 / grid_hz, init.t_gps_s, tags)]
+
+
+def _supervisors(
+    options: Options,
+    flt: ErrorStateFilter,
+    init: InitialState,
+    fixes: Fixes | None,
+    spp: SppResult | None,
+) -> list[Supervisor]:
+    """The heading aligner (when the start's heading is unknown) and the integrity monitor
+    (``integrity.enabled``), over the GNSS fixes of the run (SPP's or a file's)."""
+    if fixes is None:
+        return []
+    aligner = HeadingAligner(fixes, options, known=init.heading_known)
+    out: list[Supervisor] = [aligner]
+    if options.integrity.enabled:
+        out.append(IntegrityMonitor(options, fixes, flt.P.copy(), aligner, spp))
+    return out
+
+
+def aux_models(
+    options: Options, layout: StateLayout, flt: ErrorStateFilter, init: InitialState
+) -> list[MeasurementModel]:
+    """The auxiliary models the options switch on: ZUPT/ZARU (``zupt.enabled``, with the
+    still detector of :mod:`tightnav.ins.still`) and NHC (``nhc.enabled``)."""
+    out: list[MeasurementModel] = []
+    t0 = init.t_gps_s
+    if options.zupt.enabled:
+        from ..ins.still import StillDetector, StillOptions
+
+        det = StillDetector(StillOptions.from_options(options))
+        imu = flt.imu
+
+        def still(t_end: float) -> bool:
+            return det(imu, t_end)
+
+        out.append(ZuptModel(options, layout, imu, t0, still))
+    if options.nhc.enabled:
+        out.append(NhcModel(options, layout, t0))
+    return out
 
 
 def _first_epoch_after(model: MeasurementModel, t: float) -> int:
@@ -233,6 +392,7 @@ def run_models(
     bar: ProgressBar | None = None,
     output_times: Callable[[float, float], np.ndarray] | None = None,
     row_sink: Callable[[TcSolution], None] | None = None,
+    supervisors: Sequence[Supervisor] = (),
 ) -> TcSolution:
     """The time loop over the epochs of ``models`` after the start epoch (module docstring).
 
@@ -245,8 +405,10 @@ def run_models(
     advanced every ~1 % of the recorded epochs. ``output_times``: the times of the predicted
     rows between the state and the next epoch (:func:`~tightnav.fusion.recorder.output_times_fn`);
     ``row_sink``: receives the finished rows block by block
-    (:class:`~tightnav.fusion.recorder.OutputRows`). Stops at the end of the IMU data or of
-    the recording models' epochs.
+    (:class:`~tightnav.fusion.recorder.OutputRows`). ``supervisors``: checked after each
+    recorded epoch's update (:class:`Supervisor`: the heading alignment, the integrity
+    monitor); what they did is in ``TcSolution.events`` and the row's status. Stops at the
+    end of the IMU data or of the recording models' epochs.
     """
     if smoother and output_times is not None:
         raise ValueError("rows between epochs (output_rate_hz) cannot be smoothed")
@@ -277,6 +439,8 @@ def run_models(
     node_of_row: list[int] = []
     flt.track_transition = smoother
     clock_jumps: list[tuple[float, float]] = []
+    events: list[tuple[float, str]] = []
+    report = InnovationReport()
     repair = cfg.filter.clock_jump_repair and lay.has_clock
     t_prev_tag = t_start
     j = 0  # recorded rows
@@ -314,10 +478,10 @@ def run_models(
             i, t_tag, t_target = best
             model, k = models[i], ks[i]
             ks[i] += 1
-            if not model.records and not getattr(model, "wants", lambda k, t: True)(k, t_tag):
-                continue
             if not flt.imu_covers(t_target):
                 break
+            if not getattr(model, "wants", lambda k, t: True)(k, t_tag):
+                continue
             flt.forget_update()
             if output_times is not None:
                 for t_o in output_times(flt.t_gps_s, t_target):
@@ -327,16 +491,25 @@ def run_models(
                     rows.commit()
             if not flt.predict_to(t_target):
                 break
-            if model.records:
+            if model.records and not isinstance(model, GridModel):
                 t_prev_tag = t_tag
             flt.last_dx = None
             n_used, n_rej, status = _update(flt, model, k, t_tag, weighting, repair, clock_jumps)
+            report.add(flt.last_innov, flt.last_kind)
             if not model.records:
                 if flt.last_dx is not None:
                     store_node()
                 continue
+            event = ""
+            for sv in supervisors:
+                what = sv.after_epoch(flt, t_tag)
+                if what is not None:
+                    events.append((t_tag, what))
+                    event = sv.event
             out, r = rows.slot()
             record(out, r, flt.output_state(), t_tag, n_used, n_rej, status)
+            if event:
+                out["event"][r] = event
             rows.commit()
             if nodes is not None:
                 node_of_row.append(len(nodes["dx"]))
@@ -362,7 +535,20 @@ def run_models(
             g for g in flt.imu_gaps if j and g[1] > init.t_gps_s and g[0] < sol["t_gps_s"][-1]
         ],
         smoothed=nodes is not None,
+        events=events,
+        report=report,
+        n_starved=weighting.n_starved,
     )
+
+
+class Supervisor(Protocol):
+    """Checks the filter after each recorded epoch and may act on it (reset a state, set the
+    heading); returns a description of what it did, or None. ``event``: the row's ``event``
+    column when it acted."""
+
+    event: str
+
+    def after_epoch(self, flt: ErrorStateFilter, t_tag: float) -> str | None: ...
 
 
 def _update(

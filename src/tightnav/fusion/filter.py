@@ -25,6 +25,7 @@ Units: SI (GPS s, m, m/s, rad); states as in :mod:`tightnav.fusion.layout`.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -70,6 +71,15 @@ class OutputState(NamedTuple):
     gains: np.ndarray | None  #: their final robust gains
 
 
+def _ned_covariance(r_eb_e: np.ndarray, sd_ned: tuple[float, float, float]) -> np.ndarray:
+    """Attitude-error covariance in ECEF axes from sigmas about north, east, down."""
+    from ..frames import C_e_n, ecef_to_geodetic
+
+    L, lam, _ = ecef_to_geodetic(np.asarray(r_eb_e, dtype=np.float64))
+    Cen = C_e_n(float(L), float(lam))
+    return Cen.T @ np.diag(np.square(sd_ned)) @ Cen
+
+
 class ErrorStateFilter:
     """The filter state and its steps (module docstring).
 
@@ -109,6 +119,8 @@ class ErrorStateFilter:
             for s in layout.clock_systems[1:]:
                 self.x[layout.isb_index(s)] = init.isb_m.get(s, 0.0)
         self.P = initial_covariance(layout, block_initial_sds(options))
+        if init.att_sd_rad is not None:  # the alignment's sigmas about north, east, down
+            self.P[layout["ATT"], layout["ATT"]] = _ned_covariance(init.r_eb_e, init.att_sd_rad)
         self._q_rate = process_noise_rate(layout, block_psds(options))
         #: the IMU samples around the filter time (a whole record or a stream of chunks)
         self.imu = imu if isinstance(imu, ImuBuffer) else ImuBuffer(imu)
@@ -255,14 +267,94 @@ class ErrorStateFilter:
         P[np.ix_(i, i)] = reset.P_block
         self.P = P
 
+    def set_heading(
+        self, yaw_rad: float, yaw_sd_rad: float, v_ea_e: np.ndarray, v_sd_mps: float
+    ) -> None:
+        """Heading alignment: the attitude's heading set to ``yaw_rad`` (roll and pitch kept),
+        the IMU velocity to the antenna velocity ``v_ea_e`` (m/s, ECEF) less the lever-arm
+        term, their covariance rows reset (heading ``yaw_sd_rad``, roll/pitch kept,
+        velocity ``v_sd_mps``; no correlation with the other states)."""
+        from ..frames import C_e_n, ecef_to_geodetic
+        from ..rotation import dcm_to_euler321, euler321_to_dcm
+
+        sd, lay = self.sd, self.layout
+        L, lam, _ = ecef_to_geodetic(sd.r_eb_e)
+        Cen = C_e_n(float(L), float(lam))
+        roll, pitch, _ = dcm_to_euler321(Cen @ sd.C_b_e)
+        sd.C_b_e[:, :] = Cen.T @ euler321_to_dcm(float(roll), float(pitch), yaw_rad)
+        _, w = self.mean_rates(sd.t_gps_s - 1e-6, sd.t_gps_s)
+        lev = self.options.lever_arm
+        w_eb = w - sd.C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS])
+        sd.v_eb_e[:] = np.asarray(v_ea_e, dtype=np.float64) - sd.C_b_e @ np.cross(w_eb, lev)
+        A, V = lay["ATT"], lay["VEL"]
+        P_n = Cen @ self.P[A, A] @ Cen.T
+        P_n[2, :] = 0.0
+        P_n[:, 2] = 0.0
+        P_n[2, 2] = yaw_sd_rad**2
+        P = self.P.copy()
+        for blk in (A, V):
+            P[blk, :] = 0.0
+            P[:, blk] = 0.0
+        P[A, A] = Cen.T @ P_n @ Cen
+        P[V, V] = np.eye(3) * v_sd_mps**2
+        self.P = P
+
+    def reset_navigation(
+        self,
+        r_ea_e: np.ndarray,
+        v_ea_e: np.ndarray,
+        P0: np.ndarray,
+        yaw_rad: float | None,
+        clock: tuple[float, float, dict[str, float]] | None = None,
+    ) -> None:
+        """Restart from a GNSS fix (the integrity monitor's reset): IMU position and velocity
+        from the antenna's ``r_ea_e`` (m), ``v_ea_e`` (m/s) less the lever arm, roll and pitch
+        kept, heading ``yaw_rad`` (None: kept, its sigma 180°), IMU-error estimates kept,
+        covariance ``P0``; ``clock``: (clock m, drift m/s, ISBs by system) from SPP."""
+        from ..frames import C_e_n, ecef_to_geodetic
+        from ..rotation import dcm_to_euler321, euler321_to_dcm
+
+        sd, lay = self.sd, self.layout
+        L, lam, _ = ecef_to_geodetic(np.asarray(r_ea_e, dtype=np.float64))
+        Cen = C_e_n(float(L), float(lam))
+        roll, pitch, yaw = dcm_to_euler321(Cen @ sd.C_b_e)
+        if yaw_rad is not None:
+            yaw = yaw_rad
+        sd.C_b_e[:, :] = Cen.T @ euler321_to_dcm(float(roll), float(pitch), float(yaw))
+        lev = self.options.lever_arm
+        _, w = self.mean_rates(sd.t_gps_s - 1e-6, sd.t_gps_s)
+        w_eb = w - sd.C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS])
+        sd.r_eb_e[:] = np.asarray(r_ea_e, dtype=np.float64) - sd.C_b_e @ lev
+        sd.v_eb_e[:] = np.asarray(v_ea_e, dtype=np.float64) - sd.C_b_e @ np.cross(w_eb, lev)
+        P = np.array(P0, dtype=np.float64)
+        A = lay["ATT"]
+        P_n = Cen @ P[A, A] @ Cen.T
+        if yaw_rad is None:
+            P_n[2, :] = 0.0
+            P_n[:, 2] = 0.0
+            P_n[2, 2] = math.pi**2
+        P[A, A] = Cen.T @ P_n @ Cen
+        self.P = P
+        self.x[lay.error_mask] = 0.0
+        if clock is not None and lay.has_clock:
+            self.x[lay.index("CLK")] = clock[0]
+            self.x[lay.index("CLKD")] = clock[1]
+            for s, v in clock[2].items():
+                if s in lay.clock_systems[1:]:
+                    self.x[lay.isb_index(s)] = v
+
     def shift_clock(self, shift_m: float) -> None:
         """Add ``shift_m`` (m) to the receiver clock state (a repaired clock jump)."""
         self.x[self.layout.index("CLK")] += shift_m
 
-    def solve(self, ms: MeasurementSet, gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Kalman update of the prior (x, P) with the rows of ``ms``, their variances inflated
-        by ``gains`` (rows at :data:`~tightnav.fusion.robust.REJECTED_GAIN` dropped); returns
-        ``(x⁺, P⁺)`` without changing the filter."""
+    def solve(
+        self, ms: MeasurementSet, gains: np.ndarray, P: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Kalman update of the prior (x, ``P`` — default the filter's) with the rows of
+        ``ms``, their variances inflated by ``gains`` (rows at
+        :data:`~tightnav.fusion.robust.REJECTED_GAIN` dropped); returns ``(x⁺, P⁺)`` without
+        changing the filter."""
+        P = self.P if P is None else P
         use = gains < robust.REJECTED_GAIN
         if use.all() and (gains == 1.0).all():
             H, dz, R = ms.H, ms.dz, ms.R
@@ -271,10 +363,10 @@ class ErrorStateFilter:
             dz = ms.dz[use]
             R = robust.weighted_R(ms.R, gains, use)
         if H.shape[0] == 0:
-            return self.x.copy(), self.P.copy()
+            return self.x.copy(), P.copy()
         return kalman_update_nb(
             self.x,
-            self.P,
+            P,
             np.ascontiguousarray(H, dtype=np.float64),
             np.ascontiguousarray(dz, dtype=np.float64),
             np.ascontiguousarray(R, dtype=np.float64),
@@ -289,9 +381,9 @@ class ErrorStateFilter:
         s2 = np.einsum("ij,ij->i", HP, ms.H) + np.diag(ms.R)
         self.last_innov = ms.dz / np.sqrt(np.maximum(s2, 1e-300))
         self.last_kind = ms.kind
-        x, P, gains = weighting.solve(ms, self.P, self.solve)
+        x, P, gains, P_prior = weighting.solve(ms, self.P, self.solve)
         self.last_dx = x - self.x
-        self.last_P_prior = self.P
+        self.last_P_prior = P_prior
         self.last_gains = gains
         self.x, self.P = x, P
         self.feedback()

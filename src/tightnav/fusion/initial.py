@@ -1,37 +1,64 @@
-"""The filter's start state: :class:`InitialState` and :func:`initial_state_from_spp`.
+"""The filter's start state (:class:`InitialState`) and the heading alignment that may follow.
 
-Position, velocity and receiver clock(s) from SPP at the first suitable epoch inside the IMU
-record, moved from the antenna to the IMU by the lever arm; attitude given, or from a moving
-alignment (GNSS track and levelled accelerometers less the GNSS acceleration) above
-:data:`MOVING_ALIGNMENT_SPEED_MPS`, or from a static alignment over the IMU data before the
-start (:data:`ALIGNMENTS`). SI units: GPS s, m, m/s, rad.
+The start is the first GNSS fix inside the IMU data — from SPP (:func:`initial_state_from_spp`)
+or from a solution file (:func:`initial_state_from_fixes`) — moved from the antenna to the IMU
+by the lever arm; the attitude comes from ``init.alignment``:
+
+- ``given``: ``init.attitude_deg``;
+- ``moving``: the first fix whose horizontal speed reaches ``init.moving_speed_mps``
+  (the filter waits for it): heading from the GNSS course, roll and pitch from the
+  accelerometers over the last second less the GNSS acceleration
+  (:func:`tightnav.ins.alignment.align_moving`);
+- ``static``: the first fix; roll and pitch by levelling over the still IMU samples around it
+  (up to ``init.static_s`` before *and after* the fix, stopping where motion starts: the
+  still detector of :mod:`tightnav.ins.still`). The heading by gyrocompassing only when the
+  gyros resolve the Earth rate — its sigma, the initial gyro-bias sigma over the horizontal
+  Earth rate, below ``init.gyrocompass_max_sd_deg`` (tactical grade and better); otherwise the
+  heading is *unknown* (sigma 180°) and :class:`HeadingAligner` sets it from the GNSS course
+  as soon as the fixes move faster than ``init.moving_speed_mps``;
+- ``auto``: moving when the first fix moves that fast, else static.
+
+When no start is possible the error says why in one line (:class:`~tightnav.errors.DataError`).
+SI units: GPS s, m, m/s, rad.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..constants import OMEGA_IE_RADPS
+from ..errors import DataError
 from ..frames import C_e_n, ecef_to_geodetic
 from ..gnss.observables import GnssObservables
 from ..gnss.rinex.nav import NavData
 from ..gnss.spp import SPP_CHUNK_EPOCHS, SppOptions, SppResult, clock_systems, solve_spp
 from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
-from ..ins.alignment import align_moving, align_static
+from ..ins.alignment import align_moving, align_static, levelling
 from ..options import ALIGNMENTS, Options
-from ..rotation import euler321_to_dcm
+from ..rotation import dcm_to_euler321, euler321_to_dcm
+from .models.position_fix import Fixes
+
+if TYPE_CHECKING:
+    from .filter import ErrorStateFilter
 
 __all__ = [
     "ALIGNMENTS",
     "INIT_HEAD_S",
-    "MOVING_ALIGNMENT_SPEED_MPS",
+    "UNKNOWN_HEADING_SD_RAD",
+    "HeadingAligner",
     "InitialState",
+    "initial_state_from_fixes",
     "initial_state_from_spp",
 ]
+
+#: Heading sigma of a start whose heading is unknown (rad).
+UNKNOWN_HEADING_SD_RAD = math.pi
 
 
 @dataclass
@@ -48,10 +75,12 @@ class InitialState:
     accel_bias_mps2: np.ndarray = field(default_factory=lambda: np.zeros(3))
     gyro_bias_radps: np.ndarray = field(default_factory=lambda: np.zeros(3))
     t_rx_gps_s: float | None = None  #: receiver tag of the start epoch (not re-processed)
-
-
-#: Horizontal speed (m/s) above which the GNSS track gives the heading.
-MOVING_ALIGNMENT_SPEED_MPS = 2.0
+    #: attitude-error sigmas about north, east, down (rad); None: ``init.init_att_sd_rad``
+    att_sd_rad: tuple[float, float, float] | None = None
+    #: False: the heading is not known yet (:class:`HeadingAligner` will set it)
+    heading_known: bool = True
+    #: how the attitude was found (for the run summary)
+    how: str = ""
 
 
 #: IMU seconds first searched for a start epoch when the IMU is a stream (doubled as needed).
@@ -65,173 +94,289 @@ def initial_state_from_spp(
     options: Options,
     spp: SppResult | None = None,
 ) -> InitialState:
-    """Start state from SPP at the first suitable epoch inside the IMU record.
-
-    ``options.init``: with ``alignment = "given"`` the attitude ``attitude_deg`` (roll, pitch,
-    yaw w.r.t. NED); the start is then the first epoch with a valid SPP position and velocity.
-    Otherwise ``alignment``:
-
-    - ``"moving"``: the first such epoch with a horizontal speed above
-      :data:`MOVING_ALIGNMENT_SPEED_MPS`; heading from the GNSS track, roll and pitch from the
-      accelerometers over the last second less the GNSS acceleration (differenced SPP
-      velocities; :func:`tightnav.ins.alignment.align_moving`);
-    - ``"static"``: levelling and gyrocompassing over up to ``static_s`` of IMU data
-      before the first epoch (:func:`tightnav.ins.alignment.align_static`) — only meaningful
-      for gyros that resolve the Earth rate (tactical grade and better; a MEMS gyro's bias
-      makes the heading arbitrary);
-    - ``"auto"``: moving when the first epoch is moving, else static.
-
-    The IMU velocity is the antenna's minus the lever-arm rotation term ``C (ω × l)``.
-    Without ``spp`` SPP is solved here, on :data:`~tightnav.gnss.spp.SPP_CHUNK_EPOCHS` epochs
-    at a time from the start of the IMU data until a suitable epoch is found.
-
-    With an :class:`~tightnav.imu.buffer.ImuBuffer` the search runs on the first
-    :data:`INIT_HEAD_S` seconds of the samples it holds, doubled until a start is found or the
-    data end (the samples read stay in the buffer for the filter).
-    """
-    ini = options.init
-    rpy_rad = np.radians(ini.attitude_deg) if ini.attitude_deg is not None else None
-    alignment = "auto" if ini.alignment == "given" else ini.alignment
-    return _initial_state(gobs, nav, imu, options, rpy_rad, spp, alignment, ini.static_s)
-
-
-def _initial_state(
-    gobs: GnssObservables,
-    nav: NavData,
-    imu: ImuData | ImuBuffer,
-    options: Options,
-    rpy_rad: np.ndarray | None,
-    spp: SppResult | None,
-    alignment: str,
-    static_window_s: float,
-) -> InitialState:
-    """:func:`initial_state_from_spp` with its options unpacked."""
+    """Start state from SPP at the first suitable epoch inside the IMU record (module
+    docstring). Without ``spp`` SPP is solved here, :data:`~tightnav.gnss.spp.SPP_CHUNK_EPOCHS`
+    epochs at a time from the start of the IMU data until a suitable epoch is found; with an
+    :class:`~tightnav.imu.buffer.ImuBuffer` the search runs on the first :data:`INIT_HEAD_S`
+    seconds of the samples it holds, doubled until a start is found or the data end (the
+    samples read stay in the buffer for the filter)."""
     if isinstance(imu, ImuBuffer):
-        t_first = float(imu.t[0] - imu.dt[0])  # of the samples held
-        span = INIT_HEAD_S
-        while True:
-            head = imu.head(t_first + span)
-            try:
-                return _initial_state(
-                    gobs, nav, head, options, rpy_rad, spp, alignment, static_window_s
-                )
-            except ValueError:
-                if imu.exhausted and imu.t_end_gps_s <= t_first + span:
-                    raise
-                span *= 2.0
-    opt = options.gnss
-    t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
-    args = (imu, options, rpy_rad, alignment, static_window_s)
+        return _over_buffer(imu, lambda head: initial_state_from_spp(gobs, nav, head, options, spp))
     if spp is not None:
-        k = _start_epoch(spp, imu, rpy_rad, alignment, 0, spp.t_gps_s.shape[0])
+        fx = Fixes.from_spp(spp)
+        k = _start_index(fx, imu, options, 0, fx.n)
         if k is not None:
-            return _initial_state_at(spp, k, *args)
+            return _with_clock(_align(fx, k, imu, options), spp, k, options)
     else:
-        spp_opt = SppOptions(observables=opt)
+        spp_opt = SppOptions(observables=options.gnss)
         E = gobs.n_epochs
-        k = int(np.searchsorted(gobs.t_rx_gps_s, t_imu0, side="left"))  # 1 s margin
+        t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
+        k = int(np.searchsorted(gobs.t_rx_gps_s, t_imu0, side="left"))
         while k < E and gobs.t_rx_gps_s[k] < imu.t_gps_s[-1] + 1.0:
             # one epoch either side of the searched ones (the GNSS acceleration needs them)
             a, b = max(k - 1, 0), min(k + SPP_CHUNK_EPOCHS + 1, E)
             res = solve_spp(gobs.epochs(a, b), nav, spp_opt)
-            j = _start_epoch(res, imu, rpy_rad, alignment, k - a, min(k + SPP_CHUNK_EPOCHS, E) - a)
+            fx = Fixes.from_spp(res)
+            j = _start_index(fx, imu, options, k - a, min(k + SPP_CHUNK_EPOCHS, E) - a)
             if j is not None:
-                return _initial_state_at(res, j, *args)
+                return _with_clock(_align(fx, j, imu, options), res, j, options)
             k += SPP_CHUNK_EPOCHS
-    raise ValueError(
-        "no epoch with a valid SPP position and velocity inside the IMU data"
-        + (" while moving" if alignment == "moving" and rpy_rad is None else "")
-    )
+    raise _no_start(options, "SPP")
 
 
-def _start_epoch(
-    res: SppResult,
-    imu: ImuData,
-    rpy_rad: np.ndarray | None,
-    alignment: str,
-    k0: int,
-    k1: int,
-) -> int | None:
-    """First epoch index in [k0, k1) of ``res`` suitable as the start (see
-    :func:`initial_state_from_spp`), None when there is none."""
+def initial_state_from_fixes(
+    fixes: Fixes, imu: ImuData | ImuBuffer, options: Options
+) -> InitialState:
+    """Start state from the first suitable fix of a solution file inside the IMU record
+    (module docstring; no receiver clock)."""
+    if isinstance(imu, ImuBuffer):
+        return _over_buffer(imu, lambda head: initial_state_from_fixes(fixes, head, options))
+    k = _start_index(fixes, imu, options, 0, fixes.n)
+    if k is None:
+        raise _no_start(options, "fix")
+    return _align(fixes, k, imu, options)
+
+
+def _over_buffer(buf: ImuBuffer, find: Callable[[ImuData], InitialState]) -> InitialState:
+    """``find`` on growing heads of the buffer's samples until it succeeds or the data end."""
+    t_first = float(buf.t[0] - buf.dt[0])  # of the samples held
+    span = INIT_HEAD_S
+    while True:
+        head = buf.head(t_first + span)
+        try:
+            return find(head)
+        except DataError:
+            if buf.exhausted and buf.t_end_gps_s <= t_first + span:
+                raise
+            span *= 2.0
+
+
+def _no_start(options: Options, what: str) -> DataError:
+    if options.init.alignment == "moving":
+        return DataError(
+            f"init.alignment = moving: no {what} inside the IMU data moves faster than "
+            f"init.moving_speed_mps = {options.init.moving_speed_mps} m/s (a static start: "
+            'use alignment = "auto" or "static")'
+        )
+    return DataError(f"no epoch with a valid {what} inside the IMU data to start the filter from")
+
+
+def _horizontal_speed(fx: Fixes, sl: slice) -> np.ndarray:
+    """Horizontal speed (m/s) of the fixes ``sl`` (NaN without velocity)."""
+    ok = fx.valid[sl]
+    r = np.where(ok[:, None], fx.r_ea_e[sl], 6.4e6)
+    L, lam, _ = ecef_to_geodetic(r)
+    v_n = np.einsum("eij,ej->ei", C_e_n(L, lam), fx.v_ea_e[sl])
+    return np.hypot(v_n[:, 0], v_n[:, 1])
+
+
+def _start_index(fx: Fixes, imu: ImuData, options: Options, k0: int, k1: int) -> int | None:
+    """First fix index in [k0, k1) suitable as the start (module docstring), None if none."""
     t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
     sl = slice(k0, k1)
-    ok = res.valid[sl] & np.all(np.isfinite(res.v_ea_e[sl]), axis=1)
-    ok &= (res.t_gps_s[sl] > t_imu0 + 1.0) & (res.t_gps_s[sl] < imu.t_gps_s[-1])
-    if rpy_rad is None and alignment == "moving":
-        r_all = np.where(ok[:, None], res.r_ea_e[sl], 6.4e6)
-        L_all, lam_all, _ = ecef_to_geodetic(r_all)
-        v_n = np.einsum("eij,ej->ei", C_e_n(L_all, lam_all), np.nan_to_num(res.v_ea_e[sl]))
-        ok &= np.hypot(v_n[:, 0], v_n[:, 1]) > MOVING_ALIGNMENT_SPEED_MPS
+    t = fx.t_fix[sl]
+    ok = fx.valid[sl] & (t > t_imu0 + 0.5) & (t < imu.t_gps_s[-1] - 0.5)
+    if options.init.alignment == "moving":
+        with np.errstate(invalid="ignore"):
+            ok &= _horizontal_speed(fx, sl) >= options.init.moving_speed_mps
     idx = np.flatnonzero(ok)
     return int(idx[0]) + k0 if idx.size else None
 
 
-def _initial_state_at(
-    res: SppResult,
-    k: int,
-    imu: ImuData,
-    options: Options,
-    rpy_rad: np.ndarray | None,
-    alignment: str,
-    static_window_s: float,
-) -> InitialState:
-    """The start state at epoch ``k`` of the SPP result ``res``."""
-    t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
-    t0 = float(res.t_gps_s[k])
-    r_a = np.asarray(res.r_ea_e[k], dtype=np.float64)
-    v_a = np.asarray(res.v_ea_e[k], dtype=np.float64)
+def _still_window(imu: ImuData, t0: float, options: Options) -> ImuData | None:
+    """The still IMU samples around ``t0`` (up to ``init.static_s`` either side, contiguous
+    with ``t0``), None when the IMU is not still at ``t0``."""
+    from ..ins.still import StillOptions, still_mask
+
+    half = options.init.static_s
+    sel = (imu.t_gps_s > t0 - half) & (imu.t_gps_s <= t0 + half)
+    if np.count_nonzero(sel) < 4:
+        return None
+    win = imu.slice(sel)
+    still = still_mask(win, StillOptions.from_options(options))
+    i0 = int(np.clip(np.searchsorted(win.t_gps_s, t0), 0, win.n - 1))
+    if not still[i0]:
+        return None
+    moving = np.flatnonzero(~still)
+    lo = moving[moving < i0]
+    hi = moving[moving > i0]
+    a = int(lo[-1]) + 1 if lo.size else 0
+    b = int(hi[0]) if hi.size else win.n
+    if b - a < 4:
+        return None
+    return win.slice(np.arange(a, b))
+
+
+def _align(fx: Fixes, k: int, imu: ImuData, options: Options) -> InitialState:
+    """The start state at fix ``k`` (module docstring)."""
+    ini = options.init
+    t0 = float(fx.t_fix[k])
+    r_a = np.asarray(fx.r_ea_e[k], dtype=np.float64)
+    v_a = np.asarray(fx.v_ea_e[k], dtype=np.float64)
+    has_v = bool(np.all(np.isfinite(v_a)))
     L, lam, h = (float(a) for a in ecef_to_geodetic(r_a))
     Cen = C_e_n(L, lam)
-    win = (imu.t_gps_s > t0 - 1.0) & (imu.t_gps_s <= t0)
-    if not win.any():
-        win = np.zeros(imu.n, dtype=bool)
-        win[int(np.clip(np.searchsorted(imu.t_gps_s, t0), 0, imu.n - 1))] = True
-    a_inc, u_inc = imu.increments()
-    T_win = float(imu.dt_s[win].sum())
-    f_mean = u_inc[win].sum(axis=0) / T_win
-    w_mean = a_inc[win].sum(axis=0) / T_win
-    if rpy_rad is not None:
-        C_b_n = euler321_to_dcm(*np.asarray(rpy_rad, dtype=np.float64))
+    v_n = Cen @ v_a if has_v else np.zeros(3)
+    speed = math.hypot(v_n[0], v_n[1])
+    f_last, w_last = _mean_rates(imu, t0 - 1.0, t0)
+    sd = ini.init_att_sd_rad
+    heading_known = True
+    if ini.alignment == "given":
+        assert ini.attitude_deg is not None
+        C_b_n = euler321_to_dcm(*np.radians(ini.attitude_deg))
+        how = f"attitude given {tuple(ini.attitude_deg)} deg"
+    elif ini.alignment == "moving" or (
+        ini.alignment == "auto" and has_v and speed >= ini.moving_speed_mps
+    ):
+        rpy = align_moving(f_last, v_n, _gnss_acceleration(fx, k, Cen), min_speed_mps=0.0)
+        C_b_n = euler321_to_dcm(*rpy)
+        sd = (sd[0], sd[1], max(sd[2], _course_sd(options, speed)))
+        how = f"moving alignment at {speed:.2f} m/s (heading from the GNSS course)"
     else:
-        v_n = Cen @ v_a
-        moving = math.hypot(v_n[0], v_n[1]) > MOVING_ALIGNMENT_SPEED_MPS
-        if alignment == "moving" or (alignment == "auto" and moving):
-            C_b_n = euler321_to_dcm(*align_moving(f_mean, v_n, _gnss_acceleration(res, k, Cen)))
+        win = _still_window(imu, t0, options)
+        bias_sd = options.imu.init_gyro_bias_sd_radps
+        hor = OMEGA_IE_RADPS * abs(math.cos(L))
+        gc_sd = bias_sd / hor if hor > 0 else math.inf
+        if win is not None:
+            res = align_static(win, L, h)
+            roll, pitch, yaw = res.roll_rad, res.pitch_rad, res.yaw_rad
+            tilt_sd = max(res.stats.tilt_sd_rad, options.imu.init_accel_bias_sd_mps2 / 9.81)
+            what = f"static levelling over {res.stats.duration_s:.1f} s of still IMU data"
+        else:  # not still (slow motion): the last second's mean specific force, coarser
+            roll, pitch = levelling(f_last)
+            yaw = 0.0
+            tilt_sd = math.radians(5.0)
+            what = f"levelling over the last second (not still; {speed:.2f} m/s)"
+        if win is not None and gc_sd <= math.radians(ini.gyrocompass_max_sd_deg):
+            yaw_sd = max(gc_sd, res.stats.yaw_sd_rad)
+            how = f"{what}, heading by gyrocompassing (sigma {math.degrees(yaw_sd):.1f} deg)"
         else:
-            dur = min(static_window_s, t0 - t_imu0)
-            C_b_n = align_static(imu, L, h, t_start=t0 - dur, duration_s=dur).C_b_n
+            yaw, yaw_sd, heading_known = 0.0, UNKNOWN_HEADING_SD_RAD, False
+            how = (
+                f"{what}, heading unknown (gyro bias sigma {math.degrees(bias_sd) * 3600:.0f} "
+                f"deg/h: no gyrocompassing) until the GNSS course moves faster than "
+                f"{ini.moving_speed_mps} m/s"
+            )
+        C_b_n = euler321_to_dcm(roll, pitch, yaw)
+        sd = (max(sd[0], tilt_sd), max(sd[1], tilt_sd), yaw_sd)
+        if not has_v or speed < ini.moving_speed_mps and win is not None:
+            v_n = np.zeros(3)  # still: the IMU is at rest
     C_b_e = Cen.T @ C_b_n
     lev = options.lever_arm
     r_b = r_a - C_b_e @ lev
-    v_b = v_a - C_b_e @ np.cross(w_mean - C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS]), lev)
-    systems = clock_systems(options.gnss.systems)
-    isb = {
-        s: float(res.isb_m[s][k])
-        for s in systems[1:]
-        if s in res.isb_m and np.isfinite(res.isb_m[s][k])
-    }
+    w_eb = w_last - C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS])
+    v_b = Cen.T @ v_n - C_b_e @ np.cross(w_eb, lev)
     return InitialState(
         t_gps_s=t0,
         r_eb_e=r_b,
         v_eb_e=v_b,
         C_b_e=C_b_e,
-        clock_m=float(res.clock_m[k]),
-        clock_drift_mps=float(res.clock_drift_mps[k]),
-        isb_m=isb,
-        t_rx_gps_s=float(res.t_rx_gps_s[k]),
+        t_rx_gps_s=float(fx.t_tag[k]),
+        att_sd_rad=(float(sd[0]), float(sd[1]), float(sd[2])),
+        heading_known=heading_known,
+        how=how,
     )
 
 
-def _gnss_acceleration(res: SppResult, k: int, C_e_n_k: np.ndarray) -> np.ndarray | None:
-    """NED acceleration (m/s²) at SPP epoch ``k`` from the velocities of the neighbouring
-    epochs (central, or one-sided at the ends); None when they are missing or > 2 s apart."""
-    E = res.t_gps_s.shape[0]
+def _with_clock(init: InitialState, res: SppResult, k: int, options: Options) -> InitialState:
+    """``init`` with the receiver clock, drift and ISBs of SPP epoch ``k``."""
+    systems = clock_systems(options.gnss.systems)
+    init.clock_m = float(res.clock_m[k])
+    drift = float(res.clock_drift_mps[k])
+    init.clock_drift_mps = drift if math.isfinite(drift) else 0.0
+    init.isb_m = {
+        s: float(res.isb_m[s][k])
+        for s in systems[1:]
+        if s in res.isb_m and np.isfinite(res.isb_m[s][k])
+    }
+    return init
+
+
+def _course_sd(options: Options, speed_mps: float) -> float:
+    """Heading sigma (rad) from a GNSS course at ``speed_mps``: ``init.course_heading_sd_deg``
+    (side slip, a handheld not pointing along the track) and the course's own noise."""
+    return math.hypot(math.radians(options.init.course_heading_sd_deg), 0.05 / max(speed_mps, 0.05))
+
+
+def _mean_rates(imu: ImuData, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean specific force (m/s²) and angular rate (rad/s) of the samples ending in (t_a, t_b]
+    (the nearest sample when none)."""
+    win = (imu.t_gps_s > t_a) & (imu.t_gps_s <= t_b)
+    if not win.any():
+        win = np.zeros(imu.n, dtype=bool)
+        win[int(np.clip(np.searchsorted(imu.t_gps_s, t_b), 0, imu.n - 1))] = True
+    a_inc, u_inc = imu.increments()
+    T = float(imu.dt_s[win].sum())
+    return u_inc[win].sum(axis=0) / T, a_inc[win].sum(axis=0) / T
+
+
+def _gnss_acceleration(fx: Fixes, k: int, C_e_n_k: np.ndarray) -> np.ndarray | None:
+    """NED acceleration (m/s²) at fix ``k`` from the velocities of the neighbouring fixes
+    (central, or one-sided at the ends); None when they are missing or > 2 s apart."""
+    E = fx.n
     i0, i1 = max(k - 1, 0), min(k + 1, E - 1)
     if i1 == i0:
         return None
-    dt = float(res.t_gps_s[i1] - res.t_gps_s[i0])
-    dv = res.v_ea_e[i1] - res.v_ea_e[i0]
+    dt = float(fx.t_fix[i1] - fx.t_fix[i0])
+    dv = fx.v_ea_e[i1] - fx.v_ea_e[i0]
     if not (0.0 < dt <= 2.0 * (i1 - i0)) or not np.all(np.isfinite(dv)):
         return None
     return C_e_n_k @ (dv / dt)
+
+
+class HeadingAligner:
+    """Sets an unknown heading from the GNSS course once the fixes move (module docstring).
+
+    After each recorded epoch (:meth:`after_epoch`), while the heading is unknown: when the
+    fixes at this and the previous epoch both move faster than ``init.moving_speed_mps`` with
+    courses within 20° of each other, the attitude's heading is set to the course (roll and
+    pitch kept), the IMU velocity to the fix's, and their covariance reset (heading sigma
+    :func:`_course_sd`, velocity sigma the fix's; no correlation with the other states).
+    """
+
+    event = "heading"
+
+    def __init__(self, fixes: Fixes, options: Options, known: bool) -> None:
+        self.fixes, self.options = fixes, options
+        self.known = known
+        self._prev_course: float | None = None
+        #: (time GPS s, heading rad) when the heading was set
+        self.done: tuple[float, float] | None = None
+
+    def after_epoch(self, flt: ErrorStateFilter, t_tag: float) -> str | None:
+        """Check the fix of the epoch tagged ``t_tag``; returns a description when the heading
+        was set, else None."""
+        if self.known:
+            return None
+        fx = self.fixes
+        k = int(np.searchsorted(fx.t_tag, t_tag - 1e-6))
+        if k >= fx.n or abs(fx.t_tag[k] - t_tag) > 1e-3 or not fx.valid[k]:
+            self._prev_course = None
+            return None
+        v = fx.v_ea_e[k]
+        if not np.all(np.isfinite(v)):
+            self._prev_course = None
+            return None
+        L, lam, _ = ecef_to_geodetic(fx.r_ea_e[k])
+        v_n = C_e_n(float(L), float(lam)) @ v
+        speed = math.hypot(v_n[0], v_n[1])
+        if speed < self.options.init.moving_speed_mps:
+            self._prev_course = None
+            return None
+        course = math.atan2(v_n[1], v_n[0])
+        prev, self._prev_course = self._prev_course, course
+        if prev is None or abs(math.remainder(course - prev, 2 * math.pi)) > math.radians(20.0):
+            return None
+        sd_v = fx.sd_v_enu_mps[k]
+        sd_v = float(np.nanmax(sd_v)) if np.any(np.isfinite(sd_v)) else 0.1
+        flt.set_heading(course, _course_sd(self.options, speed), v, sd_v)
+        self.known = True
+        self.done = (float(t_tag), course)
+        return f"heading set from the GNSS course {math.degrees(course):.1f} deg at {speed:.2f} m/s"
+
+
+def roll_pitch_yaw(C_b_e: np.ndarray, r_eb_e: np.ndarray) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (rad) of ``C_b_e`` at ``r_eb_e`` (m)."""
+    L, lam, _ = ecef_to_geodetic(r_eb_e)
+    r, p, y = dcm_to_euler321(C_e_n(float(L), float(lam)) @ C_b_e)
+    return float(r), float(p), float(y)

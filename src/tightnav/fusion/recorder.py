@@ -81,7 +81,7 @@ class Column:
     smooth_block: str | None = None
     #: rows between two epochs hold the earlier epoch's value (biases, clocks, …)
     held: bool = False
-    #: written to the CSV only when some value is finite (e.g. scale factors)
+    #: written to the CSV only when some value is finite / non-empty (e.g. scale factors)
     optional: bool = False
 
 
@@ -170,6 +170,15 @@ COLUMNS: tuple[Column, ...] = (
         dtype="U10",
     ),
     Column(
+        "event",
+        (),
+        "",
+        "what a supervisor did at the row: reset (integrity), heading (aligned); empty: none",
+        dtype="U10",
+        csv="event",
+        optional=True,
+    ),
+    Column(
         "innov_rms_pr",
         (),
         "",
@@ -222,6 +231,9 @@ def _solution_fields() -> list[tuple[str, Any, Any]]:
         ("imu_gaps", list, field(default_factory=list)),
         ("P_nav", object, field(default=None)),
         ("smoothed", bool, field(default=False)),
+        ("events", list, field(default_factory=list)),
+        ("report", object, field(default=None)),
+        ("n_starved", int, field(default=0)),
     ]
 
 
@@ -247,7 +259,7 @@ def _to_solution(self: Any, point: str = "imu") -> object:
         if c.csv is None:
             continue
         a = getattr(self, c.name)
-        if c.optional and not np.isfinite(a).any():
+        if c.optional and not (np.isfinite(a).any() if a.dtype.kind == "f" else (a != "").any()):
             continue
         if "{axis}" in c.csv:
             for i, ax in enumerate("xyz"):
@@ -276,7 +288,10 @@ def _to_solution(self: Any, point: str = "imu") -> object:
 #: Output rows of the filter (arrays of length E, one per row; fields from :data:`COLUMNS`),
 #: with the run's facts: ``clock_systems`` (reference first), ``clock_jumps`` ((t_rx, shift
 #: m) repaired), ``imu_gaps`` ((start, end) GPS s bridged inside the processed span),
-#: ``P_nav`` ((E, 9, 9) or None) and ``smoothed`` (the rows are RTS-smoothed).
+#: ``P_nav`` ((E, 9, 9) or None), ``smoothed`` (the rows are RTS-smoothed) and ``events``
+#: ((t_rx, description) of what the supervisors did: heading alignment, resets), ``report``
+#: (:class:`~tightnav.fusion.integrity.InnovationReport`: the standardised innovations per
+#: row kind) and ``n_starved`` (epochs whose robust weights were starved).
 TcSolution = make_dataclass(
     "TcSolution",
     _solution_fields(),

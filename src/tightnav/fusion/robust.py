@@ -37,6 +37,7 @@ import numpy as np
 
 __all__ = [
     "REJECTED_GAIN",
+    "STARVED_GATE",
     "IaeWeighting",
     "KfWeighting",
     "MlsWeighting",
@@ -47,6 +48,7 @@ __all__ = [
     "igg3_weight",
     "make_weighting",
     "mls_standardised_residuals",
+    "starved_update",
     "weighted_R",
 ]
 
@@ -119,10 +121,18 @@ def weighted_R(R: np.ndarray, gains: np.ndarray, use: np.ndarray) -> np.ndarray:
     return R[np.ix_(use, use)] * s[:, None] * s[None, :]
 
 
-#: ``solve(ms, gains) -> (x⁺, P⁺)``: the Kalman update of the filter's prior with the rows of
-#: ``ms`` and their variances times ``gains``
+#: ``solve(ms, gains, P) -> (x⁺, P⁺)``: the Kalman update of the filter's prior state with the
+#: prior covariance ``P`` and the rows of ``ms``, their variances times ``gains``
 #: (:meth:`~tightnav.fusion.filter.ErrorStateFilter.solve`)
-Solve = Callable[[object, np.ndarray], tuple[np.ndarray, np.ndarray]]
+Solve = Callable[[object, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+#: Result of :meth:`Weighting.solve`: ``(x⁺, P⁺, gains, the prior covariance used)``.
+WeightedUpdate = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+#: Median of a χ²₁ variable (for the prior inflation of a starved update).
+CHI2_1_MEDIAN = 0.454936
+#: The KF gate of a starved update (χ²₁ 99.9 %).
+STARVED_GATE = 10.83
 
 
 def _fixed_rows(ms: object) -> np.ndarray | None:
@@ -136,12 +146,42 @@ def _fixed_rows(ms: object) -> np.ndarray | None:
 class Weighting(Protocol):
     """A robust weighting strategy: the update of the prior ``P`` with the rows ``ms``."""
 
-    def solve(
-        self, ms: object, P: np.ndarray, solve: Solve
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(x⁺, P⁺, gains)``: the updated state and covariance and each row's final
-        variance gain (:data:`REJECTED_GAIN`: rejected)."""
+    #: epochs whose rows were starved (IAE/M-LS: see :func:`starved_update`)
+    n_starved: int
+
+    def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
+        """``(x⁺, P⁺, gains, P used)``: the updated state and covariance, each row's final
+        variance gain (:data:`REJECTED_GAIN`: rejected) and the prior covariance used."""
         ...
+
+
+def _starved(ms: object, gains: np.ndarray, share: float) -> bool:
+    """More than ``share`` of the robust rows rejected (or nearly: gain ≥ 100)."""
+    fixed = _fixed_rows(ms)
+    g = gains if fixed is None else gains[~fixed]
+    return g.size > 1 and float(np.mean(g >= 100.0)) > share
+
+
+def starved_update(ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
+    """The update of an epoch whose robust weights are starved — most rows rejected because the
+    *prior* disagrees with all of them, not because they disagree with each other (a poor
+    start, a divergence): the prior covariance is inflated by ``α = max(1, median(z²) /
+    median(χ²₁))`` of the standardised innovations ``z`` (their median then fits a
+    consistent filter's), and the epoch updated with the classic KF and the χ² gate
+    :data:`STARVED_GATE` on that inflated prior — single outliers are still rejected, and the
+    covariance tells honestly how uncertain the state was."""
+    S = np.einsum("ij,jk,ik->i", ms.H, P, ms.H) + np.diag(ms.R)  # type: ignore[attr-defined]
+    z2 = ms.dz**2 / S  # type: ignore[attr-defined]
+    alpha = max(1.0, float(np.median(z2)) / CHI2_1_MEDIAN)
+    P_inf = P * alpha
+    gains = np.ones(ms.m)  # type: ignore[attr-defined]
+    ok = chi2_gate(ms.dz, ms.H, P_inf, ms.R, STARVED_GATE)  # type: ignore[attr-defined]
+    fixed = _fixed_rows(ms)
+    if fixed is not None:
+        ok |= fixed
+    gains[~ok] = REJECTED_GAIN
+    x, Pn = solve(ms, gains, P_inf)
+    return x, Pn, gains, P_inf
 
 
 class KfWeighting:
@@ -150,10 +190,9 @@ class KfWeighting:
 
     def __init__(self, chi2_gate: float | None = None) -> None:
         self.chi2_gate = chi2_gate
+        self.n_starved = 0
 
-    def solve(
-        self, ms: object, P: np.ndarray, solve: Solve
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         gains = np.ones(ms.m)  # type: ignore[attr-defined]
         if self.chi2_gate is not None:
             ok = chi2_gate(ms.dz, ms.H, P, ms.R, self.chi2_gate)  # type: ignore[attr-defined]
@@ -161,26 +200,29 @@ class KfWeighting:
             if fixed is not None:
                 ok |= fixed
             gains[~ok] = REJECTED_GAIN
-        x, Pn = solve(ms, gains)
-        return x, Pn, gains
+        x, Pn = solve(ms, gains, P)
+        return x, Pn, gains, P
 
 
 class IaeWeighting:
     """IAE-KF: variances inflated by the IGG-III gain of the standardised innovations, one
     update (:func:`iae_gain`)."""
 
-    def __init__(self, k0: float, k1: float) -> None:
+    def __init__(self, k0: float, k1: float, starved_share: float | None = None) -> None:
         self.k0, self.k1 = k0, k1
+        self.starved_share = starved_share
+        self.n_starved = 0
 
-    def solve(
-        self, ms: object, P: np.ndarray, solve: Solve
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         gains = iae_gain(ms.dz, ms.H, P, ms.R, self.k0, self.k1)  # type: ignore[attr-defined]
         fixed = _fixed_rows(ms)
         if fixed is not None:
             gains[fixed] = 1.0
-        x, Pn = solve(ms, gains)
-        return x, Pn, gains
+        if self.starved_share is not None and _starved(ms, gains, self.starved_share):
+            self.n_starved += 1
+            return starved_update(ms, P, solve)
+        x, Pn = solve(ms, gains, P)
+        return x, Pn, gains, P
 
 
 class MlsWeighting:
@@ -188,16 +230,18 @@ class MlsWeighting:
     gains multiplied by their IGG-III gain, re-update from the same prior; until the gains
     stop changing or ``iterations`` re-updates (:func:`mls_standardised_residuals`)."""
 
-    def __init__(self, k0: float, k1: float, iterations: int) -> None:
+    def __init__(
+        self, k0: float, k1: float, iterations: int, starved_share: float | None = None
+    ) -> None:
         self.k0, self.k1, self.iterations = k0, k1, iterations
+        self.starved_share = starved_share
+        self.n_starved = 0
 
-    def solve(
-        self, ms: object, P: np.ndarray, solve: Solve
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         m = ms.m  # type: ignore[attr-defined]
         gains = np.ones(m)
         fixed = _fixed_rows(ms)
-        x, Pn = solve(ms, gains)
+        x, Pn = solve(ms, gains, P)
         for _ in range(self.iterations):
             use = gains < REJECTED_GAIN
             if use.sum() == 0:
@@ -217,18 +261,28 @@ class MlsWeighting:
             if np.allclose(new, gains):
                 break
             gains = new
-            x, Pn = solve(ms, gains)
-        return x, Pn, gains
+            x, Pn = solve(ms, gains, P)
+        if self.starved_share is not None and _starved(ms, gains, self.starved_share):
+            self.n_starved += 1
+            return starved_update(ms, P, solve)
+        return x, Pn, gains, P
 
 
 def make_weighting(
-    method: str, k0: float, k1: float, mls_iterations: int, chi2_gate: float | None
+    method: str,
+    k0: float,
+    k1: float,
+    mls_iterations: int,
+    chi2_gate: float | None,
+    starved_share: float | None = None,
 ) -> Weighting:
-    """The :class:`Weighting` of ``method`` (``kf``, ``iae`` or ``mls``)."""
+    """The :class:`Weighting` of ``method`` (``kf``, ``iae`` or ``mls``); ``starved_share``:
+    IAE/M-LS fall back to :func:`starved_update` when they reject more than this share of an
+    epoch's rows (None: never)."""
     if method == "kf":
         return KfWeighting(chi2_gate)
     if method == "iae":
-        return IaeWeighting(k0, k1)
+        return IaeWeighting(k0, k1, starved_share)
     if method == "mls":
-        return MlsWeighting(k0, k1, mls_iterations)
+        return MlsWeighting(k0, k1, mls_iterations, starved_share)
     raise ValueError(f"method: {method!r} is not one of kf, iae, mls")

@@ -56,13 +56,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
 
 from ..errors import ConfigError
 from ..imu.data import ImuData
+from ..options import Options, ZuptOptions
 
 __all__ = [
     "GAP_FACTOR",
@@ -96,65 +97,44 @@ def _non_negative(name: str, v: object) -> float:
     return float(v)
 
 
-@dataclass(frozen=True)
 class StillOptions:
-    """Options of the still detector (SI units; thresholds apply to a window of ``window_s``).
-
-    Attributes:
-        window_s: window length (s) ending at the time asked about; the specific-force change
-            compares it with the window of the same length before it, so a judgement needs
-            ``2 window_s`` of data.
-        gyro_mean_max_radps: largest norm of the window's mean angular rate (after the
-            optional gyro bias is removed). Default 1 deg/s: above uncalibrated MEMS gyro
-            biases (the rtklibexplorer car's 0.19 deg/s, the VN-310's 0.1 deg/s, consumer
-            presets' 0.5 deg/s norm), below any turn worth the name (90 deg in 90 s).
-        angle_wander_max_rad: largest RMS attitude excursion from a constant rate (rad).
-            Default 0.1 deg: on the rtklibexplorer car 0.02 deg at rest (median; more while
-            it settles after a stop), above 0.08 deg in 99 % of the windows above 1.5 m/s.
-        vel_wander_max_mps: largest RMS velocity excursion from a constant specific force
-            (m/s). Default 0.01 m/s: the car 0.003 m/s at rest (median), above 0.02 m/s in
-            99 % of the windows above 1.5 m/s.
-        f_change_max_mps2: largest change of the mean specific force from the previous window
-            to this one (m/s²): a steady acceleration out of rest is a constant specific force
-            within one window (no wander) but differs from the window before. Default
-            0.05 m/s² (a 0.3 deg tilt): the car 0.007 m/s² at rest (median), above 0.05 m/s²
-            in 99 % of the windows crawling at 0.1-1.5 m/s.
-        gnss_speed_max_mps: with a GNSS speed given, the largest speed still allowed (m/s).
-            Default 0.3 m/s: about 3 sigma of a Doppler speed at rest, below walking pace.
-        gyro_noise_psd_rad2ps, accel_noise_psd_m2ps3: white-noise PSDs of the sensor (the
-            filter's ``[imu]`` values); 0 (default) leaves the fixed thresholds alone.
-        noise_factor: the thresholds are at least this many times the RMS the noise alone
-            gives (module docstring).
-        min_coverage: share of each window the samples must cover for it to be judged.
+    """The still detector's parameters: the thresholds of the options tree's ``[zupt]``
+    section (:class:`tightnav.options.ZuptOptions`: ``window_s``, ``gyro_mean_max_radps``,
+    ``angle_wander_max_rad``, ``vel_wander_max_mps``, ``f_change_max_mps2``,
+    ``gnss_speed_max_mps``, ``noise_factor``, ``min_coverage`` — declared and checked there,
+    with their defaults and meaning) and the sensor's white-noise PSDs
+    (``gyro_noise_psd_rad2ps``, ``accel_noise_psd_m2ps3``: the ``[imu]`` values; 0 leaves the
+    fixed thresholds alone). Keyword changes of the ``[zupt]`` thresholds are applied to
+    ``zupt`` (default the tree's defaults): ``StillOptions(window_s=0.5)``.
     """
 
-    window_s: float = 1.0
-    gyro_mean_max_radps: float = math.radians(1.0)
-    angle_wander_max_rad: float = math.radians(0.1)
-    vel_wander_max_mps: float = 0.01
-    f_change_max_mps2: float = 0.05
-    gnss_speed_max_mps: float = 0.3
-    gyro_noise_psd_rad2ps: float = 0.0
-    accel_noise_psd_m2ps3: float = 0.0
-    noise_factor: float = 3.0
-    min_coverage: float = 0.9
+    def __init__(
+        self,
+        zupt: ZuptOptions | None = None,
+        *,
+        gyro_noise_psd_rad2ps: float = 0.0,
+        accel_noise_psd_m2ps3: float = 0.0,
+        **changes: float,
+    ) -> None:
+        z = zupt if zupt is not None else ZuptOptions()
+        self.zupt = replace(z, **changes) if changes else z
+        self.gyro_noise_psd_rad2ps = _non_negative("gyro_noise_psd_rad2ps", gyro_noise_psd_rad2ps)
+        self.accel_noise_psd_m2ps3 = _non_negative("accel_noise_psd_m2ps3", accel_noise_psd_m2ps3)
 
-    def __post_init__(self) -> None:
-        for name in (
-            "window_s",
-            "gyro_mean_max_radps",
-            "angle_wander_max_rad",
-            "vel_wander_max_mps",
-            "f_change_max_mps2",
-            "gnss_speed_max_mps",
-            "noise_factor",
-        ):
-            _positive(name, getattr(self, name))
-        for name in ("gyro_noise_psd_rad2ps", "accel_noise_psd_m2ps3"):
-            _non_negative(name, getattr(self, name))
-        c = _positive("min_coverage", self.min_coverage)
-        if c > 1.0:
-            raise ConfigError(f"min_coverage: {c!r} is above 1")
+    @classmethod
+    def from_options(cls, options: Options) -> StillOptions:
+        """The detector of a run: ``options.zupt`` and the IMU noise of ``options.imu``."""
+        return cls(
+            options.zupt,
+            gyro_noise_psd_rad2ps=options.imu.gyro_noise_psd_rad2ps,
+            accel_noise_psd_m2ps3=options.imu.accel_noise_psd_m2ps3,
+        )
+
+    def __getattr__(self, name: str) -> float:
+        # the [zupt] thresholds (only called for names not set on the instance)
+        if name == "zupt":
+            raise AttributeError(name)
+        return getattr(self.zupt, name)
 
     def thresholds(self, duration_s: float | None = None) -> tuple[float, float, float, float]:
         """``(gyro_mean_max_radps, angle_wander_max_rad, vel_wander_max_mps,

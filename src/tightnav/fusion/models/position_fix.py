@@ -24,6 +24,7 @@ standardises east, north and up separately.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -31,6 +32,7 @@ from ...constants import C_MPS
 from ...earth import OMEGA_IE_SKEW
 from ...frames import C_e_enu, ecef_to_geodetic
 from ...gnss.spp import SppOptions, SppResult
+from ...io.solution import Solution
 from ...options import Options
 from ...rotation import skew
 from ..layout import StateLayout
@@ -43,7 +45,14 @@ from .base import (
     register_kind,
 )
 
-__all__ = ["KIND_POSITION", "KIND_VELOCITY", "PositionFixModel", "lc_measurements"]
+__all__ = [
+    "KIND_POSITION",
+    "KIND_VELOCITY",
+    "Fixes",
+    "PositionFixModel",
+    "lc_measurements",
+    "lc_spp_options",
+]
 
 KIND_POSITION = register_kind("position", "m", summary="pr")
 KIND_VELOCITY = register_kind("velocity", "m/s", summary="rr")
@@ -121,12 +130,69 @@ def lc_spp_options(options: Options) -> SppOptions:
     )
 
 
+@dataclass
+class Fixes:
+    """Position (and velocity) fixes of the GNSS antenna, one per epoch (arrays of length E).
+
+    From SPP (:meth:`from_spp`) or from a solution file (:meth:`from_solution`: an RTKLIB
+    ``.pos``, a solution CSV …, read by :func:`tightnav.io.solution.read_solution`).
+    """
+
+    t_tag: np.ndarray  #: (E,) receiver time tag (GPS s; a file's solution time)
+    t_fix: np.ndarray  #: (E,) time of the fix (GPS s)
+    r_ea_e: np.ndarray  #: (E, 3) antenna position (m, ECEF)
+    sd_enu_m: np.ndarray  #: (E, 3) its sigmas east, north, up (m)
+    v_ea_e: np.ndarray  #: (E, 3) antenna velocity (m/s, ECEF); NaN: none
+    sd_v_enu_mps: np.ndarray  #: (E, 3) its sigmas (m/s); NaN: none
+    num_sats: np.ndarray  #: (E,) satellites of the fix (−1: unknown)
+    valid: np.ndarray  #: (E,) usable fix (finite position, positive sigmas)
+
+    @property
+    def n(self) -> int:
+        """Number of epochs."""
+        return int(self.t_tag.shape[0])
+
+    @classmethod
+    def from_spp(cls, spp: SppResult) -> Fixes:
+        """The fixes of an SPP result (valid where SPP is, with finite positive sigmas)."""
+        valid = (
+            spp.valid
+            & np.all(np.isfinite(spp.r_ea_e), axis=1)
+            & np.all(np.isfinite(spp.sd_enu_m) & (spp.sd_enu_m > 0.0), axis=1)
+        )
+        return cls(
+            spp.t_rx_gps_s, spp.t_gps_s, spp.r_ea_e, spp.sd_enu_m, spp.v_ea_e,
+            spp.sd_v_enu_mps, np.asarray(spp.num_sats), valid,
+        )  # fmt: skip
+
+    @classmethod
+    def from_solution(cls, sol: Solution, default_sd_m: float = 1.0) -> Fixes:
+        """The fixes of a solution table (its positions are taken as the antenna's; sigmas
+        ``sd_enu_m`` where given, else ``default_sd_m``; velocities where given, with their
+        sigmas or 0.1 m/s)."""
+        n = len(sol)
+        t = sol.t_gps_s
+        sd = sol.sd_enu_m if sol.sd_enu_m is not None else np.full((n, 3), default_sd_m)
+        v = sol.v_eb_e if sol.v_eb_e is not None else np.full((n, 3), np.nan)
+        sd_v = sol.sd_v_enu_mps
+        if sd_v is None:
+            sd_v = np.where(np.isfinite(v), 0.1, np.nan)
+        valid = np.all(np.isfinite(sol.r_eb_e), axis=1) & np.all(np.isfinite(sd) & (sd > 0), axis=1)
+        ns = sol.num_sats if sol.num_sats is not None else np.full(n, -1)
+        return cls(t, t, sol.r_eb_e, sd, v, sd_v, np.asarray(ns), valid)
+
+    def without(self, mask: np.ndarray) -> Fixes:
+        """The same fixes with the epochs of ``mask`` made invalid (simulated outages)."""
+        return replace(self, valid=self.valid & ~np.asarray(mask, dtype=bool))
+
+
 class PositionFixModel:
     """Position and velocity fixes of the GNSS antenna as measurements (module docstring).
 
-    Built from an SPP result (:meth:`from_spp`). Measurement covariance: SPP states only ENU
-    sigmas ``sd_enu_m``, ``sd_v_enu_mps``, computed with its own a-priori sigmas; they are
-    scaled to the filter's::
+    ``fixes``: :class:`Fixes` (from SPP or a solution file); ``k_r``, ``k_v``: factors on their
+    sigmas. For SPP fixes (``spp`` given, :meth:`for_spp`) the sigmas ``sd_enu_m``,
+    ``sd_v_enu_mps`` were computed with SPP's own a-priori sigmas; they are scaled to the
+    filter's::
 
         R_pos = diag((k_ρ · sd_enu)²),   k_ρ = σ_ρ,filter / √(σ_ρ,spp² + σ_bias,spp²)
         R_vel = diag((k_ρ̇ · sd_v_enu)²), k_ρ̇ = σ_ρ̇,filter / σ_D,spp
@@ -137,11 +203,11 @@ class PositionFixModel:
     a-priori variances). With :func:`lc_spp_options` both factors are 1.
 
     Epochs without a valid fix (``SppResult.valid`` false, non-finite position or sigmas) have
-    no rows (INS only). The receiver clock is not a measurement here: the clock and ISB states
-    take SPP's values at every valid epoch (their covariance reset to the initial sigmas,
-    :class:`~tightnav.fusion.models.base.StateReset`) and are otherwise predicted with the
-    drift; the epoch's state time is SPP's solution time. ``num_sats`` is SPP's number of
-    satellites.
+    no rows (INS only). The receiver clock is not a measurement here: with SPP fixes and clock
+    states, the clock and ISB states take SPP's values at every valid epoch (their covariance
+    reset to the initial sigmas, :class:`~tightnav.fusion.models.base.StateReset`) and are
+    otherwise predicted with the drift. The epoch's state time is the fix's time. ``num_sats``
+    is the fix's number of satellites.
     """
 
     name = "lc"
@@ -150,46 +216,64 @@ class PositionFixModel:
 
     def __init__(
         self,
+        fixes: Fixes,
+        options: Options,
+        layout: StateLayout,
+        *,
+        k_r: float = 1.0,
+        k_v: float = 1.0,
+        spp: SppResult | None = None,
+        P_clock0: np.ndarray | None = None,
+    ) -> None:
+        self.fixes, self.options, self.layout = fixes, options, layout
+        self.spp = spp
+        self._k_r, self._k_v = k_r, k_v
+        self.valid = fixes.valid
+        self._P_clk0 = P_clock0
+        self._lever = options.lever_arm
+
+    @classmethod
+    def for_spp(
+        cls,
         spp: SppResult,
         spp_options: SppOptions,
         options: Options,
         layout: StateLayout,
         P_clock0: np.ndarray,
-    ) -> None:
-        self.spp, self.options, self.layout = spp, options, layout
-        self._k_r = options.filter.pseudorange_sd_m / math.hypot(
+        outages: np.ndarray | None = None,
+    ) -> PositionFixModel:
+        """The model of SPP fixes with the sigma scaling of the class docstring and the SPP
+        clock kept in the clock states; ``outages``: epochs to leave out (simulated)."""
+        k_r = options.filter.pseudorange_sd_m / math.hypot(
             spp_options.pseudorange_sd_m, spp_options.code_bias_sd_m
         )
-        self._k_v = options.filter.range_rate_sd_mps / spp_options.doppler_sd_mps
-        self.valid = (
-            spp.valid
-            & np.all(np.isfinite(spp.r_ea_e), axis=1)
-            & np.all(np.isfinite(spp.sd_enu_m) & (spp.sd_enu_m > 0.0), axis=1)
-        )
-        self._P_clk0 = P_clock0
-        self._lever = options.lever_arm
+        k_v = options.filter.range_rate_sd_mps / spp_options.doppler_sd_mps
+        fixes = Fixes.from_spp(spp)
+        if outages is not None:
+            fixes = fixes.without(outages)
+        return cls(fixes, options, layout, k_r=k_r, k_v=k_v, spp=spp, P_clock0=P_clock0)
 
     @property
     def n_epochs(self) -> int:
-        """Number of epochs of the SPP result."""
-        return int(self.spp.t_rx_gps_s.shape[0])
+        """Number of epochs."""
+        return self.fixes.n
 
     @property
     def epoch_tags(self) -> np.ndarray:
         """Receiver time tags of all epochs (GPS s)."""
-        return self.spp.t_rx_gps_s
+        return self.fixes.t_tag
 
     def epoch_tag(self, k: int) -> float | None:
-        return float(self.spp.t_rx_gps_s[k]) if k < self.n_epochs else None
+        return float(self.fixes.t_tag[k]) if k < self.n_epochs else None
 
     def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
-        return float(self.spp.t_gps_s[k]) if self.valid[k] else t_tag - clock_pred_m / C_MPS
+        return float(self.fixes.t_fix[k]) if self.valid[k] else t_tag - clock_pred_m / C_MPS
 
     def _clock_reset(self, k: int, x: np.ndarray) -> StateReset | None:
         """The clock and ISB states set to SPP's values (the drift and ISBs kept where SPP has
         none)."""
         lay, spp = self.layout, self.spp
-        if not lay.has_clock:
+        if not lay.has_clock or spp is None or self._P_clk0 is None:
             return None
         idx = np.arange(lay.clock.start, lay.clock.stop)
         val = x[idx].copy()
@@ -205,13 +289,13 @@ class PositionFixModel:
     def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
         if not self.valid[k]:
             return None
-        spp, cfg = self.spp, self.options
-        r_m = spp.r_ea_e[k]
+        fx, cfg = self.fixes, self.options
+        r_m = fx.r_ea_e[k]
         L, lam, _ = ecef_to_geodetic(r_m)
         Cenu = C_e_enu(float(L), float(lam))
-        cov_r = Cenu.T @ np.diag((self._k_r * spp.sd_enu_m[k]) ** 2) @ Cenu
-        v_m = spp.v_ea_e[k]
-        sd_v = spp.sd_v_enu_mps[k]
+        cov_r = Cenu.T @ np.diag((self._k_r * fx.sd_enu_m[k]) ** 2) @ Cenu
+        v_m = fx.v_ea_e[k]
+        sd_v = fx.sd_v_enu_mps[k]
         has_v = cfg.filter.use_range_rate and bool(
             np.all(np.isfinite(v_m)) and np.all(np.isfinite(sd_v) & (sd_v > 0.0))
         )
@@ -229,6 +313,6 @@ class PositionFixModel:
             cov_v,
             C_e_m=Cenu,
         )
-        ms.num_sats = int(spp.num_sats[k])
+        ms.num_sats = int(fx.num_sats[k])
         ms.reset = self._clock_reset(k, snap.x)
         return ms

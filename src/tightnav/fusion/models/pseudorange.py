@@ -193,7 +193,8 @@ class PseudorangeModel:
 
     ``gobs``/``nav``: GNSS observables and navigation data; ``options``: the run's options
     (``options.gnss``: elevation mask and atmosphere of the per-epoch corrections; the
-    satellites of other systems than ``options.gnss.systems`` are not used).
+    satellites of other systems than ``options.gnss.systems`` are not used); ``outages``:
+    epochs left out (a simulated outage, :meth:`tightnav.options.GnssOptions.outage_mask`).
     """
 
     name = "tc"
@@ -206,9 +207,12 @@ class PseudorangeModel:
         nav: NavData,
         options: Options,
         layout: StateLayout,
+        outages: np.ndarray | None = None,
     ) -> None:
         self.gobs, self.nav = gobs, nav
         self.options, self.layout = options, layout
+        #: epochs left out (simulated outages), or None
+        self.outages = outages if outages is not None and outages.any() else None
         self._allowed = set(options.gnss.systems)
         self._lever = options.lever_arm
         self._meas: tuple[int, EpochMeasurements] | None = None
@@ -236,6 +240,8 @@ class PseudorangeModel:
             return self._meas[1]
         gobs = self.gobs
         if gobs.epoch_start[k + 1] <= gobs.epoch_start[k]:
+            return None
+        if self.outages is not None and self.outages[k]:
             return None
         r_a = snap.r_eb_e + snap.C_b_e @ self._lever  # antenna position (as antenna_state)
         meas = correct_epoch(gobs, k, self.nav, r_a, self.options.gnss)

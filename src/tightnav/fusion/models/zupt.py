@@ -2,7 +2,8 @@
 
 On a grid of ``zupt.rate_hz`` the model asks a still detector about the IMU window of
 ``zupt.window_s`` ending there (:class:`tightnav.ins.still.StillDetector`: IMU data only, no
-state); when still, the rows are
+state); when still and the filter's own speed is at most ``zupt.max_speed_mps`` (an IMU
+cannot tell a constant velocity from rest), the rows are
 
 - ``zupt`` (m/s, 3 rows): the IMU velocity is zero, ``z = 0 − v̂_eb^e``, ``H[VEL] = −I``,
   ``R = σ_v² I`` (``velocity_sd_mps``);
@@ -64,6 +65,7 @@ class ZuptModel:
         self.sd_v = o.velocity_sd_mps
         self.zaru = o.zaru
         self.sd_w = o.angular_rate_sd_radps
+        self.max_speed = o.max_speed_mps
         #: updates made (ZUPT epochs)
         self.n_updates = 0
 
@@ -94,6 +96,8 @@ class ZuptModel:
         return w_mean, var
 
     def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
+        if float(np.linalg.norm(snap.v_eb_e)) > self.max_speed:
+            return None  # the filter knows it moves: constant velocity looks still to an IMU
         lay = self.layout
         n = lay.n
         H = [np.zeros((3, n))]

@@ -1,0 +1,195 @@
+"""Integrity of a run: divergence detection with a reset from the GNSS fix, and the per-run
+consistency report of the standardised innovations.
+
+:class:`IntegrityMonitor` (a :class:`~tightnav.fusion.engine.Supervisor`) checks the filter
+after each recorded epoch (``[integrity]`` options):
+
+- the state and covariance are finite and the covariance's diagonal positive;
+- the speed is below ``max_speed_mps`` and the velocity change from the previous recorded epoch
+  below ``max_accel_mps2`` (plausibility);
+- the mean squared standardised innovation of the ``pr`` summary kinds (pseudoranges,
+  positions) over the last ``window_epochs`` updated epochs is below ``max_nis`` (a filter
+  whose prior disagrees with its measurements epoch after epoch has diverged: robust weights
+  would otherwise keep rejecting the very measurements that could pull it back).
+
+When a check fails and a fix exists at the epoch (SPP or the solution file), the filter is
+reset from it (:meth:`~tightnav.fusion.filter.ErrorStateFilter.reset_navigation`): position
+and velocity from the fix, roll and pitch kept, the heading from the GNSS course when moving
+(else unknown until it moves: the heading aligner is re-armed), the receiver clock from SPP,
+the covariance to the initial one. The row's status is ``reset`` and the run's ``events`` say
+why. At most one reset per ``window_epochs`` epochs.
+
+:class:`InnovationReport` accumulates, per row kind, the count, RMS and largest magnitude of
+the standardised innovations ``δz / √(H P⁻ Hᵀ + R)`` over the run (nominal R, before robust
+weighting): about 1 for each kind of a consistent filter.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..frames import C_e_n, ecef_to_geodetic
+from ..gnss.spp import SppResult
+from ..options import Options
+from .models.base import KINDS, kinds_with
+from .models.position_fix import Fixes
+
+if TYPE_CHECKING:
+    from .filter import ErrorStateFilter
+    from .initial import HeadingAligner
+
+__all__ = ["STATUS_RESET", "InnovationReport", "IntegrityMonitor"]
+
+#: Status of the row at which the filter was reset.
+STATUS_RESET = "reset"
+
+
+@dataclass
+class InnovationReport:
+    """Standardised innovations per row kind over a run (module docstring)."""
+
+    n: dict[str, int] = field(default_factory=dict)
+    sum_sq: dict[str, float] = field(default_factory=dict)
+    max_abs: dict[str, float] = field(default_factory=dict)
+
+    def add(self, innov: np.ndarray | None, kind: np.ndarray | None) -> None:
+        """Count the standardised innovations ``innov`` of kinds ``kind`` (one update)."""
+        if innov is None or kind is None or innov.size == 0:
+            return
+        for code in np.unique(kind).tolist():
+            v = innov[kind == code]
+            v = v[np.isfinite(v)]
+            if not v.size:
+                continue
+            name = KINDS[int(code)].name
+            self.n[name] = self.n.get(name, 0) + int(v.size)
+            self.sum_sq[name] = self.sum_sq.get(name, 0.0) + float(v @ v)
+            self.max_abs[name] = max(self.max_abs.get(name, 0.0), float(np.abs(v).max()))
+
+    def rms(self, kind: str) -> float:
+        """RMS standardised innovation of ``kind`` (NaN when none)."""
+        n = self.n.get(kind, 0)
+        return math.sqrt(self.sum_sq[kind] / n) if n else math.nan
+
+    def lines(self) -> list[str]:
+        """One line per kind: rows, RMS, largest |value|."""
+        return [
+            f"{k:<12s} rows {self.n[k]:7d}  RMS {self.rms(k):5.2f}  max {self.max_abs[k]:7.1f}"
+            for k in sorted(self.n)
+        ]
+
+
+class IntegrityMonitor:
+    """Divergence detection and reset (module docstring).
+
+    ``fixes``: the GNSS fixes to reset from (SPP's or a solution file's), by receiver tag;
+    ``P0``: the initial covariance the reset restores; ``aligner``: the heading aligner to
+    re-arm when a reset leaves the heading unknown (or None); ``spp``: the SPP result of the
+    fixes, for the receiver clock (TC; None otherwise).
+    """
+
+    event = STATUS_RESET
+
+    def __init__(
+        self,
+        options: Options,
+        fixes: Fixes,
+        P0: np.ndarray,
+        aligner: HeadingAligner | None = None,
+        spp: SppResult | None = None,
+    ) -> None:
+        o = options.integrity
+        self.options = options
+        self.fixes, self.P0, self.aligner, self.spp = fixes, P0, aligner, spp
+        self.max_speed = o.max_speed_mps
+        self.max_accel = o.max_accel_mps2
+        self.max_nis = o.max_nis
+        self.window = o.window_epochs
+        self._nis: deque[float] = deque(maxlen=self.window)
+        self._prev: tuple[float, np.ndarray] | None = None
+        self._quiet = 0
+        #: (t_rx GPS s, reason) of every reset
+        self.resets: list[tuple[float, str]] = []
+
+    def _reason(self, flt: ErrorStateFilter) -> str | None:
+        """Why the filter looks diverged, or None."""
+        x, P = flt.x, flt.P
+        sd = flt.sd
+        if not (
+            np.all(np.isfinite(x)) and np.all(np.isfinite(P)) and np.all(np.isfinite(sd.r_eb_e))
+        ):
+            return "non-finite state or covariance"
+        if np.any(np.diag(P) <= 0.0):
+            return "covariance lost its positive diagonal"
+        speed = float(np.linalg.norm(sd.v_eb_e))
+        if speed > self.max_speed:
+            return f"speed {speed:.1f} m/s above integrity.max_speed_mps = {self.max_speed:g}"
+        t = sd.t_gps_s
+        if self._prev is not None:
+            t_p, v_p = self._prev
+            if t > t_p + 1e-3:
+                acc = float(np.linalg.norm(sd.v_eb_e - v_p)) / (t - t_p)
+                if acc > self.max_accel:
+                    return (
+                        f"acceleration {acc:.1f} m/s² above integrity.max_accel_mps2 = "
+                        f"{self.max_accel:g}"
+                    )
+        v, kind = flt.last_innov, flt.last_kind
+        if v is not None and kind is not None:
+            pr = v[kinds_with(summary="pr")[kind]]
+            if pr.size:
+                self._nis.append(float(np.mean(pr * pr)))
+        if len(self._nis) == self.window and self._quiet <= 0:
+            nis = float(np.mean(self._nis))
+            if nis > self.max_nis:
+                return (
+                    f"standardised innovations {math.sqrt(nis):.1f} RMS over {self.window} "
+                    f"epochs (integrity.max_nis = {self.max_nis:g})"
+                )
+        return None
+
+    def after_epoch(self, flt: ErrorStateFilter, t_tag: float) -> str | None:
+        """Check the filter; reset it from the fix of this epoch when it diverged."""
+        self._quiet -= 1
+        why = self._reason(flt)
+        self._prev = (flt.sd.t_gps_s, flt.sd.v_eb_e.copy())
+        if why is None:
+            return None
+        fx = self.fixes
+        k = int(np.searchsorted(fx.t_tag, t_tag - 1e-6))
+        if k >= fx.n or abs(fx.t_tag[k] - t_tag) > 1e-3 or not fx.valid[k]:
+            return None  # nothing to reset from: wait for an epoch with a fix
+        r_a = fx.r_ea_e[k]
+        v_a = fx.v_ea_e[k] if np.all(np.isfinite(fx.v_ea_e[k])) else np.zeros(3)
+        L, lam, _ = ecef_to_geodetic(r_a)
+        v_n = C_e_n(float(L), float(lam)) @ v_a
+        speed = math.hypot(v_n[0], v_n[1])
+        ini = self.options.init
+        course = math.atan2(v_n[1], v_n[0]) if speed >= ini.moving_speed_mps else None
+        clock = None
+        if self.spp is not None and np.isfinite(self.spp.clock_m[k]):
+            sp = self.spp
+            drift = float(sp.clock_drift_mps[k])
+            clock = (
+                float(sp.clock_m[k]),
+                drift if math.isfinite(drift) else 0.0,
+                {s: float(v[k]) for s, v in sp.isb_m.items() if np.isfinite(v[k])},
+            )
+        flt.reset_navigation(r_a, v_a, self.P0, course, clock)
+        if course is None and self.aligner is not None:
+            self.aligner.known = False
+        self._nis.clear()
+        self._quiet = self.window
+        self._prev = (flt.sd.t_gps_s, flt.sd.v_eb_e.copy())
+        self.resets.append((t_tag, why))
+        heading = (
+            f"heading from the course {math.degrees(course):.0f} deg"
+            if course is not None
+            else "heading unknown until it moves"
+        )
+        return f"reset from the GNSS fix ({why}); {heading}"
