@@ -62,6 +62,7 @@ _INPUT_FILES = {
     ("gnss", "fixes"),
     ("imu", "file"),
     ("imu", "calibration"),
+    ("imu", "timetag"),
     ("output", "truth"),
 }
 

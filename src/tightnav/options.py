@@ -306,6 +306,14 @@ class ImuOptions(_Section):
     calibration: Path | None = option(
         None, kind="file", doc="`tightnav calibrate` output applied to the samples"
     )
+    timetag: Path | None = option(
+        None, kind="file",
+        doc="RTKLIB time-tag file of an IMU text log (ax ay az g, gx gy gz deg/s, tick ms): "
+        "the samples' times from the logger's ticks (tightnav.imu.timetag)",
+    )  # fmt: skip
+    time_offset_s: float = option(
+        0.0, unit="s", lo=-10.0, hi=10.0, doc="added to the IMU time tags (logging delay)"
+    )
     lever_arm_m: tuple[float, float, float] = option(
         (0.0, 0.0, 0.0), unit="m", length=3, lo=-100.0, hi=100.0,
         doc="IMU -> antenna, body FRD",
@@ -358,7 +366,8 @@ class ImuOptions(_Section):
     )  # fmt: skip
     mounting_rpy_deg: tuple[float, float, float] | None = option(
         None, unit="deg", length=3, lo=-360.0, hi=360.0, optional=True,
-        doc="a further rotation of the sensor frame (roll, pitch, yaw), after mounting",
+        doc="the attitude (roll, pitch, yaw) of the IMU, its axes as mounting names them, in "
+        "the vehicle frame: C_s_b = C(rpy) C_mounting",
     )  # fmt: skip
 
     def _check(self) -> None:
@@ -379,11 +388,12 @@ class ImuOptions(_Section):
     @property
     def C_s_b(self) -> Any:
         """The sensor-to-body rotation of ``mounting`` and ``mounting_rpy_deg``
-        (``v_b = C_s_b v_s``; the Euler angles are those of the sensor axes relative to the
-        axes the letters give, 3-2-1 as a body's attitude)."""
+        (``v_b = C_s_b v_s``): the letters map the sensor axes to nominal body axes, then
+        ``C(rpy)`` — the IMU's attitude (Euler 3-2-1, as a body's in NED) in the vehicle
+        frame — rotates them into the vehicle's: ``C_s_b = C(rpy) C_mounting``."""
         C = mounting_matrix(self.mounting)
         if self.mounting_rpy_deg is not None:
-            C = C @ euler321_to_dcm(*(math.radians(a) for a in self.mounting_rpy_deg))
+            C = euler321_to_dcm(*(math.radians(a) for a in self.mounting_rpy_deg)) @ C
         return C
 
 
@@ -604,7 +614,7 @@ class NhcOptions(_Section):
     )
     misalignment_rpy_deg: tuple[float, float, float] = option(
         (0.0, 0.0, 0.0), unit="deg", length=3, lo=-180.0, hi=180.0,
-        doc="vehicle frame relative to the IMU body frame (roll, pitch, yaw)",
+        doc="the attitude (roll, pitch, yaw) of the IMU body frame in the vehicle frame",
     )  # fmt: skip
     point_m: tuple[float, float, float] = option(
         (0.0, 0.0, 0.0), unit="m", length=3, lo=-100.0, hi=100.0,

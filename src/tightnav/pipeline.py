@@ -11,6 +11,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -213,7 +214,38 @@ def _open_imu(cfg: Options):  # noqa: ANN202
     C = cfg.imu.C_s_b
     mount = None if np.array_equal(C, np.eye(3)) else axes_rotation(C)
     correct = chained(calibrate, mount)
+    if cfg.imu.timetag is not None:
+        from .imu.timetag import read_imu_with_timetag
+
+        res = read_imu_with_timetag(
+            cfg.imu.file,
+            cfg.imu.timetag,
+            time_offset_s=cfg.imu.time_offset_s,  # type: ignore[arg-type]
+        )
+        return _WholeImu(res), correct
+    if cfg.imu.time_offset_s != 0.0:
+        raise ConfigError("imu.time_offset_s: only with imu.timetag")
     return open_imu_stream(cfg.imu.file, chunk_rows=IMU_CHUNK_ROWS), correct  # type: ignore[arg-type]
+
+
+class _WholeImu:
+    """An IMU record read whole (a time-tagged log), with the stream's interface."""
+
+    def __init__(self, res: Any) -> None:
+        self.report = res.report
+        self._imu = res.imu
+
+    def __iter__(self) -> Any:
+        return iter([self._imu])
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+    def __enter__(self) -> _WholeImu:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def _run_filter(cfg: Options, gobs, nav, spp, fixes, lines: list[str], rate, row_sink):  # noqa: ANN001, ANN202

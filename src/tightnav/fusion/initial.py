@@ -239,16 +239,25 @@ def _align(fx: Fixes, k: int, imu: ImuData, options: Options) -> InitialState:
         gc_sd = bias_sd / hor if hor > 0 else math.inf
         if win is not None:
             res = align_static(win, L, h)
-            roll, pitch, yaw = res.roll_rad, res.pitch_rad, res.yaw_rad
-            tilt_sd = max(res.stats.tilt_sd_rad, options.imu.init_accel_bias_sd_mps2 / 9.81)
-            what = f"static levelling over {res.stats.duration_s:.1f} s of still IMU data"
+            roll, pitch, yaw = res.roll, res.pitch, res.yaw
+            st = res.stats
+            assert st is not None
+            tilt_sd = max(st.tilt_sd_rad, options.imu.init_accel_bias_sd_mps2 / 9.81)
+            dt = st.duration_s / max(st.n_samples, 1)
+            arw = np.degrees(st.omega_ib_b_sd) * math.sqrt(dt) * 60.0
+            vrw = st.f_ib_b_sd * math.sqrt(dt) * 60.0
+            what = (
+                f"static levelling over {st.duration_s:.1f} s of still IMU data (noise there, as "
+                f"ARW {'/'.join(f'{x:.2g}' for x in arw)} deg/sqrt(h), VRW "
+                f"{'/'.join(f'{x:.2g}' for x in vrw)} m/s/sqrt(h) on x/y/z)"
+            )
         else:  # not still (slow motion): the last second's mean specific force, coarser
             roll, pitch = levelling(f_last)
             yaw = 0.0
             tilt_sd = math.radians(5.0)
             what = f"levelling over the last second (not still; {speed:.2f} m/s)"
         if win is not None and gc_sd <= math.radians(ini.gyrocompass_max_sd_deg):
-            yaw_sd = max(gc_sd, res.stats.yaw_sd_rad)
+            yaw_sd = max(gc_sd, st.yaw_sd_rad)
             how = f"{what}, heading by gyrocompassing (sigma {math.degrees(yaw_sd):.1f} deg)"
         else:
             yaw, yaw_sd, heading_known = 0.0, UNKNOWN_HEADING_SD_RAD, False

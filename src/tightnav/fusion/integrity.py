@@ -5,8 +5,9 @@ consistency report of the standardised innovations.
 after each recorded epoch (``[integrity]`` options):
 
 - the state and covariance are finite and the covariance's diagonal positive;
-- the speed is below ``max_speed_mps`` and the velocity change from the previous recorded epoch
-  below ``max_accel_mps2`` (plausibility);
+- the speed is below ``max_speed_mps`` and the predicted velocity change from the previous
+  recorded epoch (the INS's own acceleration, before this epoch's correction) below
+  ``max_accel_mps2`` (plausibility; an attitude gone wrong leaks gravity into it);
 - the mean squared standardised innovation of the ``pr`` summary kinds (pseudoranges,
   positions) over the last ``window_epochs`` updated epochs is below ``max_nis`` (a filter
   whose prior disagrees with its measurements epoch after epoch has diverged: robust weights
@@ -131,9 +132,14 @@ class IntegrityMonitor:
             return f"speed {speed:.1f} m/s above integrity.max_speed_mps = {self.max_speed:g}"
         t = sd.t_gps_s
         if self._prev is not None:
+            # the predicted motion since the previous epoch (the velocity before this epoch's
+            # update: a large correction after an outage is no implausible acceleration)
             t_p, v_p = self._prev
+            v_prior = sd.v_eb_e.copy()
+            if flt.last_dx is not None:
+                v_prior += flt.last_dx[flt.layout["VEL"]]
             if t > t_p + 1e-3:
-                acc = float(np.linalg.norm(sd.v_eb_e - v_p)) / (t - t_p)
+                acc = float(np.linalg.norm(v_prior - v_p)) / (t - t_p)
                 if acc > self.max_accel:
                     return (
                         f"acceleration {acc:.1f} m/s² above integrity.max_accel_mps2 = "

@@ -2,8 +2,9 @@
 
 A car's wheels do not slip sideways and it does not leave the road, so at the point ``p`` of
 the vehicle without side slip (the rear-axle centre, ``point_m`` from the IMU, body FRD) the
-velocity in the vehicle frame v (forward, right, down; ``C_b_v`` from the IMU body frame,
-``misalignment_rpy_deg``) has zero y and z components. Rows of kind ``nhc`` (m/s), two per
+velocity in the vehicle frame v (forward, right, down; ``C_b_v = C(misalignment_rpy_deg)``,
+the IMU body frame's attitude in the vehicle frame — zero when the mounting already maps the
+IMU onto the vehicle axes) has zero y and z components. Rows of kind ``nhc`` (m/s), two per
 epoch, on a fixed grid of ``rate_hz`` while the speed is above ``min_speed_mps``::
 
     v_p^v = C_b^v (C_e^b v_eb^e + ω_ib^b × l_bp^b),     z = 0 − v_p^v[y, z]
@@ -79,7 +80,7 @@ class NhcModel:
         self.layout = layout
         self.step_s = 1.0 / o.rate_hz
         self.t0 = math.floor(t0_gps_s / self.step_s) * self.step_s
-        self.C_b_v = euler321_to_dcm(*np.radians(o.misalignment_rpy_deg)).T
+        self.C_b_v = euler321_to_dcm(*np.radians(o.misalignment_rpy_deg))
         self.l_bp_b = np.array(o.point_m, dtype=np.float64)
         self.sd = (o.lateral_sd_mps, o.vertical_sd_mps)
         self.min_speed = o.min_speed_mps

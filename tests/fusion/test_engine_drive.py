@@ -1,0 +1,141 @@
+"""A real car (../shared/data/rtklibexplorer-drive): LC on its RTK fixes with simulated GNSS
+outages, with and without ZUPT and NHC, through ``tightnav run``'s configuration path.
+
+The IMU (TDK ICM-45686, 100 Hz) is read with its RTKLIB time tags (−0.235 s), mounted "BRU"
+with the author's residual attitude; the antenna 5 cm left of the IMU; IMU noise at the car's
+vibration level (ARW 5 °/√h, VRW 0.5 m/s/√h: the datasheet's 0.23 / 0.04 leave the
+standardised innovations at 2–4). Errors: horizontal distance of the antenna to the RTK fix at
+the end of each outage (15 s or 60 s every 90 s from 40 s on). Measured
+(``benchmarks/bench_drive_outages.py``): 15 s — LC median 9.2 m / max 23.8 m, LC+ZUPT+NHC
+0.50 / 2.13 m; 60 s — LC 263 / 646 m, LC+ZUPT+NHC 5.4 / 33 m.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav.config import load_config
+from tightnav.frames import C_e_enu, ecef_to_geodetic
+from tightnav.fusion.engine import run_lc_fixes
+from tightnav.fusion.models.position_fix import Fixes
+from tightnav.imu.timetag import read_imu_with_timetag
+from tightnav.io.solution import read_rtklib_pos, read_solution_csv
+from tightnav.pipeline import run
+
+pytestmark = pytest.mark.shared
+
+CONFIG = """
+[gnss]
+fixes = "{d}/gnss_1934_sf.pos"
+outage_s = {outage}
+[imu]
+file = "{d}/imu_1934.csv"
+timetag = "{d}/imu_1934.csv.tag"
+time_offset_s = -0.235
+mounting = "BRU"
+mounting_rpy_deg = [-0.29, -6.60, 5.35]
+lever_arm_m = [0.0, -0.05, 0.0]
+gyro_arw_deg_sqrt_h = 5.0
+accel_vrw_mps_sqrt_h = 0.5
+gyro_bias_psd_rad2ps3 = 4.4e-13
+accel_bias_psd_m2ps5 = 4.7e-9
+gyro_bias_sd_deg_h = 1800.0
+accel_bias_sd_mg = 20.0
+[init]
+alignment = "auto"
+[filter]
+mode = "lc"
+[zupt]
+enabled = {aux}
+[nhc]
+enabled = {aux}
+[output]
+file = "{out}"
+rate_hz = 4.0
+"""
+
+
+@cache
+def _data(d: Path):
+    return read_rtklib_pos(d / "gnss_1934_sf.pos")
+
+
+def _config(tmp: Path, d: Path, outage: float, aux: bool):
+    p = tmp / f"drive_{outage:.0f}_{aux}.toml"
+    p.write_text(CONFIG.format(d=d, outage=outage, aux=str(aux).lower(), out=tmp / f"{p.stem}.csv"))
+    return load_config(p)
+
+
+def _end_errors(sol_csv, fixes: Fixes, mask: np.ndarray) -> np.ndarray:
+    idx = np.flatnonzero(mask)
+    ends = idx[np.r_[np.diff(idx) > 1, True]]
+    t = sol_csv.t_gps_s
+    j = np.clip(np.searchsorted(t, fixes.t_tag[ends] - 1e-6), 0, t.size - 1)
+    assert np.all(np.abs(t[j] - fixes.t_tag[ends]) < 0.01)  # a row at every outage end
+    L, lam, _ = ecef_to_geodetic(fixes.r_ea_e[0])
+    e = (sol_csv.r_eb_e[j] - fixes.r_ea_e[ends]) @ C_e_enu(float(L), float(lam)).T
+    return np.hypot(e[:, 0], e[:, 1])
+
+
+@pytest.mark.slow
+def test_outages_bridged_with_zupt_and_nhc(shared_data: Path, tmp_path: Path) -> None:
+    d = shared_data / "rtklibexplorer-drive"
+    fixes = Fixes.from_solution(_data(d))
+    res = {}
+    for outage in (15.0, 60.0):
+        for aux in (False, True):
+            cfg = _config(tmp_path, d, outage, aux)
+            out = run(cfg, command="test")
+            text = out.summary()
+            assert "heading set from the GNSS course" in text  # static start, MEMS gyros
+            assert "reset from the GNSS fix" not in text
+            # the antenna's position is what the fixes are; the CSV holds the IMU's
+            sol = read_solution_csv(cfg.output.file)
+            assert set(np.unique(sol.mode)) <= {"lc", "ins"}
+            assert np.all(np.diff(sol.t_gps_s) > 0)
+            mask = cfg.gnss.outage_mask(fixes.t_tag)
+            res[(outage, aux)] = _end_errors(sol, fixes, mask)
+    for (outage, aux), h in res.items():
+        print(f"\n[figure] drive {outage:.0f} s outages, zupt+nhc {aux}: end error median "
+              f"{np.median(h):.2f} m, max {h.max():.2f} m (IMU position; n {h.size})")  # fmt: skip
+    lc15, both15 = res[(15.0, False)], res[(15.0, True)]
+    lc60, both60 = res[(60.0, False)], res[(60.0, True)]
+    assert lc15.size == both15.size == 6
+    assert np.median(both15) < 1.5 and both15.max() < 4.0
+    assert np.median(both60) < 12.0 and both60.max() < 60.0
+    # ZUPT and NHC are what bridges the outages: several times smaller errors
+    assert np.median(both15) < 0.25 * np.median(lc15)
+    assert np.median(both60) < 0.1 * np.median(lc60)
+
+
+def test_datasheet_noise_is_too_small_for_a_car(shared_data: Path) -> None:
+    """The innovations say so: with the IMU datasheet's noise the standardised position
+    innovations are far above 1 and the integrity monitor resets the filter; with the
+    vibration-level noise they are near 1 and it never resets."""
+    from tightnav.options import Options
+
+    d = shared_data / "rtklibexplorer-drive"
+    C = Options().with_(mounting="BRU", mounting_rpy_deg=(-0.29, -6.60, 5.35)).imu.C_s_b
+    imu = read_imu_with_timetag(
+        d / "imu_1934.csv", d / "imu_1934.csv.tag", time_offset_s=-0.235, mounting=C
+    ).imu
+    fixes = Fixes.from_solution(_data(d))
+    rms = {}
+    for arw, vrw in ((0.23, 0.04), (5.0, 0.5)):
+        o = Options().with_(
+            lever_arm_m=(0.0, -0.05, 0.0), mode="lc", alignment="auto",
+            gyro_noise_psd_rad2ps=(arw * np.pi / 180 / 60) ** 2,
+            accel_noise_psd_m2ps3=(vrw / 60) ** 2,
+            init_gyro_bias_sd_radps=float(np.radians(0.5)), init_accel_bias_sd_mps2=0.196,
+        )  # fmt: skip
+        sol = run_lc_fixes(fixes, imu, o, grid_hz=4.0)
+        resets = sum("reset" in e for _, e in sol.events)
+        rms[arw] = (sol.report.rms("position"), resets)
+    print(f"\n[figure] drive position innovations RMS / resets: datasheet noise {rms[0.23]}, "
+          f"vibration-level {rms[5.0]}")  # fmt: skip
+    assert rms[0.23][0] > 3.0 and rms[0.23][1] >= 1
+    assert rms[5.0][0] < 2.0 and rms[5.0][1] == 0
