@@ -201,10 +201,12 @@ def test_consistency_over_an_ensemble_of_seeds() -> None:
     over runs and epochs (ANEES) of position, velocity and attitude within the two-sided 99 %
     bounds of a χ² with 3 dof per epoch — the realisation of the other tests (seeds 3/4) is a
     1 % tail in heading (its attitude NEES 5.0; over 100 seeds 2.58, heading z² 0.78 ± 0.12,
-    measured while investigating it)."""
+    measured while investigating it). And the covariance's honesty as a user reads it: the
+    share of epochs whose horizontal error is inside the reported 2DRMS."""
     nav = _nav()
     settings = _drive().filter_options()
     anees = []
+    inside = []
     for k in range(12):
         sc = mems_drive(modelled_errors_only=True, nav=nav, imu_seed=100 + k, gnss_seed=200 + k)
         sol = run_tc(
@@ -223,8 +225,16 @@ def test_consistency_over_an_ensemble_of_seeds() -> None:
             P = sol.P_nav[30:, blk, blk]
             row.append(np.einsum("ni,nij,nj->n", e[30:], np.linalg.inv(P), e[30:]).mean())
         anees.append(row)
+        e_h = errs[0][30:] @ _enu().T
+        sd = np.hypot(sol.sd_enu_m[30:, 0], sol.sd_enu_m[30:, 1])
+        inside.append(np.mean(np.hypot(e_h[:, 0], e_h[:, 1]) <= 2.0 * sd))
     a = np.mean(anees, axis=0)
+    share = float(np.mean(inside))
     print(f"\n[figure] ANEES over 12 seeds (pos, vel, att; 3 = consistent): {np.round(a, 2)}")
+    print(f"[figure] horizontal error inside the reported 2DRMS: {share:.1%} of the epochs "
+          f"(seeds {min(inside):.0%}–{max(inside):.0%})")  # fmt: skip
+    # a consistent Gaussian filter: P(|e_h| <= 2 sqrt(sd_e² + sd_n²)) is 95–98 %
+    assert 0.90 <= share <= 0.99
     # epochs are correlated in time: the bound counts each run's time average as one χ²₃
     # sample (wider than independent epochs): χ²₃₆/12 at 0.5 % and 99.5 %
     lo, hi = 1.49, 5.13

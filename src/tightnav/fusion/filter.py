@@ -138,6 +138,8 @@ class ErrorStateFilter:
         self.last_innov: np.ndarray | None = None
         self.last_kind: np.ndarray | None = None
         self.last_gains: np.ndarray | None = None
+        #: the last update's robust weights were starved (:func:`robust.starved_update`)
+        self.last_starved = False
 
     # -- state --------------------------------------------------------------------------------
 
@@ -382,6 +384,7 @@ class ErrorStateFilter:
         self.last_innov = ms.dz / np.sqrt(np.maximum(s2, 1e-300))
         self.last_kind = ms.kind
         x, P, gains, P_prior = weighting.solve(ms, self.P, self.solve)
+        self.last_starved = bool(weighting.last_starved)
         self.last_dx = x - self.x
         self.last_P_prior = P_prior
         self.last_gains = gains
@@ -394,6 +397,7 @@ class ErrorStateFilter:
         innovations)."""
         self.last_dx = None
         self.last_innov = self.last_kind = self.last_gains = None
+        self.last_starved = False
 
     def feedback(self) -> None:
         """Closed-loop correction of the nominal state and IMU errors; error states → 0."""

@@ -8,10 +8,13 @@ after each recorded epoch (``[integrity]`` options):
 - the speed is below ``max_speed_mps`` and the predicted velocity change from the previous
   recorded epoch (the INS's own acceleration, before this epoch's correction) below
   ``max_accel_mps2`` (plausibility; an attitude gone wrong leaks gravity into it);
-- the mean squared standardised innovation of the ``pr`` summary kinds (pseudoranges,
-  positions) over the last ``window_epochs`` updated epochs is below ``max_nis`` (a filter
+- the mean squared standardised innovation of the GNSS rows (the ``pr`` and ``rr`` summary
+  kinds: pseudoranges, range rates, positions, velocities) over the last ``window_epochs``
+  updated epochs is below ``max_nis`` (a filter
   whose prior disagrees with its measurements epoch after epoch has diverged: robust weights
-  would otherwise keep rejecting the very measurements that could pull it back).
+  would otherwise keep rejecting the very measurements that could pull it back), and the
+  robust weighting was starved (:func:`~tightnav.fusion.robust.starved_update`) in fewer than
+  :data:`STARVED_EPOCHS` of them.
 
 When a check fails and a fix exists at the epoch (SPP or the solution file), the filter is
 reset from it (:meth:`~tightnav.fusion.filter.ErrorStateFilter.reset_navigation`): position
@@ -44,10 +47,13 @@ if TYPE_CHECKING:
     from .filter import ErrorStateFilter
     from .initial import HeadingAligner
 
-__all__ = ["STATUS_RESET", "InnovationReport", "IntegrityMonitor"]
+__all__ = ["STARVED_EPOCHS", "STATUS_RESET", "InnovationReport", "IntegrityMonitor"]
 
 #: Status of the row at which the filter was reset.
 STATUS_RESET = "reset"
+#: Starved updates (:func:`~tightnav.fusion.robust.starved_update`) in the window that mean
+#: the state, not the measurements, is wrong.
+STARVED_EPOCHS = 3
 
 
 @dataclass
@@ -112,6 +118,7 @@ class IntegrityMonitor:
         self.max_nis = o.max_nis
         self.window = o.window_epochs
         self._nis: deque[float] = deque(maxlen=self.window)
+        self._starved: deque[bool] = deque(maxlen=self.window)
         self._prev: tuple[float, np.ndarray] | None = None
         self._quiet = 0
         #: (t_rx GPS s, reason) of every reset
@@ -147,9 +154,16 @@ class IntegrityMonitor:
                     )
         v, kind = flt.last_innov, flt.last_kind
         if v is not None and kind is not None:
-            pr = v[kinds_with(summary="pr")[kind]]
-            if pr.size:
-                self._nis.append(float(np.mean(pr * pr)))
+            g = v[kinds_with(summary="pr")[kind] | kinds_with(summary="rr")[kind]]
+            if g.size:
+                self._nis.append(float(np.mean(g * g)))
+            self._starved.append(flt.last_starved)
+        n_starved = sum(self._starved)
+        if n_starved >= STARVED_EPOCHS and self._quiet <= 0:
+            return (
+                f"robust weights starved in {n_starved} of the last {len(self._starved)} "
+                "epochs (the measurements agree with each other, not with the state)"
+            )
         if len(self._nis) == self.window and self._quiet <= 0:
             nis = float(np.mean(self._nis))
             if nis > self.max_nis:
@@ -190,6 +204,7 @@ class IntegrityMonitor:
         if course is None and self.aligner is not None:
             self.aligner.known = False
         self._nis.clear()
+        self._starved.clear()
         self._quiet = self.window
         self._prev = (flt.sd.t_gps_s, flt.sd.v_eb_e.copy())
         self.resets.append((t_tag, why))

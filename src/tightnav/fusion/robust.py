@@ -133,6 +133,9 @@ WeightedUpdate = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 CHI2_1_MEDIAN = 0.454936
 #: The KF gate of a starved update (χ²₁ 99.9 %).
 STARVED_GATE = 10.83
+#: A row whose variance gain is at least this counts as refused by the robust weighting (for
+#: the starved test): its weight is halved or less.
+STARVED_GAIN = 2.0
 
 
 def _fixed_rows(ms: object) -> np.ndarray | None:
@@ -146,8 +149,10 @@ def _fixed_rows(ms: object) -> np.ndarray | None:
 class Weighting(Protocol):
     """A robust weighting strategy: the update of the prior ``P`` with the rows ``ms``."""
 
-    #: epochs whose rows were starved (IAE/M-LS: see :func:`starved_update`)
+    #: epochs whose rows were starved (IAE/M-LS: see :func:`starved_update`), and whether
+    #: the last update was
     n_starved: int
+    last_starved: bool
 
     def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         """``(x⁺, P⁺, gains, P used)``: the updated state and covariance, each row's final
@@ -156,10 +161,10 @@ class Weighting(Protocol):
 
 
 def _starved(ms: object, gains: np.ndarray, share: float) -> bool:
-    """More than ``share`` of the robust rows rejected (or nearly: gain ≥ 100)."""
+    """More than ``share`` of the robust rows refused (gain ≥ :data:`STARVED_GAIN`)."""
     fixed = _fixed_rows(ms)
     g = gains if fixed is None else gains[~fixed]
-    return g.size > 1 and float(np.mean(g >= 100.0)) > share
+    return g.size > 1 and float(np.mean(g >= STARVED_GAIN)) > share
 
 
 def starved_update(ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
@@ -191,6 +196,7 @@ class KfWeighting:
     def __init__(self, chi2_gate: float | None = None) -> None:
         self.chi2_gate = chi2_gate
         self.n_starved = 0
+        self.last_starved = False
 
     def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         gains = np.ones(ms.m)  # type: ignore[attr-defined]
@@ -212,13 +218,17 @@ class IaeWeighting:
         self.k0, self.k1 = k0, k1
         self.starved_share = starved_share
         self.n_starved = 0
+        self.last_starved = False
 
     def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         gains = iae_gain(ms.dz, ms.H, P, ms.R, self.k0, self.k1)  # type: ignore[attr-defined]
         fixed = _fixed_rows(ms)
         if fixed is not None:
             gains[fixed] = 1.0
-        if self.starved_share is not None and _starved(ms, gains, self.starved_share):
+        self.last_starved = self.starved_share is not None and _starved(
+            ms, gains, self.starved_share
+        )
+        if self.last_starved:
             self.n_starved += 1
             return starved_update(ms, P, solve)
         x, Pn = solve(ms, gains, P)
@@ -236,6 +246,7 @@ class MlsWeighting:
         self.k0, self.k1, self.iterations = k0, k1, iterations
         self.starved_share = starved_share
         self.n_starved = 0
+        self.last_starved = False
 
     def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         m = ms.m  # type: ignore[attr-defined]
@@ -262,7 +273,10 @@ class MlsWeighting:
                 break
             gains = new
             x, Pn = solve(ms, gains, P)
-        if self.starved_share is not None and _starved(ms, gains, self.starved_share):
+        self.last_starved = self.starved_share is not None and _starved(
+            ms, gains, self.starved_share
+        )
+        if self.last_starved:
             self.n_starved += 1
             return starved_update(ms, P, solve)
         return x, Pn, gains, P

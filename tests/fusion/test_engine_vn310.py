@@ -1,0 +1,92 @@
+"""A real static VN-310 with an Emlid Reach M2 (../shared/data/vn310-reachm2-static): TC on
+the receiver's raw RINEX (10 Hz, G+E+C) and the VN-310's uncompensated IMU (50 Hz, 33 s, the
+IMU starts 18 s after the first GNSS epoch). Static start: levelled at once, the heading
+unknown (gyro biases up to ~370 °/h: no gyrocompassing) and said so; the moving alignment is a
+one-line error. Measured (this test, -s): SPP spread 0.466 m and velocity RMS 0.038 m/s over the
+IMU span; TC 0.244 m / 0.010 m/s; TC+ZUPT 0.231 m / 0.003 m/s; TC-MLS+ZUPT 0.161 m."""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tightnav.errors import DataError
+from tightnav.frames import C_e_enu, ecef_to_geodetic
+from tightnav.fusion.engine import initial_state_from_spp, run_tc
+from tightnav.gnss.spp import SppOptions, run_spp_files
+from tightnav.imu.io import ImuMapping, read_imu_mapped
+from tightnav.options import Options
+
+pytestmark = pytest.mark.shared
+
+
+@cache
+def _data(d: Path):
+    m = ImuMapping(
+        header=True,
+        delimiter=",",
+        time="GpsTow [s]",
+        time_format="gps_tow",
+        week_column="Time::GpsWeek",  # GpsWeek counts within a 1024-week cycle
+        gyro=tuple(f"IMU::UncompGyro::{a} [rad/s]" for a in "XYZ"),  # type: ignore[arg-type]
+        accel=tuple(f"IMU::UncompAccel::{a} [m/s^2]" for a in "XYZ"),  # type: ignore[arg-type]
+    )
+    imu = read_imu_mapped(d / "vn310-imu.csv", m).imu
+    o = Options().with_(
+        systems=("G", "E", "C"), mode="tc", alignment="auto", elevation_weighting="sin2",
+        gyro_noise_psd_rad2ps=(0.2 * math.pi / 180 / 60) ** 2,
+        accel_noise_psd_m2ps3=(0.05 / 60) ** 2,
+        init_gyro_bias_sd_radps=math.radians(400 / 3600),
+    )  # fmt: skip
+    run = run_spp_files(
+        d / "reach-m2-01_raw_202306291111.23O",
+        [d / "reach-m2-01_raw_202306291111.nav"],
+        SppOptions(observables=o.gnss),
+    )
+    return imu, o, run.result, run.observables, run.nav
+
+
+def _spread(r: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """Horizontal RMS about the mean (m) and velocity RMS (m/s): the receiver is static."""
+    m = r.mean(axis=0)
+    L, lam, _ = ecef_to_geodetic(m)
+    C = C_e_enu(float(L), float(lam))
+    e = (r - m) @ C.T
+    return float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2))), float(
+        np.sqrt(np.mean(np.sum(v**2, axis=1)))
+    )
+
+
+def test_static_tc_is_tighter_than_spp(shared_data: Path) -> None:
+    imu, o, spp, gobs, nav = _data(shared_data / "vn310-reachm2-static")
+    inside = spp.valid & (spp.t_gps_s > imu.t_gps_s[0]) & (spp.t_gps_s < imu.t_gps_s[-1])
+    s_spp = _spread(spp.r_ea_e[inside], spp.v_ea_e[inside])
+    init = initial_state_from_spp(gobs, nav, imu, o, spp=spp)
+    assert not init.heading_known and "heading unknown" in init.how
+    assert init.t_gps_s - float(imu.t_gps_s[0]) < 1.0  # starts with the IMU data
+    out = {}
+    for name, kw in (("tc", {}), ("tc+zupt", {"zupt.enabled": True}),
+                     ("tc-mls+zupt", {"zupt.enabled": True, "method": "mls"})):  # fmt: skip
+        sol = run_tc(gobs, nav, imu, o.with_(kw), spp=spp, init=init)
+        ok = sol.status == "tc"
+        assert ok.mean() > 0.99 and not sol.events
+        out[name] = _spread(sol.r_ea_e[ok], sol.v_eb_e[ok])
+        # static: the heading stays unknown, and the reported sigma says so
+        assert np.degrees(np.median(sol.sd_rpy_rad[ok, 2])) > 20.0
+    print(f"\n[figure] VN-310 static, over the IMU span: SPP spread {s_spp[0]:.3f} m, velocity "
+          f"RMS {s_spp[1]:.3f} m/s; " + "; ".join(f"{k} {a:.3f} m / {b:.3f} m/s"
+                                                  for k, (a, b) in out.items()))  # fmt: skip
+    assert out["tc"][0] < 0.7 * s_spp[0] and out["tc"][1] < 0.5 * s_spp[1]
+    assert out["tc+zupt"][1] < 0.2 * s_spp[1]
+    assert out["tc-mls+zupt"][0] < 0.5 * s_spp[0]
+
+
+def test_moving_alignment_on_a_static_log_is_a_one_line_error(shared_data: Path) -> None:
+    imu, o, spp, gobs, nav = _data(shared_data / "vn310-reachm2-static")
+    with pytest.raises(DataError, match="init.alignment = moving: no SPP") as exc:
+        initial_state_from_spp(gobs, nav, imu, o.with_(alignment="moving"), spp=spp)
+    assert "\n" not in str(exc.value) and 'alignment = "auto"' in str(exc.value)
