@@ -46,6 +46,7 @@ from .frames import C_e_enu, ecef_to_geodetic, geodetic_to_ecef
 from .io.solution import Solution, read_truth
 
 __all__ = [
+    "share_inside_2drms",
     "ERROR_TABLE_NOTE",
     "ErrorTable",
     "evaluate_files",
@@ -539,3 +540,19 @@ def evaluate_files(
         sol, truth, by_mode=by_mode, max_gap_s=max_gap_s, interpolation=interpolation,
         span_s=span_s,
     )  # fmt: skip
+
+
+def share_inside_2drms(sol: Solution, table: ErrorTable) -> tuple[float, int]:
+    """The covariance's honesty as a user reads it: the share of the evaluated epochs whose
+    horizontal error is at most the solution's 2DRMS, ``2·√(σ_E² + σ_N²)`` (95–98 % for a
+    consistent Gaussian filter), and the number of epochs with sigmas; NaN/0 without sigmas."""
+    if sol.sd_enu_m is None or table.n_evaluated == 0:
+        return math.nan, 0
+    j = np.searchsorted(sol.t_gps_s, table.t_gps_s - 1e-9)
+    j = np.clip(j, 0, len(sol) - 1)
+    sd = np.hypot(sol.sd_enu_m[j, 0], sol.sd_enu_m[j, 1])
+    ok = np.isfinite(sd) & (np.abs(sol.t_gps_s[j] - table.t_gps_s) < 1e-6)
+    if not ok.any():
+        return math.nan, 0
+    h = np.hypot(table.e_enu_m[ok, 0], table.e_enu_m[ok, 1])
+    return float(np.mean(h <= 2.0 * sd[ok])), int(ok.sum())

@@ -170,6 +170,14 @@ def run(cfg: Options, out: str | Path | None = None, *, command: str | None = No
             format_error_table({label: table}),
             *_motion_lines({label: table}),
         ]
+        from .evaluate import share_inside_2drms
+
+        share, n_sd = share_inside_2drms(sol, table)
+        if n_sd:
+            lines.append(
+                f"horizontal error inside the reported 2DRMS (2·√(σE² + σN²)): {share:.1%} of "
+                f"{n_sd} epochs (a consistent filter: 95–98 %)"
+            )
     if cfg.output.plots:
         from .plots import plot_errors, plot_innovations, plot_satellites, plot_trajectory
 
@@ -345,6 +353,17 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
             rr = float(np.sqrt(np.nanmean(fsol.innov_rms_rr**2)))
             text += f", range-rate/velocity {rr:.2f}"
         lines.append(text + " (1 = consistent with the configured sigmas)")
+    if fsol.report is not None and fsol.report.n:
+        lines.append("  consistency per row kind (standardised innovations; 1 = consistent):")
+        lines += [f"    {ln}" for ln in fsol.report.lines()]
+    if fsol.n_starved:
+        lines.append(
+            f"  {fsol.n_starved} epochs with starved robust weights: updated with the KF gate "
+            "on an inflated prior"
+        )
+    n_grid = int(np.count_nonzero((fsol.status == "ins") & ~np.isfinite(fsol.innov_rms_pr)))
+    if n_grid:
+        lines.append(f"  {n_grid} INS-only rows (GNSS outages, to the end of the IMU data)")
     return fsol.to_solution(), fsol
 
 

@@ -82,7 +82,7 @@ from .integrity import InnovationReport, IntegrityMonitor
 from .layout import StateLayout
 from .models.base import MeasurementModel, kinds_with
 from .models.nhc import NhcModel
-from .models.position_fix import Fixes, PositionFixModel, lc_spp_options
+from .models.position_fix import Fixes, FixLookup, PositionFixModel, lc_spp_options
 from .models.pseudorange import PseudorangeModel
 from .models.zupt import ZuptModel
 from .progress import ProgressBar, progress_bar
@@ -184,9 +184,11 @@ def run_tc(
     models: list[MeasurementModel] = [PseudorangeModel(gobs, nav, options, layout, outages)]
     models += aux_models(options, layout, flt, init)
     models += _grid(grid_hz, output_rate_hz, init, [gobs.t_rx_gps_s])
-    if spp is None and (not init.heading_known or options.integrity.enabled):
-        spp = solve_spp_chunked(gobs, nav, SppOptions(observables=options.gnss))
-    sup = _supervisors(options, flt, init, Fixes.from_spp(spp) if spp is not None else None, spp)
+    if spp is not None:
+        lookup = FixLookup(spp=spp)
+    else:  # solved on demand: only a reset or an unknown heading needs them
+        lookup = FixLookup(gobs=gobs, nav=nav, spp_options=SppOptions(observables=options.gnss))
+    sup = _supervisors(options, flt, init, lookup)
     return run_models(
         flt, models, init, store_covariance=store_covariance, smoother=smoother,
         bar=progress_bar(progress, "tc"), output_times=output_times_fn(output_rate_hz, flt.imu),
@@ -238,7 +240,7 @@ def run_lc(
     model = PositionFixModel.for_spp(spp, spp_opt, options, layout, P_clk0, outages)
     models: list[MeasurementModel] = [model, *aux_models(options, layout, flt, init)]
     models += _grid(grid_hz, output_rate_hz, init, [spp.t_rx_gps_s])
-    sup = _supervisors(options, flt, init, model.fixes, spp)
+    sup = _supervisors(options, flt, init, FixLookup(model.fixes, spp))
     return run_models(
         flt, models, init, store_covariance=store_covariance, smoother=smoother,
         bar=progress_bar(progress, "lc"), output_times=output_times_fn(output_rate_hz, flt.imu),
@@ -274,7 +276,7 @@ def run_lc_fixes(
     models: list[MeasurementModel] = [PositionFixModel(fx, options, layout)]
     models += aux_models(options, layout, flt, init)
     models += _grid(grid_hz, output_rate_hz, init, [fx.t_tag])
-    sup = _supervisors(options, flt, init, fx, None)
+    sup = _supervisors(options, flt, init, FixLookup(fx))
     return run_models(
         flt, models, init, store_covariance=store_covariance, smoother=smoother,
         bar=progress_bar(progress, "lc"), output_times=output_times_fn(output_rate_hz, flt.imu),
@@ -332,20 +334,14 @@ def _grid(
 
 
 def _supervisors(
-    options: Options,
-    flt: ErrorStateFilter,
-    init: InitialState,
-    fixes: Fixes | None,
-    spp: SppResult | None,
+    options: Options, flt: ErrorStateFilter, init: InitialState, fixes: FixLookup
 ) -> list[Supervisor]:
-    """The heading aligner (when the start's heading is unknown) and the integrity monitor
-    (``integrity.enabled``), over the GNSS fixes of the run (SPP's or a file's)."""
-    if fixes is None:
-        return []
+    """The heading aligner (acting while the start's heading is unknown) and the integrity
+    monitor (``integrity.enabled``), over the GNSS fixes of the run (SPP's or a file's)."""
     aligner = HeadingAligner(fixes, options, known=init.heading_known)
     out: list[Supervisor] = [aligner]
     if options.integrity.enabled:
-        out.append(IntegrityMonitor(options, fixes, flt.P.copy(), aligner, spp))
+        out.append(IntegrityMonitor(options, fixes, flt.P.copy(), aligner))
     return out
 
 

@@ -42,7 +42,7 @@ from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static, levelling
 from ..options import ALIGNMENTS, Options
 from ..rotation import dcm_to_euler321, euler321_to_dcm
-from .models.position_fix import Fixes
+from .models.position_fix import Fixes, FixLookup
 
 if TYPE_CHECKING:
     from .filter import ErrorStateFilter
@@ -345,7 +345,7 @@ class HeadingAligner:
 
     event = "heading"
 
-    def __init__(self, fixes: Fixes, options: Options, known: bool) -> None:
+    def __init__(self, fixes: FixLookup, options: Options, known: bool) -> None:
         self.fixes, self.options = fixes, options
         self.known = known
         self._prev_course: float | None = None
@@ -357,11 +357,11 @@ class HeadingAligner:
         was set, else None."""
         if self.known:
             return None
-        fx = self.fixes
-        k = int(np.searchsorted(fx.t_tag, t_tag - 1e-6))
-        if k >= fx.n or abs(fx.t_tag[k] - t_tag) > 1e-3 or not fx.valid[k]:
+        got = self.fixes.get(t_tag)
+        if got is None:
             self._prev_course = None
             return None
+        fx, k, _ = got
         v = fx.v_ea_e[k]
         if not np.all(np.isfinite(v)):
             self._prev_course = None

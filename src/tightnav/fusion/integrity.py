@@ -38,10 +38,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..frames import C_e_n, ecef_to_geodetic
-from ..gnss.spp import SppResult
 from ..options import Options
 from .models.base import KINDS, kinds_with
-from .models.position_fix import Fixes
+from .models.position_fix import FixLookup
 
 if TYPE_CHECKING:
     from .filter import ErrorStateFilter
@@ -68,15 +67,18 @@ class InnovationReport:
         """Count the standardised innovations ``innov`` of kinds ``kind`` (one update)."""
         if innov is None or kind is None or innov.size == 0:
             return
-        for code in np.unique(kind).tolist():
-            v = innov[kind == code]
-            v = v[np.isfinite(v)]
-            if not v.size:
-                continue
-            name = KINDS[int(code)].name
-            self.n[name] = self.n.get(name, 0) + int(v.size)
-            self.sum_sq[name] = self.sum_sq.get(name, 0.0) + float(v @ v)
-            self.max_abs[name] = max(self.max_abs.get(name, 0.0), float(np.abs(v).max()))
+        ok = np.isfinite(innov)
+        if not ok.all():
+            innov, kind = innov[ok], kind[ok]
+        n = np.bincount(kind)
+        sq = np.bincount(kind, weights=innov * innov)
+        a = np.abs(innov)
+        for code in np.flatnonzero(n).tolist():
+            name = KINDS[code].name
+            self.n[name] = self.n.get(name, 0) + int(n[code])
+            self.sum_sq[name] = self.sum_sq.get(name, 0.0) + float(sq[code])
+            m = float(a.max() if n[code] == a.size else a[kind == code].max())
+            self.max_abs[name] = max(self.max_abs.get(name, 0.0), m)
 
     def rms(self, kind: str) -> float:
         """RMS standardised innovation of ``kind`` (NaN when none)."""
@@ -94,10 +96,9 @@ class InnovationReport:
 class IntegrityMonitor:
     """Divergence detection and reset (module docstring).
 
-    ``fixes``: the GNSS fixes to reset from (SPP's or a solution file's), by receiver tag;
-    ``P0``: the initial covariance the reset restores; ``aligner``: the heading aligner to
-    re-arm when a reset leaves the heading unknown (or None); ``spp``: the SPP result of the
-    fixes, for the receiver clock (TC; None otherwise).
+    ``fixes``: the GNSS fixes to reset from (SPP's — with its receiver clock — or a solution
+    file's), by receiver tag; ``P0``: the initial covariance the reset restores; ``aligner``:
+    the heading aligner to re-arm when a reset leaves the heading unknown (or None).
     """
 
     event = STATUS_RESET
@@ -105,14 +106,13 @@ class IntegrityMonitor:
     def __init__(
         self,
         options: Options,
-        fixes: Fixes,
+        fixes: FixLookup,
         P0: np.ndarray,
         aligner: HeadingAligner | None = None,
-        spp: SppResult | None = None,
     ) -> None:
         o = options.integrity
         self.options = options
-        self.fixes, self.P0, self.aligner, self.spp = fixes, P0, aligner, spp
+        self.fixes, self.P0, self.aligner = fixes, P0, aligner
         self.max_speed = o.max_speed_mps
         self.max_accel = o.max_accel_mps2
         self.max_nis = o.max_nis
@@ -128,13 +128,12 @@ class IntegrityMonitor:
         """Why the filter looks diverged, or None."""
         x, P = flt.x, flt.P
         sd = flt.sd
-        if not (
-            np.all(np.isfinite(x)) and np.all(np.isfinite(P)) and np.all(np.isfinite(sd.r_eb_e))
-        ):
+        if not math.isfinite(float(P.sum()) + float(x.sum()) + float(sd.r_eb_e.sum())):
             return "non-finite state or covariance"
-        if np.any(np.diag(P) <= 0.0):
+        if float(np.diagonal(P).min()) <= 0.0:
             return "covariance lost its positive diagonal"
-        speed = float(np.linalg.norm(sd.v_eb_e))
+        v_e = sd.v_eb_e
+        speed = math.sqrt(float(v_e @ v_e))
         if speed > self.max_speed:
             return f"speed {speed:.1f} m/s above integrity.max_speed_mps = {self.max_speed:g}"
         t = sd.t_gps_s
@@ -146,7 +145,8 @@ class IntegrityMonitor:
             if flt.last_dx is not None:
                 v_prior += flt.last_dx[flt.layout["VEL"]]
             if t > t_p + 1e-3:
-                acc = float(np.linalg.norm(v_prior - v_p)) / (t - t_p)
+                dv = v_prior - v_p
+                acc = math.sqrt(float(dv @ dv)) / (t - t_p)
                 if acc > self.max_accel:
                     return (
                         f"acceleration {acc:.1f} m/s² above integrity.max_accel_mps2 = "
@@ -156,7 +156,7 @@ class IntegrityMonitor:
         if v is not None and kind is not None:
             g = v[kinds_with(summary="pr")[kind] | kinds_with(summary="rr")[kind]]
             if g.size:
-                self._nis.append(float(np.mean(g * g)))
+                self._nis.append(float(g @ g) / g.size)
             self._starved.append(flt.last_starved)
         n_starved = sum(self._starved)
         if n_starved >= STARVED_EPOCHS and self._quiet <= 0:
@@ -165,7 +165,7 @@ class IntegrityMonitor:
                 "epochs (the measurements agree with each other, not with the state)"
             )
         if len(self._nis) == self.window and self._quiet <= 0:
-            nis = float(np.mean(self._nis))
+            nis = sum(self._nis) / len(self._nis)
             if nis > self.max_nis:
                 return (
                     f"standardised innovations {math.sqrt(nis):.1f} RMS over {self.window} "
@@ -180,10 +180,10 @@ class IntegrityMonitor:
         self._prev = (flt.sd.t_gps_s, flt.sd.v_eb_e.copy())
         if why is None:
             return None
-        fx = self.fixes
-        k = int(np.searchsorted(fx.t_tag, t_tag - 1e-6))
-        if k >= fx.n or abs(fx.t_tag[k] - t_tag) > 1e-3 or not fx.valid[k]:
+        got = self.fixes.get(t_tag)
+        if got is None:
             return None  # nothing to reset from: wait for an epoch with a fix
+        fx, k, sp = got
         r_a = fx.r_ea_e[k]
         v_a = fx.v_ea_e[k] if np.all(np.isfinite(fx.v_ea_e[k])) else np.zeros(3)
         L, lam, _ = ecef_to_geodetic(r_a)
@@ -192,8 +192,7 @@ class IntegrityMonitor:
         ini = self.options.init
         course = math.atan2(v_n[1], v_n[0]) if speed >= ini.moving_speed_mps else None
         clock = None
-        if self.spp is not None and np.isfinite(self.spp.clock_m[k]):
-            sp = self.spp
+        if sp is not None and np.isfinite(sp.clock_m[k]):
             drift = float(sp.clock_drift_mps[k])
             clock = (
                 float(sp.clock_m[k]),

@@ -48,6 +48,7 @@ from .base import (
 __all__ = [
     "KIND_POSITION",
     "KIND_VELOCITY",
+    "FixLookup",
     "Fixes",
     "PositionFixModel",
     "lc_measurements",
@@ -184,6 +185,54 @@ class Fixes:
     def without(self, mask: np.ndarray) -> Fixes:
         """The same fixes with the epochs of ``mask`` made invalid (simulated outages)."""
         return replace(self, valid=self.valid & ~np.asarray(mask, dtype=bool))
+
+
+class FixLookup:
+    """The GNSS fix of an epoch by its receiver tag — from a :class:`Fixes` table, or solved
+    on demand (SPP of the epoch's chunk of :data:`~tightnav.gnss.spp.SPP_CHUNK_EPOCHS` epochs,
+    the last chunk kept) so that a run that never needs one pays nothing.
+
+    :meth:`get` returns ``(fixes, i, spp)``: the table holding the fix, its index, and the SPP
+    result it came from (None for a file's fixes), or None when the epoch has no valid fix.
+    """
+
+    def __init__(
+        self,
+        fixes: Fixes | None = None,
+        spp: SppResult | None = None,
+        gobs: object | None = None,
+        nav: object | None = None,
+        spp_options: SppOptions | None = None,
+    ) -> None:
+        if fixes is None and spp is not None:
+            fixes = Fixes.from_spp(spp)
+        if fixes is None and (gobs is None or nav is None or spp_options is None):
+            raise ValueError("FixLookup: give fixes, an SPP result, or observables to solve")
+        self._fixes, self._spp = fixes, spp
+        self._gobs, self._nav, self._opt = gobs, nav, spp_options
+        self._chunk: tuple[int, Fixes, SppResult] | None = None
+
+    def get(self, t_tag: float) -> tuple[Fixes, int, SppResult | None] | None:
+        """The valid fix tagged ``t_tag`` (within 1 ms), or None."""
+        if self._fixes is not None:
+            fx, spp = self._fixes, self._spp
+        else:
+            from ...gnss.spp import SPP_CHUNK_EPOCHS, solve_spp
+
+            tags = self._gobs.t_rx_gps_s  # type: ignore[union-attr]
+            k = int(np.searchsorted(tags, t_tag - 1e-6))
+            if k >= tags.shape[0]:
+                return None
+            a = (k // SPP_CHUNK_EPOCHS) * SPP_CHUNK_EPOCHS
+            if self._chunk is None or self._chunk[0] != a:
+                b = min(a + SPP_CHUNK_EPOCHS, tags.shape[0])
+                res = solve_spp(self._gobs.epochs(a, b), self._nav, self._opt)  # type: ignore[union-attr, arg-type]
+                self._chunk = (a, Fixes.from_spp(res), res)
+            _, fx, spp = self._chunk
+        i = int(np.searchsorted(fx.t_tag, t_tag - 1e-6))
+        if i >= fx.n or abs(fx.t_tag[i] - t_tag) > 1e-3 or not fx.valid[i]:
+            return None
+        return fx, i, spp
 
 
 class PositionFixModel:
