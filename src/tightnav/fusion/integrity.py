@@ -59,31 +59,55 @@ STARVED_EPOCHS = 3
 class InnovationReport:
     """Standardised innovations per row kind over a run (module docstring)."""
 
-    n: dict[str, int] = field(default_factory=dict)
-    sum_sq: dict[str, float] = field(default_factory=dict)
-    max_abs: dict[str, float] = field(default_factory=dict)
+    _n: dict[str, int] = field(default_factory=dict)
+    _sum_sq: dict[str, float] = field(default_factory=dict)
+    _max_abs: dict[str, float] = field(default_factory=dict)
+    _pending: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list, repr=False)
 
     def add(self, innov: np.ndarray | None, kind: np.ndarray | None) -> None:
-        """Count the standardised innovations ``innov`` of kinds ``kind`` (one update)."""
+        """Count the standardised innovations ``innov`` of kinds ``kind`` (one update; kept
+        and summed in batches: a few µs per update)."""
         if innov is None or kind is None or innov.size == 0:
             return
+        self._pending.append((innov, kind))
+        if len(self._pending) >= 1024:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._pending:
+            return
+        innov = np.concatenate([p[0] for p in self._pending])
+        kind = np.concatenate([p[1] for p in self._pending])
+        self._pending.clear()
         ok = np.isfinite(innov)
-        if not ok.all():
-            innov, kind = innov[ok], kind[ok]
+        innov, kind = innov[ok], kind[ok]
+        if not innov.size:
+            return
         n = np.bincount(kind)
         sq = np.bincount(kind, weights=innov * innov)
         a = np.abs(innov)
         for code in np.flatnonzero(n).tolist():
             name = KINDS[code].name
-            self.n[name] = self.n.get(name, 0) + int(n[code])
-            self.sum_sq[name] = self.sum_sq.get(name, 0.0) + float(sq[code])
-            m = float(a.max() if n[code] == a.size else a[kind == code].max())
-            self.max_abs[name] = max(self.max_abs.get(name, 0.0), m)
+            self._n[name] = self._n.get(name, 0) + int(n[code])
+            self._sum_sq[name] = self._sum_sq.get(name, 0.0) + float(sq[code])
+            self._max_abs[name] = max(self._max_abs.get(name, 0.0), float(a[kind == code].max()))
+
+    @property
+    def n(self) -> dict[str, int]:
+        """Rows counted per kind."""
+        self._flush()
+        return self._n
+
+    @property
+    def max_abs(self) -> dict[str, float]:
+        """Largest |standardised innovation| per kind."""
+        self._flush()
+        return self._max_abs
 
     def rms(self, kind: str) -> float:
         """RMS standardised innovation of ``kind`` (NaN when none)."""
         n = self.n.get(kind, 0)
-        return math.sqrt(self.sum_sq[kind] / n) if n else math.nan
+        return math.sqrt(self._sum_sq[kind] / n) if n else math.nan
 
     def lines(self) -> list[str]:
         """One line per kind: rows, RMS, largest |value|."""
@@ -91,6 +115,11 @@ class InnovationReport:
             f"{k:<12s} rows {self.n[k]:7d}  RMS {self.rms(k):5.2f}  max {self.max_abs[k]:7.1f}"
             for k in sorted(self.n)
         ]
+
+
+def _gnss_summary() -> np.ndarray:
+    """Lookup table: the GNSS row kinds (``pr`` and ``rr`` summaries)."""
+    return kinds_with(summary="pr") | kinds_with(summary="rr")
 
 
 class IntegrityMonitor:
@@ -119,6 +148,8 @@ class IntegrityMonitor:
         self.window = o.window_epochs
         self._nis: deque[float] = deque(maxlen=self.window)
         self._starved: deque[bool] = deque(maxlen=self.window)
+        self._gnss = _gnss_summary()
+        self._vel: slice | None = None  # the layout's VEL block, on the first epoch
         self._prev: tuple[float, np.ndarray] | None = None
         self._quiet = 0
         #: (t_rx GPS s, reason) of every reset
@@ -141,11 +172,12 @@ class IntegrityMonitor:
             # the predicted motion since the previous epoch (the velocity before this epoch's
             # update: a large correction after an outage is no implausible acceleration)
             t_p, v_p = self._prev
-            v_prior = sd.v_eb_e.copy()
+            if self._vel is None:
+                self._vel = flt.layout["VEL"]
+            dv = sd.v_eb_e - v_p
             if flt.last_dx is not None:
-                v_prior += flt.last_dx[flt.layout["VEL"]]
+                dv = dv + flt.last_dx[self._vel]
             if t > t_p + 1e-3:
-                dv = v_prior - v_p
                 acc = math.sqrt(float(dv @ dv)) / (t - t_p)
                 if acc > self.max_accel:
                     return (
@@ -154,11 +186,11 @@ class IntegrityMonitor:
                     )
         v, kind = flt.last_innov, flt.last_kind
         if v is not None and kind is not None:
-            g = v[kinds_with(summary="pr")[kind] | kinds_with(summary="rr")[kind]]
+            g = v[self._gnss[kind]]
             if g.size:
                 self._nis.append(float(g @ g) / g.size)
             self._starved.append(flt.last_starved)
-        n_starved = sum(self._starved)
+        n_starved = self._starved.count(True) if flt.last_starved or self._starved else 0
         if n_starved >= STARVED_EPOCHS and self._quiet <= 0:
             return (
                 f"robust weights starved in {n_starved} of the last {len(self._starved)} "
