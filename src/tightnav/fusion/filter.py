@@ -266,7 +266,10 @@ class ErrorStateFilter:
         P = self.P.copy()
         P[i, :] = 0.0
         P[:, i] = 0.0
-        P[np.ix_(i, i)] = reset.P_block
+        if isinstance(i, slice):
+            P[i, i] = reset.P_block
+        else:
+            P[np.ix_(i, i)] = reset.P_block
         self.P = P
 
     def set_heading(

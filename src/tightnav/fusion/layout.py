@@ -108,6 +108,7 @@ class StateLayout:
             blocks[name] = Block(name, i, size)
             i += size
         self._blocks = blocks
+        self._slices = {name: b.slice for name, b in blocks.items()}
         self.n = i
         self._extra = tuple((str(n), int(k)) for n, k in extra)
         #: start of each block of :data:`KERNEL_BLOCKS` (−1: absent), int64
@@ -129,7 +130,7 @@ class StateLayout:
     def __getitem__(self, name: str) -> slice:
         """The slice of block ``name`` (KeyError naming the blocks when absent)."""
         try:
-            return self._blocks[name].slice
+            return self._slices[name]
         except KeyError:
             raise KeyError(f"no state block {name!r} (blocks: {', '.join(self._blocks)})") from None
 

@@ -117,7 +117,7 @@ class StateReset:
     clock, taken from SPP): ``x[index] = value``; their rows and columns of P are replaced by
     ``P_block`` (no correlation with the other states)."""
 
-    index: np.ndarray  #: (k,) state indices
+    index: np.ndarray | slice  #: (k,) state indices, or a slice of them
     value: np.ndarray  #: (k,)
     P_block: np.ndarray  #: (k, k)
 

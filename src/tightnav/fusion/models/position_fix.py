@@ -280,6 +280,8 @@ class PositionFixModel:
         self.valid = fixes.valid
         self._P_clk0 = P_clock0
         self._lever = options.lever_arm
+        self._clock_idx: np.ndarray | None = None
+        self._isb_of: list[tuple[np.ndarray | None, int]] = []
 
     @classmethod
     def for_spp(
@@ -324,16 +326,23 @@ class PositionFixModel:
         lay, spp = self.layout, self.spp
         if not lay.has_clock or spp is None or self._P_clk0 is None:
             return None
-        idx = np.arange(lay.clock.start, lay.clock.stop)
+        if self._clock_idx is None:
+            c = lay.clock
+            self._clock_idx = np.arange(c.start, c.stop)
+            self._isb_of = [
+                (spp.isb_m.get(s), lay.isb_index(s) - c.start) for s in lay.clock_systems[1:]
+            ]
+        idx = self._clock_idx
         val = x[idx].copy()
+        sl = lay.clock
         val[0] = spp.clock_m[k]
-        if np.isfinite(spp.clock_drift_mps[k]):
-            val[1] = spp.clock_drift_mps[k]
-        for s in lay.clock_systems[1:]:
-            v = spp.isb_m.get(s)
-            if v is not None and np.isfinite(v[k]):
-                val[lay.isb_index(s) - lay.clock.start] = v[k]
-        return StateReset(idx, val, self._P_clk0)
+        d = spp.clock_drift_mps[k]
+        if d == d:  # finite (NaN where SPP had no Doppler)
+            val[1] = d
+        for v, j in self._isb_of:
+            if v is not None and v[k] == v[k]:
+                val[j] = v[k]
+        return StateReset(sl, val, self._P_clk0)
 
     def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
         if not self.valid[k]:
