@@ -48,6 +48,11 @@ run_tc, IMU streamed (file)   2.53        0.36          15.3 MiB over 30 min and
 tightnav run, files to CSV    3.06        0.43          32.4 MiB (RINEX, SPP, IMU stream, CSV)
 ============================  ==========  ============  ================================
 
+The filter core as measurement models (issue 9, 2026-12-19), against 3eb2413 in the same
+session, alternating, best of 3 × 4 runs (``--minutes 60 --repeat 4 --lc``): run_tc 2.37 →
+2.53 s (+7 %; medians 2.41 → 2.71 s on the shared machine), run_lc 0.87 → 0.81 s. The extra
+per epoch is the integrity monitor and the per-kind innovation report (~40 µs).
+
 The streamed run (``--stream``, 2026-12-14) holds at most 16 682 of the 360 000 IMU samples
 (chunks of 16 384 lines) and includes parsing the 53 MiB CSV; its peak does not grow with the
 span. What does grow is O(GNSS epochs): the observables (6.8 MiB per hour at 14 satellites,

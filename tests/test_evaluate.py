@@ -291,3 +291,31 @@ def test_motion_table_lists_velocity_and_attitude_rms():
     assert row[0] == "sol" and row[4] == str(n) and row[8] == str(n)
     np.testing.assert_allclose([float(x) for x in row[1:4]], np.abs(v_enu), atol=1e-4)
     np.testing.assert_allclose([float(x) for x in row[5:8]], [0.5, 1.0, 2.0], atol=1e-4)
+
+
+def test_share_inside_2drms_and_nees() -> None:
+    """The covariance-honesty figures of a run against truth: Gaussian errors with the stated
+    sigmas give ~95–98 % inside 2DRMS and a position NEES near 3; halved sigmas do not."""
+    import numpy as np
+
+    from tightnav.evaluate import position_errors, share_inside_2drms
+    from tightnav.io.solution import Solution
+
+    rng = np.random.default_rng(4)
+    n = 4000
+    t = 1.4e9 + np.arange(n, dtype=float)
+    r0 = np.array([4157161.1, 671329.2, 4774767.0])
+    truth = Solution.from_t_gps_s(t, np.tile(r0, (n, 1)))
+    sd = np.array([0.5, 0.8, 1.5])
+    from tightnav.frames import C_e_enu, ecef_to_geodetic
+
+    L, lam, _ = ecef_to_geodetic(r0)
+    e_enu = rng.normal(0.0, 1.0, (n, 3)) * sd
+    r = r0 + e_enu @ C_e_enu(float(L), float(lam))
+    sol = Solution.from_t_gps_s(t, r, sd_enu_m=np.tile(sd, (n, 1)))
+    table = position_errors(sol, truth)
+    share, k, nees = share_inside_2drms(sol, table)
+    assert k == n and 0.95 < share < 0.99 and abs(nees - 3.0) < 0.2
+    half = Solution.from_t_gps_s(t, r, sd_enu_m=np.tile(sd / 2, (n, 1)))
+    share2, _, nees2 = share_inside_2drms(half, position_errors(half, truth))
+    assert share2 < 0.8 and nees2 > 10.0

@@ -542,17 +542,24 @@ def evaluate_files(
     )  # fmt: skip
 
 
-def share_inside_2drms(sol: Solution, table: ErrorTable) -> tuple[float, int]:
+def share_inside_2drms(sol: Solution, table: ErrorTable) -> tuple[float, int, float]:
     """The covariance's honesty as a user reads it: the share of the evaluated epochs whose
     horizontal error is at most the solution's 2DRMS, ``2·√(σ_E² + σ_N²)`` (95–98 % for a
-    consistent Gaussian filter), and the number of epochs with sigmas; NaN/0 without sigmas."""
+    consistent Gaussian filter), the number of epochs with sigmas, and the mean position NEES
+    with the stated east/north/up sigmas (correlations ignored; 3 when consistent). NaN, 0,
+    NaN without sigmas."""
     if sol.sd_enu_m is None or table.n_evaluated == 0:
-        return math.nan, 0
+        return math.nan, 0, math.nan
     j = np.searchsorted(sol.t_gps_s, table.t_gps_s - 1e-9)
     j = np.clip(j, 0, len(sol) - 1)
-    sd = np.hypot(sol.sd_enu_m[j, 0], sol.sd_enu_m[j, 1])
-    ok = np.isfinite(sd) & (np.abs(sol.t_gps_s[j] - table.t_gps_s) < 1e-6)
+    sd_enu = sol.sd_enu_m[j]
+    sd = np.hypot(sd_enu[:, 0], sd_enu[:, 1])
+    ok = np.all(np.isfinite(sd_enu) & (sd_enu > 0), axis=1) & (
+        np.abs(sol.t_gps_s[j] - table.t_gps_s) < 1e-6
+    )
     if not ok.any():
-        return math.nan, 0
-    h = np.hypot(table.e_enu_m[ok, 0], table.e_enu_m[ok, 1])
-    return float(np.mean(h <= 2.0 * sd[ok])), int(ok.sum())
+        return math.nan, 0, math.nan
+    e = table.e_enu_m[ok]
+    h = np.hypot(e[:, 0], e[:, 1])
+    nees = float(np.mean(np.sum((e / sd_enu[ok]) ** 2, axis=1)))
+    return float(np.mean(h <= 2.0 * sd[ok])), int(ok.sum()), nees

@@ -172,11 +172,11 @@ def run(cfg: Options, out: str | Path | None = None, *, command: str | None = No
         ]
         from .evaluate import share_inside_2drms
 
-        share, n_sd = share_inside_2drms(sol, table)
+        share, n_sd, nees = share_inside_2drms(sol, table)
         if n_sd:
             lines.append(
                 f"horizontal error inside the reported 2DRMS (2·√(σE² + σN²)): {share:.1%} of "
-                f"{n_sd} epochs (a consistent filter: 95–98 %)"
+                f"{n_sd} epochs (a consistent filter: 95–98 %); position NEES {nees:.2f} (3)"
             )
     if cfg.output.plots:
         from .plots import plot_errors, plot_innovations, plot_satellites, plot_trajectory
