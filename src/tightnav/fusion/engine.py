@@ -439,6 +439,7 @@ def run_models(
     report = InnovationReport()
     repair = cfg.filter.clock_jump_repair and lay.has_clock
     t_prev_tag = t_start
+    t_prev_state = flt.t_gps_s  # the state time at that tag
     j = 0  # recorded rows
     if bar is not None:
         bar.start(E)
@@ -466,7 +467,10 @@ def run_models(
                 tag = m.epoch_tag(ks[i])
                 if tag is None:
                     continue
-                clk_pred = flt.x[clk_i] + flt.x[clkd_i] * (tag - t_prev_tag) if clk_i >= 0 else 0.0
+                # the clock at the state time, on to the tag (less what auxiliary epochs
+                # since the last recorded one have already predicted)
+                dt_clk = tag - t_prev_tag - (flt.t_gps_s - t_prev_state)
+                clk_pred = flt.x[clk_i] + flt.x[clkd_i] * dt_clk if clk_i >= 0 else 0.0
                 t_target = m.state_time(ks[i], tag, clk_pred)
                 if best is None or t_target < best[2]:
                     best = (i, tag, t_target)
@@ -488,7 +492,7 @@ def run_models(
             if not flt.predict_to(t_target):
                 break
             if model.records and not isinstance(model, GridModel):
-                t_prev_tag = t_tag
+                t_prev_tag, t_prev_state = t_tag, flt.t_gps_s
             flt.last_dx = None
             n_used, n_rej, status = _update(flt, model, k, t_tag, weighting, repair, clock_jumps)
             report.add(flt.last_innov, flt.last_kind)
