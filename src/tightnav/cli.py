@@ -483,10 +483,11 @@ def build_parser() -> argparse.ArgumentParser:
         "run",
         help="run SPP, LC or TC as a TOML configuration says",
         description="Configuration-driven processing (every key: `tightnav options`; "
-        "example: examples/run_tc.toml): RINEX obs + nav and an IMU file (streamed in chunks), "
-        "mode spp | lc | tc, method kf | iae | mls, lever arm, initial alignment, output CSV at "
-        "the GNSS epochs, decimated or at the IMU rate (+ KML, GeoJSON, plots, the error table "
-        "against [output] truth).",
+        "example: examples/run_tc.toml): RINEX obs + nav (or an RTK solution file's fixes) and "
+        "an IMU file (streamed in chunks), mode spp | lc | tc, method kf | iae | mls, lever "
+        "arm, mounting, alignment, ZUPT/ZARU, NHC, scale factors, integrity resets; output CSV "
+        "on a time grid through GNSS outages, or at the IMU rate (+ KML, GeoJSON, plots, the "
+        "error table against [output] truth).",
     )
     rn.add_argument("config", help="run configuration (TOML)")
     rn.add_argument("--out", metavar="SOL.csv", help="solution CSV (overrides [output] file)")
