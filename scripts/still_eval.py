@@ -31,6 +31,7 @@ import numpy as np
 
 from tightnav.imu.data import ImuData
 from tightnav.ins.still import StillOptions, is_still, still_mask, still_statistics
+from tightnav.sim.scenario import with_bounce
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -201,50 +202,12 @@ def adis() -> None:
     )
 
 
-def sim_segments() -> list:
-    from tightnav.sim.trajectory import Accelerate, Static, Stop, Straight, Turn
-
-    return [
-        Static(20),
-        Accelerate(8, 8.0),
-        Straight(10),
-        Turn(10, 90),
-        Stop(8),
-        Static(15),
-        Accelerate(4, 1.0),
-        Straight(15),  # 1 m/s, constant
-        Turn(20, 90),  # 1 m/s, 4.5 deg/s
-        Stop(3),
-        Static(10),
-        Accelerate(3, 0.5),
-        Straight(10),  # 0.5 m/s
-        Turn(15, -60),  # 0.5 m/s, 4.6 deg/s
-        Accelerate(3, 1.0),
-        Straight(10),  # 1.5 m/s
-        Stop(4),
-        Static(10),
-    ]
-
-
-def add_bounce(
-    imu: ImuData, speed_mps: np.ndarray, accel_mps2: float, freq_hz: float = 1.8
-) -> ImuData:
-    """``imu`` with a vertical specific-force bounce ``accel_mps2 sin(2 pi freq_hz t)`` on the
-    moving samples (faded in over the first 0.3 m/s): a walking-like step rhythm."""
-    a, u = (x.copy() for x in imu.increments())
-    t = imu.t_gps_s - imu.t_gps_s[0]
-    dt = imu.dt_s
-    env = np.clip(speed_mps / 0.3, 0.0, 1.0)
-    u[:, 2] += accel_mps2 * np.sin(2.0 * np.pi * freq_hz * (t - 0.5 * dt)) * env * dt
-    return ImuData(imu.t_gps_s, dtheta_rad=a, dvel_mps=u, nominal_dt_s=imu.nominal_dt_s)
-
-
 def sim_drive(model: str, **kw: object) -> object:
-    from tightnav.sim.scenario import DRIVE_T0_GPS_S, mems_drive
-    from tightnav.sim.trajectory import Start
+    from tightnav.sim.scenario import STOP_AND_GO_SEGMENTS, STOP_AND_GO_START, mems_drive
 
-    start = Start(48.78, 9.18, 320.0, heading_deg=30.0, t_gps_s=DRIVE_T0_GPS_S)
-    return mems_drive(sim_segments(), start, imu_model=model, doppler_sd_mps=0.03, **kw)
+    return mems_drive(
+        STOP_AND_GO_SEGMENTS, STOP_AND_GO_START, imu_model=model, doppler_sd_mps=0.03, **kw
+    )
 
 
 def sim() -> None:
@@ -267,7 +230,7 @@ def sim() -> None:
         for name, m in (
             ("IMU only", still_mask(imu)),
             ("IMU + SPP speed", still_mask(imu, gnss_speed_mps=g)),
-            ("IMU only, 0.5 m/s² bounce", still_mask(add_bounce(imu, spd, 0.5))),
+            ("IMU only, 0.5 m/s² bounce", still_mask(with_bounce(imu, spd, 0.5))),
         ):
             rec, prec = _score(m, ref)
             print(

@@ -26,6 +26,7 @@ from tightnav.ins.still import (
     still_statistics,
     window_stats,
 )
+from tightnav.sim.scenario import with_bounce
 from tightnav.units import accel_noise_psd_m2ps3
 
 T0 = 1.4e9
@@ -287,53 +288,21 @@ def test_options_are_checked():
 # --------------------------------------------------------------------------------------------
 
 
-def _sim_segments():
-    from tightnav.sim.trajectory import Accelerate, Static, Stop, Straight, Turn
-
-    return [
-        Static(20),
-        Accelerate(8, 8.0),
-        Straight(10),
-        Turn(10, 90),
-        Stop(8),
-        Static(15),
-        Accelerate(4, 1.0),
-        Straight(15),  # 1 m/s
-        Turn(20, 90),  # 1 m/s, 4.5 deg/s
-        Stop(3),
-        Static(10),
-        Accelerate(3, 0.5),
-        Straight(10),  # 0.5 m/s
-        Turn(15, -60),  # 0.5 m/s
-        Accelerate(3, 1.0),
-        Straight(10),  # 1.5 m/s
-        Stop(4),
-        Static(10),
-    ]
-
-
-def _bounce(imu: ImuData, speed: np.ndarray, accel_mps2: float) -> ImuData:
-    """A 1.8 Hz vertical bounce on the moving samples (faded in over the first 0.3 m/s)."""
-    a, u = (x.copy() for x in imu.increments())
-    t = imu.t_gps_s - imu.t_gps_s[0]
-    dt = imu.dt_s
-    env = np.clip(speed / 0.3, 0.0, 1.0)
-    u[:, 2] += accel_mps2 * np.sin(2 * np.pi * 1.8 * (t - 0.5 * dt)) * env * dt
-    return ImuData(imu.t_gps_s, dtheta_rad=a, dvel_mps=u, nominal_dt_s=imu.nominal_dt_s)
-
-
 @pytest.mark.parametrize("model", ["industrial-mems", "consumer-mems"])
 def test_simulated_drive(model):
     """Figures of scripts/still_eval.py: recall 0.875 (2 s lost per stop), IMU-only precision
     0.49 (the ideal simulator's constant speeds and accelerations look like rest), 0.98 with
     the SPP speed (Doppler 0.03 m/s) and 0.99 with a 0.5 m/s² walking bounce; slow turns are
     never still."""
-    from tightnav.sim.scenario import DRIVE_T0_GPS_S, mems_drive
-    from tightnav.sim.trajectory import Start
+    from tightnav.sim.scenario import STOP_AND_GO_SEGMENTS, STOP_AND_GO_START, mems_drive
 
-    start = Start(48.78, 9.18, 320.0, heading_deg=30.0, t_gps_s=DRIVE_T0_GPS_S)
     sc = mems_drive(
-        _sim_segments(), start, imu_model=model, doppler_sd_mps=0.03, imu_seed=11, gnss_seed=12
+        STOP_AND_GO_SEGMENTS,
+        STOP_AND_GO_START,
+        imu_model=model,
+        doppler_sd_mps=0.03,
+        imu_seed=11,
+        gnss_seed=12,
     )
     imu = sc.imu
     t = imu.t_gps_s
@@ -364,7 +333,7 @@ def test_simulated_drive(model):
     assert recall_g > 0.85 and precision_g > 0.96
     assert mg[slow].sum() == 0
     assert speed[mg].max() < 0.3  # the end of a stop's steady braking, below the gate
-    mb = still_mask(_bounce(imu, speed, 0.5))
+    mb = still_mask(with_bounce(imu, speed, 0.5))
     recall_b, precision_b = score(mb)
     assert recall_b > 0.85 and precision_b > 0.98
     assert speed[mb].max() < 0.03  # the first tenths of a second of a smooth start

@@ -69,7 +69,6 @@ from ..io.solution import Solution
 from ..options import Options
 from . import robust
 from .clock_jump import MS_M, clock_jump
-from .dynamics import block_initial_sds, initial_covariance
 from .filter import ErrorStateFilter
 from .initial import (
     ALIGNMENTS,
@@ -181,18 +180,15 @@ def run_tc(
     layout = filter_layout(options)
     flt = ErrorStateFilter(options, layout, init, imu)
     outages = options.gnss.outage_mask(gobs.t_rx_gps_s)
-    models: list[MeasurementModel] = [PseudorangeModel(gobs, nav, options, layout, outages)]
-    models += aux_models(options, layout, flt, init)
-    models += _grid(grid_hz, output_rate_hz, init, [gobs.t_rx_gps_s])
+    model = PseudorangeModel(gobs, nav, options, layout, outages)
     if spp is not None:
         lookup = FixLookup(spp=spp)
     else:  # solved on demand: only a reset or an unknown heading needs them
         lookup = FixLookup(gobs=gobs, nav=nav, spp_options=SppOptions(observables=options.gnss))
-    sup = _supervisors(options, flt, init, lookup)
-    return run_models(
-        flt, models, init, store_covariance=store_covariance, smoother=smoother,
-        bar=progress_bar(progress, "tc"), output_times=output_times_fn(output_rate_hz, flt.imu),
-        row_sink=row_sink, supervisors=sup,
+    return _run_with(
+        flt, model, init, lookup, grid_hz=grid_hz, output_rate_hz=output_rate_hz,
+        progress=progress, store_covariance=store_covariance, smoother=smoother,
+        row_sink=row_sink,
     )  # fmt: skip
 
 
@@ -235,16 +231,13 @@ def run_lc(
         init = initial_state_from_spp(gobs, nav, imu, options, spp=spp)
     layout = filter_layout(options)
     flt = ErrorStateFilter(options, layout, init, imu)
-    P_clk0 = initial_covariance(layout, block_initial_sds(options))[layout.clock, layout.clock]
+    P_clk0 = flt.P[layout.clock, layout.clock].copy()  # the initial clock sigmas
     outages = options.gnss.outage_mask(spp.t_rx_gps_s)
     model = PositionFixModel.for_spp(spp, spp_opt, options, layout, P_clk0, outages)
-    models: list[MeasurementModel] = [model, *aux_models(options, layout, flt, init)]
-    models += _grid(grid_hz, output_rate_hz, init, [spp.t_rx_gps_s])
-    sup = _supervisors(options, flt, init, FixLookup(model.fixes, spp))
-    return run_models(
-        flt, models, init, store_covariance=store_covariance, smoother=smoother,
-        bar=progress_bar(progress, "lc"), output_times=output_times_fn(output_rate_hz, flt.imu),
-        row_sink=row_sink, supervisors=sup,
+    return _run_with(
+        flt, model, init, FixLookup(model.fixes, spp), grid_hz=grid_hz,
+        output_rate_hz=output_rate_hz, progress=progress, store_covariance=store_covariance,
+        smoother=smoother, row_sink=row_sink,
     )  # fmt: skip
 
 
@@ -273,14 +266,36 @@ def run_lc_fixes(
         init = initial_state_from_fixes(fx, imu, options)
     layout = StateLayout(clock=False, scale_factors=options.imu.scale_factors)
     flt = ErrorStateFilter(options, layout, init, imu)
-    models: list[MeasurementModel] = [PositionFixModel(fx, options, layout)]
-    models += aux_models(options, layout, flt, init)
-    models += _grid(grid_hz, output_rate_hz, init, [fx.t_tag])
-    sup = _supervisors(options, flt, init, FixLookup(fx))
+    return _run_with(
+        flt, PositionFixModel(fx, options, layout), init, FixLookup(fx), grid_hz=grid_hz,
+        output_rate_hz=output_rate_hz, progress=progress, store_covariance=store_covariance,
+        smoother=smoother, row_sink=row_sink,
+    )  # fmt: skip
+
+
+def _run_with(
+    flt: ErrorStateFilter,
+    model: PseudorangeModel | PositionFixModel,
+    init: InitialState,
+    fixes: FixLookup,
+    *,
+    grid_hz: float | None,
+    output_rate_hz: float | str | None,
+    progress: bool,
+    store_covariance: bool,
+    smoother: bool,
+    row_sink: Callable[[TcSolution], None] | None,
+) -> TcSolution:
+    """The common part of :func:`run_tc`, :func:`run_lc` and :func:`run_lc_fixes`: the GNSS
+    ``model`` with the auxiliary models the options switch on and the output grid, the
+    supervisors over ``fixes``, and the loop."""
+    opts = flt.options
+    models: list[MeasurementModel] = [model, *aux_models(opts, flt.layout, flt, init)]
+    models += _grid(grid_hz, output_rate_hz, init, [model.epoch_tags])
     return run_models(
         flt, models, init, store_covariance=store_covariance, smoother=smoother,
-        bar=progress_bar(progress, "lc"), output_times=output_times_fn(output_rate_hz, flt.imu),
-        row_sink=row_sink, supervisors=sup,
+        bar=progress_bar(progress, model.name), supervisors=_supervisors(opts, flt, init, fixes),
+        output_times=output_times_fn(output_rate_hz, flt.imu), row_sink=row_sink,
     )  # fmt: skip
 
 
@@ -292,6 +307,7 @@ class GridModel:
     name = "grid"
     status = STATUS_INS
     records = True
+    clock_tagged = False
 
     def __init__(self, step_s: float, t0_gps_s: float, tags: Sequence[np.ndarray]) -> None:
         self.step_s = float(step_s)
@@ -394,17 +410,17 @@ def run_models(
 
     Epochs are taken in the order of their state times (ties: the order of ``models``). For
     each: predict to its state time (:meth:`MeasurementModel.state_time` with the receiver
-    clock predicted from the last recorded epoch), rows, state reset, clock-jump repair,
-    robust update; a recording model's epoch is stored as an output row (status of the model
-    when any row was accepted, else ``ins``; satellites used; rows rejected), with ``smoother``
-    also as a smoother node, as is every update of an auxiliary model. ``bar``: a progress bar
-    advanced every ~1 % of the recorded epochs. ``output_times``: the times of the predicted
-    rows between the state and the next epoch (:func:`~tightnav.fusion.recorder.output_times_fn`);
-    ``row_sink``: receives the finished rows block by block
-    (:class:`~tightnav.fusion.recorder.OutputRows`). ``supervisors``: checked after each
-    recorded epoch's update (:class:`Supervisor`: the heading alignment, the integrity
-    monitor); what they did is in ``TcSolution.events`` and the row's status. Stops at the
-    end of the IMU data or of the recording models' epochs.
+    clock predicted from the last epoch of a clock-tagged model), rows, state reset,
+    clock-jump repair, robust update; a recording model's epoch is stored as an output row
+    (status of the model when any row was accepted, else ``ins``; satellites used; rows
+    rejected), with ``smoother`` also as a smoother node, as is every update of an auxiliary
+    model. ``bar``: a progress bar advanced every ~1 % of the recorded epochs.
+    ``output_times``: the times of the predicted rows between the state and the next epoch
+    (:func:`~tightnav.fusion.recorder.output_times_fn`); ``row_sink``: receives the finished
+    rows block by block (:class:`~tightnav.fusion.recorder.OutputRows`). ``supervisors``:
+    checked after each recorded epoch's update (:class:`Supervisor`: the heading alignment,
+    the integrity monitor); what they did is in ``TcSolution.events`` and the row's ``event``
+    column. Stops at the end of the IMU data or of the recording models' epochs.
     """
     if smoother and output_times is not None:
         raise ValueError("rows between epochs (output_rate_hz) cannot be smoothed")
@@ -459,14 +475,15 @@ def run_models(
 
     try:
         while True:
-            # the next epoch over all models: the earliest state time
-            if all(models[i].epoch_tag(ks[i]) is None for i in recording):
-                break
+            # the next epoch over all models: the earliest state time; the end when the
+            # recording models have no epoch left
             best: tuple[int, float, float] | None = None
+            recording_left = False
             for i, m in enumerate(models):
                 tag = m.epoch_tag(ks[i])
                 if tag is None:
                     continue
+                recording_left = recording_left or m.records
                 # the clock at the state time, on to the tag (less what auxiliary epochs
                 # since the last recorded one have already predicted)
                 dt_clk = tag - t_prev_tag - (flt.t_gps_s - t_prev_state)
@@ -474,7 +491,8 @@ def run_models(
                 t_target = m.state_time(ks[i], tag, clk_pred)
                 if best is None or t_target < best[2]:
                     best = (i, tag, t_target)
-            assert best is not None
+            if not recording_left or best is None:
+                break
             i, t_tag, t_target = best
             model, k = models[i], ks[i]
             ks[i] += 1
@@ -491,7 +509,7 @@ def run_models(
                     rows.commit()
             if not flt.predict_to(t_target):
                 break
-            if model.records and not isinstance(model, GridModel):
+            if model.clock_tagged:
                 t_prev_tag, t_prev_state = t_tag, flt.t_gps_s
             flt.last_dx = None
             n_used, n_rej, status = _update(flt, model, k, t_tag, weighting, repair, clock_jumps)

@@ -25,7 +25,6 @@ Units: SI (GPS s, m, m/s, rad); states as in :mod:`tightnav.fusion.layout`.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -46,7 +45,7 @@ from .kernels import (
     predict_blocks_nb,
 )
 from .layout import StateLayout
-from .models.base import MeasurementSet, NavSnapshot, StateReset
+from .models.base import MeasurementSet, NavSnapshot, StateReset, imu_state_from_antenna
 
 __all__ = ["ErrorStateFilter", "OutputState"]
 
@@ -272,6 +271,41 @@ class ErrorStateFilter:
             P[np.ix_(i, i)] = reset.P_block
         self.P = P
 
+    def _set_yaw(self, yaw_rad: float | None) -> np.ndarray:
+        """The attitude's heading set to ``yaw_rad`` (None: kept), roll and pitch kept;
+        returns C_e_n at the state."""
+        from ..frames import C_e_n, ecef_to_geodetic
+        from ..rotation import dcm_to_euler321, euler321_to_dcm
+
+        sd = self.sd
+        L, lam, _ = ecef_to_geodetic(sd.r_eb_e)
+        Cen = C_e_n(float(L), float(lam))
+        roll, pitch, yaw = dcm_to_euler321(Cen @ sd.C_b_e)
+        y = float(yaw) if yaw_rad is None else yaw_rad
+        sd.C_b_e[:, :] = Cen.T @ euler321_to_dcm(float(roll), float(pitch), y)
+        return Cen
+
+    def _to_antenna_fix(self, r_ea_e: np.ndarray | None, v_ea_e: np.ndarray) -> None:
+        """IMU position (unless ``r_ea_e`` is None: kept) and velocity from the antenna's,
+        through the lever arm at the current attitude and rate."""
+        sd = self.sd
+        _, w = self.mean_rates(sd.t_gps_s - 1e-6, sd.t_gps_s)
+        r_a = sd.r_eb_e if r_ea_e is None else r_ea_e
+        r_b, v_b = imu_state_from_antenna(r_a, v_ea_e, sd.C_b_e, w, self.options.lever_arm)
+        if r_ea_e is not None:
+            sd.r_eb_e[:] = r_b
+        sd.v_eb_e[:] = v_b
+
+    @staticmethod
+    def _yaw_covariance(P_att: np.ndarray, Cen: np.ndarray, yaw_sd_rad: float) -> np.ndarray:
+        """``P_att`` (ECEF axes) with the heading's variance set to ``yaw_sd_rad²`` and its
+        correlations with roll and pitch removed."""
+        P_n = Cen @ P_att @ Cen.T
+        P_n[2, :] = 0.0
+        P_n[:, 2] = 0.0
+        P_n[2, 2] = yaw_sd_rad**2
+        return Cen.T @ P_n @ Cen
+
     def set_heading(
         self, yaw_rad: float, yaw_sd_rad: float, v_ea_e: np.ndarray, v_sd_mps: float
     ) -> None:
@@ -279,28 +313,16 @@ class ErrorStateFilter:
         the IMU velocity to the antenna velocity ``v_ea_e`` (m/s, ECEF) less the lever-arm
         term, their covariance rows reset (heading ``yaw_sd_rad``, roll/pitch kept,
         velocity ``v_sd_mps``; no correlation with the other states)."""
-        from ..frames import C_e_n, ecef_to_geodetic
-        from ..rotation import dcm_to_euler321, euler321_to_dcm
-
-        sd, lay = self.sd, self.layout
-        L, lam, _ = ecef_to_geodetic(sd.r_eb_e)
-        Cen = C_e_n(float(L), float(lam))
-        roll, pitch, _ = dcm_to_euler321(Cen @ sd.C_b_e)
-        sd.C_b_e[:, :] = Cen.T @ euler321_to_dcm(float(roll), float(pitch), yaw_rad)
-        _, w = self.mean_rates(sd.t_gps_s - 1e-6, sd.t_gps_s)
-        lev = self.options.lever_arm
-        w_eb = w - sd.C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS])
-        sd.v_eb_e[:] = np.asarray(v_ea_e, dtype=np.float64) - sd.C_b_e @ np.cross(w_eb, lev)
+        lay = self.layout
+        Cen = self._set_yaw(yaw_rad)
+        self._to_antenna_fix(None, v_ea_e)
         A, V = lay["ATT"], lay["VEL"]
-        P_n = Cen @ self.P[A, A] @ Cen.T
-        P_n[2, :] = 0.0
-        P_n[:, 2] = 0.0
-        P_n[2, 2] = yaw_sd_rad**2
+        P_att = self._yaw_covariance(self.P[A, A], Cen, yaw_sd_rad)
         P = self.P.copy()
         for blk in (A, V):
             P[blk, :] = 0.0
             P[:, blk] = 0.0
-        P[A, A] = Cen.T @ P_n @ Cen
+        P[A, A] = P_att
         P[V, V] = np.eye(3) * v_sd_mps**2
         self.P = P
 
@@ -310,35 +332,21 @@ class ErrorStateFilter:
         v_ea_e: np.ndarray,
         P0: np.ndarray,
         yaw_rad: float | None,
+        yaw_sd_rad: float,
         clock: tuple[float, float, dict[str, float]] | None = None,
     ) -> None:
         """Restart from a GNSS fix (the integrity monitor's reset): IMU position and velocity
         from the antenna's ``r_ea_e`` (m), ``v_ea_e`` (m/s) less the lever arm, roll and pitch
-        kept, heading ``yaw_rad`` (None: kept, its sigma 180°), IMU-error estimates kept,
-        covariance ``P0``; ``clock``: (clock m, drift m/s, ISBs by system) from SPP."""
-        from ..frames import C_e_n, ecef_to_geodetic
-        from ..rotation import dcm_to_euler321, euler321_to_dcm
-
-        sd, lay = self.sd, self.layout
-        L, lam, _ = ecef_to_geodetic(np.asarray(r_ea_e, dtype=np.float64))
-        Cen = C_e_n(float(L), float(lam))
-        roll, pitch, yaw = dcm_to_euler321(Cen @ sd.C_b_e)
-        if yaw_rad is not None:
-            yaw = yaw_rad
-        sd.C_b_e[:, :] = Cen.T @ euler321_to_dcm(float(roll), float(pitch), float(yaw))
-        lev = self.options.lever_arm
-        _, w = self.mean_rates(sd.t_gps_s - 1e-6, sd.t_gps_s)
-        w_eb = w - sd.C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS])
-        sd.r_eb_e[:] = np.asarray(r_ea_e, dtype=np.float64) - sd.C_b_e @ lev
-        sd.v_eb_e[:] = np.asarray(v_ea_e, dtype=np.float64) - sd.C_b_e @ np.cross(w_eb, lev)
+        kept, heading ``yaw_rad`` with sigma ``yaw_sd_rad`` (None: kept, unknown), IMU-error
+        estimates kept, covariance ``P0`` otherwise; ``clock``: (clock m, drift m/s, ISBs by
+        system) from SPP."""
+        lay = self.layout
+        self.sd.r_eb_e[:] = np.asarray(r_ea_e, dtype=np.float64)  # for C_e_n at the fix
+        Cen = self._set_yaw(yaw_rad)
+        self._to_antenna_fix(r_ea_e, v_ea_e)
         P = np.array(P0, dtype=np.float64)
         A = lay["ATT"]
-        P_n = Cen @ P[A, A] @ Cen.T
-        if yaw_rad is None:
-            P_n[2, :] = 0.0
-            P_n[:, 2] = 0.0
-            P_n[2, 2] = math.pi**2
-        P[A, A] = Cen.T @ P_n @ Cen
+        P[A, A] = self._yaw_covariance(P[A, A], Cen, yaw_sd_rad)
         self.P = P
         self.x[lay.error_mask] = 0.0
         if clock is not None and lay.has_clock:

@@ -40,8 +40,9 @@ from ..gnss.spp import SPP_CHUNK_EPOCHS, SppOptions, SppResult, clock_systems, s
 from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
 from ..ins.alignment import align_moving, align_static, levelling
-from ..options import ALIGNMENTS, Options
-from ..rotation import dcm_to_euler321, euler321_to_dcm
+from ..options import ALIGNMENTS, InitOptions, Options
+from ..rotation import euler321_to_dcm
+from .models.base import imu_state_from_antenna
 from .models.position_fix import Fixes, FixLookup
 
 if TYPE_CHECKING:
@@ -53,6 +54,7 @@ __all__ = [
     "UNKNOWN_HEADING_SD_RAD",
     "HeadingAligner",
     "InitialState",
+    "course_heading_sd",
     "initial_state_from_fixes",
     "initial_state_from_spp",
 ]
@@ -230,7 +232,7 @@ def _align(fx: Fixes, k: int, imu: ImuData, options: Options) -> InitialState:
     ):
         rpy = align_moving(f_last, v_n, _gnss_acceleration(fx, k, Cen), min_speed_mps=0.0)
         C_b_n = euler321_to_dcm(*rpy)
-        sd = (sd[0], sd[1], max(sd[2], _course_sd(options, speed)))
+        sd = (sd[0], sd[1], max(sd[2], course_heading_sd(options.init, speed)))
         how = f"moving alignment at {speed:.2f} m/s (heading from the GNSS course)"
     else:
         win = _still_window(imu, t0, options)
@@ -271,10 +273,7 @@ def _align(fx: Fixes, k: int, imu: ImuData, options: Options) -> InitialState:
         if not has_v or speed < ini.moving_speed_mps and win is not None:
             v_n = np.zeros(3)  # still: the IMU is at rest
     C_b_e = Cen.T @ C_b_n
-    lev = options.lever_arm
-    r_b = r_a - C_b_e @ lev
-    w_eb = w_last - C_b_e.T @ np.array([0.0, 0.0, OMEGA_IE_RADPS])
-    v_b = Cen.T @ v_n - C_b_e @ np.cross(w_eb, lev)
+    r_b, v_b = imu_state_from_antenna(r_a, Cen.T @ v_n, C_b_e, w_last, options.lever_arm)
     return InitialState(
         t_gps_s=t0,
         r_eb_e=r_b,
@@ -301,10 +300,10 @@ def _with_clock(init: InitialState, res: SppResult, k: int, options: Options) ->
     return init
 
 
-def _course_sd(options: Options, speed_mps: float) -> float:
+def course_heading_sd(init: InitOptions, speed_mps: float) -> float:
     """Heading sigma (rad) from a GNSS course at ``speed_mps``: ``init.course_heading_sd_deg``
     (side slip, a handheld not pointing along the track) and the course's own noise."""
-    return math.hypot(math.radians(options.init.course_heading_sd_deg), 0.05 / max(speed_mps, 0.05))
+    return math.hypot(math.radians(init.course_heading_sd_deg), 0.05 / max(speed_mps, 0.05))
 
 
 def _mean_rates(imu: ImuData, t_a: float, t_b: float) -> tuple[np.ndarray, np.ndarray]:
@@ -340,7 +339,7 @@ class HeadingAligner:
     fixes at this and the previous epoch both move faster than ``init.moving_speed_mps`` with
     courses within 20° of each other, the attitude's heading is set to the course (roll and
     pitch kept), the IMU velocity to the fix's, and their covariance reset (heading sigma
-    :func:`_course_sd`, velocity sigma the fix's; no correlation with the other states).
+    :func:`course_heading_sd`, velocity sigma the fix's; no correlation with the other states).
     """
 
     event = "heading"
@@ -378,14 +377,7 @@ class HeadingAligner:
             return None
         sd_v = fx.sd_v_enu_mps[k]
         sd_v = float(np.nanmax(sd_v)) if np.any(np.isfinite(sd_v)) else 0.1
-        flt.set_heading(course, _course_sd(self.options, speed), v, sd_v)
+        flt.set_heading(course, course_heading_sd(self.options.init, speed), v, sd_v)
         self.known = True
         self.done = (float(t_tag), course)
         return f"heading set from the GNSS course {math.degrees(course):.1f} deg at {speed:.2f} m/s"
-
-
-def roll_pitch_yaw(C_b_e: np.ndarray, r_eb_e: np.ndarray) -> tuple[float, float, float]:
-    """Roll, pitch, yaw (rad) of ``C_b_e`` at ``r_eb_e`` (m)."""
-    L, lam, _ = ecef_to_geodetic(r_eb_e)
-    r, p, y = dcm_to_euler321(C_e_n(float(L), float(lam)) @ C_b_e)
-    return float(r), float(p), float(y)

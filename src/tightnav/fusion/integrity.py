@@ -39,6 +39,7 @@ import numpy as np
 
 from ..frames import C_e_n, ecef_to_geodetic
 from ..options import Options
+from .initial import UNKNOWN_HEADING_SD_RAD, course_heading_sd
 from .models.base import KINDS, kinds_with
 from .models.position_fix import FixLookup
 
@@ -223,6 +224,7 @@ class IntegrityMonitor:
         speed = math.hypot(v_n[0], v_n[1])
         ini = self.options.init
         course = math.atan2(v_n[1], v_n[0]) if speed >= ini.moving_speed_mps else None
+        yaw_sd = UNKNOWN_HEADING_SD_RAD if course is None else course_heading_sd(ini, speed)
         clock = None
         if sp is not None and np.isfinite(sp.clock_m[k]):
             drift = float(sp.clock_drift_mps[k])
@@ -231,7 +233,7 @@ class IntegrityMonitor:
                 drift if math.isfinite(drift) else 0.0,
                 {s: float(v[k]) for s, v in sp.isb_m.items() if np.isfinite(v[k])},
             )
-        flt.reset_navigation(r_a, v_a, self.P0, course, clock)
+        flt.reset_navigation(r_a, v_a, self.P0, course, yaw_sd, clock)
         if course is None and self.aligner is not None:
             self.aligner.known = False
         self._nis.clear()

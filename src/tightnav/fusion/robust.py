@@ -179,14 +179,22 @@ def starved_update(ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
     z2 = ms.dz**2 / S  # type: ignore[attr-defined]
     alpha = max(1.0, float(np.median(z2)) / CHI2_1_MEDIAN)
     P_inf = P * alpha
-    gains = np.ones(ms.m)  # type: ignore[attr-defined]
-    ok = chi2_gate(ms.dz, ms.H, P_inf, ms.R, STARVED_GATE)  # type: ignore[attr-defined]
-    fixed = _fixed_rows(ms)
-    if fixed is not None:
-        ok |= fixed
-    gains[~ok] = REJECTED_GAIN
+    gains = _gated_gains(ms, P_inf, STARVED_GATE)
     x, Pn = solve(ms, gains, P_inf)
     return x, Pn, gains, P_inf
+
+
+def _gated_gains(ms: object, P: np.ndarray, gate: float | None) -> np.ndarray:
+    """Gains 1, or :data:`REJECTED_GAIN` for the robust rows with ``δz²/S`` above ``gate``
+    (:func:`chi2_gate`; None: no gate)."""
+    gains = np.ones(ms.m)  # type: ignore[attr-defined]
+    if gate is not None:
+        ok = chi2_gate(ms.dz, ms.H, P, ms.R, gate)  # type: ignore[attr-defined]
+        fixed = _fixed_rows(ms)
+        if fixed is not None:
+            ok |= fixed
+        gains[~ok] = REJECTED_GAIN
+    return gains
 
 
 class KfWeighting:
@@ -199,43 +207,52 @@ class KfWeighting:
         self.last_starved = False
 
     def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
-        gains = np.ones(ms.m)  # type: ignore[attr-defined]
-        if self.chi2_gate is not None:
-            ok = chi2_gate(ms.dz, ms.H, P, ms.R, self.chi2_gate)  # type: ignore[attr-defined]
-            fixed = _fixed_rows(ms)
-            if fixed is not None:
-                ok |= fixed
-            gains[~ok] = REJECTED_GAIN
+        gains = _gated_gains(ms, P, self.chi2_gate)
         x, Pn = solve(ms, gains, P)
         return x, Pn, gains, P
 
 
-class IaeWeighting:
+class _StarvableWeighting:
+    """The starved fallback of the robust weightings: ``starved_share`` (None: never)."""
+
+    def __init__(self, starved_share: float | None) -> None:
+        self.starved_share = starved_share
+        self.n_starved = 0
+        self.last_starved = False
+
+    def _fallback(
+        self, ms: object, gains: np.ndarray, P: np.ndarray, solve: Solve
+    ) -> WeightedUpdate | None:
+        """:func:`starved_update` (counted) when ``gains`` are starved, else None."""
+        self.last_starved = self.starved_share is not None and _starved(
+            ms, gains, self.starved_share
+        )
+        if not self.last_starved:
+            return None
+        self.n_starved += 1
+        return starved_update(ms, P, solve)
+
+
+class IaeWeighting(_StarvableWeighting):
     """IAE-KF: variances inflated by the IGG-III gain of the standardised innovations, one
     update (:func:`iae_gain`)."""
 
     def __init__(self, k0: float, k1: float, starved_share: float | None = None) -> None:
+        super().__init__(starved_share)
         self.k0, self.k1 = k0, k1
-        self.starved_share = starved_share
-        self.n_starved = 0
-        self.last_starved = False
 
     def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         gains = iae_gain(ms.dz, ms.H, P, ms.R, self.k0, self.k1)  # type: ignore[attr-defined]
         fixed = _fixed_rows(ms)
         if fixed is not None:
             gains[fixed] = 1.0
-        self.last_starved = self.starved_share is not None and _starved(
-            ms, gains, self.starved_share
-        )
-        if self.last_starved:
-            self.n_starved += 1
-            return starved_update(ms, P, solve)
+        if (starved := self._fallback(ms, gains, P, solve)) is not None:
+            return starved
         x, Pn = solve(ms, gains, P)
         return x, Pn, gains, P
 
 
-class MlsWeighting:
+class MlsWeighting(_StarvableWeighting):
     """M-LS-KF: update, standardised post-fit residuals (with the variances of that update),
     gains multiplied by their IGG-III gain, re-update from the same prior; until the gains
     stop changing or ``iterations`` re-updates (:func:`mls_standardised_residuals`)."""
@@ -243,10 +260,8 @@ class MlsWeighting:
     def __init__(
         self, k0: float, k1: float, iterations: int, starved_share: float | None = None
     ) -> None:
+        super().__init__(starved_share)
         self.k0, self.k1, self.iterations = k0, k1, iterations
-        self.starved_share = starved_share
-        self.n_starved = 0
-        self.last_starved = False
 
     def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         m = ms.m  # type: ignore[attr-defined]
@@ -273,12 +288,8 @@ class MlsWeighting:
                 break
             gains = new
             x, Pn = solve(ms, gains, P)
-        self.last_starved = self.starved_share is not None and _starved(
-            ms, gains, self.starved_share
-        )
-        if self.last_starved:
-            self.n_starved += 1
-            return starved_update(ms, P, solve)
+        if (starved := self._fallback(ms, gains, P, solve)) is not None:
+            return starved
         return x, Pn, gains, P
 
 

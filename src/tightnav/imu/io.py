@@ -280,7 +280,9 @@ def _open_error(path: str | Path, exc: OSError) -> InputFileError:
     return InputFileError(path, f"cannot read: {exc.strerror or exc}")
 
 
-def _read_bytes(path: str | Path) -> bytes:
+def _read_bytes(path: str | Path, strip_bom: bool = True) -> bytes:
+    """The file's bytes (gzip decompressed), a UTF-8 BOM removed unless ``strip_bom`` is
+    False (a reader that counts file positions keeps it)."""
     try:
         data = Path(path).read_bytes()
     except OSError as exc:
@@ -290,7 +292,7 @@ def _read_bytes(path: str | Path) -> bytes:
             data = gzip.decompress(data)
         except (OSError, EOFError, zlib.error) as exc:
             raise InputFileError(path, f"damaged gzip file: {exc}") from None
-    if data[:3] == b"\xef\xbb\xbf":
+    if strip_bom and data[:3] == b"\xef\xbb\xbf":
         data = data[3:]
     return data
 

@@ -38,10 +38,8 @@ unwrapped; any other decrease (a device reset) is an error naming the line.
 
 from __future__ import annotations
 
-import gzip
 import math
 import struct
-import zlib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -55,6 +53,7 @@ from .io import (
     ImuReadResult,
     _finish,
     _open_error,
+    _read_bytes,
     _Samples,
     _setup_mapped,
 )
@@ -186,9 +185,7 @@ def read_rtklib_timetag(path: str | Path, *, fpos_bytes: int = 4) -> TimeTag:
     tick = recs["tick"].astype(np.int64)
     pos = recs["pos"].astype(np.int64)
     for name, a in (("tick", tick), ("file position", pos)):
-        back = np.flatnonzero(np.diff(a) < 0)
-        if back.size:
-            k = int(back[0]) + 1
+        if (k := _first_decrease(a)) is not None:
             raise InputFileError(
                 path,
                 f"record {k + 1} (byte {TAG_HEADER_BYTES + k * rec}): {name} {int(a[k])} is "
@@ -273,6 +270,12 @@ class DeviceClockFit:
         d = np.asarray(device_tick_ms, dtype=np.float64) - self.ref_tick_ms
         out = self.offset_ms + d + d * (self.rate_ppm * 1e-6)
         return float(out) if np.ndim(out) == 0 else out
+
+
+def _first_decrease(a: np.ndarray) -> int | None:
+    """Index of the first element less than its predecessor, or None."""
+    back = np.flatnonzero(np.diff(a) < 0)
+    return int(back[0]) + 1 if back.size else None
 
 
 def _line_fit(t: np.ndarray, y: np.ndarray, rate: bool) -> tuple[float, float]:
@@ -512,21 +515,6 @@ class TimetagReadReport(ImuReadReport):
         return "\n".join(lines)
 
 
-def _read_raw(path: str | Path) -> bytes:
-    """The file's bytes (gzip decompressed); unlike the text readers, a BOM is kept (the tag's
-    file positions count it)."""
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise _open_error(path, exc) from None
-    if data[:2] == b"\x1f\x8b":
-        try:
-            data = gzip.decompress(data)
-        except (OSError, EOFError, zlib.error) as exc:
-            raise InputFileError(path, f"damaged gzip file: {exc}") from None
-    return data
-
-
 def _line_ends(path: str | Path, data: bytes, n_lf: int, tag: TimeTag, line_ends: str) -> str:
     """How the tag's file positions count this file's line ends: "as-is" or "crlf-to-lf"."""
     has_crlf = b"\r\n" in data
@@ -606,7 +594,7 @@ def read_imu_with_timetag(
     mapping = timetag_imu_mapping(mounting)
     tag_path = Path(f"{csv_path}.tag") if tag_path is None else Path(tag_path)
     tag = read_rtklib_timetag(tag_path, fpos_bytes=fpos_bytes)
-    data = _read_raw(csv_path)
+    data = _read_bytes(csv_path, strip_bom=False)  # the tag's file positions count a BOM
 
     lf = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == 0x0A)
     cut_last = bool(data) and not data.endswith(b"\n")
@@ -626,9 +614,7 @@ def read_imu_with_timetag(
     stream_bytes = len(data) + (int(lf.shape[0]) if mode == "crlf-to-lf" else 0)
 
     ticks = unwrap_ticks(vals[:, 0], tick_modulus_ms)
-    back = np.flatnonzero(np.diff(ticks) < 0)
-    if back.size:
-        k = int(back[0]) + 1
+    if (k := _first_decrease(ticks)) is not None:
         raise InputFileError(
             csv_path,
             f"device tick {vals[k, 0]:.17g} ms is less than the previous one "

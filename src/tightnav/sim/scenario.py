@@ -58,7 +58,17 @@ from ..options import Options
 from ..time import calendar_to_gps_seconds
 from .gnss import GnssSimConfig, Outage, SimulatedGnss, simulate_gnss, write_rinex
 from .imu import simulate_imu
-from .trajectory import Accelerate, Segment, Start, Straight, Trajectory, Turn, build_trajectory
+from .trajectory import (
+    Accelerate,
+    Segment,
+    Start,
+    Static,
+    Stop,
+    Straight,
+    Trajectory,
+    Turn,
+    build_trajectory,
+)
 
 #: Directory of the shipped Spirent sample (broadcast GPS and Galileo navigation files).
 SAMPLE_DIR = Path(__file__).resolve().parents[1] / "data" / "sample" / "spirent_rose"
@@ -86,6 +96,31 @@ DRIVE_SEGMENTS: tuple[Segment, ...] = (
 #: short one (10 s), for longer drives (``DRIVE_BLOCK * 12`` is one hour; the heading returns to
 #: the start value after each block).
 DRIVE_BLOCK: tuple[Segment, ...] = (Straight(60), *DRIVE_SEGMENTS[1:-1], Straight(10))
+#: Start of the stop-and-go drive: the place and time of :data:`DRIVE_START`, at rest,
+#: heading 30°.
+STOP_AND_GO_START = Start(48.78, 9.18, 320.0, heading_deg=30.0, t_gps_s=DRIVE_T0_GPS_S)
+#: A stop-and-go drive for still detection (241 s): rest, a fast leg and turn, stops, and
+#: slow legs at constant 0.5-1.5 m/s, some turning at ~4.5°/s, with rests between.
+STOP_AND_GO_SEGMENTS: tuple[Segment, ...] = (
+    Static(20),
+    Accelerate(8, 8.0),
+    Straight(10),
+    Turn(10, 90),
+    Stop(8),
+    Static(15),
+    Accelerate(4, 1.0),
+    Straight(15),  # 1 m/s, constant
+    Turn(20, 90),  # 1 m/s, 4.5 deg/s
+    Stop(3),
+    Static(10),
+    Accelerate(3, 0.5),
+    Straight(10),  # 0.5 m/s
+    Turn(15, -60),  # 0.5 m/s, 4.6 deg/s
+    Accelerate(3, 1.0),
+    Straight(10),  # 1.5 m/s
+    Stop(4),
+    Static(10),
+)
 #: Lever arm from the IMU to the antenna, body FRD (m): 1.2 m, antenna above and ahead.
 DRIVE_LEVER_ARM_M = (0.5, 0.2, -1.0)
 
@@ -320,3 +355,17 @@ def mems_drive(
         spp_options=spp_options or SppOptions(observables=options, weighting="equal"),
         gnss_interval_s=gnss_interval_s,
     )
+
+
+def with_bounce(
+    imu: ImuData, speed_mps: np.ndarray, accel_mps2: float, freq_hz: float = 1.8
+) -> ImuData:
+    """``imu`` with a vertical specific-force bounce ``accel_mps2 sin(2π freq_hz t)`` on the
+    moving samples (faded in over the first 0.3 m/s of ``speed_mps``, one per sample): a
+    walking-like step rhythm."""
+    a, u = (x.copy() for x in imu.increments())
+    t = imu.t_gps_s - imu.t_gps_s[0]
+    dt = imu.dt_s
+    env = np.clip(speed_mps / 0.3, 0.0, 1.0)
+    u[:, 2] += accel_mps2 * np.sin(2.0 * np.pi * freq_hz * (t - 0.5 * dt)) * env * dt
+    return ImuData(imu.t_gps_s, dtheta_rad=a, dvel_mps=u, nominal_dt_s=imu.nominal_dt_s)

@@ -24,8 +24,11 @@ from typing import Protocol
 
 import numpy as np
 
+from ...constants import OMEGA_IE_RADPS
 from ...earth import OMEGA_IE_SKEW
 from ..layout import StateLayout
+
+_OMEGA_IE_E = np.array([0.0, 0.0, OMEGA_IE_RADPS])
 
 __all__ = [
     "KINDS",
@@ -36,6 +39,7 @@ __all__ = [
     "StateReset",
     "antenna_state",
     "cross3",
+    "imu_state_from_antenna",
     "kind_code",
     "kinds_with",
     "register_kind",
@@ -180,12 +184,15 @@ class MeasurementModel(Protocol):
 
     ``name``: short label (``tc``, ``lc``, ``zupt``…); ``status``: the status of an epoch it
     updated (``tc``, ``lc``); ``records``: its epochs are output rows (a GNSS model) — the
-    epochs of auxiliary models (ZUPT, NHC) update the state without a row of their own.
+    epochs of auxiliary models (ZUPT, NHC) update the state without a row of their own;
+    ``clock_tagged``: its tags are receiver-clock times (a GNSS model), from which the engine
+    predicts the receiver clock to the next tag.
     """
 
     name: str
     status: str
     records: bool
+    clock_tagged: bool
 
     def epoch_tag(self, k: int) -> float | None:
         """Time tag (receiver time, GPS s) of epoch ``k`` (0, 1, …), None after the last."""
@@ -228,3 +235,20 @@ def antenna_state(
     r_ea = r_eb_e + Cl
     v_ea = v_eb_e + C_b_e @ cross3(omega_ib_b, l_ba_b) - OMEGA_IE_SKEW @ Cl
     return r_ea, v_ea
+
+
+def imu_state_from_antenna(
+    r_ea_e: np.ndarray,
+    v_ea_e: np.ndarray,
+    C_b_e: np.ndarray,
+    omega_ib_b: np.ndarray,
+    l_ba_b: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`antenna_state`: IMU position (m) and velocity (m/s), ECEF, from the
+    antenna's, ``r_eb = r_ea − C l``, ``v_eb = v_ea − C (ω_eb^b × l)`` with the body's rate
+    relative to the Earth ``ω_eb^b = ω_ib^b − C_e^b ω_ie^e`` (the same as antenna_state's
+    ``C (ω_ib × l) − Ω_ie C l``)."""
+    w_eb = omega_ib_b - C_b_e.T @ _OMEGA_IE_E
+    r_eb = np.asarray(r_ea_e, dtype=np.float64) - C_b_e @ l_ba_b
+    v_eb = np.asarray(v_ea_e, dtype=np.float64) - C_b_e @ np.cross(w_eb, l_ba_b)
+    return r_eb, v_eb

@@ -74,6 +74,7 @@ class NhcModel:
     name = "nhc"
     status = "nhc"
     records = False
+    clock_tagged = False
 
     def __init__(self, options: Options, layout: StateLayout, t0_gps_s: float) -> None:
         o = options.nhc

@@ -262,6 +262,7 @@ class PositionFixModel:
     name = "lc"
     status = STATUS_LC
     records = True
+    clock_tagged = True
 
     def __init__(
         self,

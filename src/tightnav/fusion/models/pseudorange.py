@@ -200,6 +200,7 @@ class PseudorangeModel:
     name = "tc"
     status = STATUS_TC
     records = True
+    clock_tagged = True
 
     def __init__(
         self,

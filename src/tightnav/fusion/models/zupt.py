@@ -49,6 +49,7 @@ class ZuptModel:
     name = "zupt"
     status = "zupt"
     records = False
+    clock_tagged = False
 
     def __init__(
         self,
