@@ -572,3 +572,129 @@ def test_run_with_plots_writes_innovations_and_no_progress_off_a_terminal(
     # measured 1.00: the example's filter weights σ₀/sin(el) as the simulation's noise (with
     # the seed's rule, σ₀ = 5 m above 30°, it was 1.75: the innovations show a too-small R)
     assert 0.85 < rms < 1.2, line
+
+
+# --------------------------------------------------------------------------------------------
+# no command overwrites its own input; one line for every failure
+# --------------------------------------------------------------------------------------------
+
+
+def _inputs(tmp_path: Path) -> dict[str, Path]:
+    """Copies of the sample files (a failing check must never touch the shipped ones); the
+    truth as ``ref.kml``, the name of the KML beside an output ``ref.csv``."""
+    import shutil
+
+    out = {}
+    for name, src, dst in (
+        ("obs", OBS, OBS.name),
+        ("nav", NAV_G, NAV_G.name),
+        ("truth", TRUTH, "ref.kml"),
+    ):
+        out[name] = tmp_path / dst
+        shutil.copy(src, out[name])
+    out["imu"] = tmp_path / "imu.csv"
+    _static_imu_file(out["imu"], 48.78, 9.18, (0.0, 0.0, 0.0), seconds=5.0)
+    out["compare_obs"] = tmp_path / "sol_spp.csv"  # compare's spp solution of output sol.csv
+    shutil.copy(OBS, out["compare_obs"])
+    return out
+
+
+def test_no_command_overwrites_its_input(tmp_path: Path, capsys) -> None:
+    f = _inputs(tmp_path)
+    obs, nav, truth, imu = f["obs"], f["nav"], f["truth"], f["imu"]
+    cfg, cfg2 = tmp_path / "run.toml", tmp_path / "cmp.toml"
+    text = (
+        f'[gnss]\nobs = "{obs.name}"\nnav = ["{nav.name}"]\nsystems = ["G"]\n'
+        f'[imu]\nfile = "{imu.name}"\n[filter]\nmode = "tc"\n'
+        f'[output]\nfile = "out/sol.csv"\ntruth = "{truth.name}"\nkml = true\n'
+    )
+    cfg.write_text(text)
+    cfg2.write_text(text.replace(obs.name, f["compare_obs"].name))
+    before = {p: p.read_bytes() for p in (*f.values(), cfg, cfg2)}
+    ins = ["--init-llh", "48.78,9.18,100", "--init-att-deg", "0,0,0"]
+    cases = [
+        (["spp", str(obs), str(nav), "--out", str(nav)], "--out", "input nav"),
+        (["spp", str(obs), str(nav), "--out", str(obs)], "--out", "input obs"),
+        (["evaluate", str(truth), "--truth", str(truth), "--json", str(truth)], "--json", "input"),
+        (["ins", str(imu), "--out", str(imu), *ins], "--out", "input imu"),
+        (["allan", str(imu), "--json", str(imu)], "--json", "input imu"),
+        (["calibrate", str(imu), "--lat", "48", "--out", str(imu)], "--out", "input imu"),
+        (["run", str(cfg), "--out", str(cfg)], "output solution", "input config"),
+        (["run", str(cfg), "--out", str(imu)], "output solution", "input imu.file"),
+        # the KML beside the solution ref.csv would be the truth ref.kml
+        (["run", str(cfg), "--out", str(tmp_path / "ref.csv")], "output kml", "input output.truth"),
+        (["compare", str(cfg2), "--out-dir", str(tmp_path), "--variants", "spp"],
+         "output spp", "input gnss.obs"),
+    ]  # fmt: skip
+    for argv, who, what in cases:
+        code, _, err = _run(argv, capsys)
+        _assert_clean_error(code, err, who, what, "refusing to overwrite")
+    code, _, err = _run(["allan", str(imu), "--json", "a.out", "--plot", "a.out"], capsys)
+    _assert_clean_error(code, err, "--plot", "also the output --json")
+    for p, b in before.items():
+        assert p.read_bytes() == b, p
+    assert not (tmp_path / "out").exists() and not (tmp_path / "a.out").exists()
+
+
+def test_simulate_refuses_to_overwrite_its_config(tmp_path: Path, capsys) -> None:
+    """The simulation TOML named like an output of the simulation."""
+    cfg = tmp_path / "imu.csv"
+    text = (EXAMPLES / "simulate_drive.toml").read_bytes()
+    cfg.write_bytes(text)
+    (tmp_path / "src").symlink_to(Path(__file__).resolve().parents[1] / "src")
+    code, _, err = _run(["simulate", str(cfg), "--out", str(tmp_path)], capsys)
+    _assert_clean_error(code, err, "output.imu_file", "input config", "refusing to overwrite")
+    assert cfg.read_bytes() == text
+
+
+def test_failures_are_one_line(tmp_path: Path, capsys, monkeypatch) -> None:
+    """An unwritable --json, an internal error, a closed pipe: one line (or none), never a
+    traceback; --debug shows the traceback of an internal error."""
+    import tightnav.cli as cli
+    from tightnav.errors import DataError
+
+    f = _inputs(tmp_path)
+    code, _, err = _run(
+        ["evaluate", str(f["truth"]), "--truth", str(f["truth"]), "--json", "/no/such/dir/x.json"],
+        capsys,
+    )
+    _assert_clean_error(code, err, "/no/such/dir/x.json", "No such file")
+
+    def raiser(exc: BaseException):
+        def cmd(args) -> int:
+            raise exc
+
+        return cmd
+
+    def run_with(exc: BaseException, argv=("options",)) -> tuple[int, str]:
+        monkeypatch.setattr(cli, "cmd_options", raiser(exc))
+        code = main(list(argv))
+        return code, capsys.readouterr().err
+
+    code, err = run_with(DataError("first line\n  second line"))
+    _assert_clean_error(code, err, "first line second line")
+    code, err = run_with(PermissionError(13, "Permission denied", "sol.csv"))
+    _assert_clean_error(code, err, "sol.csv: Permission denied")
+    code, err = run_with(ZeroDivisionError("float division by zero"))
+    assert code == 3 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith("tightnav: internal error: ZeroDivisionError: float division by zero")
+    assert "--debug" in err
+    with pytest.raises(ZeroDivisionError):
+        run_with(ZeroDivisionError("x"), ("--debug", "options"))
+    code, err = run_with(BrokenPipeError())
+    assert code == 141 and err == ""
+
+
+def test_a_closed_pipe_ends_quietly() -> None:
+    """`tightnav options | head -1`: the reader stops, tightnav ends without a word."""
+    p = subprocess.Popen(
+        [sys.executable, "-m", "tightnav.cli", "options"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert p.stdout is not None and p.stderr is not None
+    p.stdout.read(10)
+    p.stdout.close()
+    code = p.wait(timeout=60)
+    assert p.stderr.read() == b""
+    assert code in (0, 141)  # 0: everything fitted into the pipe before it closed

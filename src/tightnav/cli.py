@@ -1,12 +1,16 @@
 """The ``tightnav`` command line.
 
-Every user error (bad file, bad option) ends in a one-line message on stderr and exit code 2;
-nothing the user can cause ends in a traceback.
+Every user error (bad file, bad option, an output that would overwrite an input, a file that
+cannot be written) ends in a one-line message on stderr and exit code 2; an internal error
+(a bug) in a one-line message asking for a report and exit code 3 (``--debug``: the
+traceback instead); output cut off by a closed pipe (``tightnav options | head``) ends
+quietly with exit code 141, as a Unix tool killed by SIGPIPE; Ctrl-C with 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -106,9 +110,11 @@ def _spp_options(args: argparse.Namespace):  # noqa: ANN202 - lazy import of the
 def cmd_spp(args: argparse.Namespace) -> int:
     """Run SPP on a RINEX observation file and navigation file(s); write a solution CSV."""
     from .gnss.spp import run_spp_files
+    from .io.paths import check_outputs
     from .io.results import solution_from_spp
     from .io.solution import make_provenance, write_solution_csv
 
+    check_outputs({"--out": args.out}, {"obs": args.obs, "nav": args.nav})
     t0 = time.perf_counter()
     opt = _spp_options(args)
     run = run_spp_files(args.obs, args.nav, opt)
@@ -135,9 +141,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         format_error_table,
         format_motion_table,
     )
+    from .io.paths import check_outputs
 
     if (args.truth is None) == (args.truth_llh is None):
         raise ConfigError("give exactly one of --truth FILE or --truth-llh LAT,LON,H")
+    check_outputs({"--json": args.json}, {"solution": args.solution, "--truth": args.truth})
     table = evaluate_files(args.solution, truth_path=args.truth, truth_llh=args.truth_llh)
     print(ERROR_TABLE_NOTE)
     print(format_error_table({Path(args.solution).name: table}))
@@ -198,6 +206,7 @@ def cmd_ins(args: argparse.Namespace) -> int:
     from .imu.io import read_imu
     from .ins.alignment import align_static
     from .ins.mechanization import run_ins
+    from .io.paths import check_outputs
     from .io.solution import Solution, make_provenance, write_solution_csv
     from .rotation import euler321_to_dcm
     from .time import SECONDS_PER_WEEK
@@ -208,6 +217,7 @@ def cmd_ins(args: argparse.Namespace) -> int:
         raise ConfigError("--init-att-deg ROLL,PITCH,YAW is needed unless --align static")
     if args.align == "static" and args.init_att_deg is not None:
         raise ConfigError("--init-att-deg and --align static exclude each other")
+    check_outputs({"--out": args.out}, {"imu": args.imu, "--calibration": args.calibration})
     imu, report = read_imu(args.imu)
     print(report.summary())
     if args.calibration:
@@ -277,7 +287,9 @@ def cmd_ins(args: argparse.Namespace) -> int:
 def cmd_allan(args: argparse.Namespace) -> int:
     """Allan deviation and noise identification of every gyro and accelerometer axis."""
     from .imu.allan import run_allan
+    from .io.paths import check_outputs
 
+    check_outputs({"--json": args.json, "--plot": args.plot}, {"imu": args.imu})
     if args.plot:
         try:
             import matplotlib  # noqa: F401
@@ -302,7 +314,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Multi-position IMU calibration without a turntable; writes the calibration JSON."""
     from .imu.calibration import run_calibration
+    from .io.paths import check_outputs
 
+    check_outputs({"--out": args.out}, {"imu": args.imu, "--gyro": args.gyro})
     opts = {}
     if args.accel_bias_guess is not None:
         opts["accel_bias_guess"] = (args.accel_bias_guess,) * 3
@@ -330,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluation against truth.",
     )
     p.add_argument("--version", action="version", version=f"tightnav {__version__}")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an internal error")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     sp = sub.add_parser(
@@ -542,11 +557,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except TightnavError as exc:
-        print(f"tightnav: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(f"error: {exc}", 2)
     except KeyboardInterrupt:
-        print("tightnav: interrupted", file=sys.stderr)
-        return 130
+        return _fail("interrupted", 130)
+    except BrokenPipeError:
+        # the reader went away: nothing more to say, and nothing to flush at exit
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):  # stdout is no file (captured)
+            pass
+        return 141
+    except OSError as exc:  # a file the command writes or reads (permissions, disk full …)
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(f"error: {where}{exc.strerror or exc}", 2)
+    except MemoryError:
+        return _fail("error: out of memory (the input is too large for this machine)", 2)
+    except Exception as exc:
+        if args.debug:
+            raise
+        return _fail(
+            f"internal error: {type(exc).__name__}: {exc} (a bug: please report it with the "
+            "command and its inputs; tightnav --debug … shows the traceback)",
+            3,
+        )
+
+
+def _fail(message: str, code: int) -> int:
+    """``message`` on stderr as one line (line breaks joined); returns ``code``."""
+    print("tightnav: " + " ".join(ln.strip() for ln in message.splitlines()), file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

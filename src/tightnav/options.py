@@ -695,6 +695,24 @@ class Options:
 
         return np.array(self.imu.lever_arm_m, dtype=np.float64)
 
+    def input_files(self) -> dict[str, tuple[Path, ...]]:
+        """Every file a run of these options reads: ``section.key`` -> its paths for each
+        file option that is set (all but ``output.file``, the output), and ``config`` -> the
+        configuration file when there is one."""
+        out: dict[str, tuple[Path, ...]] = {}
+        if self.path is not None:
+            out["config"] = (self.path,)
+        for sec in _SECTIONS:
+            section = getattr(self, sec)
+            for f in fields(section):
+                key = f"{sec}.{f.name}"
+                v = getattr(section, f.name)
+                if f.metadata.get("kind") not in ("file", "files") or v is None:
+                    continue
+                if key != "output.file":
+                    out[key] = (v,) if isinstance(v, Path) else tuple(v)
+        return out
+
     # -- changes ---------------------------------------------------------------------------------
 
     def with_(self, changes: Mapping[str, Any] | None = None, /, **kw: Any) -> Options:

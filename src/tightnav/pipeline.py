@@ -85,13 +85,37 @@ def _filter_output_rate(cfg: Options, t_tags: np.ndarray) -> float | str | None:
     return None
 
 
+def output_paths(cfg: Options, out_path: Path) -> dict[str, Path]:
+    """The files a run of ``cfg`` writes beside the solution ``out_path``: ``solution``, the
+    ``kml`` / ``geojson`` track (the solution's name with that suffix) and the ``plot_*``
+    PNGs (``<stem>_trajectory.png``, ``_satellites``, with a filter ``_innovations``, with a
+    truth ``_errors``), as ``[output]`` asks for them."""
+    o = cfg.output
+    files = {"solution": out_path}
+    if o.kml:
+        files["kml"] = out_path.with_suffix(".kml")
+    if o.geojson:
+        files["geojson"] = out_path.with_suffix(".geojson")
+    if o.plots:
+        plots = ["trajectory", "satellites"]
+        plots += ["innovations"] if cfg.filter.mode != "spp" else []
+        plots += ["errors"] if o.truth is not None else []
+        for what in plots:
+            files[f"plot_{what}"] = out_path.with_name(f"{out_path.stem}_{what}.png")
+    return files
+
+
 def run(cfg: Options, out: str | Path | None = None, *, command: str | None = None) -> RunResult:
     """Process the files of ``cfg``; write the solution (``out`` overrides ``[output] file``)."""
     from .gnss.spp import SppOptions, run_spp_files
+    from .io.paths import check_outputs
     from .io.results import solution_from_spp
     from .io.solution import make_provenance, write_solution_csv
 
     t_start = time.perf_counter()
+    out_path = Path(out) if out is not None else cfg.output.file
+    paths = output_paths(cfg, out_path)
+    check_outputs({f"output {k}": p for k, p in paths.items()}, cfg.input_files())
     res = RunResult(solution=None)
     lines = res.lines
     if cfg.gnss.fixes is not None:  # lc on a solution file's fixes: no RINEX, no SPP
@@ -117,7 +141,6 @@ def run(cfg: Options, out: str | Path | None = None, *, command: str | None = No
         tags = gobs.t_rx_gps_s
     if cfg.filter.mode != "spp":
         inputs.append(cfg.imu.file)  # type: ignore[arg-type]
-    out_path = Path(out) if out is not None else cfg.output.file
     prov = make_provenance(command or " ".join(["tightnav", *sys.argv[1:]]), inputs)
     prov["config"] = str(cfg.path)
     fsol = None  # the filter's TcSolution (innovations) in lc/tc mode
@@ -150,11 +173,11 @@ def run(cfg: Options, out: str | Path | None = None, *, command: str | None = No
         from .io.export import write_geojson, write_kml
 
         if cfg.output.kml:
-            res.files["kml"] = out_path.with_suffix(".kml")
-            write_kml(res.files["kml"], sol)
+            res.files["kml"] = paths["kml"]
+            write_kml(paths["kml"], sol)
         if cfg.output.geojson:
-            res.files["geojson"] = out_path.with_suffix(".geojson")
-            write_geojson(res.files["geojson"], sol)
+            res.files["geojson"] = paths["geojson"]
+            write_geojson(paths["geojson"], sol)
     label = (
         cfg.filter.mode if cfg.filter.mode == "spp" else f"{cfg.filter.mode}-{cfg.filter.method}"
     )
@@ -181,20 +204,14 @@ def run(cfg: Options, out: str | Path | None = None, *, command: str | None = No
     if cfg.output.plots:
         from .plots import plot_errors, plot_innovations, plot_satellites, plot_trajectory
 
-        res.files["plot_trajectory"] = plot_trajectory(
-            out_path.with_name(out_path.stem + "_trajectory.png"), {label: sol}
-        )
-        res.files["plot_satellites"] = plot_satellites(
-            out_path.with_name(out_path.stem + "_satellites.png"), {label: sol}
-        )
+        res.files["plot_trajectory"] = plot_trajectory(paths["plot_trajectory"], {label: sol})
+        res.files["plot_satellites"] = plot_satellites(paths["plot_satellites"], {label: sol})
         if fsol is not None:
             res.files["plot_innovations"] = plot_innovations(
-                out_path.with_name(out_path.stem + "_innovations.png"), {label: fsol}
+                paths["plot_innovations"], {label: fsol}
             )
         if table is not None:
-            res.files["plot_errors"] = plot_errors(
-                out_path.with_name(out_path.stem + "_errors.png"), {label: table}
-            )
+            res.files["plot_errors"] = plot_errors(paths["plot_errors"], {label: table})
     modes, counts = np.unique(np.asarray(sol.mode), return_counts=True)
     lines.append(
         "  solution: "
@@ -429,6 +446,7 @@ def compare(
     from dataclasses import replace
 
     from .evaluate import ERROR_TABLE_NOTE, format_error_table, position_errors
+    from .io.paths import check_outputs
     from .io.solution import read_truth
 
     unknown = [v for v in variants if v not in VARIANTS]
@@ -441,8 +459,17 @@ def compare(
         raise ConfigError("compare needs a reference trajectory: [output] truth or --truth")
     if cfg.imu.file is None and any(VARIANTS[v][0] != "spp" for v in variants):
         raise ConfigError("imu.file: the lc/tc variants need an IMU file")
-    truth_sol = read_truth(ref)
     folder = Path(out_dir) if out_dir is not None else cfg.output.file.parent
+    stem = cfg.output.file.stem
+    outputs: dict[str, Path] = {v: folder / f"{stem}_{v}.csv" for v in variants}
+    if cfg.output.plots:
+        outputs |= {
+            f"plot_{w}": folder / f"{stem}_compare_{w}.png" for w in ("errors", "trajectory")
+        }
+    check_outputs(
+        {f"output {k}": p for k, p in outputs.items()}, {**cfg.input_files(), "truth": ref}
+    )
+    truth_sol = read_truth(ref)
     folder.mkdir(parents=True, exist_ok=True)
     res = CompareResult()
     sols = {}
@@ -457,7 +484,7 @@ def compare(
             ),
         )
         t0 = time.perf_counter()
-        run_res = run(c, folder / f"{cfg.output.file.stem}_{v}.csv")
+        run_res = run(c, outputs[v])
         sols[v] = run_res.solution
         res.files[v] = run_res.files["solution"]
         res.lines.append(f"{v}: {len(run_res.solution)} epochs in {time.perf_counter() - t0:.1f} s")
@@ -470,11 +497,8 @@ def compare(
     if cfg.output.plots:
         from .plots import plot_errors, plot_trajectory
 
-        stem = cfg.output.file.stem
-        res.files["plot_errors"] = plot_errors(folder / f"{stem}_compare_errors.png", res.tables)  # type: ignore[arg-type]
-        res.files["plot_trajectory"] = plot_trajectory(
-            folder / f"{stem}_compare_trajectory.png", sols
-        )
+        res.files["plot_errors"] = plot_errors(outputs["plot_errors"], res.tables)  # type: ignore[arg-type]
+        res.files["plot_trajectory"] = plot_trajectory(outputs["plot_trajectory"], sols)
     for k, p in res.files.items():
         res.lines.append(f"wrote {k}: {p}")
     return res

@@ -195,7 +195,10 @@ def _model_from_config(icfg: dict[str, Any]) -> ImuErrorModel:
 
 
 def simulate_from_config(
-    config: dict[str, Any], out_dir: str | Path, base_dir: str | Path | None = None
+    config: dict[str, Any],
+    out_dir: str | Path,
+    base_dir: str | Path | None = None,
+    config_path: str | Path | None = None,
 ) -> dict[str, Path]:
     """Run a simulation described by ``config`` (a parsed TOML document) into ``out_dir``.
 
@@ -208,8 +211,11 @@ def simulate_from_config(
     ``[imu.errors]`` overriding model fields; ``[output]`` with ``truth_rate_hz`` (default 10)
     and ``imu_file`` / ``truth_file`` names. Writes ``truth.csv`` (solution CSV, mode
     ``truth``, with attitude) and ``imu.csv`` (canonical IMU CSV); returns their paths.
-    Problems with the config raise :class:`ConfigError` naming the key.
+    Problems with the config raise :class:`ConfigError` naming the key, and so does an
+    output that is one of the inputs (``config_path``, the PVA file, the navigation files) or
+    another output (:func:`tightnav.io.paths.check_outputs`), before anything is written.
     """
+    from ..io.paths import check_outputs
     from ..io.solution import make_provenance, write_solution_csv
 
     allowed = {"seed", "trajectory", "imu", "output", "gnss"}
@@ -232,27 +238,40 @@ def simulate_from_config(
         if k not in {"truth_rate_hz", "imu_file", "truth_file"}:
             raise ConfigError(f"output: unknown key {k!r}")
     out = Path(out_dir)
+    imu_path = out / str(ocfg.get("imu_file", "imu.csv"))
+    truth_path = out / str(ocfg.get("truth_file", "truth.csv"))
+    outputs = {"output.imu_file": imu_path, "output.truth_file": truth_path}
+    tcfg = _table(config, "trajectory", "")
+    inputs: dict[str, Any] = {"config": config_path}
+    if "pva_file" in tcfg:
+        inputs["trajectory.pva_file"] = base / str(tcfg["pva_file"])
+    if "gnss" in config:
+        gcfg = _table(config, "gnss", "")
+        outputs["gnss.obs_file"] = out / str(gcfg.get("obs_file", "gnss.obs"))
+        navs = gcfg.get("nav", [])
+        inputs["gnss.nav"] = [base / str(n) for n in (navs if isinstance(navs, list) else [navs])]
+    check_outputs(outputs, inputs)
     out.mkdir(parents=True, exist_ok=True)
     imu = simulate_imu(traj, model, seed, imu_rate, bool(icfg.get("randomize_constants", False)))
-    imu_path = out / str(ocfg.get("imu_file", "imu.csv"))
     write_simulated_imu(imu_path, imu)
     truth_rate = float(ocfg.get("truth_rate_hz", 10.0))
     step = 1.0 / truth_rate
     n = int(np.floor(traj.duration_s / step + 1e-6))
     truth = traj.resample(step * np.arange(n + 1))
-    truth_path = out / str(ocfg.get("truth_file", "truth.csv"))
     prov = make_provenance("simulate")
     prov["imu_error_model"] = model.name
     prov["seed"] = str(seed)
     write_solution_csv(truth_path, truth.to_solution("truth"), prov)
     paths = {"imu": imu_path, "truth": truth_path}
     if "gnss" in config:
-        paths["obs"] = _simulate_gnss_from_config(_table(config, "gnss", ""), traj, out, base, seed)
+        paths["obs"] = _simulate_gnss_from_config(
+            _table(config, "gnss", ""), traj, outputs["gnss.obs_file"], base, seed
+        )
     return paths
 
 
 def _simulate_gnss_from_config(
-    gcfg: dict[str, Any], traj: Trajectory, out: Path, base: Path, seed: int
+    gcfg: dict[str, Any], traj: Trajectory, obs_path: Path, base: Path, seed: int
 ) -> Path:
     """The ``[gnss]`` table: ``nav`` (file or list, relative to the config), ``rate_hz``
     (default 1), ``lever_arm_m`` (IMU → antenna, body FRD, default 0), ``obs_file`` (default
@@ -291,7 +310,7 @@ def _simulate_gnss_from_config(
     r_a = r + np.einsum("nij,j->ni", C_b_e, lever)
     v_a = v + np.einsum("nij,nj->ni", C_b_e, np.cross(w_eb_b, lever))
     sim = simulate_gnss(nav, traj.t_gps_s[0] + tau, r_a, v_a, cfg)
-    return write_rinex(out / str(gcfg.get("obs_file", "gnss.obs")), sim)
+    return write_rinex(obs_path, sim)
 
 
 def simulate_from_toml(path: str | Path, out_dir: str | Path) -> dict[str, Path]:
@@ -314,4 +333,4 @@ def simulate_from_toml(path: str | Path, out_dir: str | Path) -> dict[str, Path]
         line = getattr(e, "lineno", None) or (int(m.group(1)) if m else None)
         msg = str(e).split(" (at line")[0]
         raise InputFileError(p, f"TOML syntax error: {msg}", line) from None
-    return simulate_from_config(cfg, out_dir, base_dir=p.parent)
+    return simulate_from_config(cfg, out_dir, base_dir=p.parent, config_path=p)
