@@ -1,7 +1,8 @@
 """Real car, simulated GNSS outages: LC on the RTK fixes with and without ZUPT and NHC.
 
 Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_drive_outages.py [--plots DIR]``.
-Prints figures only (no assertions; ``tests/test_drive.py`` asserts the key ones).
+Prints figures only (no assertions; ``tests/fusion/test_engine_drive.py`` asserts the key
+ones).
 
 Data: ``../shared/data/rtklibexplorer-drive`` (its README): a TDK ICM-45686 at 100 Hz, time
 tags from RTKLIB's time-tag file (:func:`tightnav.imu.timetag.read_imu_with_timetag`, time
@@ -33,6 +34,7 @@ import numpy as np
 
 from tightnav.frames import C_e_enu, ecef_to_geodetic
 from tightnav.fusion.engine import run_lc_fixes
+from tightnav.fusion.initial import initial_state_from_fixes
 from tightnav.fusion.models.position_fix import Fixes
 from tightnav.imu.timetag import read_imu_with_timetag
 from tightnav.io.solution import read_rtklib_pos
@@ -179,6 +181,14 @@ def main(argv: list[str] | None = None) -> int:
     best = runs[("lc+zupt+nhc", 60.0)]
     print("lc+zupt+nhc, 60 s outages, standardised innovations:")
     print("  " + "\n  ".join(best.report.lines()))
+    init = initial_state_from_fixes(fixes, imu, drive_options(**VARIANTS["lc+zupt+nhc"]))
+    print(f"start: {init.how}")
+    for t, what in best.events[:3]:
+        print(f"  event at {t - fixes.t_tag[0]:.2f} s: {what}")
+    print(
+        f"last bias estimates: gyro {np.round(np.degrees(best.gyro_bias_radps[-1]), 3)} deg/s, "
+        f"accel {np.round(best.accel_bias_mps2[-1] / 9.80665e-3, 1)} mg"
+    )
     if args.plots is not None:
         for p in _plots(best, args.plots):
             print(f"wrote {p}")

@@ -135,7 +135,8 @@ def test_datasheet_noise_is_too_small_for_a_car(shared_data: Path) -> None:
         sol = run_lc_fixes(fixes, imu, o, grid_hz=4.0)
         resets = sum("reset" in e for _, e in sol.events)
         rms[arw] = (sol.report.rms("position"), resets)
-    print(f"\n[figure] drive position innovations RMS / resets: datasheet noise {rms[0.23]}, "
-          f"vibration-level {rms[5.0]}")  # fmt: skip
+    print(f"\n[figure] drive position innovations RMS / resets: datasheet noise "
+          f"{rms[0.23][0]:.2f} / {rms[0.23][1]}, vibration-level {rms[5.0][0]:.2f} / "
+          f"{rms[5.0][1]}")  # fmt: skip
     assert rms[0.23][0] > 3.0 and rms[0.23][1] >= 1
     assert rms[5.0][0] < 2.0 and rms[5.0][1] == 0

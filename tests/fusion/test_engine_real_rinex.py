@@ -3,13 +3,13 @@ antenna at a surveyed point, G+E+C+J, triple frequency) with an IMU simulated at
 (tactical grade), so the GNSS errors are the real ones — multipath, atmosphere residuals, the
 receiver's clock — and the truth is the surveyed point.
 
-Measured (``-s``): with Klobuchar TC and SPP share the ionospheric model's residual (a 2.3 m
-north offset: hRMS 2.34 vs 2.35 m; the filter's sigma, 0.22 m, does not contain such a bias);
-with the ionosphere-free combination TC halves SPP's error (0.20 vs 0.38 m hRMS).
+The same on the base receiver (``base.obs``, about 1 m away, truth ``base_position.txt``). The
+figures (errors, mean error, reported sigmas, share inside 2DRMS, NEES) print with ``-s``.
 """
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -31,18 +31,29 @@ pytestmark = [pytest.mark.shared]
 LLH = (35.13469901, 136.97757549, 104.8626)  # rover_position.txt
 
 
+def _station_llh(d: Path, station: str) -> tuple[float, float, float]:
+    """The surveyed point of ``station``: ``rover_position.txt`` / ``base_position.txt``
+    (lat deg, lon deg, h m)."""
+    lat, lon, h = (float(x) for x in (d / f"{station}_position.txt").read_text().split()[:3])
+    return lat, lon, h
+
+
 def _hrms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
 
 
-@pytest.mark.parametrize("iono", ["klobuchar", "iono-free"])
-def test_tc_on_real_septentrio_rinex(shared_data: Path, iono: str) -> None:
-    d = shared_data / "matrtklib-static"
-    obs = read_obs(d / "rover.obs")
+@functools.cache
+def _tc_on_station(d: Path, station: str, iono: str) -> dict[str, float]:
+    """TC on the real RINEX of ``station`` with an IMU simulated at rest at its surveyed point;
+    the errors against that point and the reported sigmas (printed)."""
+    llh = _station_llh(d, station)
+    if station == "rover":
+        assert llh == LLH
+    obs = read_obs(d / f"{station}.obs")
     nav = read_nav([d / "base.nav"])
-    truth = geodetic_to_ecef(np.radians(LLH[0]), np.radians(LLH[1]), LLH[2])
+    truth = geodetic_to_ecef(np.radians(llh[0]), np.radians(llh[1]), llh[2])
     t0 = float(obs.t_gps_s[0]) - 70.0
-    start = Start(*LLH, heading_deg=30.0, speed_mps=0.0, t_gps_s=t0)
+    start = Start(*llh, heading_deg=30.0, speed_mps=0.0, t_gps_s=t0)
     traj = build_trajectory([Static(float(obs.t_gps_s[-1]) - t0 + 5.0)], start, rate_hz=100.0)
     model = preset("tactical")
     imu = simulate_imu(traj, model, seed=5, rate_hz=100.0)
@@ -73,12 +84,45 @@ def test_tc_on_real_septentrio_rinex(shared_data: Path, iono: str) -> None:
     es = ecef_to_enu(spp.r_ea_e[spp.valid] - truth, L, lam)
     h_tc, h_spp = _hrms(e), _hrms(es)
     rr = float(np.sqrt(np.nanmean(sol.innov_rms_rr**2)))
+    pr = float(np.sqrt(np.nanmean(sol.innov_rms_pr**2)))
+    # the reported sigmas against the actual errors (the surveyed point)
+    sd = sol.sd_enu_m
+    inside = float(np.mean(np.hypot(e[:, 0], e[:, 1]) <= 2.0 * np.hypot(sd[:, 0], sd[:, 1])))
+    nees = float(np.mean(np.sum((e / sd) ** 2, axis=1)))
+    mean_e = e.mean(axis=0)
     print(
-        f"\n[figure] real Septentrio RINEX, {iono}: TC hRMS {h_tc:.3f} m, SPP {h_spp:.3f} m; "
-        f"vRMS {np.sqrt(np.mean(e[:, 2] ** 2)):.3f} / {np.sqrt(np.mean(es[:, 2] ** 2)):.3f} m; "
-        f"range-rate innovations RMS {rr:.2f}"
+        f"\n[figure] real Septentrio RINEX, {station}, {iono}: TC hRMS {h_tc:.3f} m, SPP "
+        f"{h_spp:.3f} m; vRMS {np.sqrt(np.mean(e[:, 2] ** 2)):.3f} / "
+        f"{np.sqrt(np.mean(es[:, 2] ** 2)):.3f} m; mean error E/N/U {mean_e[0]:+.2f} "
+        f"{mean_e[1]:+.2f} {mean_e[2]:+.2f} m; reported sd E/N/U (median) "
+        f"{' '.join(f'{x:.2f}' for x in np.median(sd, axis=0))} m; inside 2DRMS "
+        f"{inside:.1%}; position NEES {nees:.1f} (3); innovations RMS pr {pr:.2f} rr {rr:.2f}"
     )
+    return {"h_tc": h_tc, "h_spp": h_spp, "inside": inside, "nees": nees}
+
+
+@pytest.mark.parametrize("station", ["rover", "base"])
+@pytest.mark.parametrize("iono", ["klobuchar", "iono-free"])
+def test_tc_on_real_septentrio_rinex(shared_data: Path, iono: str, station: str) -> None:
+    """TC is never worse than SPP (the errors common to both — the broadcast ionosphere's
+    residual, the base's 0.65 m east offset in the iono-free combination, site multipath —
+    stay); where SPP's error is noise (the rover, iono-free) TC removes most of it; with the
+    ionosphere-free combination the reported sigmas contain the error (≥ 95 % inside 2DRMS)."""
+    f = _tc_on_station(shared_data / "matrtklib-static", station, iono)
+    assert f["h_tc"] <= f["h_spp"] + 0.05
     if iono == "iono-free":
-        assert h_tc < 0.7 * h_spp
-    else:  # the model residual is common to both
-        assert h_tc <= h_spp + 0.05
+        assert f["inside"] >= 0.95
+        if station == "rover":
+            assert f["h_tc"] < 0.7 * f["h_spp"]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known gap: the TC's R treats the broadcast ionosphere's residual (a 2.3 m north "
+    "offset over these 5 minutes) as white noise, so the sigma shrinks to 0.2 m around a biased "
+    "position; needs a time-correlated error model",
+)
+@pytest.mark.parametrize("station", ["rover", "base"])
+def test_tc_sigma_covers_the_klobuchar_residual(shared_data: Path, station: str) -> None:
+    f = _tc_on_station(shared_data / "matrtklib-static", station, "klobuchar")
+    assert f["inside"] >= 0.9

@@ -84,6 +84,10 @@ def test_static_start_heading_unknown_then_from_the_course() -> None:
     # the reported heading sigma is honest: 180° at first, and while the filter narrows it
     # down at rest (it does: the error shrinks with it) the error stays within 3σ
     sd_yaw = np.degrees(sol.sd_rpy_rad[:, 2])
+    k39 = int(np.searchsorted(sol.t_gps_s, T0 + 39.0))
+    print(f"[figure] static start at rest: heading error {eyaw[0]:+.1f} deg (sigma "
+          f"{sd_yaw[0]:.0f}) at the first row, {eyaw[k39]:+.1f} deg (sigma {sd_yaw[k39]:.1f}) "
+          "at 39 s")  # fmt: skip
     assert sd_yaw[0] > 90.0 and sd_yaw[moving].max() < 3.0
     assert np.all(np.abs(eyaw) <= 3.0 * sd_yaw + 0.5)
 
@@ -216,4 +220,6 @@ def test_scale_factor_states_with_one_satellite_while_turning() -> None:
     assert res[True][1] < res[False][1]
     g = res[True][2].gyro_scale
     i = np.searchsorted(res[True][2].t_gps_s, T0 + t_out)
+    print(f"[figure] gyro scale factors learnt before the outage {np.round(g[i] * 1e6)} ppm "
+          "(truth 1000, -1000, 1000)")  # fmt: skip
     assert 300.0 < g[i, 2] * 1e6 < 1500.0  # gyro z: truth 1000 ppm, learnt from the turns

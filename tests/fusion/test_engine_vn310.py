@@ -68,19 +68,36 @@ def test_static_tc_is_tighter_than_spp(shared_data: Path) -> None:
     init = initial_state_from_spp(gobs, nav, imu, o, spp=spp)
     assert not init.heading_known and "heading unknown" in init.how
     assert init.t_gps_s - float(imu.t_gps_s[0]) < 1.0  # starts with the IMU data
-    out = {}
+    out, honesty = {}, {}
     for name, kw in (("tc", {}), ("tc+zupt", {"zupt.enabled": True}),
                      ("tc-mls+zupt", {"zupt.enabled": True, "method": "mls"})):  # fmt: skip
         sol = run_tc(gobs, nav, imu, o.with_(kw), spp=spp, init=init)
         ok = sol.status == "tc"
         assert ok.mean() > 0.99 and not sol.events
         out[name] = _spread(sol.r_ea_e[ok], sol.v_eb_e[ok])
+        # the reported sigmas: the position's against the spread (no surveyed point here); the
+        # velocity's against its error (the truth is zero)
+        L, lam, _ = ecef_to_geodetic(sol.r_ea_e[ok].mean(axis=0))
+        v_enu = sol.v_eb_e[ok] @ C_e_enu(float(L), float(lam)).T
+        sd_v = sol.sd_v_enu_mps[ok]
+        honesty[name] = (
+            float(np.median(np.hypot(sol.sd_enu_m[ok, 0], sol.sd_enu_m[ok, 1]))),
+            float(
+                np.mean(np.hypot(v_enu[:, 0], v_enu[:, 1]) <= 2 * np.hypot(sd_v[:, 0], sd_v[:, 1]))
+            ),
+            float(np.mean(np.sum((v_enu / sd_v) ** 2, axis=1))),
+        )
         # static: the heading stays unknown, and the reported sigma says so
         assert np.degrees(np.median(sol.sd_rpy_rad[ok, 2])) > 20.0
     print(f"\n[figure] VN-310 static, over the IMU span: SPP spread {s_spp[0]:.3f} m, velocity "
           f"RMS {s_spp[1]:.3f} m/s; " + "; ".join(f"{k} {a:.3f} m / {b:.3f} m/s"
                                                   for k, (a, b) in out.items()))  # fmt: skip
+    print("[figure] VN-310 static, reported sigmas: " + "; ".join(
+        f"{k}: horizontal sd {a:.3f} m (spread {out[k][0]:.3f} m), velocity inside 2DRMS "
+        f"{b:.1%}, velocity NEES {c:.2f} (3)" for k, (a, b, c) in honesty.items()))  # fmt: skip
     assert out["tc"][0] < 0.7 * s_spp[0] and out["tc"][1] < 0.5 * s_spp[1]
+    # the velocity sigma contains the velocity error (it is pessimistic: NEES well below 3)
+    assert all(b >= 0.95 for _, b, _ in honesty.values())
     assert out["tc+zupt"][1] < 0.2 * s_spp[1]
     assert out["tc-mls+zupt"][0] < 0.5 * s_spp[0]
 

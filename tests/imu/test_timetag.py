@@ -378,6 +378,9 @@ def test_real_imu_lines_rate_and_span(drive):
 def test_real_clock_drift_is_measured(drive):
     d, (imu, rep) = drive
     c = rep.clock
+    print(f"\n[figure] drive IMU clock: rate {c.rate_ppm:+.1f} ppm, residuals RMS "
+          f"{c.residual_rms_ms:.2f} ms, max {c.residual_max_ms:.2f} ms over {c.n_windows} "
+          f"windows; latency median {c.latency_median_ms:.1f} ms")  # fmt: skip
     assert c.rate_fitted and c.n_windows == 55 and c.n_rejected == 0
     assert c.rate_ppm == pytest.approx(13.6, abs=1.0)
     assert c.residual_rms_ms < 0.5 and c.residual_max_ms < 1.0
