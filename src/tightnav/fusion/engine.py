@@ -54,7 +54,6 @@ users import from here (``STATUS_*``, ``TcSolution``, ``InitialState``,
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
@@ -80,6 +79,7 @@ from .initial import (
 from .integrity import InnovationReport, IntegrityMonitor
 from .layout import StateLayout
 from .models.base import MeasurementModel, kinds_with
+from .models.grid import GridModel
 from .models.nhc import NhcModel
 from .models.position_fix import Fixes, FixLookup, PositionFixModel, lc_spp_options
 from .models.pseudorange import PseudorangeModel
@@ -297,40 +297,6 @@ def _run_with(
         bar=progress_bar(progress, model.name), supervisors=_supervisors(opts, flt, init, fixes),
         output_times=output_times_fn(output_rate_hz, flt.imu), row_sink=row_sink,
     )  # fmt: skip
-
-
-class GridModel:
-    """Rows on a fixed time grid (every ``step_s`` GPS s) wherever the recording models have
-    no epoch within half a step — through GNSS outages and to the end of the IMU data: INS
-    rows (status ``ins``), never an update (smoother nodes without correction)."""
-
-    name = "grid"
-    status = STATUS_INS
-    records = True
-    clock_tagged = False
-
-    def __init__(self, step_s: float, t0_gps_s: float, tags: Sequence[np.ndarray]) -> None:
-        self.step_s = float(step_s)
-        self.t0 = math.floor(t0_gps_s / self.step_s) * self.step_s
-        self._tags = np.sort(np.concatenate([np.asarray(t, dtype=np.float64) for t in tags]))
-
-    def epoch_tag(self, k: int) -> float | None:
-        return self.t0 + (k + 1) * self.step_s
-
-    def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
-        return t_tag
-
-    def wants(self, k: int, t_tag: float) -> bool:
-        """No epoch of the recording models within half a step of ``t_tag``."""
-        i = int(np.searchsorted(self._tags, t_tag))
-        h = 0.5 * self.step_s
-        near = (i < self._tags.size and self._tags[i] - t_tag < h) or (
-            i > 0 and t_tag - self._tags[i - 1] < h
-        )
-        return not near
-
-    def rows(self, k: int, t_tag: float, snap: object) -> None:
-        return None
 
 
 def _grid(

@@ -361,23 +361,17 @@ class HeadingAligner:
             self._prev_course = None
             return None
         fx, k, _ = got
-        v = fx.v_ea_e[k]
-        if not np.all(np.isfinite(v)):
+        motion = fx.course(k)
+        if motion is None or motion[1] < self.options.init.moving_speed_mps:
             self._prev_course = None
             return None
-        L, lam, _ = ecef_to_geodetic(fx.r_ea_e[k])
-        v_n = C_e_n(float(L), float(lam)) @ v
-        speed = math.hypot(v_n[0], v_n[1])
-        if speed < self.options.init.moving_speed_mps:
-            self._prev_course = None
-            return None
-        course = math.atan2(v_n[1], v_n[0])
+        course, speed = motion
         prev, self._prev_course = self._prev_course, course
         if prev is None or abs(math.remainder(course - prev, 2 * math.pi)) > math.radians(20.0):
             return None
         sd_v = fx.sd_v_enu_mps[k]
         sd_v = float(np.nanmax(sd_v)) if np.any(np.isfinite(sd_v)) else 0.1
-        flt.set_heading(course, course_heading_sd(self.options.init, speed), v, sd_v)
+        flt.set_heading(course, course_heading_sd(self.options.init, speed), fx.v_ea_e[k], sd_v)
         self.known = True
         self.done = (float(t_tag), course)
         return f"heading set from the GNSS course {math.degrees(course):.1f} deg at {speed:.2f} m/s"

@@ -37,7 +37,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..frames import C_e_n, ecef_to_geodetic
 from ..options import Options
 from .initial import UNKNOWN_HEADING_SD_RAD, course_heading_sd
 from .models.base import KINDS, kinds_with
@@ -219,12 +218,11 @@ class IntegrityMonitor:
         fx, k, sp = got
         r_a = fx.r_ea_e[k]
         v_a = fx.v_ea_e[k] if np.all(np.isfinite(fx.v_ea_e[k])) else np.zeros(3)
-        L, lam, _ = ecef_to_geodetic(r_a)
-        v_n = C_e_n(float(L), float(lam)) @ v_a
-        speed = math.hypot(v_n[0], v_n[1])
         ini = self.options.init
-        course = math.atan2(v_n[1], v_n[0]) if speed >= ini.moving_speed_mps else None
-        yaw_sd = UNKNOWN_HEADING_SD_RAD if course is None else course_heading_sd(ini, speed)
+        motion = fx.course(k)
+        course, yaw_sd = None, UNKNOWN_HEADING_SD_RAD
+        if motion is not None and motion[1] >= ini.moving_speed_mps:
+            course, yaw_sd = motion[0], course_heading_sd(ini, motion[1])
         clock = None
         if sp is not None and np.isfinite(sp.clock_m[k]):
             drift = float(sp.clock_drift_mps[k])

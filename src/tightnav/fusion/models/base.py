@@ -18,23 +18,22 @@ states, ``truth − estimate`` for the IMU-error states; ``dz = measured − pre
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
-from ...constants import OMEGA_IE_RADPS
-from ...earth import OMEGA_IE_SKEW
+from ...earth import OMEGA_IE_E, OMEGA_IE_SKEW
 from ..layout import StateLayout
-
-_OMEGA_IE_E = np.array([0.0, 0.0, OMEGA_IE_RADPS])
 
 __all__ = [
     "KINDS",
     "Kind",
     "MeasurementModel",
     "MeasurementSet",
+    "GridEpochs",
     "NavSnapshot",
     "StateReset",
     "antenna_state",
@@ -208,6 +207,24 @@ class MeasurementModel(Protocol):
         ...
 
 
+class GridEpochs:
+    """Epochs on the grid of multiples of ``step_s`` GPS s after ``t0_gps_s`` — the clock of
+    the auxiliary models and of the output grid: tags in GPS time (not on the receiver
+    clock), each epoch's state time its tag."""
+
+    clock_tagged = False
+
+    def __init__(self, step_s: float, t0_gps_s: float) -> None:
+        self.step_s = float(step_s)
+        self.t0 = math.floor(t0_gps_s / self.step_s) * self.step_s
+
+    def epoch_tag(self, k: int) -> float | None:
+        return self.t0 + (k + 1) * self.step_s
+
+    def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
+        return t_tag
+
+
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a × b``; written out in plain floats for two 3-vectors (np.cross is slow on those)."""
     a = np.asarray(a, dtype=np.float64)
@@ -248,7 +265,7 @@ def imu_state_from_antenna(
     antenna's, ``r_eb = r_ea − C l``, ``v_eb = v_ea − C (ω_eb^b × l)`` with the body's rate
     relative to the Earth ``ω_eb^b = ω_ib^b − C_e^b ω_ie^e`` (the same as antenna_state's
     ``C (ω_ib × l) − Ω_ie C l``)."""
-    w_eb = omega_ib_b - C_b_e.T @ _OMEGA_IE_E
+    w_eb = omega_ib_b - C_b_e.T @ OMEGA_IE_E
     r_eb = np.asarray(r_ea_e, dtype=np.float64) - C_b_e @ l_ba_b
     v_eb = np.asarray(v_ea_e, dtype=np.float64) - C_b_e @ np.cross(w_eb, l_ba_b)
     return r_eb, v_eb

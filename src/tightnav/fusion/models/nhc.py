@@ -21,14 +21,12 @@ deliberately modest (``[nhc]`` options).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ...options import Options
 from ...rotation import euler321_to_dcm, skew
 from ..layout import StateLayout
-from .base import MeasurementSet, NavSnapshot, cross3, register_kind
+from .base import GridEpochs, MeasurementSet, NavSnapshot, cross3, register_kind
 
 __all__ = ["KIND_NHC", "NhcModel", "nhc_rows"]
 
@@ -68,29 +66,21 @@ def nhc_rows(
     )
 
 
-class NhcModel:
+class NhcModel(GridEpochs):
     """NHC updates on a grid of ``nhc.rate_hz`` from ``t0_gps_s`` (module docstring)."""
 
     name = "nhc"
     status = "nhc"
     records = False
-    clock_tagged = False
 
     def __init__(self, options: Options, layout: StateLayout, t0_gps_s: float) -> None:
         o = options.nhc
+        super().__init__(1.0 / o.rate_hz, t0_gps_s)
         self.layout = layout
-        self.step_s = 1.0 / o.rate_hz
-        self.t0 = math.floor(t0_gps_s / self.step_s) * self.step_s
         self.C_b_v = euler321_to_dcm(*np.radians(o.misalignment_rpy_deg))
         self.l_bp_b = np.array(o.point_m, dtype=np.float64)
         self.sd = (o.lateral_sd_mps, o.vertical_sd_mps)
         self.min_speed = o.min_speed_mps
-
-    def epoch_tag(self, k: int) -> float | None:
-        return self.t0 + (k + 1) * self.step_s
-
-    def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
-        return t_tag
 
     def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
         if float(np.linalg.norm(snap.v_eb_e)) < self.min_speed:

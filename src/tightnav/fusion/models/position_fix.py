@@ -30,7 +30,7 @@ import numpy as np
 
 from ...constants import C_MPS
 from ...earth import OMEGA_IE_SKEW
-from ...frames import C_e_enu, ecef_to_geodetic
+from ...frames import C_e_enu, C_e_n, ecef_to_geodetic
 from ...gnss.spp import SppOptions, SppResult
 from ...io.solution import Solution
 from ...options import Options
@@ -181,6 +181,16 @@ class Fixes:
         valid = np.all(np.isfinite(sol.r_eb_e), axis=1) & np.all(np.isfinite(sd) & (sd > 0), axis=1)
         ns = sol.num_sats if sol.num_sats is not None else np.full(n, -1)
         return cls(t, t, sol.r_eb_e, sd, v, sd_v, np.asarray(ns), valid)
+
+    def course(self, k: int) -> tuple[float, float] | None:
+        """(course over ground, rad from north; horizontal speed, m/s) of fix ``k``'s
+        velocity; None when it has none."""
+        v = self.v_ea_e[k]
+        if not np.all(np.isfinite(v)):
+            return None
+        L, lam, _ = ecef_to_geodetic(self.r_ea_e[k])
+        v_n = C_e_n(float(L), float(lam)) @ v
+        return math.atan2(v_n[1], v_n[0]), math.hypot(v_n[0], v_n[1])
 
     def without(self, mask: np.ndarray) -> Fixes:
         """The same fixes with the epochs of ``mask`` made invalid (simulated outages)."""

@@ -20,26 +20,23 @@ innovation).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
 
-from ...constants import OMEGA_IE_RADPS
+from ...earth import OMEGA_IE_E
 from ...imu.buffer import ImuBuffer
 from ...options import Options
 from ..layout import StateLayout
-from .base import MeasurementSet, NavSnapshot, register_kind
+from .base import GridEpochs, MeasurementSet, NavSnapshot, register_kind
 
 __all__ = ["KIND_ZARU", "KIND_ZUPT", "ZuptModel"]
 
 KIND_ZUPT = register_kind("zupt", "m/s")
 KIND_ZARU = register_kind("zaru", "rad/s")
 
-_OMEGA_IE_E = np.array([0.0, 0.0, OMEGA_IE_RADPS])
 
-
-class ZuptModel:
+class ZuptModel(GridEpochs):
     """ZUPT/ZARU on a grid of ``zupt.rate_hz`` from ``t0_gps_s`` (module docstring).
 
     ``imu``: the filter's IMU buffer (the detector reads its samples); ``still``: the still
@@ -49,7 +46,6 @@ class ZuptModel:
     name = "zupt"
     status = "zupt"
     records = False
-    clock_tagged = False
 
     def __init__(
         self,
@@ -60,21 +56,14 @@ class ZuptModel:
         still: Callable[[float], bool],
     ) -> None:
         o = options.zupt
+        super().__init__(1.0 / o.rate_hz, t0_gps_s)
         self.layout, self.imu, self.still = layout, imu, still
-        self.step_s = 1.0 / o.rate_hz
-        self.t0 = math.floor(t0_gps_s / self.step_s) * self.step_s
         self.sd_v = o.velocity_sd_mps
         self.zaru = o.zaru
         self.sd_w = o.angular_rate_sd_radps
         self.max_speed = o.max_speed_mps
         #: updates made (ZUPT epochs)
         self.n_updates = 0
-
-    def epoch_tag(self, k: int) -> float | None:
-        return self.t0 + (k + 1) * self.step_s
-
-    def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
-        return t_tag
 
     def wants(self, k: int, t_tag: float) -> bool:
         """Whether the IMU is still over the window ending at ``t_tag``."""
@@ -113,7 +102,7 @@ class ZuptModel:
             if lay.scale_factors:
                 H_w[:, lay["SG"]] = -np.diag(w_mean)
             H.append(H_w)
-            dz.append(snap.C_b_e.T @ _OMEGA_IE_E - w_mean)
+            dz.append(snap.C_b_e.T @ OMEGA_IE_E - w_mean)
             var.append(self.sd_w**2 + var_mean)
             kind.append(np.full(3, KIND_ZARU))
         self.n_updates += 1
