@@ -272,3 +272,23 @@ def test_an_alias_given_a_list_is_a_one_line_error(folder: Path, value: str) -> 
     text = FULL.replace("gyro_arw_deg_sqrt_h = 0.3", f"gyro_arw_deg_sqrt_h = {value}", 1)
     with pytest.raises(ConfigError, match=r"^imu\.gyro_arw_deg_sqrt_h: cannot use "):
         load_config(_write(folder, text))
+
+
+def test_differential_lc_tc_needs_a_base(folder: Path) -> None:
+    (folder / "base.obs").write_text("x\n")
+    tc = FULL.replace('nav = ["rover.nav"]', 'nav = ["rover.nav"]\ndifferential = "phase"')
+    with pytest.raises(ConfigError, match="gnss.base_obs: missing .required for differential"):
+        load_config(_write(folder, tc))
+    ok = tc.replace('differential = "phase"', 'differential = "phase"\nbase_obs = "base.obs"')
+    cfg = load_config(_write(folder, ok))
+    assert cfg.gnss.differential == "phase" and cfg.gnss.base_obs == folder / "base.obs"
+    bad = [
+        (ok.replace('mode = "tc"', 'mode = "spp"').replace('"mls"', '"kf"'),
+         'differential: only with filter.mode = "lc"'),
+        (ok.replace('"phase"', '"rtk"'), "gnss.differential"),
+        (FULL.replace('nav = ["rover.nav"]', 'nav = ["rover.nav"]\nbase_obs = "base.obs"'),
+         'gnss.differential "code" or "phase"'),
+    ]  # fmt: skip
+    for text, message in bad:
+        with pytest.raises(ConfigError, match=message):
+            load_config(_write(folder, text))

@@ -233,13 +233,24 @@ def _check_tree(opts: Options) -> None:
             raise ConfigError("gnss.obs: missing (required)")
         if not g.nav and not str(g.obs).lower().endswith(".ubx"):  # a UBX log has its own
             raise ConfigError("gnss.nav: missing (required)")
-    if mode in ("dgps", "rtk"):
+    if g.differential != "none":
+        if mode not in ("lc", "tc"):
+            raise ConfigError(
+                f'gnss.differential: only with filter.mode = "lc" or "tc" (mode is {mode!r}; '
+                'modes dgps and rtk are differential already)'
+            )
+        if g.solution is not None:
+            raise ConfigError("gnss.differential: not with gnss.solution (its fixes are given)")
+    if mode in ("dgps", "rtk") or g.differential != "none":
         if g.base_obs is None:
-            raise ConfigError(f"gnss.base_obs: missing (required for mode {mode})")
-        return
-    if g.base_obs is not None:
+            why = f"mode {mode}" if mode in ("dgps", "rtk") else f"differential {g.differential}"
+            raise ConfigError(f"gnss.base_obs: missing (required for {why})")
+        if mode in ("dgps", "rtk"):
+            return
+    elif g.base_obs is not None:
         raise ConfigError(
-            f'gnss.base_obs: only with filter.mode = "dgps" or "rtk" (mode is {mode!r})'
+            f'gnss.base_obs: only with filter.mode = "dgps" or "rtk", or gnss.differential '
+            f'"code" or "phase" (mode is {mode!r})'
         )
     if mode != "spp" and opts.imu.file is None:
         raise ConfigError("imu.file: missing (required for filter.mode lc and tc)")

@@ -52,6 +52,7 @@ __all__ = [
     "ALIGNMENTS",
     "ELEVATION_WEIGHTINGS",
     "IMU_FORMATS",
+    "DIFFERENTIAL_CHOICES",
     "IONO_CHOICES",
     "METHODS",
     "MODES",
@@ -84,6 +85,8 @@ __all__ = [
 SYSTEMS = ("G", "E", "C", "J", "R")
 IONO_CHOICES = ("klobuchar", "off", "iono-free")
 TROPO_CHOICES = ("saastamoinen", "off")
+#: ``[gnss] differential`` of an lc/tc run: none (SPP / pseudoranges), code (DGNSS), phase (RTK)
+DIFFERENTIAL_CHOICES = ("none", "code", "phase")
 TROPO_MAPPINGS = ("niell", "cosz")
 #: What a run computes.
 MODES = ("spp", "lc", "tc", "dgps", "rtk")
@@ -313,8 +316,15 @@ class GnssOptions(_Section):
         doc="… and then at least this (per Q 1..6); epochs without a Q keep their sigmas",
     )  # fmt: skip
     base_obs: Path | None = option(
-        None, kind="file", doc="base station RINEX observation file (filter.mode dgps/rtk)"
-    )
+        None, kind="file",
+        doc="base station RINEX observation file (filter.mode dgps/rtk, or lc/tc with "
+        "gnss.differential code/phase)",
+    )  # fmt: skip
+    differential: str = option(
+        "none", choices=DIFFERENTIAL_CHOICES,
+        doc="lc/tc against gnss.base_obs: none (SPP fixes / pseudoranges), code (DGNSS), "
+        "phase (RTK)",
+    )  # fmt: skip
     base_position_llh: tuple[float, float, float] | None = option(
         None, optional=True, length=3, unit="deg, deg, m", lo=-180.0, hi=1e5,
         doc="base antenna latitude, longitude, ellipsoidal height (else the base header's "

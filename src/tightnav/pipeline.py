@@ -143,6 +143,11 @@ def run(
         from .io.export import require_geoid
 
         require_geoid(np.zeros(1), np.zeros(1))  # before the work: is the EGM96 grid there?
+    if cfg.gnss.differential != "none":
+        raise ConfigError(
+            f'gnss.differential = "{cfg.gnss.differential}": lc/tc against a base station is '
+            "not available yet (use filter.mode dgps or rtk)"
+        )
     res = RunResult(solution=None)
     lines = res.lines
     truth = _read_run_truth(cfg, lines)  # before the work: a bad truth fails before any output
