@@ -237,7 +237,7 @@ def _check_tree(opts: Options) -> None:
         if mode not in ("lc", "tc"):
             raise ConfigError(
                 f'gnss.differential: only with filter.mode = "lc" or "tc" (mode is {mode!r}; '
-                'modes dgps and rtk are differential already)'
+                "modes dgps and rtk are differential already)"
             )
         if g.solution is not None:
             raise ConfigError("gnss.differential: not with gnss.solution (its fixes are given)")
