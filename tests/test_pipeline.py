@@ -226,3 +226,34 @@ def test_internal_error_mid_run_writes_nothing(example: Path, monkeypatch, capsy
     assert code == 3, err
     assert "RuntimeError: injected; sol.csv not written" in err, err
     assert list(out.parent.iterdir()) == []
+
+
+def test_output_point_antenna(example: Path) -> None:
+    """``[output] point = "antenna"``: every row's position is the IMU's moved by the lever arm
+    (IMU → antenna, body FRD) through the row's attitude; velocity and attitude unchanged."""
+    from tightnav.frames import C_e_n, ecef_to_geodetic
+    from tightnav.rotation import euler321_to_dcm
+
+    text = (example / "run_tc.toml").read_text()
+    (example / "run_ant.toml").write_text(
+        text.replace("[output]\n", '[output]\npoint = "antenna"\n')
+    )
+    cfg = load_config(example / "run_ant.toml")
+    assert cfg.output.point == "antenna"
+    pipeline.run(load_config(example / "run_tc.toml"), example / "imu_point.csv")
+    pipeline.run(cfg, example / "ant_point.csv")
+    imu, ant = (
+        read_solution_csv(example / "imu_point.csv"),
+        read_solution_csv(example / "ant_point.csv"),
+    )
+    np.testing.assert_array_equal(imu.v_eb_e, ant.v_eb_e)
+    np.testing.assert_array_equal(imu.rpy_rad, ant.rpy_rad)
+    L, lam, _ = ecef_to_geodetic(imu.r_eb_e)
+    C_b_n = euler321_to_dcm(imu.rpy_rad[:, 0], imu.rpy_rad[:, 1], imu.rpy_rad[:, 2])
+    C_b_e = np.swapaxes(C_e_n(L, lam), -1, -2) @ C_b_n
+    lever = np.array(cfg.imu.lever_arm_m)
+    expect = imu.r_eb_e + C_b_e @ lever
+    # the CSV prints millimetres and 1e-6 degrees: 1e-6° × 1.3 m is 2e-8 m
+    np.testing.assert_allclose(ant.r_eb_e, expect, atol=2e-3)
+    d = np.linalg.norm(ant.r_eb_e - imu.r_eb_e, axis=1)
+    np.testing.assert_allclose(d, np.linalg.norm(lever), atol=2e-3)

@@ -999,6 +999,11 @@ class OutputOptions(_Section):
         "false: KML clamped to the ground, NMEA ellipsoidal",
     )
     plots: bool = option(False, doc="PNGs (trajectory, satellites, innovations, errors)")
+    point: str = option(
+        "imu", choices=("imu", "antenna"),
+        doc="lc/tc: the position written is the IMU's or the antenna's (IMU + C_b_e lever arm; "
+        "velocity and sigmas stay the IMU's); compare it with a truth of the same point",
+    )  # fmt: skip
     truth: Path | None = option(
         None, kind="file", doc="reference (solution CSV, .pos, Spirent PVA): error table"
     )

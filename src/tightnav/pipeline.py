@@ -203,9 +203,14 @@ def run(
         # epoch rows stay in memory for the summary, the other formats, plots and the table
         from .io.solution import SolutionCsvWriter
 
+        point = cfg.output.point
         with SolutionCsvWriter(out_path, prov) as writer:
+
+            def sink(b: Any) -> None:
+                writer.write(b.to_solution(point))
+
             sol, fsol = _run_filter(
-                cfg, gobs, nav, spp, fixes, lines, rate, lambda b: writer.write(b.to_solution()),
+                cfg, gobs, nav, spp, fixes, lines, rate, sink,
                 progress=progress, covariance=covariance,
             )  # fmt: skip
         lines.append(
@@ -512,7 +517,7 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
     n_grid = int(np.count_nonzero((fsol.status == "ins") & ~np.isfinite(fsol.innov_rms_pr)))
     if n_grid:
         lines.append(f"  {n_grid} INS-only rows (GNSS outages, to the end of the IMU data)")
-    return fsol.to_solution(), fsol
+    return fsol.to_solution(cfg.output.point), fsol
 
 
 def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202

@@ -184,7 +184,7 @@ def test_example_config_reads_the_log_through_a_mapping_and_lc_on_the_solution(
         EXAMPLE.read_text().split("\n[imu.mapping]")[0].replace("solution = ", "fixes = ")
         + f'timetag = "{d}/imu_1934.csv.tag"\n[init]\nalignment = "auto"\n[filter]\n'
         + 'mode = "lc"\n[zupt]\nenabled = true\n[output]\n'
-        + f'file = "{tmp_path / "old.csv"}"\nrate_hz = 4.0\n'
+        + f'file = "{tmp_path / "old.csv"}"\nrate_hz = 4.0\npoint = "antenna"\n'
     ).replace("../../shared/data/rtklibexplorer-drive", str(d))
     (tmp_path / "old.toml").write_text(old)
     sol_old = run(load_config(tmp_path / "old.toml"), command="test").solution
@@ -200,7 +200,7 @@ def test_example_config_reads_the_log_through_a_mapping_and_lc_on_the_solution(
     fixes = Fixes.from_solution(pos, quality=[1])
     py = run_lc_fixes(
         fixes, imu, cfg, init=initial_state_from_fixes(fixes, imu, cfg), grid_hz=4.0
-    ).to_solution()
+    ).to_solution("antenna")
     np.testing.assert_array_equal(py.t_gps_s, sol.t_gps_s)
     np.testing.assert_allclose(py.r_eb_e, sol.r_eb_e, rtol=0, atol=1e-6)  # rotation order
 
