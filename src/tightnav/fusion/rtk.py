@@ -52,29 +52,33 @@ import numpy as np
 
 from ..constants import C_MPS
 from ..frames import C_e_enu, ecef_to_geodetic
-from ..gnss.differential import (
-    ReceiverGrid,
-    geometry_free_slips,
-    grid_observables,
-    slip_flags,
-)
-from ..gnss.lambda_ils import lambda_ils
-from ..gnss.observables import GnssObservables, correct_epoch, line_of_sight, range_rate
+from ..gnss.differential import ReceiverGrid, geometry_free_slips, grid_observables
+from ..gnss.observables import GnssObservables, line_of_sight, range_rate
 from ..gnss.rinex.nav import NavData
 from ..options import Options
+from .dd import (
+    KIND_CODE,
+    KIND_PHASE,
+    KIND_RATE,
+    DdEpoch,
+    References,
+    RoverSlips,
+    amb_from_code,
+    ar_pairs,
+    dd_epoch,
+    dd_rows,
+    highest_refs,
+    phase_culprit,
+    resolve,
+)
 from .kernels import kalman_update_nb
 from .layout import StateLayout
-from .models.pseudorange import elevation_gain
 
 __all__ = ["RtkResult", "RtkRun", "run_rtk", "run_rtk_files"]
 
 MODE_FIX = "rtk-fix"
 MODE_FLOAT = "rtk-float"
 MODE_DGPS = "dgps"
-#: variance (cycles²) of the pseudo-measurements that hold the ambiguities to a fix
-HOLD_VAR_CYC2 = 1e-6
-#: systems whose carrier phases are double-differenced (GLONASS FDMA: code only)
-PHASE_SYSTEMS = ("G", "E", "C", "J")
 
 
 @dataclass
@@ -145,43 +149,6 @@ def _enu_sd(r: np.ndarray, P: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(np.diag(C @ P @ C.T), 0.0))
 
 
-class _Epoch:
-    """The per-satellite inputs of one rover epoch (common satellites only)."""
-
-    def __init__(
-        self,
-        sat: np.ndarray,
-        system: np.ndarray,
-        r_ej_e: np.ndarray,
-        v_ej_e: np.ndarray,
-        code_r: np.ndarray,
-        phase_r: np.ndarray,
-        rate_r: np.ndarray,
-        code_b: np.ndarray,
-        phase_b: np.ndarray,
-        rate_b: np.ndarray,
-        el_r: np.ndarray,
-        el_b: np.ndarray,
-        lam: np.ndarray,
-        bcol: np.ndarray,
-        freq: np.ndarray,
-        grow: np.ndarray,
-        code: np.ndarray,
-    ) -> None:
-        self.sat, self.system, self.r_ej_e, self.v_ej_e = sat, system, r_ej_e, v_ej_e
-        self.code_r, self.phase_r, self.rate_r = code_r, phase_r, rate_r
-        self.code_b, self.phase_b, self.rate_b = code_b, phase_b, rate_b
-        self.el_r, self.el_b, self.lam = el_r, el_b, lam
-        self.bcol = bcol  #: column of each satellite in the base grid
-        self.freq = freq  #: frequency index of each signal (0: L1, 1: L2)
-        self.grow = grow  #: row of the signal in its GnssObservables
-        #: signal name (ambiguity block AMB_<sat>_<band+attribute>, e.g. AMB_G05_1C) and
-        #: double-difference group (system, band and attribute: one wavelength and signal)
-        band = np.array([c_[1:] for c_ in code.tolist()], dtype="U2")
-        self.name = np.char.add(np.char.add(sat.astype("U3"), "_"), band)
-        self.group = np.char.add(system.astype("U1"), band)
-
-
 def run_rtk(
     gobs: GnssObservables | Sequence[GnssObservables],
     nav: NavData,
@@ -231,46 +198,11 @@ class _RtkFilter:
         self.P = np.zeros((self.layout.n, self.layout.n))
         self.initialised = False
         self.t_prev = np.nan
-        self.refs: dict[str, str] = {}
+        self.refs = References()
         self.last_seen: dict[str, float] = {}
         self.lock: dict[str, int] = {}
         # rover cycle slips on the whole file at once, per frequency (rows of each signal)
-        self.row_slip: list[np.ndarray] = []
-        self.row_slip_dop: list[np.ndarray] = []
-        self.row_slip_lli: list[np.ndarray] = []
-        for g_ in gobs:
-            n_ = g_.sat.size
-            if g_.phase_cyc is None:
-                for lst in (self.row_slip, self.row_slip_dop, self.row_slip_lli):
-                    lst.append(np.zeros(n_, bool))
-                continue
-            lli = g_.lli if g_.lli is not None else np.zeros(n_, np.int8)
-            _, g, ep, col = grid_observables(
-                g_,
-                {
-                    "phase": g_.phase_cyc,
-                    "dop": g_.doppler_hz,
-                    "lli": lli,
-                    "lam": C_MPS / g_.freq_hz,
-                },
-            )
-            slip, by_dop = slip_flags(
-                g_.t_rx_gps_s, g["phase"], g["dop"], g["lli"], self.ro.doppler_slip_cyc,
-                self.ro.max_gap_s, g["lam"],
-            )  # fmt: skip
-            self.row_slip.append(slip[ep, col])
-            self.row_slip_dop.append(by_dop[ep, col])
-            self.row_slip_lli.append((lli & 1).astype(bool))
-        self.row_slip_gf = np.zeros(self.gobs.sat.size, bool)
-        if len(gobs) == 2 and gobs[0].phase_cyc is not None and gobs[1].phase_cyc is not None:
-            gf = (C_MPS / gobs[0].freq_hz) * gobs[0].phase_cyc - (C_MPS / gobs[1].freq_hz) * gobs[
-                1
-            ].phase_cyc
-            _, g, ep, col = grid_observables(gobs[0], {"gf": gf})
-            gslip = geometry_free_slips(
-                gobs[0].t_rx_gps_s, g["gf"], self.ro.gf_slip_m, self.ro.max_gap_s
-            )
-            self.row_slip_gf = gslip[ep, col]
+        self.slips = RoverSlips(gobs, self.ro)
 
     # -- state helpers --------------------------------------------------------------------------
 
@@ -309,150 +241,40 @@ class _RtkFilter:
 
     # -- epoch inputs ---------------------------------------------------------------------------
 
-    def _epoch(self, k: int, r_lin: np.ndarray) -> _Epoch | None:
+    def _epoch(self, k: int, r_lin: np.ndarray) -> DdEpoch | None:
         """The common signals of rover epoch ``k`` (all frequencies), corrected at ``r_lin``."""
-        parts: list[dict[str, np.ndarray]] = []
-        for f, (g, base) in enumerate(zip(self.sigs, self.base, strict=True)):
-            sl = g.rows(k)
-            if sl.stop == sl.start:
-                continue
-            meas = correct_epoch(g, k, self.nav, r_lin, self.opt.gnss, apply_masks=False)
-            sat = meas.sat
-            bcol = base.column(sat)
-            have_b = bcol >= 0
-            bc = np.where(have_b, bcol, 0)
-            lam = C_MPS / g.freq_hz[sl]
-            ok = np.isfinite(meas.pseudorange_m) & have_b
-            if base.code is not None:  # the same signal at both receivers
-                ok &= base.code[k, bc] == g.code[sl]
-            ok &= np.isfinite(np.where(have_b, base.code_m[k, bc], np.nan))
-            ok &= meas.el_rad >= np.radians(self.opt.gnss.elevation_mask_deg)
-            if self.opt.gnss.cn0_mask_dbhz > 0:
-                ok &= ~(meas.cn0_dbhz < self.opt.gnss.cn0_mask_dbhz)
-            if g.phase_cyc is not None and self.rtk:
-                phase_r = lam * g.phase_cyc[sl] + C_MPS * meas.dt_sv_s + meas.iono_m - meas.tropo_m
-                usable = np.isin(meas.system, PHASE_SYSTEMS)
-                if g.lli is not None:
-                    usable &= (g.lli[sl] & 2) == 0  # half-cycle ambiguity: not this epoch
-                phase_r = np.where(usable, phase_r, np.nan)
-            else:
-                phase_r = np.full(sat.shape, np.nan)
-            rows = np.flatnonzero(ok)
-            bcr = bc[rows]
-            rate_r = meas.range_rate_mps[rows] if f == 0 else np.full(rows.size, np.nan)
-            rate_b = base.rate_mps[k, bcr] if f == 0 else np.full(rows.size, np.nan)
-            parts.append(
-                {
-                    "sat": sat[rows], "system": meas.system[rows], "r": meas.r_ej_e[rows],
-                    "v": meas.v_ej_e[rows], "code_r": meas.pseudorange_m[rows],
-                    "phase_r": phase_r[rows], "rate_r": rate_r, "code_b": base.code_m[k, bcr],
-                    "phase_b": base.phase_m[k, bcr], "rate_b": rate_b,
-                    "el_r": meas.el_rad[rows], "el_b": base.el_rad[k, bcr], "lam": lam[rows],
-                    "bcol": bcr, "freq": np.full(rows.size, f), "grow": rows + sl.start,
-                    "code": g.code[sl][rows].astype("U3"),
-                }
-            )  # fmt: skip
-        if not parts:
-            return None
-        c = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
-        return _Epoch(
-            c["sat"], c["system"], c["r"], c["v"], c["code_r"], c["phase_r"], c["rate_r"],
-            c["code_b"], c["phase_b"], c["rate_b"], c["el_r"], c["el_b"], c["lam"], c["bcol"],
-            c["freq"], c["grow"], c["code"],
-        )  # fmt: skip
+        return dd_epoch(self.sigs, self.base, self.nav, self.opt, k, r_lin, self.rtk)
 
     # -- rows -----------------------------------------------------------------------------------
 
-    def _refs(self, ep: _Epoch, has_phase: np.ndarray, slipped: set[str]) -> dict[str, int]:
-        """Reference signal (index into the epoch) per group (system and frequency) with ≥ 2
-        signals."""
-        out: dict[str, int] = {}
-        for s in np.unique(ep.group):
-            idx = np.flatnonzero(ep.group == s)
-            if idx.size < 2:
-                continue
-            pool = idx[has_phase[idx]] if has_phase[idx].sum() >= 2 else idx
-            prev = self.refs.get(str(s))
-            keep = [i for i in pool if ep.name[i] == prev and prev not in slipped]
-            if keep:
-                out[str(s)] = int(keep[0])
-                continue
-            clean = [i for i in pool if ep.name[i] not in slipped] or list(pool)
-            best = int(max(clean, key=lambda i: ep.el_r[i]))
-            if prev is not None:
-                self.n_ref_changes += 1
-            self.refs[str(s)] = str(ep.name[best])
-            out[str(s)] = best
-        return out
-
     def _rows(
-        self, ep: _Epoch, x: np.ndarray, refs: dict[str, int], has_phase: np.ndarray,
+        self, ep: DdEpoch, x: np.ndarray, refs: dict[str, int], has_phase: np.ndarray,
         use_code: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """Innovations, Jacobian, covariance and the rows' (kind, satellite, reference) — kind
-        0 code, 1 phase, 2 range rate; satellite and reference as indices into the epoch."""
+        0 code, 1 phase, 2 range rate; satellite and reference as indices into the epoch
+        (:func:`tightnav.fusion.dd.dd_rows` at the state ``x``)."""
         lay = self.layout
         r = x[lay["POS"]]
         v = x[lay["VEL"]] if self.kinematic else np.zeros(3)
         los = line_of_sight(r, ep.r_ej_e, ep.v_ej_e)
-        rho = los.range_m
-        u = los.u_as_e
-        ro = self.ro
-        rule = self.opt.filter.elevation_weighting
-        gsum = elevation_gain(ep.el_r, rule) + elevation_gain(ep.el_b, rule)
-        SD = np.stack(
-            [
-                (ep.code_r - rho) - ep.code_b,
-                (ep.phase_r - rho) - ep.phase_b,
-                (ep.rate_r - range_rate(los, r, v)) - ep.rate_b
-                if self.kinematic
-                else np.full(rho.shape, np.nan),
-            ]
-        )
-        ok = np.isfinite(SD)
-        ok[0] &= use_code
-        ok[1] &= has_phase if self.rtk else False
-        n_s = ep.sat.size
-        ref_of = np.full(n_s, -1)
-        for _s, j in refs.items():
-            ref_of[ep.group == ep.group[j]] = j
-        cand = (ref_of >= 0) & (np.arange(n_s) != ref_of)
-        Ks, Is = [], []
-        for kind in range(3):
-            okk = ok[kind] & cand
-            okk &= ok[kind][np.where(ref_of >= 0, ref_of, 0)]
-            i = np.flatnonzero(okk)
-            Ks.append(np.full(i.size, kind))
-            Is.append(i)
-        K = np.concatenate(Ks)
-        I = np.concatenate(Is)  # noqa: E741
-        J = ref_of[I]
-        m = I.size
-        H = np.zeros((m, lay.n))
-        if m == 0:
-            return np.zeros(0), H, np.zeros((0, 0)), np.zeros((0, 3), dtype=np.int64)
-        val = SD[K, I] - SD[K, J]
-        du = -(u[I] - u[J])
-        pos_rows = K != 2
-        ip = lay.index("POS")
-        H[pos_rows, ip : ip + 3] = du[pos_rows]
-        if self.kinematic:
-            iv = lay.index("VEL")
-            H[~pos_rows, iv : iv + 3] = du[~pos_rows]
-        ph = np.flatnonzero(K == 1)
-        if ph.size:
-            ai = np.array([self._amb(str(ep.name[i])) for i in I[ph]])
-            aj = np.array([self._amb(str(ep.name[j])) for j in J[ph]])
-            H[ph, ai] = ep.lam[I[ph]]
-            H[ph, aj] = -ep.lam[J[ph]]
-            val[ph] -= ep.lam[I[ph]] * x[ai] - ep.lam[J[ph]] * x[aj]
-        sig2 = np.array([ro.code_sd_m, ro.phase_sd_m, ro.doppler_sd_mps])[K] ** 2
-        var_i = sig2 * gsum[I]
-        var_j = sig2 * gsum[J]
-        key = K * 100000 + J
-        R = np.where(key[:, None] == key[None, :], var_j[:, None], 0.0)
-        R[np.diag_indices(m)] += var_i
-        return val, H, R, np.stack([K, I, J], axis=1)
+        if self.rtk:
+            amb = {str(nm): self._amb(str(nm)) for nm in ep.name[has_phase]}
+        rows = dd_rows(
+            ep, los.range_m, los.u_as_e, range_rate(los, r, v) if self.kinematic else None,
+            refs, has_phase, use_code, amb if self.rtk else None, x, lay.n, self.ro,
+            self.opt.filter.elevation_weighting,
+        )  # fmt: skip
+        H, K = rows.H, rows.kinds[:, 0]
+        if rows.m:
+            du = -rows.u_dd  # the state is the position itself
+            pos_rows = K != KIND_RATE
+            ip = lay.index("POS")
+            H[pos_rows, ip : ip + 3] = du[pos_rows]
+            if self.kinematic:
+                iv = lay.index("VEL")
+                H[~pos_rows, iv : iv + 3] = du[~pos_rows]
+        return rows.val, H, rows.R, rows.kinds
 
     # -- the loop -------------------------------------------------------------------------------
 
@@ -465,13 +287,9 @@ class _RtkFilter:
             if ep is None:
                 return None
             has_phase = np.zeros(ep.sat.size, bool)
-            refs = {}
-            for s in np.unique(ep.group):
-                idx = np.flatnonzero(ep.group == s)
-                if idx.size >= 2:
-                    refs[str(s)] = int(idx[np.argmax(ep.el_r[idx])])
+            refs = highest_refs(ep)
             v, H, R, kinds = self._rows(ep, x, refs, has_phase, np.ones(ep.sat.size, bool))
-            code = kinds[:, 0] == 0
+            code = kinds[:, 0] == KIND_CODE
             if code.sum() < 3:
                 return None
             Hp = H[code][:, self.layout["POS"]]
@@ -499,7 +317,6 @@ class _RtkFilter:
         slips: dict[str, int] = {}
         slips_by: dict[str, int] = {}
         skipped: dict[str, int] = {}
-        self.n_ref_changes = 0
         ro = self.ro
 
         def skip(why: str) -> None:
@@ -541,30 +358,19 @@ class _RtkFilter:
                 skip("fewer than 2 common satellites")
                 continue
             # 2. ambiguities
-            has_phase = np.isfinite(ep.phase_r) & np.isfinite(ep.phase_b)
+            has_phase = ep.has_phase
             slipped: set[str] = set()  # signal names restarting this epoch
             if self.rtk:
                 add: list[tuple[str, float, float]] = []
                 why: dict[str, str] = {}  # satellite -> first reason of its slip this epoch
                 for i in np.flatnonzero(has_phase):
                     name = str(ep.name[i])
-                    n0 = self._amb_from_code(ep, int(i))
+                    n0 = amb_from_code(ep, int(i))
                     var0 = (ro.init_amb_sd_m / ep.lam[i]) ** 2
                     if not self._has_amb(name):
                         add.append((name, n0, var0))
                         continue
-                    f, gr = int(ep.freq[i]), int(ep.grow[i])
-                    reason = None
-                    if self.row_slip_lli[f][gr]:
-                        reason = "lli"
-                    elif self.row_slip_gf[gr]:
-                        reason = "geometry-free"
-                    elif self.row_slip_dop[f][gr]:
-                        reason = "doppler"
-                    elif self.row_slip[f][gr]:
-                        reason = "gap"
-                    elif self.base[f].slip[k, ep.bcol[i]]:
-                        reason = "base"
+                    reason = self.slips.reason(ep, int(i), self.base, k)
                     if reason is None:
                         continue
                     why.setdefault(str(ep.sat[i]), reason)
@@ -583,7 +389,7 @@ class _RtkFilter:
                 ]
                 self._set_blocks(add, gone)
                 slipped |= {n for n, _, _ in add}
-            refs = self._refs(ep, has_phase, slipped)
+            refs = self.refs.choose(ep, has_phase, slipped)
             if not refs:
                 skip("no system with 2 common satellites")
                 continue
@@ -599,7 +405,7 @@ class _RtkFilter:
                 if culprit is None:
                     break
                 s = str(ep.sat[culprit])
-                self._reset_amb(str(ep.name[culprit]), self._amb_from_code(ep, culprit),
+                self._reset_amb(str(ep.name[culprit]), amb_from_code(ep, culprit),
                                 (ro.init_amb_sd_m / ep.lam[culprit]) ** 2)  # fmt: skip
                 slips[s] = slips.get(s, 0) + 1
                 slips_by["innovation"] = slips_by.get("innovation", 0) + 1
@@ -639,17 +445,12 @@ class _RtkFilter:
             age_s=np.asarray(self.age, dtype=np.float64),
             slips=slips,
             slips_by={k_: c for k_, c in slips_by.items() if c},
-            ref_changes=self.n_ref_changes,
+            ref_changes=self.refs.n_changes,
             skipped=skipped,
         )
 
-    @staticmethod
-    def _amb_from_code(ep: _Epoch, i: int) -> float:
-        """Single-differenced ambiguity (cycles) of satellite ``i`` from phase minus code."""
-        return float(((ep.phase_r[i] - ep.code_r[i]) - (ep.phase_b[i] - ep.code_b[i])) / ep.lam[i])
-
     def _update(
-        self, ep: _Epoch, refs: dict[str, int], has_phase: np.ndarray, use_code: np.ndarray
+        self, ep: DdEpoch, refs: dict[str, int], has_phase: np.ndarray, use_code: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The iterated EKF update of one epoch from the prior ``self.x``, ``self.P`` (gross code
         outliers against the prior left out: ``use_code`` is updated)."""
@@ -659,7 +460,7 @@ class _RtkFilter:
         if v.size == 0:
             return None
         S = np.einsum("ij,jk,ik->i", H, P_prior, H) + np.diag(R)
-        code = kinds[:, 0] == 0
+        code = kinds[:, 0] == KIND_CODE
         badc = (v**2 / S > 100.0) & code
         if badc.any() and badc.sum() < code.sum() / 2:
             use_code[kinds[badc, 1]] = False
@@ -683,7 +484,7 @@ class _RtkFilter:
 
     def _postfit_culprit(
         self,
-        ep: _Epoch,
+        ep: DdEpoch,
         x: np.ndarray,
         refs: dict[str, int],
         has_phase: np.ndarray,
@@ -693,18 +494,11 @@ class _RtkFilter:
         if not self.rtk:
             return None
         v, R, kinds = self._post
-        ph = np.flatnonzero(kinds[:, 0] == 1)
+        ph = np.flatnonzero(kinds[:, 0] == KIND_PHASE)
         if ph.size == 0:
             return None
         z2 = v[ph] ** 2 / np.diag(R)[ph]
-        w = int(np.argmax(z2))
-        if z2[w] <= self.ro.phase_gate:
-            return None
-        i, j = int(kinds[ph[w], 1]), int(kinds[ph[w], 2])
-        same = ep.group[kinds[ph, 1]] == ep.group[i]
-        if same.sum() >= 2 and np.all(z2[same] > self.ro.phase_gate):
-            return j  # every row of the system is off: its reference slipped
-        return i
+        return phase_culprit(ep, z2, kinds, self.ro.phase_gate)
 
     def _restart(self) -> None:
         """After a long gap: start again from the code (ambiguities dropped)."""
@@ -717,52 +511,23 @@ class _RtkFilter:
         self.lock.clear()
 
     def _resolve(
-        self, ep: _Epoch, kinds: np.ndarray
+        self, ep: DdEpoch, kinds: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float, int] | None:
         """LAMBDA on the double-differenced ambiguities of this epoch's phase rows, with the
-        ratio test and partial resolution (module docstring)."""
-        ro = self.ro
-        pairs = [
-            (int(i), int(j))
-            for kd, i, j in kinds.tolist()
-            if kd == 1
-            and self.lock.get(str(ep.name[i]), 0) >= ro.ar_min_lock_epochs
-            and self.lock.get(str(ep.name[j]), 0) >= ro.ar_min_lock_epochs
-        ]
-        if len(pairs) < ro.min_fix:
+        ratio test and partial resolution (module docstring;
+        :func:`tightnav.fusion.dd.resolve`)."""
+        pairs = ar_pairs(ep, kinds, self.lock, self.ro.ar_min_lock_epochs)
+        cols = [(self._amb(str(ep.name[i])), self._amb(str(ep.name[j]))) for i, j in pairs]
+        fix = resolve(self.x, self.P, cols, self.ro)
+        if fix is None:
             return None
-        pairs.sort(key=lambda p: -ep.el_r[p[0]])  # highest first: partial AR drops the last
-        n = self.layout.n
-        first_ratio = np.nan
-        while len(pairs) >= ro.min_fix:
-            D = np.zeros((len(pairs), n))
-            for a, (i, j) in enumerate(pairs):
-                D[a, self._amb(str(ep.name[i]))] = 1.0
-                D[a, self._amb(str(ep.name[j]))] = -1.0
-            a_f = D @ self.x
-            PD = self.P @ D.T
-            Qa = D @ PD
-            try:
-                res = lambda_ils(a_f, Qa)
-            except ValueError:
-                return None
-            if np.isnan(first_ratio):
-                first_ratio = res.ratio
-            if res.candidates.shape[0] >= 2 and res.ratio >= ro.min_ratio:
-                G = np.linalg.solve(Qa, PD.T).T  # P Dᵀ Q⁻¹
-                x_f = self.x - G @ (a_f - res.candidates[0])
-                P_f = self.P - G @ PD.T
-                if ro.fix_and_hold:  # the float filter held to the integers
-                    self.x, self.P = kalman_update_nb(
-                        np.ascontiguousarray(self.x), np.ascontiguousarray(self.P),
-                        np.ascontiguousarray(D), np.ascontiguousarray(res.candidates[0] - a_f),
-                        np.eye(len(pairs)) * HOLD_VAR_CYC2,
-                    )  # fmt: skip
-                return x_f, P_f, float(res.ratio), len(pairs)
-            if not ro.partial_ar:
-                break
-            pairs = pairs[:-1]
-        return self.x, self.P, float(first_ratio), 0
+        if fix.n_fixed and self.ro.fix_and_hold:  # the float filter held to the integers
+            D, dz, R = fix.hold_rows()
+            self.x, self.P = kalman_update_nb(
+                np.ascontiguousarray(self.x), np.ascontiguousarray(self.P),
+                np.ascontiguousarray(D), np.ascontiguousarray(dz), R,
+            )  # fmt: skip
+        return fix.x, fix.P, fix.ratio, fix.n_fixed
 
 
 @dataclass
