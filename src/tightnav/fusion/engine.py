@@ -484,6 +484,10 @@ def run_models(
                 if flt.last_dx is not None:
                     store_node()
                 continue
+            after = getattr(model, "after_update", None)
+            outcome = after(k, flt, status) if after is not None else None
+            if outcome is not None:
+                status = outcome.status
             event = ""
             for sv in supervisors:
                 what = sv.after_epoch(flt, t_tag)
@@ -491,7 +495,14 @@ def run_models(
                     events.append((t_tag, what))
                     event = sv.event
             out, r = rows.slot()
-            record(out, r, flt.output_state(), t_tag, n_used, n_rej, status)
+            st = flt.output_state()
+            if outcome is not None and outcome.nav is not None:
+                r_o, v_o, C_o, P_o = outcome.nav
+                st = st._replace(r_eb_e=r_o, v_eb_e=v_o, C_b_e=C_o, P_nav=P_o)
+            record(out, r, st, t_tag, n_used, n_rej, status)
+            if outcome is not None:
+                out["ratio"][r], out["num_fixed"][r] = outcome.ratio, outcome.num_fixed
+                out["age_s"][r] = outcome.age_s
             if event:
                 out["event"][r] = event
             rows.commit()
@@ -549,6 +560,8 @@ def _update(
     ms = model.rows(k, t_tag, flt.snapshot())
     if ms is None:
         return 0, 0, STATUS_INS
+    if ms.state is not None:
+        flt.apply_state_change(ms.state)
     if ms.reset is not None:
         flt.apply_reset(ms.reset)
     if repair:

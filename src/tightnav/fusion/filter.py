@@ -45,7 +45,13 @@ from .kernels import (
     predict_blocks_nb,
 )
 from .layout import StateLayout
-from .models.base import MeasurementSet, NavSnapshot, StateReset, imu_state_from_antenna
+from .models.base import (
+    MeasurementSet,
+    NavSnapshot,
+    StateChange,
+    StateReset,
+    imu_state_from_antenna,
+)
 
 __all__ = ["ErrorStateFilter", "OutputState"]
 
@@ -258,6 +264,23 @@ class ErrorStateFilter:
 
     # -- update ------------------------------------------------------------------------------
 
+    def apply_state_change(self, change: StateChange) -> None:
+        """Take the layout, state and covariance of ``change`` (per-item blocks added or
+        removed between epochs): the process noise follows the new layout (the per-item
+        blocks have none and an identity transition, :mod:`tightnav.fusion.dynamics`), the
+        accumulated transition restarts at the identity."""
+        lay = change.layout
+        if change.x.shape != (lay.n,) or change.P.shape != (lay.n, lay.n):
+            raise ValueError(f"state change: x {change.x.shape}, P {change.P.shape}, n {lay.n}")
+        self.layout, self.n = lay, lay.n
+        self.x = np.array(change.x, dtype=np.float64)
+        self.P = np.array(change.P, dtype=np.float64)
+        self._q_rate = process_noise_rate(lay, block_psds(self.options))
+        self.Phi = np.eye(self.n)
+        self.last_P_prior = self.P
+        if self.last_dx is not None:
+            self.last_dx = np.zeros(self.n)
+
     def apply_reset(self, reset: StateReset) -> None:
         """Set the states of ``reset`` (their covariance rows/columns replaced)."""
         i = reset.index
@@ -338,8 +361,13 @@ class ErrorStateFilter:
         """Restart from a GNSS fix (the integrity monitor's reset): IMU position and velocity
         from the antenna's ``r_ea_e`` (m), ``v_ea_e`` (m/s) less the lever arm, roll and pitch
         kept, heading ``yaw_rad`` with sigma ``yaw_sd_rad`` (None: kept, unknown), IMU-error
-        estimates kept, covariance ``P0`` otherwise; ``clock``: (clock m, drift m/s, ISBs by
+        estimates kept, covariance ``P0`` otherwise (per-item blocks the layout gained since
+        ``P0`` was taken are dropped); ``clock``: (clock m, drift m/s, ISBs by
         system) from SPP."""
+        if self.layout.extra_blocks and np.shape(P0)[0] != self.n:  # per-item blocks dropped
+            base = self.layout.with_blocks(remove=self.layout.extra_blocks)
+            x, P = self.layout.transfer(self.x, self.P, base, {})
+            self.apply_state_change(StateChange(base, x, P))
         lay = self.layout
         self.sd.r_eb_e[:] = np.asarray(r_ea_e, dtype=np.float64)  # for C_e_n at the fix
         Cen = self._set_yaw(yaw_rad)

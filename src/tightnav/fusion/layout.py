@@ -181,6 +181,12 @@ class StateLayout:
 
     # -- blocks that come and go -----------------------------------------------------------------
 
+    @property
+    def extra_blocks(self) -> tuple[str, ...]:
+        """The names of the ``extra`` blocks, in state order: those :meth:`with_blocks` can
+        remove (in an INS layout the per-item blocks, e.g. ambiguities)."""
+        return tuple(n for n, _ in self._extra)
+
     def with_blocks(
         self, add: Sequence[tuple[str, int]] = (), remove: Sequence[str] = ()
     ) -> StateLayout:

@@ -36,11 +36,15 @@ if TYPE_CHECKING:
 __all__ = [
     "COLUMNS",
     "ROWS_BLOCK",
+    "STATUS_DGPS",
     "STATUS_IMU_END",
     "STATUS_INS",
     "STATUS_LC",
     "STATUS_PREDICTED",
+    "STATUS_RTK_FIX",
+    "STATUS_RTK_FLOAT",
     "STATUS_TC",
+    "UPDATED_STATUSES",
     "Column",
     "OutputRows",
     "TcSolution",
@@ -55,6 +59,14 @@ __all__ = [
 STATUS_TC = "tc"  #: updated with GNSS measurements (tightly coupled)
 STATUS_LC = "lc"  #: updated with a position/velocity fix (loosely coupled)
 STATUS_INS = "ins"  #: no usable measurement: INS only
+#: tightly coupled against a base (``gnss.differential``): double-differenced code and
+#: Doppler (``dgps``), plus carrier phase with the ambiguities float (``rtk-float``) or fixed
+#: to integers (``rtk-fix``) — the modes of the GNSS-only filter (:mod:`tightnav.fusion.rtk`)
+STATUS_DGPS = "dgps"
+STATUS_RTK_FLOAT = "rtk-float"
+STATUS_RTK_FIX = "rtk-fix"
+#: the statuses of an updated epoch (a solution row's ``mode``; every other row is ``ins``)
+UPDATED_STATUSES = (STATUS_TC, STATUS_LC, STATUS_DGPS, STATUS_RTK_FLOAT, STATUS_RTK_FIX)
 STATUS_IMU_END = "imu-end"  #: IMU data ended before the epoch (not output)
 #: a row between GNSS epochs (``output_rate_hz`` of :func:`~tightnav.fusion.engine.run_tc`):
 #: the INS prediction
@@ -90,6 +102,8 @@ class Column:
     held: bool = False
     #: written to the CSV only when some value is finite / non-empty (e.g. scale factors)
     optional: bool = False
+    #: written to the CSV exactly when that (optional) column is
+    optional_with: str | None = None
 
 
 #: Every column of the output rows, declared once (module docstring).
@@ -175,8 +189,34 @@ COLUMNS: tuple[Column, ...] = (
         "status",
         (),
         "",
-        "tc / lc (updated), ins (coasting), predicted (between epochs)",
+        "tc / lc / dgps / rtk-float / rtk-fix (updated), ins (coasting), predicted "
+        "(between epochs)",
         dtype="U10",
+    ),
+    Column(
+        "ratio",
+        (),
+        "",
+        "ratio-test statistic of the ambiguity search (TC-RTK; NaN: no search)",
+        csv="ratio",
+        optional=True,
+    ),
+    Column(
+        "num_fixed",
+        (),
+        "",
+        "double-differenced ambiguities fixed (TC-RTK)",
+        dtype="i8",
+        csv="num_fixed",
+        optional_with="ratio",
+    ),
+    Column(
+        "age_s",
+        (),
+        "s",
+        "age of the base data (TC against a base; NaN: none)",
+        csv="age_s",
+        optional=True,
     ),
     Column(
         "event",
@@ -264,9 +304,10 @@ def _n(self: Any) -> int:
 def _to_solution(self: Any, point: str = "imu") -> object:
     """The rows as a :class:`tightnav.io.solution.Solution` (the solution-CSV contract):
     position of the IMU (``point="imu"``) or of the antenna (``"antenna"``), velocity of the
-    IMU, attitude, sigmas, satellites used, ``mode`` = ``tc``, ``lc`` or ``ins``, and the
-    columns declared with a CSV name (:data:`COLUMNS`: clock, drift, biases, scale factors,
-    ISBs) as extra columns."""
+    IMU, attitude, sigmas, satellites used, ``mode`` = the status of an updated row
+    (:data:`UPDATED_STATUSES`: ``tc``, ``lc``, ``dgps``, ``rtk-float``, ``rtk-fix``) or
+    ``ins``, and the columns declared with a CSV name (:data:`COLUMNS`: clock, drift, biases,
+    scale factors, ISBs; ratio, num_fixed, age_s against a base) as extra columns."""
     from ..io.solution import Solution
     from ..time import SECONDS_PER_WEEK
 
@@ -274,12 +315,16 @@ def _to_solution(self: Any, point: str = "imu") -> object:
         raise ValueError(f"point must be 'imu' or 'antenna', got {point!r}")
     week = np.floor(self.t_gps_s / SECONDS_PER_WEEK).astype(np.int64)
     extra: dict[str, np.ndarray] = {}
+    written: set[str] = set()
     for c in COLUMNS:
         if c.csv is None:
             continue
         a = getattr(self, c.name)
         if c.optional and not (np.isfinite(a).any() if a.dtype.kind == "f" else (a != "").any()):
             continue
+        if c.optional_with is not None and c.optional_with not in written:
+            continue
+        written.add(c.name)
         if "{axis}" in c.csv:
             for i, ax in enumerate("xyz"):
                 extra[c.csv.format(axis=ax)] = a[:, i] * c.csv_scale
@@ -291,7 +336,7 @@ def _to_solution(self: Any, point: str = "imu") -> object:
                 extra[c.csv.format(system=s)] = a[:, i] * c.csv_scale
         else:
             extra[c.csv] = a * c.csv_scale if c.csv_scale != 1.0 else a
-    mode = np.where(np.isin(self.status, (STATUS_TC, STATUS_LC)), self.status, "ins")
+    mode = np.where(np.isin(self.status, UPDATED_STATUSES), self.status, "ins")
     return Solution(
         gps_week=week,
         gps_tow_s=self.t_gps_s - week * SECONDS_PER_WEEK,

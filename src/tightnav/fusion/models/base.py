@@ -30,11 +30,13 @@ from ..layout import StateLayout
 
 __all__ = [
     "KINDS",
+    "EpochOutcome",
     "Kind",
     "MeasurementModel",
     "MeasurementSet",
     "GridEpochs",
     "NavSnapshot",
+    "StateChange",
     "StateReset",
     "antenna_state",
     "cross3",
@@ -126,6 +128,32 @@ class StateReset:
 
 
 @dataclass
+class EpochOutcome:
+    """What a model's optional ``after_update(k, flt, status)`` hook reports of a recorded
+    epoch once the filter has been updated (e.g. an integer ambiguity fix): the row's status,
+    and where the row is not the filter's state (a fix conditions it on the integers) its
+    navigation state; the differential columns ``ratio``, ``num_fixed``, ``age_s``."""
+
+    status: str
+    #: ``(r_eb_e, v_eb_e, C_b_e, P_nav)`` of the row (None: the filter's state)
+    nav: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    ratio: float = math.nan  #: ratio-test statistic (NaN: no search)
+    num_fixed: int = 0  #: double-differenced ambiguities fixed
+    age_s: float = math.nan  #: age of the base data (s)
+
+
+@dataclass
+class StateChange:
+    """A new state layout with the state vector and covariance carried over to it (per-item
+    blocks added or removed between epochs, e.g. carrier-phase ambiguities; see
+    :meth:`~tightnav.fusion.layout.StateLayout.transfer`), applied before an update."""
+
+    layout: StateLayout
+    x: np.ndarray  #: (n,) of ``layout``
+    P: np.ndarray  #: (n, n)
+
+
+@dataclass
 class MeasurementSet:
     """Linearised measurements of one epoch: ``dz ≈ H x + noise``, ``noise ~ N(0, R)``."""
 
@@ -139,6 +167,9 @@ class MeasurementSet:
     num_sats: int | None = None
     #: states set before the update (None: none)
     reset: StateReset | None = None
+    #: a new layout, state and covariance taken before the update (and before ``reset``);
+    #: ``H`` has the columns of its layout (None: the layout stays)
+    state: StateChange | None = None
 
     @property
     def m(self) -> int:
@@ -156,6 +187,7 @@ class MeasurementSet:
             self.sat[keep],
             self.num_sats,
             self.reset,
+            self.state,
         )
 
 
@@ -185,7 +217,9 @@ class MeasurementModel(Protocol):
     updated (``tc``, ``lc``); ``records``: its epochs are output rows (a GNSS model) — the
     epochs of auxiliary models (ZUPT, NHC) update the state without a row of their own;
     ``clock_tagged``: its tags are receiver-clock times (a GNSS model), from which the engine
-    predicts the receiver clock to the next tag.
+    predicts the receiver clock to the next tag. A model may also have
+    ``after_update(k, flt, status) -> EpochOutcome | None``, called after each of its
+    recorded epochs (status ``ins`` when nothing was accepted) before the row is stored.
     """
 
     name: str
