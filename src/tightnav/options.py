@@ -1141,7 +1141,8 @@ class IntegrityOptions(_Section):
 
 @dataclass(frozen=True)
 class RtkOptions(_Section):
-    """``[rtk]``: the differential GNSS-only filter (``filter.mode = "dgps"`` or ``"rtk"``):
+    """``[rtk]``: the differential GNSS-only filter (``filter.mode = "dgps"`` or ``"rtk"``)
+    and TC against a base (``filter.mode = "tc"`` with ``gnss.differential``):
     double-differenced code, Doppler and carrier phase, ambiguity resolution."""
 
     SECTION: ClassVar[str] = "rtk"
@@ -1202,6 +1203,12 @@ class RtkOptions(_Section):
         25.0, lo=1.0, hi=1e6,
         doc="the worst phase row whose squared standardised post-fit residual exceeds this "
         "restarts its ambiguity",
+    )  # fmt: skip
+    ins_slip_gate: float = option(
+        25.0, lo=0.0, hi=1e6,
+        doc="TC-RTK (filter.mode tc, gnss.differential phase): the worst phase whose squared "
+        "standardised innovation against the INS prediction exceeds this restarts its "
+        "ambiguity (0: off)",
     )  # fmt: skip
     partial_ar: bool = option(
         True, doc="when the ratio test fails, retry without the lowest satellites"

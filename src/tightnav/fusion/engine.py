@@ -59,6 +59,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ..gnss.differential import ReceiverGrid
 from ..gnss.observables import GnssObservables
 from ..gnss.rinex.nav import NavData
 from ..gnss.spp import SppOptions, SppResult, clock_systems, solve_spp_chunked
@@ -79,6 +80,7 @@ from .initial import (
 from .integrity import InnovationReport, IntegrityMonitor
 from .layout import StateLayout
 from .models.base import MeasurementModel, kinds_with
+from .models.differential import DifferentialModel, DifferentialReport
 from .models.grid import GridModel
 from .models.nhc import NhcModel
 from .models.position_fix import Fixes, FixLookup, PositionFixModel, lc_spp_options
@@ -121,6 +123,7 @@ __all__ = [
     "run_lc_fixes",
     "run_models",
     "run_tc",
+    "run_tc_differential",
 ]
 
 
@@ -273,9 +276,54 @@ def run_lc_fixes(
     )  # fmt: skip
 
 
+def run_tc_differential(
+    sigs: Sequence[GnssObservables],
+    nav: NavData,
+    bases: Sequence[ReceiverGrid],
+    base_age_s: np.ndarray,
+    imu: ImuData | ImuBuffer,
+    options: Options,
+    spp: SppResult,
+    init: InitialState | None = None,
+    store_covariance: bool = False,
+    smoother: bool = False,
+    progress: bool = False,
+    output_rate_hz: float | str | None = None,
+    row_sink: Callable[[TcSolution], None] | None = None,
+    grid_hz: float | None = None,
+) -> tuple[TcSolution, DifferentialReport]:
+    """Tightly coupled GNSS/INS against a base station (``gnss.differential = "code"``:
+    TC-DGNSS, ``"phase"``: TC-RTK): the rows of
+    :class:`~tightnav.fusion.models.differential.DifferentialModel` (its docstring: double
+    differences, ambiguity states, INS-aided slip detection, integer fixes) in the filter and
+    loop of :func:`run_tc`, with a layout without clock states (the receiver clock cancels).
+
+    ``sigs``: the rover observables (the second frequency too with ``rtk.frequencies =
+    "l1+l2"``); ``bases``, ``base_age_s``: the base O − C on the rover epochs and its age
+    (:func:`tightnav.gnss.differential.to_epochs`); ``spp``: the rover's SPP result (start,
+    heading alignment, the receiver clock of each epoch's reception time, integrity checks).
+    Other arguments as :func:`run_tc`; no ``smoother`` (the state size changes between
+    epochs). Returns the rows and the model's counts (fixes, slips per detector).
+    """
+    if smoother:
+        raise ValueError("smoother: not with a differential model (the state size changes)")
+    gobs = sigs[0]
+    if init is None:
+        init = initial_state_from_spp(gobs, nav, imu, options, spp=spp)
+    layout = StateLayout(clock=False, scale_factors=options.imu.scale_factors)
+    flt = ErrorStateFilter(options, layout, init, imu)
+    outages = options.gnss.outage_mask(gobs.t_rx_gps_s)
+    model = DifferentialModel(sigs, nav, bases, base_age_s, options, spp.clock_m, outages)
+    sol = _run_with(
+        flt, model, init, FixLookup(spp=spp), grid_hz=grid_hz, output_rate_hz=output_rate_hz,
+        progress=progress, store_covariance=store_covariance, smoother=False, row_sink=row_sink,
+    )  # fmt: skip
+    return sol, model.report
+
+
 def _run_with(
     flt: ErrorStateFilter,
-    model: PseudorangeModel | PositionFixModel,
+    model: PseudorangeModel | PositionFixModel | DifferentialModel,
     init: InitialState,
     fixes: FixLookup,
     *,

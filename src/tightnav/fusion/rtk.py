@@ -74,7 +74,14 @@ from .dd import (
 from .kernels import kalman_update_nb
 from .layout import StateLayout
 
-__all__ = ["RtkResult", "RtkRun", "run_rtk", "run_rtk_files"]
+__all__ = [
+    "DifferentialInputs",
+    "RtkResult",
+    "RtkRun",
+    "read_differential",
+    "run_rtk",
+    "run_rtk_files",
+]
 
 MODE_FIX = "rtk-fix"
 MODE_FLOAT = "rtk-float"
@@ -553,16 +560,34 @@ class RtkRun:
         return "\n".join(lines)
 
 
-def run_rtk_files(
+@dataclass
+class DifferentialInputs:
+    """A rover and a base read for double differences (:func:`read_differential`)."""
+
+    rovers: list[GnssObservables]  #: the rover observables (the second frequency too)
+    bases: list[ReceiverGrid]  #: the base O − C of each on the rover's epochs
+    age_s: np.ndarray  #: (E,) age of the base data per rover epoch (NaN: none)
+    nav: NavData
+    r_base_e: np.ndarray  #: base position used (ECEF m)
+    base_source: str  #: where it came from
+    n_rover_epochs: int
+    n_base_epochs: int
+    warnings: list[str] = field(default_factory=list)
+
+
+def read_differential(
     rover_obs: str | Path,
     base_obs: str | Path,
     nav_paths: Sequence[str | Path],
     options: Options,
+    phase: bool,
     base_llh_deg: Sequence[float] | None = None,
     base_ecef_m: Sequence[float] | None = None,
-) -> RtkRun:
-    """Read the rover and base RINEX observation files and the navigation file(s) and run
-    :func:`run_rtk` (``options.filter.mode`` ``"dgps"`` or ``"rtk"``). The base position is
+) -> DifferentialInputs:
+    """Read the rover and base observation files (RINEX or UBX) and the navigation file(s)
+    for double differences — with the carrier phase when ``phase`` (and the second frequency
+    with ``rtk.frequencies = "l1+l2"``) — and bring the base O − C to the rover's epochs
+    (:func:`tightnav.gnss.differential.to_epochs`, ``rtk.max_age_s``). The base position is
     ``base_llh_deg``/``base_ecef_m``, else ``options.gnss.base_position_llh``/``_ecef_m``, else
     the base header's APPROX POSITION (with a warning)."""
     from ..errors import InputFileError
@@ -572,14 +597,15 @@ def run_rtk_files(
     from ..gnss.ubx import read_observations
 
     gopt = options.gnss
-    if options.filter.mode not in ("dgps", "rtk"):
-        raise ValueError(f"run_rtk_files: filter.mode is {options.filter.mode!r}, not dgps/rtk")
     if gopt.iono == "iono-free":
         from ..errors import ConfigError
 
-        raise ConfigError('gnss.iono: "iono-free" is not for dgps/rtk (use "klobuchar" or "off")')
-    dual = options.filter.mode == "rtk" and options.rtk.frequencies == "l1+l2"
-    codes = needed_codes(gopt, phase=options.filter.mode == "rtk", second_frequency=dual)
+        raise ConfigError(
+            'gnss.iono: "iono-free" is not for double differences (dgps/rtk, gnss.differential;'
+            ' use "klobuchar" or "off")'
+        )
+    dual = phase and options.rtk.frequencies == "l1+l2"
+    codes = needed_codes(gopt, phase=phase, second_frequency=dual)
     rover, rover_nav = read_observations(rover_obs, keep_codes=codes)
     base, base_nav = read_observations(base_obs, keep_codes=codes)
     if nav_paths:
@@ -605,7 +631,7 @@ def run_rtk_files(
         raise InputFileError(rover_obs, "no usable pseudoranges for the systems chosen")
     if g_b.sat.size == 0:
         raise InputFileError(base_obs, "no usable pseudoranges for the systems chosen")
-    if options.filter.mode == "rtk" and (g_r.phase_cyc is None or g_b.phase_cyc is None):
+    if phase and (g_r.phase_cyc is None or g_b.phase_cyc is None):
         which = rover_obs if g_r.phase_cyc is None else base_obs
         raise InputFileError(which, "no carrier phase for the signals used: RTK needs it")
     ro = options.rtk
@@ -649,12 +675,37 @@ def run_rtk_files(
         warnings.append(f"rover skipped: {k_}: {c}")
     for k_, c in g_b.skipped.items():
         warnings.append(f"base skipped: {k_}: {c}")
-    result = run_rtk(rovers, nav, base_e, age, r_b, options)
+    return DifferentialInputs(
+        rovers=rovers, bases=base_e, age_s=age, nav=nav, r_base_e=r_b, base_source=source,
+        n_rover_epochs=rover.n_epochs, n_base_epochs=base.n_epochs, warnings=warnings,
+    )  # fmt: skip
+
+
+def run_rtk_files(
+    rover_obs: str | Path,
+    base_obs: str | Path,
+    nav_paths: Sequence[str | Path],
+    options: Options,
+    base_llh_deg: Sequence[float] | None = None,
+    base_ecef_m: Sequence[float] | None = None,
+) -> RtkRun:
+    """Read the rover and base observation files and the navigation file(s)
+    (:func:`read_differential`) and run :func:`run_rtk` (``options.filter.mode`` ``"dgps"``
+    or ``"rtk"``). The base position is ``base_llh_deg``/``base_ecef_m``, else
+    ``options.gnss.base_position_llh``/``_ecef_m``, else the base header's APPROX POSITION
+    (with a warning)."""
+    if options.filter.mode not in ("dgps", "rtk"):
+        raise ValueError(f"run_rtk_files: filter.mode is {options.filter.mode!r}, not dgps/rtk")
+    d = read_differential(
+        rover_obs, base_obs, nav_paths, options, options.filter.mode == "rtk", base_llh_deg,
+        base_ecef_m,
+    )  # fmt: skip
+    result = run_rtk(d.rovers, d.nav, d.bases, d.age_s, d.r_base_e, options)
     return RtkRun(
         result=result,
-        r_base_e=r_b,
-        base_source=source,
-        n_rover_epochs=rover.n_epochs,
-        n_base_epochs=base.n_epochs,
-        warnings=warnings,
+        r_base_e=d.r_base_e,
+        base_source=d.base_source,
+        n_rover_epochs=d.n_rover_epochs,
+        n_base_epochs=d.n_base_epochs,
+        warnings=d.warnings,
     )
