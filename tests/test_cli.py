@@ -1282,3 +1282,54 @@ def test_the_new_commands_do_not_overwrite_their_inputs(tmp_path: Path, capsys) 
         _assert_clean_error(code, err, "refusing to overwrite", what)
     for p, b in before.items():
         assert p.read_bytes() == b, p
+
+
+def test_run_config_tc_rtk_on_the_sample(tmp_path: Path, capsys) -> None:
+    """``[filter] mode = "tc"`` with ``[gnss] differential = "phase"`` through ``tightnav run``:
+    the shipped rose rover against the first 120 s of its base, an IMU simulated from the
+    sample's exact truth (tactical grade); every updated epoch fixed, mm-level against the
+    truth; ``.pos`` Q = 1; ``"code"`` gives dgps rows; the smoother is refused in one line."""
+    from tightnav.imu.errors import preset
+    from tightnav.sim.imu import simulate_imu, write_simulated_imu
+    from tightnav.sim.trajectory import trajectory_from_file
+
+    imu = simulate_imu(trajectory_from_file(TRUTH), preset("tactical"), seed=3, rate_hz=100.0)
+    write_simulated_imu(tmp_path / "imu.csv", imu)
+    cfg = tmp_path / "tc_rtk.toml"
+    body = (
+        f'[gnss]\nobs = "{OBS}"\nnav = ["{NAV_G}", "{NAV_E}"]\n'
+        f'systems = ["G", "E"]\niono = "off"\ntropo = "off"\nbase_obs = "{_BASE_120}"\n'
+        f"base_position_ecef_m = [{_ROSE_BASE}]\n"
+        '[imu]\nfile = "imu.csv"\ngyro_arw_deg_sqrt_h = 0.05\naccel_vrw_mps_sqrt_h = 0.05\n'
+        '[init]\nalignment = "moving"\n'
+        f'[output]\nfile = "sol.csv"\nformat = ["csv", "pos"]\ntruth = "{TRUTH}"\n'
+    )
+    cfg.write_text(body.replace("[imu]", 'differential = "phase"\n[filter]\nmode = "tc"\n[imu]'))
+    code, txt, _ = _run(["run", str(cfg)], capsys)
+    assert code == 0, txt
+    assert "TC-RTK" in txt and "first fix" in txt
+    sol = read_solution_csv(tmp_path / "sol.csv")
+    fixed = np.asarray(sol.mode) == "rtk-fix"
+    assert fixed.sum() >= 140 and set(sol.mode.tolist()) <= {"rtk-fix", "rtk-float", "ins"}
+    assert np.all(sol.extra["num_fixed"][fixed] >= 4) and np.all(sol.extra["ratio"][fixed] >= 3)
+    from tightnav.evaluate import position_errors
+    from tightnav.io.solution import read_truth
+
+    tab = position_errors(sol.subset(fixed), read_truth(TRUTH))
+    e = tab.e_enu_m
+    h = float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
+    v = float(np.sqrt(np.mean(e[:, 2] ** 2)))
+    assert h < 0.01 and v < 0.02
+    pos = read_rtklib_pos(tmp_path / "sol.pos")
+    assert set(np.asarray(pos.extra["rtklib_q"])[fixed].tolist()) == {1}
+    cfg.write_text(body.replace("[imu]", 'differential = "code"\n[filter]\nmode = "tc"\n[imu]'))
+    code, txt, _ = _run(["run", str(cfg)], capsys)
+    assert code == 0 and "TC-DGNSS" in txt
+    assert set(read_solution_csv(tmp_path / "sol.csv").mode.tolist()) <= {"dgps", "ins"}
+    cfg.write_text(
+        body.replace(
+            "[imu]", 'differential = "phase"\n[filter]\nmode = "tc"\nsmoother = true\n[imu]'
+        )
+    )
+    code, _, err = _run(["run", str(cfg)], capsys)
+    _assert_clean_error(code, err, "filter.smoother", "gnss.differential")

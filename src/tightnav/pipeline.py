@@ -143,10 +143,17 @@ def run(
         from .io.export import require_geoid
 
         require_geoid(np.zeros(1), np.zeros(1))  # before the work: is the EGM96 grid there?
-    if cfg.gnss.differential != "none":
+    if cfg.gnss.differential != "none" and cfg.filter.mode != "tc":
         raise ConfigError(
             f'gnss.differential = "{cfg.gnss.differential}": lc/tc against a base station is '
             "not available yet (use filter.mode dgps or rtk)"
+        )
+    tc_diff = cfg.filter.mode == "tc" and cfg.gnss.differential != "none"
+    diff = None  # the rover and base read for TC against the base
+    if tc_diff and cfg.filter.smoother:
+        raise ConfigError(
+            "filter.smoother: not with gnss.differential (the ambiguity states change the "
+            "state size between epochs)"
         )
     res = RunResult(solution=None)
     lines = res.lines
@@ -178,6 +185,11 @@ def run(
         lines.append(rtk_run.summary())
         inputs = [cfg.gnss.obs, cfg.gnss.base_obs, *cfg.gnss.nav]  # type: ignore[list-item]
         tags = rtk_run.result.t_gps_s
+    elif tc_diff:  # TC against a base: the rover and base read for double differences
+        fixes = None
+        spp, gobs, nav, diff = _read_tc_differential(cfg, lines)
+        inputs = [cfg.gnss.obs, cfg.gnss.base_obs, *cfg.gnss.nav]  # type: ignore[list-item]
+        tags = gobs.t_rx_gps_s
     else:
         fixes = None
         spp_opt = SppOptions(observables=cfg.gnss, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
@@ -206,7 +218,7 @@ def run(
         with SolutionCsvWriter(out_path, prov) as writer:
             sol, fsol = _run_filter(
                 cfg, gobs, nav, spp, fixes, lines, rate, lambda b: writer.write(b.to_solution()),
-                progress=progress, covariance=covariance,
+                progress=progress, covariance=covariance, diff=diff,
             )  # fmt: skip
         lines.append(
             f"  {writer.n_rows} rows written, {writer.n_rows - len(sol)} of them INS-predicted "
@@ -219,8 +231,9 @@ def run(
                 "output.format does not list; the other formats get the epochs"
             )
         sol, fsol = _run_filter(
-            cfg, gobs, nav, spp, fixes, lines, None, None, progress=progress, covariance=covariance
-        )
+            cfg, gobs, nav, spp, fixes, lines, None, None, progress=progress,
+            covariance=covariance, diff=diff,
+        )  # fmt: skip
     streamed = rate is not None and "csv" in cfg.output.format  # the CSV is written
     if rate is None:
         sol = sol.subset(_decimate(sol.t_gps_s, cfg.output.rate_hz))  # type: ignore[arg-type]
@@ -238,6 +251,8 @@ def run(
         if cfg.filter.mode in ("spp", *DIFFERENTIAL_MODES)
         else f"{cfg.filter.mode}-{cfg.filter.method}"
     )
+    if tc_diff:
+        label = "tc-rtk" if cfg.gnss.differential == "phase" else "tc-dgps"
     table = None
     if truth is not None:
         from .evaluate import ERROR_TABLE_NOTE, format_error_table, position_errors
@@ -276,6 +291,32 @@ def run(
         lines.append(f"wrote {kind}: {p}")
     res.solution = sol
     return res
+
+
+def _read_tc_differential(cfg: Options, lines: list[str]) -> tuple[Any, Any, Any, Any]:
+    """The rover and base of ``[gnss]`` read for TC against the base
+    (:func:`tightnav.fusion.rtk.read_differential`) and the rover's SPP (the filter's start,
+    heading and receiver clock); returns (spp, rover observables, nav, the inputs)."""
+    from .fusion.rtk import read_differential
+    from .gnss.spp import SppOptions, SppRun, solve_spp_chunked
+
+    g = cfg.gnss
+    d = read_differential(g.obs, g.base_obs, list(g.nav), cfg, g.differential == "phase")  # type: ignore[arg-type]
+    gobs, nav = d.rovers[0], d.nav
+    spp_opt = SppOptions(observables=g, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
+    spp = solve_spp_chunked(gobs, nav, spp_opt)
+    run = SppRun(
+        result=spp, obs_path=str(g.obs), nav_paths=[str(p) for p in g.nav],
+        n_epochs_read=d.n_rover_epochs, warnings=d.warnings, observables=gobs, nav=nav,
+    )  # fmt: skip
+    b = d.r_base_e
+    lines.append(run.summary())
+    lines.append(
+        f"base {g.base_obs}: {b[0]:.4f} {b[1]:.4f} {b[2]:.4f} m ECEF ({d.base_source}); "
+        f"{d.n_base_epochs} epochs, {int(np.isfinite(d.age_s).sum())} of the rover's within "
+        f"rtk.max_age_s"
+    )
+    return spp, gobs, nav, d
 
 
 def _read_run_truth(cfg: Options, lines: list[str]) -> Any:
@@ -389,22 +430,24 @@ class _WholeImu:
 
 
 def _run_filter(cfg: Options, gobs, nav, spp, fixes, lines: list[str], rate, row_sink, *,  # noqa: ANN001, ANN202
-                progress: bool = True, covariance: bool = False):  # fmt: skip
+                progress: bool = True, covariance: bool = False, diff: Any = None):  # fmt: skip
     """LC or TC over the IMU file (progress bar on a terminal's stderr); returns the per-epoch
     Solution (IMU position) and the filter's :class:`~tightnav.fusion.engine.TcSolution`.
     ``rate``: :func:`_filter_output_rate`; ``row_sink``: receives the rows block by block
-    (``row_sink`` of ``run_tc``); ``progress``, ``covariance``: as in :func:`run`."""
+    (``row_sink`` of ``run_tc``); ``progress``, ``covariance``: as in :func:`run`; ``diff``:
+    the rover and base for TC against the base (:func:`_read_tc_differential`)."""
     stream, correct = _open_imu(cfg)
     try:
         return _run_filter_on(
-            cfg, gobs, nav, spp, fixes, lines, stream, correct, rate, row_sink, progress, covariance
-        )
+            cfg, gobs, nav, spp, fixes, lines, stream, correct, rate, row_sink, progress,
+            covariance, diff,
+        )  # fmt: skip
     finally:
         stream.close()
 
 
 def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, rate, row_sink,  # noqa: ANN001, ANN202
-                   progress: bool = True, covariance: bool = False):  # fmt: skip
+                   progress: bool = True, covariance: bool = False, diff: Any = None):  # fmt: skip
     """:func:`_run_filter` on an open IMU stream (closed by the caller)."""
     from .fusion import engine
     from .imu.buffer import ImuBuffer
@@ -458,6 +501,11 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
         fsol = engine.run_lc_fixes(fixes, imu, cfg, init=init, **kw)
     elif cfg.filter.mode == "lc":
         fsol = engine.run_lc(gobs, nav, imu, cfg, init=init, spp=spp, **kw)
+    elif diff is not None:
+        fsol, report = engine.run_tc_differential(
+            diff.rovers, nav, diff.bases, diff.age_s, imu, cfg, spp, init=init, **kw
+        )
+        lines += report.lines()
     else:
         fsol = engine.run_tc(gobs, nav, imu, cfg, init=init, spp=spp, **kw)
     for t, what in fsol.events:
