@@ -1294,7 +1294,7 @@ def test_run_config_tc_rtk_on_the_sample(tmp_path: Path, capsys) -> None:
     from tightnav.sim.trajectory import trajectory_from_file
 
     imu = simulate_imu(trajectory_from_file(TRUTH), preset("tactical"), seed=3, rate_hz=100.0)
-    write_simulated_imu(tmp_path / "imu.csv", imu)
+    write_simulated_imu(tmp_path / "imu.csv", imu.slice(imu.t_gps_s < imu.t_gps_s[0] + 125.0))
     cfg = tmp_path / "tc_rtk.toml"
     body = (
         f'[gnss]\nobs = "{OBS}"\nnav = ["{NAV_G}", "{NAV_E}"]\n'
@@ -1310,7 +1310,8 @@ def test_run_config_tc_rtk_on_the_sample(tmp_path: Path, capsys) -> None:
     assert "TC-RTK" in txt and "first fix" in txt
     sol = read_solution_csv(tmp_path / "sol.csv")
     fixed = np.asarray(sol.mode) == "rtk-fix"
-    assert fixed.sum() >= 140 and set(sol.mode.tolist()) <= {"rtk-fix", "rtk-float", "ins"}
+    assert fixed.sum() >= 0.95 * len(sol) and len(sol) >= 115
+    assert set(sol.mode.tolist()) <= {"rtk-fix", "rtk-float", "ins"}
     assert np.all(sol.extra["num_fixed"][fixed] >= 4) and np.all(sol.extra["ratio"][fixed] >= 3)
     from tightnav.evaluate import position_errors
     from tightnav.io.solution import read_truth
@@ -1333,3 +1334,19 @@ def test_run_config_tc_rtk_on_the_sample(tmp_path: Path, capsys) -> None:
     )
     code, _, err = _run(["run", str(cfg)], capsys)
     _assert_clean_error(code, err, "filter.smoother", "gnss.differential")
+    # the compare variant against the plain TC filter on the same files
+    cfg.write_text(body.replace("[imu]", 'differential = "phase"\n[filter]\nmode = "tc"\n[imu]'))
+    code, txt, _ = _run(["compare", str(cfg), "--variants", "tc-kf,tc-rtk"], capsys)
+    assert code == 0, txt
+    lines = txt.splitlines()
+    i = next(i for i, ln in enumerate(lines) if ln.startswith("solution") and "max-e" in ln)
+    hrms = {ln.split()[0]: float(ln.split()[10]) for ln in lines[i + 1 : i + 3]}
+    assert set(hrms) == {"tc-kf", "tc-rtk"} and hrms["tc-rtk"] < 0.1 * hrms["tc-kf"], hrms
+    assert (tmp_path / "sol_tc-rtk.csv").exists()
+    cfg.write_text(
+        body.replace(f'base_obs = "{_BASE_120}"\n', "").replace(
+            "[imu]", '[filter]\nmode = "tc"\n[imu]'
+        )
+    )
+    code, _, err = _run(["compare", str(cfg), "--variants", "tc-rtk"], capsys)
+    _assert_clean_error(code, err, "gnss.base_obs", "tc-rtk")

@@ -580,7 +580,8 @@ def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202
     return gobs.epochs(k, gobs.n_epochs), sp2
 
 
-#: Variants of :func:`compare`: label -> (filter.mode, filter.method).
+#: Variants of :func:`compare`: label -> (filter.mode, filter.method); ``tc-rtk`` also sets
+#: ``gnss.differential`` (:data:`VARIANT_DIFFERENTIAL`) and needs ``gnss.base_obs``.
 VARIANTS: dict[str, tuple[str, str]] = {
     "spp": ("spp", "kf"),
     "lc-kf": ("lc", "kf"),
@@ -589,7 +590,10 @@ VARIANTS: dict[str, tuple[str, str]] = {
     "tc-kf": ("tc", "kf"),
     "tc-iae": ("tc", "iae"),
     "tc-mls": ("tc", "mls"),
+    "tc-rtk": ("tc", "kf"),
 }
+#: The ``gnss.differential`` of the variants against a base (the others run with "none").
+VARIANT_DIFFERENTIAL: dict[str, str] = {"tc-rtk": "phase"}
 #: The seed's comparison: SPP, LC and the three TC filters.
 DEFAULT_VARIANTS = ("spp", "lc-kf", "tc-kf", "tc-iae", "tc-mls")
 
@@ -639,6 +643,9 @@ def compare(
         raise ConfigError("compare needs a reference trajectory: [output] truth or --truth")
     if cfg.imu.file is None and any(VARIANTS[v][0] != "spp" for v in variants):
         raise ConfigError("imu.file: the lc/tc variants need an IMU file")
+    against_base = [v for v in variants if v in VARIANT_DIFFERENTIAL]
+    if against_base and cfg.gnss.base_obs is None:
+        raise ConfigError(f"gnss.base_obs: the variant {against_base[0]} needs a base station")
     folder = Path(out_dir) if out_dir is not None else cfg.output.file.parent
     stem = cfg.output.file.stem
     from .io.export import output_files
@@ -665,6 +672,7 @@ def compare(
             cfg,
             filter=replace(cfg.filter, mode=mode, method=method),
             output=replace(cfg.output, truth=None, plots=False, rate_hz=rate),
+            gnss=replace(cfg.gnss, differential=VARIANT_DIFFERENTIAL.get(v, "none")),
         )
         t0 = time.perf_counter()
         run_res = run(c, folder / f"{stem}_{v}.csv")
