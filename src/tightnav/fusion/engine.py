@@ -445,6 +445,8 @@ def run_models(
     ks = [_first_epoch_after(m, t_start) for m in models]
     recording = [i for i, m in enumerate(models) if m.records]
     E = sum(max(getattr(models[i], "n_epochs", 0) - ks[i], 0) for i in recording)
+    #: optional output columns the models fill (an outcome's ratio, num_fixed, age_s)
+    filled = tuple(dict.fromkeys(c for m in models for c in getattr(m, "filled_columns", ())))
     clk_i = lay.index("CLK") if lay.has_clock else -1
     clkd_i = lay.index("CLKD") if lay.has_clock else -1
     sink = None
@@ -453,7 +455,7 @@ def run_models(
             raise ValueError("row_sink: smoothed rows are only known at the end (no smoother)")
 
         def sink(part: dict[str, np.ndarray]) -> None:  # P_nav absent unless kept
-            row_sink(TcSolution(**part, clock_systems=lay.clock_systems))  # type: ignore[arg-type]
+            row_sink(TcSolution(**part, clock_systems=lay.clock_systems, filled_columns=filled))  # type: ignore[arg-type]
 
     rows = OutputRows(
         len(lay.clock_systems[1:]), cfg.lever_arm, keep_raw=smoother, keep_P=store_covariance,
@@ -581,6 +583,7 @@ def run_models(
         events=events,
         report=report,
         n_starved=weighting.n_starved,
+        filled_columns=filled,
     )
 
 

@@ -293,6 +293,7 @@ def _solution_fields() -> list[tuple[str, Any, Any]]:
         ("events", list, field(default_factory=list)),
         ("report", object, field(default=None)),
         ("n_starved", int, field(default=0)),
+        ("filled_columns", tuple, field(default=())),
     ]
 
 
@@ -320,8 +321,10 @@ def _to_solution(self: Any, point: str = "imu") -> object:
         if c.csv is None:
             continue
         a = getattr(self, c.name)
-        if c.optional and not (np.isfinite(a).any() if a.dtype.kind == "f" else (a != "").any()):
-            continue
+        filled = c.name in self.filled_columns  # the run's models fill it: in every block
+        if c.optional and not filled:
+            if not (np.isfinite(a).any() if a.dtype.kind == "f" else (a != "").any()):
+                continue
         if c.optional_with is not None and c.optional_with not in written:
             continue
         written.add(c.name)
@@ -358,7 +361,9 @@ def _to_solution(self: Any, point: str = "imu") -> object:
 #: ``P_nav`` ((E, 9, 9) or None), ``smoothed`` (the rows are RTS-smoothed) and ``events``
 #: ((t_rx, description) of what the supervisors did: heading alignment, resets), ``report``
 #: (:class:`~tightnav.fusion.integrity.InnovationReport`: the standardised innovations per
-#: row kind) and ``n_starved`` (epochs whose robust weights were starved).
+#: row kind), ``n_starved`` (epochs whose robust weights were starved) and
+#: ``filled_columns`` (optional columns the run's models fill: written in every block, e.g.
+#: ``ratio`` of a TC-RTK run, so that the CSV blocks of one run have the same columns).
 TcSolution = make_dataclass(
     "TcSolution",
     _solution_fields(),

@@ -177,6 +177,8 @@ class DifferentialModel:
     name = "tc-rtk"
     records = True
     clock_tagged = True
+    #: the optional output columns its outcomes fill (in every row block of the run)
+    filled_columns = ("ratio", "num_fixed", "age_s")
 
     def __init__(
         self,
