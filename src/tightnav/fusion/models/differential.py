@@ -27,7 +27,9 @@ antenna (lever arm and the move back to the reception time as
    ``doppler_sd_mps``, ``filter.elevation_weighting``). With ``u_dd = u_i − u_ref`` (lines of
    sight antenna → satellite): code and phase ``H[POS] = u_ddᵀ``, ``H[ATT] = −u_ddᵀ [(C l)×]``,
    phase ``H[AMB_i] = λ_i``, ``H[AMB_ref] = −λ_ref``; range rate ``H[VEL] = u_ddᵀ``,
-   ``H[ATT] = u_ddᵀ (Ω_ie [(C l)×] − [(C (ω × l))×])``, ``H[BG] = −u_ddᵀ C [l×]`` (and SG);
+   ``H[ATT] = u_ddᵀ (Ω_ie [(C l)×] − [(C (ω × l))×])``, ``H[BG] = −u_ddᵀ C [l×]`` (and SG;
+   the light-time factor of the pseudorange model's range-rate Jacobian, 1 ± 1e-5, is left
+   out);
 5. after the update (:meth:`DifferentialModel.after_update`): LAMBDA with the ratio test and
    partial AR on the filter's double-differenced float ambiguities
    (:func:`~tightnav.fusion.dd.resolve`); a fixed epoch's row is the navigation state
@@ -278,8 +280,11 @@ class DifferentialModel:
                 name = str(ep.name[i])
                 n0 = amb_from_code(ep, int(i))
                 var0 = (ro.init_amb_sd_m / ep.lam[i]) ** 2
-                if "AMB_" + name not in lay or "AMB_" + name in gone_now:
+                if "AMB_" + name not in lay:
                     add.append((name, n0, var0))
+                    continue
+                if "AMB_" + name in gone_now:  # after a long gap: from the code again
+                    resets.append((name, n0, var0))
                     continue
                 assert self.slips is not None
                 reason = self.slips.reason(ep, int(i), self.bases, k)
@@ -289,11 +294,15 @@ class DifferentialModel:
                 resets.append((name, n0, var0))
             for name in ep.name[has_phase]:
                 self.last_seen[str(name)] = t_tag
+            seen = {"AMB_" + str(n) for n in ep.name[has_phase]}
             gone = [
                 b
                 for b in lay.extra_blocks
                 if b.startswith("AMB_")
-                and (b in gone_now or t_tag - self.last_seen.get(b[4:], -np.inf) > ro.max_gap_s)
+                and (
+                    (b in gone_now and b not in seen)
+                    or t_tag - self.last_seen.get(b[4:], -np.inf) > ro.max_gap_s
+                )
             ]
             if add or gone:
                 new = lay.with_blocks(add=[("AMB_" + s, 1) for s, _, _ in add], remove=gone)
