@@ -58,6 +58,7 @@ __all__ = [
     "ar_pairs",
     "dd_epoch",
     "dd_rows",
+    "highest_refs",
     "phase_culprit",
     "resolve",
 ]

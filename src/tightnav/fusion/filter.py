@@ -16,7 +16,10 @@ engine (:mod:`tightnav.fusion.engine`) drives the loop.
    call (:func:`tightnav.fusion.kernels.predict_blocks_nb`).
 2. **Update** with rows ``(dz, H, R)`` and a weighting: ``K = P Hᵀ (H P Hᵀ + R)⁻¹``,
    ``x⁺ = x⁻ + K δz``, ``P⁺ = (I − K H) P⁻`` (compiled).
-3. **Closed-loop correction** (the seed's 6.11): ``C ← (I − [δψ×]) C`` (re-orthonormalised),
+3. **Layout changes** between epochs (per-item blocks such as carrier-phase ambiguities,
+   :meth:`~ErrorStateFilter.apply_state_change`): the process noise follows the new layout;
+   those blocks have an identity transition and no process noise.
+4. **Closed-loop correction** (the seed's 6.11): ``C ← (I − [δψ×]) C`` (re-orthonormalised),
    ``v ← v − δv``, ``r ← r − δr``, biases and scale factors ``+= x``; the error states reset
    to 0 (:attr:`~tightnav.fusion.layout.StateLayout.error_mask`).
 

@@ -39,6 +39,10 @@ Per rover epoch (base brought to the rover's epoch by
    double-differenced ambiguities are applied to it as measurements (σ 0.001 cycle).
    A carrier phase flagged with a half-cycle ambiguity (LLI bit 1) is not used that epoch.
 
+The epoch inputs, slip flags, references, rows, LAMBDA step and fix conditioning are the
+functions of :mod:`tightnav.fusion.dd`, shared with the tightly coupled model
+(:mod:`tightnav.fusion.models.differential`); the file reading is :func:`read_differential`.
+
 Units: SI (GPS s, m, m/s); ambiguities in cycles.
 """
 
