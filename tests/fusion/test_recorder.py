@@ -80,3 +80,27 @@ def test_columns_declared_once_drive_the_solution_and_the_csv(tmp_path) -> None:
     back = read_solution_csv(tmp_path / "s.csv")
     np.testing.assert_allclose(back.extra["gyro_bias_x_deg_h"], 10.0)
     np.testing.assert_allclose(sol.r_ea_e - sol.r_eb_e, [[0.0, 0.0, -1.0]] * 4)
+
+
+def test_differential_columns_and_modes_in_every_block() -> None:
+    """TC-RTK rows: the statuses dgps / rtk-float / rtk-fix are the solution's modes (predicted
+    rows ins), and ratio, num_fixed, age_s are written exactly when the run's models fill them —
+    also in a block without any update (the CSV is streamed block by block)."""
+    from tightnav.fusion.recorder import TcSolution, finish_rows, new_rows
+
+    def block(status: list[str], filled: tuple[str, ...]) -> object:
+        raw = new_rows(len(status), 0)
+        raw["r_eb_e"][:] = [4157161.1, 671329.2, 4774767.0]
+        raw["C_b_e"][:] = np.eye(3)
+        raw["P_nav"][:] = np.eye(9)
+        raw["status"][:] = status
+        raw["t_gps_s"][:] = 1.4e9 + np.arange(len(status))
+        finish_rows(raw, np.zeros(3))
+        return TcSolution(**raw, filled_columns=filled).to_solution()
+
+    filled = ("ratio", "num_fixed", "age_s")
+    s = block(["rtk-fix", "rtk-float", "dgps", "predicted", "ins"], filled)
+    assert s.mode.tolist() == ["rtk-fix", "rtk-float", "dgps", "ins", "ins"]
+    quiet = block(["predicted", "predicted"], filled)  # no update at all in this block
+    assert {"ratio", "num_fixed", "age_s"} <= set(quiet.extra) and set(quiet.extra) == set(s.extra)
+    assert not {"ratio", "num_fixed", "age_s"} & set(block(["tc"], ()).extra)  # plain TC
