@@ -59,6 +59,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ..gnss.differential import ReceiverGrid
 from ..gnss.observables import GnssObservables
 from ..gnss.rinex.nav import NavData
 from ..gnss.spp import SppOptions, SppResult, clock_systems, solve_spp_chunked
@@ -79,6 +80,7 @@ from .initial import (
 from .integrity import InnovationReport, IntegrityMonitor
 from .layout import StateLayout
 from .models.base import MeasurementModel, kinds_with
+from .models.differential import DifferentialModel, DifferentialReport
 from .models.grid import GridModel
 from .models.nhc import NhcModel
 from .models.position_fix import Fixes, FixLookup, PositionFixModel, lc_spp_options
@@ -121,6 +123,7 @@ __all__ = [
     "run_lc_fixes",
     "run_models",
     "run_tc",
+    "run_tc_differential",
 ]
 
 
@@ -273,9 +276,54 @@ def run_lc_fixes(
     )  # fmt: skip
 
 
+def run_tc_differential(
+    sigs: Sequence[GnssObservables],
+    nav: NavData,
+    bases: Sequence[ReceiverGrid],
+    base_age_s: np.ndarray,
+    imu: ImuData | ImuBuffer,
+    options: Options,
+    spp: SppResult,
+    init: InitialState | None = None,
+    store_covariance: bool = False,
+    smoother: bool = False,
+    progress: bool = False,
+    output_rate_hz: float | str | None = None,
+    row_sink: Callable[[TcSolution], None] | None = None,
+    grid_hz: float | None = None,
+) -> tuple[TcSolution, DifferentialReport]:
+    """Tightly coupled GNSS/INS against a base station (``gnss.differential = "code"``:
+    TC-DGNSS, ``"phase"``: TC-RTK): the rows of
+    :class:`~tightnav.fusion.models.differential.DifferentialModel` (its docstring: double
+    differences, ambiguity states, INS-aided slip detection, integer fixes) in the filter and
+    loop of :func:`run_tc`, with a layout without clock states (the receiver clock cancels).
+
+    ``sigs``: the rover observables (the second frequency too with ``rtk.frequencies =
+    "l1+l2"``); ``bases``, ``base_age_s``: the base O − C on the rover epochs and its age
+    (:func:`tightnav.gnss.differential.to_epochs`); ``spp``: the rover's SPP result (start,
+    heading alignment, the receiver clock of each epoch's reception time, integrity checks).
+    Other arguments as :func:`run_tc`; no ``smoother`` (the state size changes between
+    epochs). Returns the rows and the model's counts (fixes, slips per detector).
+    """
+    if smoother:
+        raise ValueError("smoother: not with a differential model (the state size changes)")
+    gobs = sigs[0]
+    if init is None:
+        init = initial_state_from_spp(gobs, nav, imu, options, spp=spp)
+    layout = StateLayout(clock=False, scale_factors=options.imu.scale_factors)
+    flt = ErrorStateFilter(options, layout, init, imu)
+    outages = options.gnss.outage_mask(gobs.t_rx_gps_s)
+    model = DifferentialModel(sigs, nav, bases, base_age_s, options, spp.clock_m, outages)
+    sol = _run_with(
+        flt, model, init, FixLookup(spp=spp), grid_hz=grid_hz, output_rate_hz=output_rate_hz,
+        progress=progress, store_covariance=store_covariance, smoother=False, row_sink=row_sink,
+    )  # fmt: skip
+    return sol, model.report
+
+
 def _run_with(
     flt: ErrorStateFilter,
-    model: PseudorangeModel | PositionFixModel,
+    model: PseudorangeModel | PositionFixModel | DifferentialModel,
     init: InitialState,
     fixes: FixLookup,
     *,
@@ -397,6 +445,8 @@ def run_models(
     ks = [_first_epoch_after(m, t_start) for m in models]
     recording = [i for i, m in enumerate(models) if m.records]
     E = sum(max(getattr(models[i], "n_epochs", 0) - ks[i], 0) for i in recording)
+    #: optional output columns the models fill (an outcome's ratio, num_fixed, age_s)
+    filled = tuple(dict.fromkeys(c for m in models for c in getattr(m, "filled_columns", ())))
     clk_i = lay.index("CLK") if lay.has_clock else -1
     clkd_i = lay.index("CLKD") if lay.has_clock else -1
     sink = None
@@ -405,7 +455,7 @@ def run_models(
             raise ValueError("row_sink: smoothed rows are only known at the end (no smoother)")
 
         def sink(part: dict[str, np.ndarray]) -> None:  # P_nav absent unless kept
-            row_sink(TcSolution(**part, clock_systems=lay.clock_systems))  # type: ignore[arg-type]
+            row_sink(TcSolution(**part, clock_systems=lay.clock_systems, filled_columns=filled))  # type: ignore[arg-type]
 
     rows = OutputRows(
         len(lay.clock_systems[1:]), cfg.lever_arm, keep_raw=smoother, keep_P=store_covariance,
@@ -484,6 +534,10 @@ def run_models(
                 if flt.last_dx is not None:
                     store_node()
                 continue
+            after = getattr(model, "after_update", None)
+            outcome = after(k, flt, status) if after is not None else None
+            if outcome is not None:
+                status = outcome.status
             event = ""
             for sv in supervisors:
                 what = sv.after_epoch(flt, t_tag)
@@ -491,7 +545,14 @@ def run_models(
                     events.append((t_tag, what))
                     event = sv.event
             out, r = rows.slot()
-            record(out, r, flt.output_state(), t_tag, n_used, n_rej, status)
+            st = flt.output_state()
+            if outcome is not None and outcome.nav is not None:
+                r_o, v_o, C_o, P_o = outcome.nav
+                st = st._replace(r_eb_e=r_o, v_eb_e=v_o, C_b_e=C_o, P_nav=P_o)
+            record(out, r, st, t_tag, n_used, n_rej, status)
+            if outcome is not None:
+                out["ratio"][r], out["num_fixed"][r] = outcome.ratio, outcome.num_fixed
+                out["age_s"][r] = outcome.age_s
             if event:
                 out["event"][r] = event
             rows.commit()
@@ -522,6 +583,7 @@ def run_models(
         events=events,
         report=report,
         n_starved=weighting.n_starved,
+        filled_columns=filled,
     )
 
 
@@ -549,6 +611,8 @@ def _update(
     ms = model.rows(k, t_tag, flt.snapshot())
     if ms is None:
         return 0, 0, STATUS_INS
+    if ms.state is not None:
+        flt.apply_state_change(ms.state)
     if ms.reset is not None:
         flt.apply_reset(ms.reset)
     if repair:
