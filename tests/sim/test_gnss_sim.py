@@ -482,3 +482,116 @@ def test_without_carrier_phase(nav, tmp_path: Path) -> None:
     j = obs.header.obs_types["G"].index("S1C")
     ok = np.isfinite(cn0)
     np.testing.assert_array_equal(obs.ssi["G"][:, :, j][ok], np.clip(cn0[ok] // 6, 1, 9))
+
+
+# -- carrier phase of a static pair, two frequencies, cycle slips ---------------------------------
+def _static_pair(nav, **kw):
+    """A receiver at R0 and one 3.6 km away (own clock and seed), the same epochs."""
+    t = T0 + np.arange(300.0)
+    r_b = R0 + C_e_enu(L_B, LAMBDA_B).T @ np.array([-2000.0, 3000.0, 15.0])
+    cfg = GnssSimConfig(second_frequency=True, **kw)
+    rover = simulate_gnss(nav, t, R0, None, cfg)
+    base_cfg = GnssSimConfig(
+        second_frequency=True, clock_bias_s=-2.5e-4, clock_drift_sps=-3e-8,
+        **{**kw, "seed": 11, "slips": (), "slip_rate_per_s": 0.0},
+    )  # fmt: skip
+    return rover, simulate_gnss(nav, t, r_b, None, base_cfg)
+
+
+def _dd(rover, base, f):  # noqa: ANN001, ANN202 - test helper
+    """Double differences (E, S-1) of f(sim, columns) over the GPS satellites common to both,
+    against the first; and the wavelengths."""
+    common = [s for s in rover.sats if s in set(base.sats) and s.startswith("G")]
+    ia = [rover.sat_index(s) for s in common]
+    ib = [base.sat_index(s) for s in common]
+    sd = f(rover, ia) - f(base, ib)
+    return sd[:, 1:] - sd[:, :1]
+
+
+@pytest.mark.parametrize("noise", [False, True])
+def test_static_pair_dd_phase_is_dd_range_plus_integer(nav, noise: bool) -> None:
+    """Without atmosphere, the double-differenced carrier phase of two static receivers is the
+    double-differenced geometric range over λ plus the integer double-differenced ambiguity:
+    to 1e-4 cycle noise-free (the satellite clocks at the two transmit times, µs apart, leave
+    µm), with noise a residual of σ·√4 (four phases per double difference, sin(el) model)."""
+    sd = 0.0158 if noise else 0.0
+    rover, base = _static_pair(
+        nav, iono="off", tropo="off", carrier_phase_sd_cycles=sd, noise_elevation_model="none"
+    )
+    for band in (1, 2):
+        freq = "freq_hz" if band == 1 else "freq2_hz"
+        phase = "carrier_phase_cycles" if band == 1 else "carrier_phase2_cycles"
+        amb = "ambiguity_cycles" if band == 1 else "ambiguity2_cycles"
+
+        def resid(s, c, phase=phase, freq=freq, amb=amb):  # noqa: ANN001, ANN202
+            lam = C_MPS / getattr(s, freq)[c]
+            return getattr(s, phase)[:, c] - s.range_m[:, c] / lam - getattr(s, amb)[:, c]
+
+        res = _dd(rover, base, resid)
+        ok = np.isfinite(res)
+        assert ok.sum() > 1000
+        dd_amb = _dd(rover, base, lambda s, c, amb=amb: getattr(s, amb)[:, c])
+        assert np.all(dd_amb[ok] == np.round(dd_amb[ok]))  # integers
+        if noise:
+            assert np.std(res[ok]) == pytest.approx(2 * sd, rel=0.1)
+        else:
+            assert np.max(np.abs(res[ok])) < 1e-4
+
+
+def test_second_frequency_phase_ionosphere_sign_and_scaling(nav) -> None:
+    """Noise-free with Klobuchar: the geometry-free phase λ₁(Φ₁−N₁) − λ₂(Φ₂−N₂) is (γ−1)·I
+    (the phase is advanced by I on L1 and by γI on L2, γ = (f₁/f₂)²) and the geometry-free
+    code P₂ − P₁ is (γ−1)·(I + c·TGD) (the group delay of the broadcast clock)."""
+    rover, _ = _static_pair(nav, carrier_phase_sd_cycles=0.0, pseudorange_sd_m=0.0)
+    lam1, lam2 = C_MPS / rover.freq_hz, C_MPS / rover.freq2_hz
+    gamma = (rover.freq_hz / rover.freq2_hz) ** 2
+    gf = lam1 * (rover.carrier_phase_cycles - rover.ambiguity_cycles) - lam2 * (
+        rover.carrier_phase2_cycles - rover.ambiguity2_cycles
+    )
+    ok = np.isfinite(gf)
+    assert ok.sum() > 1000 and rover.iono_m[ok].min() > 0.5
+    np.testing.assert_allclose(gf[ok], ((gamma - 1) * rover.iono_m)[ok], atol=1e-5)
+    # the receivers' Galileo second frequency is E5b, GPS's L2
+    assert {round(f / 1e6, 3) for f in rover.freq2_hz} == {1227.6, 1207.14}
+
+
+def test_cycle_slips_flagged_and_unflagged(nav, tmp_path: Path) -> None:
+    """Given slips jump the phase by their cycles from the first epoch at or after their time,
+    LLI bit 0 only where flagged; random slips at their rate, about half flagged; all of them
+    in ``slip_log`` and ``ambiguity_cycles``; the RINEX file carries the LLI."""
+    t0 = T0 + 100.0
+    slips = [("G05", t0, 7, False), ("G13", t0 + 50, -3, True), ("G05", t0 + 20, 4, True, 2)]
+    kw = dict(carrier_phase_sd_cycles=0.0, slips=slips)
+    rover, _ = _static_pair(nav, **kw)
+    clean, _ = _static_pair(nav, carrier_phase_sd_cycles=0.0)
+    j5, j13 = rover.sat_index("G05"), rover.sat_index("G13")
+    k = int(np.searchsorted(rover.t_gps_s, t0))
+    d1 = rover.carrier_phase_cycles - clean.carrier_phase_cycles
+    d2 = rover.carrier_phase2_cycles - clean.carrier_phase2_cycles
+    np.testing.assert_array_equal(d1[:k, j5], 0.0)
+    np.testing.assert_allclose(d1[k:, j5], 7.0, atol=1e-6)
+    np.testing.assert_allclose(d1[k + 50 :, j13], -3.0, atol=1e-6)
+    np.testing.assert_allclose(d2[k + 20 :, j5], 4.0, atol=1e-6)
+    np.testing.assert_allclose(d2[: k + 20, j5], 0.0, atol=1e-6)
+    assert rover.lli[k, j5] == 0 and rover.lli[k + 50, j13] == 1 and rover.lli2[k + 20, j5] == 1
+    assert rover.lli2[k, j5] == 0 and rover.lli[k + 20, j5] == 0
+    np.testing.assert_allclose(rover.ambiguity_cycles - clean.ambiguity_cycles, d1, atol=1e-6)
+    assert [(s.sat, s.cycles, s.flagged, s.band) for s in rover.slip_log] == [
+        ("G05", 7, False, 1), ("G05", 4, True, 2), ("G13", -3, True, 1),
+    ]  # fmt: skip
+    obs = read_obs(write_rinex(tmp_path / "slips.obs", rover))
+    types, sats = list(obs.header.obs_types["G"]), list(obs.sats["G"])
+    assert obs.lli["G"][k + 50, sats.index("G13"), types.index("L1C")] & 1
+    assert obs.lli["G"][k + 20, sats.index("G05"), types.index("L2W")] & 1
+    assert obs.lli["G"][k, sats.index("G05"), types.index("L1C")] == 0
+    # random slips: Poisson count of rate × tracked satellite-seconds on each frequency
+    rate = 1.0 / 300.0
+    rnd, _ = _static_pair(nav, carrier_phase_sd_cycles=0.0, slip_rate_per_s=rate, seed=3)
+    expect = rate * 2 * (rnd.tracked.sum() - rnd.tracked.shape[1])
+    n = len(rnd.slip_log)
+    assert abs(n - expect) < 4 * np.sqrt(expect)
+    flagged = sum(s.flagged for s in rnd.slip_log)
+    assert 0.2 * n < flagged < 0.8 * n
+    assert all(1 <= abs(s.cycles) <= 10 for s in rnd.slip_log)
+    with pytest.raises(ConfigError, match="band 2"):
+        GnssSimConfig(slips=[("G05", t0, 1, True, 2)])

@@ -178,3 +178,52 @@ preset = "navigation"
     with pytest.raises(InputFileError) as e:
         simulate_from_toml(bad, tmp_path / "o2")
     assert e.value.line == 2
+
+
+def test_simulate_from_config_with_a_base_station(tmp_path):
+    """``[gnss.base]``: base.obs beside gnss.obs, the same epochs, its position in the header;
+    the rover's slips and outages are not the base's; a bad position is a one-line error."""
+    from pathlib import Path
+
+    from tightnav.frames import geodetic_to_ecef
+    from tightnav.gnss.rinex.obs import read_obs
+
+    sample = Path(__file__).resolve().parents[2] / "src/tightnav/data/sample/spirent_rose"
+    cfg = {
+        "seed": 5,
+        "trajectory": {
+            "rate_hz": 10,
+            "start": {
+                "lat_deg": 48.78,
+                "lon_deg": 9.18,
+                "height_m": 320.0,
+                "heading_deg": 30.0,
+                "speed_mps": 10.0,
+                "gps_week": 2244,
+                "gps_tow_s": 36000.0,
+            },  # fmt: skip
+            "segments": [{"type": "straight", "duration_s": 30}],
+        },
+        "gnss": {
+            "nav": [str(sample / "RINEX_GN_Spirent.23N"), str(sample / "RINEX_EN_Spirent.23L")],
+            "second_frequency": True,
+            "slip_rate_per_s": 0.01,
+            "outages": [[2244 * 604800.0 + 36010.0, 2244 * 604800.0 + 36012.0, 0]],
+            "base": {"position_llh": [48.8, 9.2, 300.0]},
+        },
+    }
+    paths = simulate_from_config(cfg, tmp_path / "out")
+    assert paths["base"] == tmp_path / "out" / "base.obs"
+    rover, base = read_obs(paths["obs"]), read_obs(paths["base"])
+    np.testing.assert_array_equal(rover.t_gps_s, base.t_gps_s)
+    r_b = np.asarray(geodetic_to_ecef(np.radians(48.8), np.radians(9.2), 300.0)).reshape(3)
+    np.testing.assert_allclose(base.header.approx_position_m, r_b, atol=1e-4)
+    assert "L2W" in base.header.obs_types["G"] and "L7Q" in base.header.obs_types["E"]
+    types = list(base.header.obs_types["G"])
+    assert not (base.lli["G"][1:, :, types.index("L1C")] & 1).any()  # no slips, no outage
+    cfg["gnss"]["base"] = {"position_llh": [48.8, 9.2]}
+    with pytest.raises(ConfigError, match="gnss.base.position_llh"):
+        simulate_from_config(cfg, tmp_path / "out2")
+    cfg["gnss"]["base"] = {"position_llh": [48.8, 9.2, 3.0], "marker": "X"}
+    with pytest.raises(ConfigError, match="gnss.base: unknown key 'marker'"):
+        simulate_from_config(cfg, tmp_path / "out3")

@@ -9,7 +9,7 @@ import pytest
 
 from tightnav.constants import C_MPS
 from tightnav.errors import ConfigError
-from tightnav.frames import C_e_enu, ecef_to_geodetic
+from tightnav.frames import C_e_enu, ecef_to_geodetic, geodetic_to_ecef
 from tightnav.imu.errors import ImuErrorModel, filter_psds, preset
 from tightnav.sim.gnss import Outage
 from tightnav.sim.scenario import (
@@ -194,3 +194,48 @@ def test_nav_given_as_paths_or_data() -> None:
         np.testing.assert_array_equal(other.sim.pseudorange_m, sc.sim.pseudorange_m)
     with pytest.raises(ValueError, match="lever_arm_m"):
         mems_drive(SHORT, lever_arm_m=(1.0, 2.0))
+
+
+def test_base_station_files_and_header(tmp_path) -> None:
+    """A base 3.6 km from the start (DEFAULT_BASE_OFFSET_ENU_M): static, the rover's epochs,
+    its own clock and noise; its RINEX file states its exact position as APPROX POSITION; the
+    rover file has the carrier phase with the slips asked for; with_gnss keeps the base."""
+    from tightnav.gnss.rinex.obs import read_obs
+    from tightnav.io.solution import read_truth
+    from tightnav.sim.scenario import DEFAULT_BASE_OFFSET_ENU_M, rtk_drive
+
+    sc = mems_drive(SHORT, carrier_phase=True, base=True, slips=[("G05", T0 + 30, 5, False)])
+    b = sc.base_sim
+    assert b is not None and sc.base_gobs is not None
+    np.testing.assert_array_equal(b.t_gps_s, sc.sim.t_gps_s)
+    assert np.ptp(b.r_ea_e, axis=0).max() == 0.0  # static
+    start = np.asarray(geodetic_to_ecef(np.radians(48.78), np.radians(9.18), 320.0)).reshape(3)
+    np.testing.assert_allclose(
+        C_e_enu(np.radians(48.78), np.radians(9.18)) @ (sc.base_r_e - start),
+        DEFAULT_BASE_OFFSET_ENU_M, atol=1e-6,
+    )  # fmt: skip
+    assert abs(b.clock_bias_s[0] - sc.sim.clock_bias_s[0]) > 1e-4
+    assert not np.allclose(b.pr_noise_m[:, 0], sc.sim.pr_noise_m[:, 0], equal_nan=True)
+    assert [s.sat for s in sc.sim.slip_log] == ["G05"] and b.slip_log == ()
+    files = sc.write_files(tmp_path).files
+    assert files is not None
+    base_obs = read_obs(files["base"])
+    np.testing.assert_allclose(base_obs.header.approx_position_m, sc.base_r_e, atol=1e-4)
+    assert base_obs.header.marker_name == "BASE" and base_obs.n_epochs == b.n_epochs
+    rover_obs = read_obs(files["rover"])
+    assert "L1C" in rover_obs.header.obs_types["G"]
+    truth = read_truth(files["truth"])
+    r, *_ = sc.trajectory.evaluate(truth.t_gps_s[:3])
+    np.testing.assert_allclose(truth.r_eb_e[:3], r, atol=1e-3)
+    again = sc.with_gnss(seed=9)
+    assert again.base_sim is not None and again.files is None
+    np.testing.assert_array_equal(again.base_r_e, sc.base_r_e)
+    # the benchmark drive: 3 mm phase, 0.3 m code at zenith, a 30 s outage, slips, a base
+    rd = rtk_drive(300.0)
+    assert rd.trajectory.duration_s == pytest.approx(300.0)
+    cfg = rd.sim.config
+    assert cfg.carrier_phase_sd_cycles * C_MPS / rd.sim.freq_hz[0] == pytest.approx(0.003)
+    assert cfg.pseudorange_sd_m == 0.3 and cfg.noise_elevation_model == "sin"
+    dark = ~rd.sim.tracked.any(axis=1)
+    assert dark.sum() == 30 and rd.base_sim.tracked.any(axis=1).all()
+    assert any(s.flagged for s in rd.sim.slip_log) and any(not s.flagged for s in rd.sim.slip_log)

@@ -53,12 +53,22 @@ Noise
     same g scales the Doppler noise (σ_D in m/s) and the carrier-phase noise (cycles).
     C/N0 = C/N0_horizon + (C/N0_zenith − C/N0_horizon)·sin el + N(0, σ_cn0²).
 
+Second frequency (``second_frequency``)
+    GPS L2, QZSS L2, Galileo E5b, GLONASS G2 (:data:`SIGNAL_CODES2`): pseudorange with the
+    ionosphere scaled by γ = (f₁/f₂)² and the group delay γ·TGD, and — with carrier phase —
+    its own carrier phase ``(ρ + c·(dt_rx − dt_sv_s) − γ·I + T)/λ₂ + N₂ + ε`` (an own integer
+    ambiguity per arc, the phase advanced by the ionosphere), Doppler and C/N0.
+
 Faults
     Outliers: biases (m) on chosen satellites and time windows, and/or a random fraction of all
     pseudoranges with a random sign and a magnitude uniform in a range. Outages: time windows in
     which no satellite (``n_visible = 0``) or only the ``n_visible`` highest satellites are
     tracked; the epochs are still written (with 0 satellites) and carrier phase restarts with
     a new ambiguity and the loss-of-lock indicator set.
+    Cycle slips: integer jumps of the carrier phase of one satellite and frequency from a given
+    time on (:class:`Slip`; flagged with LLI bit 0 or not), and/or random slips at
+    ``slip_rate_per_s`` per tracked satellite and frequency; the slips applied are listed in
+    :attr:`SimulatedGnss.slip_log` and contained in :attr:`SimulatedGnss.ambiguity_cycles`.
 
 Everything random is drawn from one ``numpy.random.default_rng(seed)``.
 """
@@ -66,7 +76,7 @@ Everything random is drawn from one ``numpy.random.default_rng(seed)``.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -90,10 +100,13 @@ from ..gnss.rinex.nav import NavData
 from ..gnss.rinex.obs_writer import ObsFileInfo, ssi_from_cn0, write_rinex3_obs
 
 __all__ = [
+    "BASE_CLOCK",
     "GnssSimConfig",
     "Outage",
     "Outlier",
     "SimulatedGnss",
+    "Slip",
+    "base_config",
     "simulate_clock",
     "simulate_gnss",
     "write_rinex",
@@ -134,6 +147,28 @@ class Outage:
     t_start_gps_s: float
     t_end_gps_s: float
     n_visible: int = 0
+
+
+@dataclass(frozen=True)
+class Slip:
+    """A cycle slip: the carrier phase of ``sat`` on frequency ``band`` (1 or 2) jumps by the
+    integer ``cycles`` from the first tracked epoch at or after ``t_gps_s`` on; ``flagged``:
+    with the loss-of-lock indicator (LLI bit 0) set at that epoch."""
+
+    sat: str
+    t_gps_s: float
+    cycles: int
+    flagged: bool = True
+    band: int = 1
+
+
+def _as_slip(x: Slip | Sequence) -> Slip:
+    if isinstance(x, Slip):
+        return x
+    sat, t, n, *rest = x
+    flagged = bool(rest[0]) if rest else True
+    band = int(rest[1]) if len(rest) > 1 else 1
+    return Slip(str(sat), float(t), int(n), flagged, band)
 
 
 def _as_outlier(x: Outlier | Sequence) -> Outlier:
@@ -185,15 +220,25 @@ class GnssSimConfig:
     outlier_fraction: float = 0.0
     outlier_range_m: tuple[float, float] = (20.0, 100.0)
     outages: tuple[Outage, ...] = ()
+    #: cycle slips (:class:`Slip` or ``(sat, t_gps_s, cycles[, flagged[, band]])``)
+    slips: tuple[Slip, ...] = ()
+    #: random cycle slips per tracked satellite, frequency and second
+    slip_rate_per_s: float = 0.0
+    #: share of the random slips flagged with LLI bit 0
+    slip_flagged_fraction: float = 0.5
+    #: random slips are ±1 … this many cycles
+    slip_max_cycles: int = 10
     seed: int = 0
-    #: also a second-frequency pseudorange (:data:`SIGNAL_CODES2`; its own noise, the
-    #: ionosphere scaled by (f1/f2)², the group delay γ·TGD; outliers on the first only)
+    #: also the second frequency (:data:`SIGNAL_CODES2`; pseudorange with its own noise, the
+    #: ionosphere scaled by (f1/f2)², the group delay γ·TGD, outliers on the first only; with
+    #: ``carrier_phase`` its carrier phase, Doppler and C/N0 too)
     second_frequency: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "systems", tuple(self.systems))
         object.__setattr__(self, "outliers", tuple(_as_outlier(x) for x in self.outliers))
         object.__setattr__(self, "outages", tuple(_as_outage(x) for x in self.outages))
+        object.__setattr__(self, "slips", tuple(_as_slip(x) for x in self.slips))
         object.__setattr__(
             self, "clock_jumps", tuple((float(a), float(b)) for a, b in self.clock_jumps)
         )
@@ -228,6 +273,15 @@ class GnssSimConfig:
             raise ConfigError("outlier_range_m must be (low, high) with 0 <= low <= high")
         if self.clock_jump_threshold_s is not None and self.clock_jump_threshold_s <= 0:
             raise ConfigError("clock_jump_threshold_s must be positive")
+        if self.slip_rate_per_s < 0 or not 0.0 <= self.slip_flagged_fraction <= 1.0:
+            raise ConfigError("slip_rate_per_s must be >= 0 and slip_flagged_fraction in [0, 1]")
+        if self.slip_max_cycles < 1:
+            raise ConfigError("slip_max_cycles must be at least 1")
+        for sl in self.slips:
+            if sl.band not in (1, 2) or sl.cycles == 0:
+                raise ConfigError(f"slip {sl}: needs band 1 or 2 and a non-zero cycle count")
+            if sl.band == 2 and not self.second_frequency:
+                raise ConfigError(f"slip {sl}: band 2 needs second_frequency = true")
         for o in self.outages:
             if o.n_visible < 0 or o.t_end_gps_s < o.t_start_gps_s:
                 raise ConfigError(f"outage {o}: needs t_start <= t_end and n_visible >= 0")
@@ -237,6 +291,20 @@ class GnssSimConfig:
         return ObservableOptions(
             systems=self.systems, iono=self.iono, tropo=self.tropo, tropo_mapping=self.tropo_mapping
         )
+
+
+#: Receiver clock of a simulated base station (:func:`base_config`; bias s, drift s/s).
+BASE_CLOCK: dict[str, float] = {"clock_bias_s": -2.5e-4, "clock_drift_sps": -3e-8}
+
+
+def base_config(config: GnssSimConfig, seed: int) -> GnssSimConfig:
+    """The options of a static base station beside a rover simulated with ``config``: the same
+    signals, noise levels and atmosphere, its own clock (:data:`BASE_CLOCK`) and ``seed``, and
+    none of the rover's faults (outliers, outages, cycle slips, clock jumps)."""
+    return replace(
+        config, seed=int(seed), outliers=(), outlier_fraction=0.0, outages=(), slips=(),
+        slip_rate_per_s=0.0, clock_jumps=(), clock_jump_threshold_s=None, **BASE_CLOCK,
+    )  # fmt: skip
 
 
 @dataclass
@@ -279,6 +347,18 @@ class SimulatedGnss:
     config: GnssSimConfig = field(default_factory=GnssSimConfig)
     #: (E, S) second-frequency pseudorange (``second_frequency``; NaN otherwise / for BeiDou)
     pseudorange2_m: np.ndarray | None = None
+    #: (E, S) integer ambiguity of the carrier phase (cycles), slips included (NaN: untracked)
+    ambiguity_cycles: np.ndarray | None = None
+    #: (S,) second carrier frequency (``second_frequency``; NaN where none)
+    freq2_hz: np.ndarray | None = None
+    #: (E, S) second-frequency carrier phase, its ambiguity, Doppler, C/N0 and LLI
+    carrier_phase2_cycles: np.ndarray | None = None
+    ambiguity2_cycles: np.ndarray | None = None
+    doppler2_hz: np.ndarray | None = None
+    cn02_dbhz: np.ndarray | None = None
+    lli2: np.ndarray | None = None
+    #: the slips applied (given and random), each at the tag of the epoch where it appears
+    slip_log: tuple[Slip, ...] = ()
 
     @property
     def n_epochs(self) -> int:
@@ -658,8 +738,8 @@ def simulate_gnss(
     arc = np.cumsum(start, axis=0)
     amb_table = rng.integers(-100_000, 100_000, size=(int(arc.max(initial=0)) + 1, shape[1]))
     amb = np.take_along_axis(amb_table, arc, axis=0).astype(np.float64)
+    clk_phase = clk if cfg.phase_follows_clock_jumps else clk - jumps
     if cfg.carrier_phase:
-        clk_phase = clk if cfg.phase_follows_clock_jumps else clk - jumps
         phase = (
             (
                 out["rho"]
@@ -673,6 +753,35 @@ def simulate_gnss(
         )
     else:
         phase = np.full(shape, np.nan)
+    # the second frequency's phase (drawn after everything above: the first frequency's
+    # records do not depend on it)
+    f2 = phase2 = amb2 = dop2 = cn02 = lli2 = None
+    if cfg.second_frequency and cfg.carrier_phase:
+        code2 = np.array([SIGNAL_CODES2.get(str(x), "") for x in system], dtype="U3")
+        f2 = code_frequency_hz(system, code2, freq)
+        gamma = (freq / f2) ** 2
+        lam2 = C_MPS / f2
+        amb2_table = rng.integers(-100_000, 100_000, size=amb_table.shape)
+        amb2 = np.take_along_axis(amb2_table, arc, axis=0).astype(np.float64)
+        phase2 = (
+            out["rho"]
+            + C_MPS * (clk_phase[:, None] - out["dt_nogd"])
+            - gamma * out["iono"]
+            + out["tropo"]
+        ) / lam2 + amb2
+        phase2 += cfg.carrier_phase_sd_cycles * g_el * rng.standard_normal(shape)
+        dop2 = -(rate - dop_noise + cfg.doppler_sd_mps * g_el * rng.standard_normal(shape)) / lam2
+        cn02 = cn0 - 3.0 + cfg.cn0_sd_dbhz * rng.standard_normal(shape)
+        lli2 = lli.copy()
+        have2 = np.isfinite(f2)[None, :] & tracked
+        phase2 = np.where(have2, phase2, np.nan)
+    slip_log: list[Slip] = []
+    if cfg.carrier_phase:
+        has2 = None if f2 is None else np.isfinite(f2)
+        slip_log = _apply_slips(cfg, rng, t, sats, tracked, start, amb, lli, amb2, lli2, has2)
+        phase += amb - np.take_along_axis(amb_table, arc, axis=0)
+        if phase2 is not None:
+            phase2 += amb2 - np.take_along_axis(amb2_table, arc, axis=0)
 
     def mask(a: np.ndarray) -> np.ndarray:
         return np.where(tracked, a, np.nan)
@@ -710,7 +819,66 @@ def simulate_gnss(
         outlier_m=outlier,
         config=cfg,
         pseudorange2_m=None if pr2 is None else mask(pr2),
+        ambiguity_cycles=mask(amb) if cfg.carrier_phase else None,
+        freq2_hz=f2,
+        carrier_phase2_cycles=None if phase2 is None else mask(phase2),
+        ambiguity2_cycles=None if amb2 is None else mask(amb2),
+        doppler2_hz=None if dop2 is None else mask(dop2),
+        cn02_dbhz=None if cn02 is None else mask(cn02),
+        lli2=None if lli2 is None else np.where(tracked, lli2, 0).astype(np.int8),
+        slip_log=tuple(slip_log),
     )
+
+
+def _apply_slips(
+    cfg: GnssSimConfig,
+    rng: np.random.Generator,
+    t: np.ndarray,
+    sats: np.ndarray,
+    tracked: np.ndarray,
+    start: np.ndarray,
+    amb: np.ndarray,
+    lli: np.ndarray,
+    amb2: np.ndarray | None,
+    lli2: np.ndarray | None,
+    has2: np.ndarray | None,
+) -> list[Slip]:
+    """Add the given and the random cycle slips to the ambiguities (in place, from the slip
+    epoch to the end) and set LLI bit 0 of the flagged ones; returns the slips applied."""
+    events: list[tuple[int, int, int, int, bool]] = []  # epoch, column, band, cycles, flagged
+    for sl in cfg.slips:
+        j = np.flatnonzero(sats == sl.sat)
+        if j.size == 0:
+            continue
+        k = np.flatnonzero(tracked[:, j[0]] & (t >= sl.t_gps_s - 1e-9))
+        if k.size == 0 or (sl.band == 2 and (has2 is None or not has2[j[0]])):
+            continue
+        events.append((int(k[0]), int(j[0]), sl.band, sl.cycles, sl.flagged))
+    if cfg.slip_rate_per_s > 0 and t.size > 1:
+        dt = np.r_[0.0, np.diff(t)][:, None]
+        bands = (1, 2) if has2 is not None else (1,)
+        for band in bands:
+            can = tracked & ~start  # not at the start of an arc (a new ambiguity anyway)
+            can[0] = False
+            if band == 2:
+                can &= has2[None, :]  # type: ignore[index]
+            hit = can & (rng.random(tracked.shape) < cfg.slip_rate_per_s * dt)
+            ks, js = np.nonzero(hit)
+            n = rng.integers(1, cfg.slip_max_cycles + 1, ks.size)
+            n = n * np.where(rng.random(ks.size) < 0.5, -1, 1)
+            fl = rng.random(ks.size) < cfg.slip_flagged_fraction
+            events += [
+                (int(k), int(j), band, int(c), bool(f))
+                for k, j, c, f in zip(ks, js, n, fl, strict=True)
+            ]
+    out = []
+    for k, j, band, n, flagged in sorted(events):
+        a, ll = (amb, lli) if band == 1 else (amb2, lli2)
+        a[k:, j] += n  # type: ignore[index]
+        if flagged:
+            ll[k, j] |= 1  # type: ignore[index]
+        out.append(Slip(str(sats[j]), float(t[k]), n, flagged, band))
+    return out
 
 
 def write_rinex(
@@ -719,18 +887,21 @@ def write_rinex(
     info: ObsFileInfo | None = None,
     *,
     clock_offset: bool = False,
+    marker_name: str = "SIM",
 ) -> Path:
     """Write ``sim`` as a RINEX 3.04 observation file (C, L, D, S of one signal per system,
-    plus the second-frequency code of :data:`SIGNAL_CODES2` when simulated).
+    plus the second-frequency code of :data:`SIGNAL_CODES2` when simulated, with its L, D, S
+    when the carrier phase is).
 
-    ``info`` defaults to marker ``SIM``, the first true position as APPROX POSITION XYZ and a
-    comment naming the simulator and its seed. With ``clock_offset`` the simulated receiver
-    clock offset is written in the epoch lines (most receivers leave it blank).
+    ``info`` defaults to marker ``marker_name``, the first true position as APPROX POSITION
+    XYZ (a static receiver's position) and a comment naming the simulator and its seed. With
+    ``clock_offset`` the simulated receiver clock offset is written in the epoch lines (most
+    receivers leave it blank).
     """
     if info is None:
         cfg = sim.config
         info = ObsFileInfo(
-            marker_name="SIM",
+            marker_name=marker_name,
             approx_position_m=tuple(float(x) for x in sim.r_ea_e[0]),
             receiver_type="tightnav.sim.gnss",
             comments=(
@@ -761,9 +932,19 @@ def write_rinex(
         if with_phase:
             arrays.append(sim.carrier_phase_cycles[:, cols])
         arrays += [sim.doppler_hz[:, cols], sim.cn0_dbhz[:, cols]]
+        ph2 = None
         if sim.pseudorange2_m is not None and s in SIGNAL_CODES2:
-            codes = [*codes, SIGNAL_CODES2[s]]
+            c2 = SIGNAL_CODES2[s]
+            codes = [*codes, c2]
             arrays.append(sim.pseudorange2_m[:, cols])
+            if with_phase and sim.carrier_phase2_cycles is not None:
+                ph2 = len(codes)
+                codes += ["L" + c2[1:], "D" + c2[1:], "S" + c2[1:]]
+                arrays += [
+                    sim.carrier_phase2_cycles[:, cols],
+                    sim.doppler2_hz[:, cols],  # type: ignore[index]
+                    sim.cn02_dbhz[:, cols],  # type: ignore[index]
+                ]
         v = np.stack(arrays, axis=2)
         sats[s] = [str(x) for x in sim.sats[cols]]
         types[s] = codes
@@ -773,6 +954,9 @@ def write_rinex(
         ll = np.zeros(v.shape, dtype=np.int8)
         if with_phase:
             ll[:, :, 1] = sim.lli[:, cols]
+        if ph2 is not None and sim.lli2 is not None:
+            ll[:, :, ph2] = sim.lli2[:, cols]
+            ind[:, :, ph2:] = ssi_from_cn0(sim.cn02_dbhz[:, cols])[:, :, None]  # type: ignore[index]
         lli[s] = ll
     return write_rinex3_obs(
         path,

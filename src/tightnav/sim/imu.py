@@ -261,6 +261,9 @@ def simulate_from_config(
     if "gnss" in config:
         gcfg = _table(config, "gnss", "")
         outputs["gnss.obs_file"] = out / str(gcfg.get("obs_file", "gnss.obs"))
+        if "base" in gcfg:
+            bcfg = _table(gcfg, "base", "gnss.")
+            outputs["gnss.base.obs_file"] = out / str(bcfg.get("obs_file", "base.obs"))
         navs = gcfg.get("nav", [])
         inputs["gnss.nav"] = [base / str(n) for n in (navs if isinstance(navs, list) else [navs])]
     check_outputs(outputs, inputs)
@@ -277,24 +280,35 @@ def simulate_from_config(
     write_solution_csv(truth_path, truth.to_solution("truth"), prov)
     paths = {"imu": imu_path, "truth": truth_path}
     if "gnss" in config:
-        paths["obs"] = _simulate_gnss_from_config(
-            _table(config, "gnss", ""), traj, outputs["gnss.obs_file"], base, seed
-        )
+        paths |= _simulate_gnss_from_config(
+            _table(config, "gnss", ""), traj, outputs["gnss.obs_file"], base, seed,
+            outputs.get("gnss.base.obs_file"),
+        )  # fmt: skip
     return paths
 
 
 def _simulate_gnss_from_config(
-    gcfg: dict[str, Any], traj: Trajectory, obs_path: Path, base: Path, seed: int
-) -> Path:
+    gcfg: dict[str, Any],
+    traj: Trajectory,
+    obs_path: Path,
+    base: Path,
+    seed: int,
+    base_path: Path | None = None,
+) -> dict[str, Path]:
     """The ``[gnss]`` table: ``nav`` (file or list, relative to the config), ``rate_hz``
     (default 1), ``lever_arm_m`` (IMU → antenna, body FRD, default 0), ``obs_file`` (default
-    ``gnss.obs``); every other key is a :class:`~tightnav.sim.gnss.GnssSimConfig` field."""
+    ``gnss.obs``), ``[gnss.base]`` (a static base station: ``position_llh`` = [lat °, lon °,
+    height m], ``seed`` (default seed + 1000), ``obs_file`` (default ``base.obs``); the
+    rover's signals and noise, its own clock, no faults:
+    :func:`tightnav.sim.gnss.base_config`); every other key is a
+    :class:`~tightnav.sim.gnss.GnssSimConfig` field. Returns ``obs`` (and ``base``) paths."""
     import dataclasses
 
+    from ..frames import geodetic_to_ecef
     from ..gnss.rinex.nav import read_nav
-    from .gnss import GnssSimConfig, simulate_gnss, write_rinex
+    from .gnss import GnssSimConfig, base_config, simulate_gnss, write_rinex
 
-    own = {"nav", "rate_hz", "lever_arm_m", "obs_file"}
+    own = {"nav", "rate_hz", "lever_arm_m", "obs_file", "base"}
     fields = {f.name for f in dataclasses.fields(GnssSimConfig)}
     for k in gcfg:
         if k not in own | fields:
@@ -322,8 +336,36 @@ def _simulate_gnss_from_config(
     r, v, _, C_b_e, w_eb_b = traj.evaluate_rel(tau)
     r_a = r + np.einsum("nij,j->ni", C_b_e, lever)
     v_a = v + np.einsum("nij,nj->ni", C_b_e, np.cross(w_eb_b, lever))
-    sim = simulate_gnss(nav, traj.t_gps_s[0] + tau, r_a, v_a, cfg)
-    return write_rinex(obs_path, sim)
+    b_llh = None
+    if "base" in gcfg:
+        bcfg = _table(gcfg, "base", "gnss.")
+        for k in bcfg:
+            if k not in {"position_llh", "seed", "obs_file"}:
+                raise ConfigError(f"gnss.base: unknown key {k!r}")
+        b_llh = bcfg.get("position_llh")
+        if (
+            not isinstance(b_llh, list)
+            or len(b_llh) != 3
+            or not all(isinstance(x, (int, float)) for x in b_llh)
+            or not (-90.0 <= b_llh[0] <= 90.0 and -1e4 < b_llh[2] < 1e5)
+        ):
+            raise ConfigError(
+                "gnss.base.position_llh: expected [latitude deg, longitude deg, height m]"
+            )
+        b_seed = bcfg.get("seed", seed + 1000)
+        if not isinstance(b_seed, int):
+            raise ConfigError("gnss.base.seed: expected an integer")
+    t = traj.t_gps_s[0] + tau
+    sim = simulate_gnss(nav, t, r_a, v_a, cfg)
+    out = {"obs": write_rinex(obs_path, sim)}
+    if b_llh is not None and base_path is not None:
+        r_b = np.asarray(
+            geodetic_to_ecef(np.radians(b_llh[0]), np.radians(b_llh[1]), float(b_llh[2])),
+            dtype=np.float64,
+        ).reshape(3)
+        b_sim = simulate_gnss(nav, t, r_b, None, base_config(cfg, b_seed))
+        out["base"] = write_rinex(base_path, b_sim, marker_name="BASE")
+    return out
 
 
 def simulate_from_toml(path: str | Path, out_dir: str | Path) -> dict[str, Path]:

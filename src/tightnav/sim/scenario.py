@@ -24,6 +24,13 @@
   the IMU model, measurement sigmas of the GNSS simulation, the lever arm, the systems):
   ``run_tc(sc.gobs, sc.nav, sc.imu, sc.filter_options("iae"))``.
 
+With ``base=True`` (or a ``base_position_llh``) a static base receiver is simulated too, on
+the same epochs, with its own clock, noise and seed (``base_seed``), by default
+:data:`DEFAULT_BASE_OFFSET_ENU_M` from the drive start (:attr:`DriveScenario.base_sim`,
+:attr:`DriveScenario.base_gobs`); :meth:`DriveScenario.write_files` writes the rover and base
+RINEX, the IMU CSV and the truth for runs from files, and :func:`rtk_drive` is the
+carrier-phase drive of the RTK benchmark (slips, an outage, a base a few km away).
+
 Everything is seeded (``imu_seed``, ``gnss_seed``): the same arguments give the same records bit
 for bit. :meth:`DriveScenario.with_gnss` re-simulates only the GNSS (outliers, clock jumps,
 outages, …) on the same trajectory and IMU record.
@@ -48,6 +55,8 @@ from typing import Any
 
 import numpy as np
 
+from ..constants import C_MPS, F_L1_HZ
+from ..frames import C_e_enu, ecef_to_geodetic, geodetic_to_ecef
 from ..gnss.observables import GnssObservables, ObservableOptions, build_observables
 from ..gnss.rinex.nav import NavData, read_nav
 from ..gnss.rinex.obs import read_obs
@@ -56,7 +65,15 @@ from ..imu.data import ImuData
 from ..imu.errors import ImuErrorModel, filter_psds, preset
 from ..options import Options
 from ..time import calendar_to_gps_seconds
-from .gnss import GnssSimConfig, Outage, SimulatedGnss, simulate_gnss, write_rinex
+from .gnss import (
+    GnssSimConfig,
+    Outage,
+    SimulatedGnss,
+    Slip,
+    base_config,
+    simulate_gnss,
+    write_rinex,
+)
 from .imu import simulate_imu
 from .trajectory import (
     Accelerate,
@@ -138,6 +155,21 @@ INITIAL_SIGMAS: dict[str, Any] = {
 CLOCK_PSDS: dict[str, float] = {"clock_phase_psd_m2ps": 0.1, "clock_freq_psd_m2ps3": 0.1}
 
 
+#: Default base station of :func:`mems_drive` (``base=True``): east, north, up of the drive
+#: start (m), 3.6 km away.
+DEFAULT_BASE_OFFSET_ENU_M = (-2000.0, 3000.0, 15.0)
+
+
+def base_llh_near(start: Start, offset_enu_m: Sequence[float] = DEFAULT_BASE_OFFSET_ENU_M) -> tuple:
+    """(latitude °, longitude °, height m) of the point ``offset_enu_m`` (east, north, up, m)
+    from ``start``."""
+    L, lam = np.radians(start.lat_deg), np.radians(start.lon_deg)
+    r0 = np.asarray(geodetic_to_ecef(L, lam, start.height_m), dtype=np.float64).reshape(3)
+    r = r0 + C_e_enu(L, lam).T @ np.asarray(offset_enu_m, dtype=np.float64)
+    Lb, lb, hb = ecef_to_geodetic(r)
+    return float(np.degrees(Lb)), float(np.degrees(lb)), float(hb)
+
+
 def modelled_errors(model: ImuErrorModel) -> ImuErrorModel:
     """``model`` without scale factors and misalignments: the biases and noise that the
     17-state filter models (same name)."""
@@ -181,6 +213,21 @@ def _observe(
     return sim, build_observables(obs, nav, options)
 
 
+def _observe_base(
+    nav: NavData,
+    t_gps_s: np.ndarray,
+    r_eb_e: np.ndarray,
+    config: GnssSimConfig,
+    seed: int,
+    options: ObservableOptions,
+) -> tuple[SimulatedGnss, GnssObservables]:
+    """The static base on the rover's epochs (:func:`tightnav.sim.gnss.base_config`)."""
+    sim = simulate_gnss(nav, t_gps_s, r_eb_e, None, base_config(config, seed))
+    with tempfile.TemporaryDirectory() as d:
+        obs = read_obs(write_rinex(Path(d) / "base.obs", sim, marker_name="BASE"))
+    return sim, build_observables(obs, nav, options)
+
+
 @dataclass(frozen=True, eq=False)
 class DriveScenario:
     """A simulated drive with its truth (see the module docstring); build it with
@@ -196,6 +243,47 @@ class DriveScenario:
     lever_arm_m: tuple[float, float, float]  #: IMU to antenna, body FRD (m)
     spp_options: SppOptions  #: options of :attr:`spp`
     gnss_interval_s: float = 1.0  #: GNSS epoch interval (s)
+    base_sim: SimulatedGnss | None = None  #: the static base's simulation (None: no base)
+    base_gobs: GnssObservables | None = None  #: the base's observables (RINEX read back)
+    base_seed: int = 0  #: seed of the base's noise
+    #: files written by :meth:`write_files` (``rover``, ``base``, ``imu``, ``truth``, ``nav``)
+    files: Mapping[str, Any] | None = None
+
+    @property
+    def base_r_e(self) -> np.ndarray:
+        """Base antenna position, ECEF (m); ValueError without a base."""
+        if self.base_sim is None:
+            raise ValueError("this scenario has no base station (mems_drive(base=True))")
+        return self.base_sim.r_ea_e[0].copy()
+
+    def write_files(self, folder: str | Path, truth_rate_hz: float = 10.0) -> DriveScenario:
+        """Write the scenario's files to ``folder`` and return the scenario with
+        :attr:`files` naming them: ``rover`` (``rover.obs``, RINEX 3), ``base`` (``base.obs``,
+        with a base), ``imu`` (``imu.csv``, canonical IMU CSV), ``truth`` (``truth.csv``, the
+        IMU trajectory at ``truth_rate_hz`` with attitude), ``nav`` (the navigation files,
+        when the scenario was built from the shipped ones)."""
+        from ..io.solution import make_provenance, write_solution_csv
+        from .imu import write_simulated_imu
+
+        d = Path(folder)
+        d.mkdir(parents=True, exist_ok=True)
+        files: dict[str, Any] = {"rover": write_rinex(d / "rover.obs", self.sim)}
+        if self.base_sim is not None:
+            files["base"] = write_rinex(d / "base.obs", self.base_sim, marker_name="BASE")
+        files["imu"] = d / "imu.csv"
+        write_simulated_imu(files["imu"], self.imu)
+        step = 1.0 / truth_rate_hz
+        n = int(np.floor(self.trajectory.duration_s / step + 1e-6))
+        truth = self.trajectory.resample(step * np.arange(n + 1))
+        files["truth"] = d / "truth.csv"
+        write_solution_csv(files["truth"], truth.to_solution("truth"), make_provenance("sim"))
+        if self.nav.paths:
+            files["nav"] = tuple(Path(p) for p in self.nav.paths)
+        else:  # navigation data built in memory
+            from ..gnss.rinex.nav_writer import write_rinex3_nav
+
+            files["nav"] = (write_rinex3_nav(d / "nav.rnx", self.nav),)
+        return replace(self, files=files)
 
     @property
     def t_start_gps_s(self) -> float:
@@ -258,7 +346,15 @@ class DriveScenario:
             self.nav, self.trajectory, self.lever_arm_m, cfg, self.gnss_interval_s, opt
         )
         spp_options = replace(self.spp_options, observables=opt)
-        return replace(self, sim=sim, gobs=gobs, options=opt, spp_options=spp_options)
+        base_sim, base_gobs = self.base_sim, self.base_gobs
+        if base_sim is not None:  # the base again with the new noise levels (its own seed)
+            base_sim, base_gobs = _observe_base(
+                self.nav, sim.t_gps_s, self.base_r_e, cfg, self.base_seed, opt
+            )
+        return replace(
+            self, sim=sim, gobs=gobs, options=opt, spp_options=spp_options, base_sim=base_sim,
+            base_gobs=base_gobs, files=None,
+        )  # fmt: skip
 
 
 def mems_drive(
@@ -275,6 +371,15 @@ def mems_drive(
     doppler_sd_mps: float = 0.1,
     noise_elevation_model: str = "none",
     carrier_phase: bool = False,
+    carrier_phase_sd_cyc: float = 0.01,
+    second_frequency: bool = False,
+    elevation_mask_deg: float = 10.0,
+    slips: Sequence[Slip | tuple] = (),
+    slip_rate_per_s: float = 0.0,
+    slip_flagged_fraction: float = 0.5,
+    base: bool = False,
+    base_position_llh: Sequence[float] | None = None,
+    base_seed: int | None = None,
     outliers: float = 0.0,
     clock_jumps: Sequence[tuple[float, float]] = (),
     outages: Sequence[Outage | tuple[float, float, int]] = (),
@@ -302,6 +407,19 @@ def mems_drive(
         noise_elevation_model: ``none`` (the same sigma at every elevation), ``sin``,
             ``rtklib``.
         carrier_phase: also simulate carrier phase.
+        carrier_phase_sd_cyc: carrier-phase noise (cycles, scaled by the elevation model).
+        second_frequency: also GPS L2 / Galileo E5b (code; with ``carrier_phase`` phase and
+            Doppler too).
+        elevation_mask_deg: the simulated receivers' elevation mask (°).
+        slips: cycle slips, :class:`~tightnav.sim.gnss.Slip` or ``(sat, t_gps_s, cycles[,
+            flagged[, band]])``.
+        slip_rate_per_s, slip_flagged_fraction: random slips per tracked satellite and second,
+            and the share of them flagged with LLI.
+        base: also simulate a static base receiver (default position
+            :data:`DEFAULT_BASE_OFFSET_ENU_M` from ``start``).
+        base_position_llh: the base position (latitude °, longitude °, height m); implies
+            ``base``.
+        base_seed: seed of the base's noise (default ``gnss_seed + 1000``).
         outliers: fraction of pseudoranges with a 20–100 m outlier.
         clock_jumps: receiver clock jumps as ``(t_gps_s, jump_s)`` pairs (absolute GPS s).
         outages: :class:`~tightnav.sim.gnss.Outage` or ``(t_start_gps_s, t_end_gps_s,
@@ -341,8 +459,23 @@ def mems_drive(
         outages=tuple(outages),
         isb_m=dict(isb_m or {}),
         seed=gnss_seed,
+        carrier_phase_sd_cycles=carrier_phase_sd_cyc,
+        second_frequency=second_frequency,
+        elevation_mask_deg=elevation_mask_deg,
+        slips=tuple(slips),
+        slip_rate_per_s=slip_rate_per_s,
+        slip_flagged_fraction=slip_flagged_fraction,
     )
     sim, gobs = _observe(nav_data, trajectory, lever, config, gnss_interval_s, options)
+    base_sim = base_gobs = None
+    b_seed = gnss_seed + 1000 if base_seed is None else int(base_seed)
+    if base or base_position_llh is not None:
+        llh = base_llh_near(start) if base_position_llh is None else tuple(base_position_llh)
+        r_b = np.asarray(
+            geodetic_to_ecef(np.radians(llh[0]), np.radians(llh[1]), float(llh[2])),
+            dtype=np.float64,
+        ).reshape(3)
+        base_sim, base_gobs = _observe_base(nav_data, sim.t_gps_s, r_b, config, b_seed, options)
     return DriveScenario(
         trajectory=trajectory,
         imu=imu,
@@ -354,6 +487,9 @@ def mems_drive(
         lever_arm_m=lever,  # type: ignore[arg-type]
         spp_options=spp_options or SppOptions(observables=options, weighting="equal"),
         gnss_interval_s=gnss_interval_s,
+        base_sim=base_sim,
+        base_gobs=base_gobs,
+        base_seed=b_seed,
     )
 
 
@@ -369,3 +505,61 @@ def with_bounce(
     env = np.clip(speed_mps / 0.3, 0.0, 1.0)
     u[:, 2] += accel_mps2 * np.sin(2.0 * np.pi * freq_hz * (t - 0.5 * dt)) * env * dt
     return ImuData(imu.t_gps_s, dtheta_rad=a, dvel_mps=u, nominal_dt_s=imu.nominal_dt_s)
+
+
+#: Elevation mask of :func:`rtk_drive` (°): where 0.3 m/sin(el) reaches 3 m.
+RTK_DRIVE_MASK_DEG = float(np.degrees(np.arcsin(0.1)))
+
+
+def rtk_drive(
+    duration_s: float = 600.0,
+    folder: str | Path | None = None,
+    *,
+    second_frequency: bool = False,
+    outage_s: float = 30.0,
+    slip_rate_per_s: float = 1.0 / 1500.0,
+    slips: Sequence[Slip | tuple] = (),
+    base_position_llh: Sequence[float] | None = None,
+    imu_seed: int = 3,
+    gnss_seed: int = 4,
+    nav: NavData | Sequence[str | Path] | None = None,
+    **kw: Any,
+) -> DriveScenario:
+    """The carrier-phase MEMS drive of the RTK benchmark (``benchmarks/bench_rtk_drive.py``).
+
+    :func:`mems_drive` over ``duration_s`` (whole blocks of :data:`DRIVE_BLOCK`, 300 s) with
+    carrier phase of 3 mm at zenith (cycles of L1), code 0.3 m at zenith, both growing as
+    1/sin(el) (3 m at the mask :data:`RTK_DRIVE_MASK_DEG`), Doppler 0.05 m/s; random cycle
+    slips at ``slip_rate_per_s`` per satellite and frequency (half of them without LLI) and
+    ``slips``; one total GNSS outage of ``outage_s`` (0: none) from the middle of the drive
+    (the base keeps tracking); a static base :data:`DEFAULT_BASE_OFFSET_ENU_M` from the start
+    (or ``base_position_llh``) with its own clock and noise. ``second_frequency``: GPS L2 and
+    Galileo E5b too. ``folder``: the files written there (:meth:`DriveScenario.write_files`).
+    ``kw``: any other :func:`mems_drive` argument.
+    """
+    n_blocks = max(1, int(round(duration_s / 300.0)))
+    t0 = float(DRIVE_START.t_gps_s)
+    mid = t0 + 150.0 * n_blocks
+    outages = [(mid, mid + outage_s - 1.0, 0)] if outage_s > 0 else []  # epochs every 1 s
+    args: dict[str, Any] = {
+        "carrier_phase": True,
+        "carrier_phase_sd_cyc": 0.003 * F_L1_HZ / C_MPS,
+        "pseudorange_sd_m": 0.3,
+        "doppler_sd_mps": 0.05,
+        "noise_elevation_model": "sin",
+        "elevation_mask_deg": RTK_DRIVE_MASK_DEG,
+        "second_frequency": second_frequency,
+        "slip_rate_per_s": slip_rate_per_s,
+        "slip_flagged_fraction": 0.5,
+        "slips": tuple(slips),
+        "outages": outages,
+        "base": True,
+        "base_position_llh": base_position_llh,
+        "imu_seed": imu_seed,
+        "gnss_seed": gnss_seed,
+        "nav": nav,
+        "modelled_errors_only": True,
+    }
+    args.update(kw)
+    sc = mems_drive(DRIVE_BLOCK * n_blocks, **args)
+    return sc if folder is None else sc.write_files(folder)
