@@ -226,3 +226,73 @@ def test_internal_error_mid_run_writes_nothing(example: Path, monkeypatch, capsy
     assert code == 3, err
     assert "RuntimeError: injected; sol.csv not written" in err, err
     assert list(out.parent.iterdir()) == []
+
+
+def _rtk_drive_options(sc, folder: Path, **kw):  # noqa: ANN001, ANN202 - test helper
+    """Run options of an rtk_drive's files: lc against the base (differential phase)."""
+    from tightnav.config import _check_tree
+
+    f = sc.files
+    cfg = sc.filter_options("kf").with_(
+        {
+            "gnss.obs": f["rover"], "gnss.nav": tuple(f["nav"]), "gnss.base_obs": f["base"],
+            "gnss.base_position_ecef_m": tuple(float(x) for x in sc.base_r_e),
+            "gnss.differential": "phase", "filter.mode": "lc", "imu.file": f["imu"],
+            "output.file": folder / "solution.csv", "output.format": ("csv",),
+            "output.truth": f["truth"], "filter.elevation_weighting": "sin",
+            "rtk.code_sd_m": 0.3, "rtk.phase_sd_m": 0.003, "rtk.doppler_sd_mps": 0.05, **kw,
+        }
+    )  # fmt: skip
+    _check_tree(cfg)  # a valid configuration: lc + differential phase + base_obs
+    return cfg
+
+
+def test_lc_on_rtk_fixes_and_the_compare_rows(tmp_path: Path) -> None:
+    """``filter.mode = "lc"`` with ``gnss.differential = "phase"``: the RTK filter's fixes as the
+    LC measurements (rows keep the lc status; the summary counts the fix kinds), through
+    ``compare`` with the ``rtk`` and ``lc-rtk`` variants, on 5 minutes of the simulated RTK
+    drive. At the rows updated by a fix, once the heading has converged (from the first turn,
+    60 s: before it the ~1° heading error of the moving alignment moves the 1.2 m lever arm
+    by ~2 cm) and outside the 10 s after the outage, the IMU position is within 10 mm RMS of
+    the exact trajectory horizontally and vertically: the RTK fixes are 6–10 mm (their test in
+    tests/fusion/test_rtk.py), the fix time tag is the rover's clock reading (1–2 mm along
+    the track at 15–20 m/s), and the filter averages the fix noise with the IMU's prediction.
+    Variants that need a base without one, and tc-rtk (not built yet), are one-line errors."""
+    from dataclasses import replace
+
+    from tightnav.errors import ConfigError
+    from tightnav.io.solution import read_solution_csv
+    from tightnav.sim.scenario import rtk_drive
+
+    sc = rtk_drive(300.0, tmp_path / "drive")
+    cfg = _rtk_drive_options(sc, tmp_path)
+    res = pipeline.compare(cfg, ["spp", "rtk", "lc-rtk"], out_dir=tmp_path / "cmp")
+    assert set(res.tables) == {"spp", "rtk", "lc-rtk"}
+    text = res.summary()
+    assert "lever arm" in text  # spp/rtk rows are the antenna's, lc-rtk's the IMU's
+    sol = read_solution_csv(res.files["lc-rtk"])
+    modes = np.asarray(sol.mode)
+    assert set(modes) == {"lc", "ins"} and (modes == "ins").sum() >= 29  # the 30 s outage
+    dark = sc.sim.t_gps_s[~sc.sim.tracked.any(axis=1)]
+    t = sol.t_gps_s
+    lc = (modes == "lc") & (t >= sc.t_start_gps_s + 60.0)
+    lc &= ~((t > dark[0]) & (t < dark[-1] + 10.0))
+    assert lc.sum() > 180
+    r, *_ = sc.trajectory.evaluate(t[lc])
+    from tightnav.frames import C_e_enu, ecef_to_geodetic
+
+    L, lam, _ = ecef_to_geodetic(r[0])
+    e = (sol.r_eb_e[lc] - r) @ C_e_enu(float(L), float(lam)).T
+    assert np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)) < 0.010
+    assert np.sqrt(np.mean(e[:, 2] ** 2)) < 0.010
+    # the run's own summary: how many fixes of which kind
+    one = pipeline.run(cfg, tmp_path / "lc.csv", progress=False)
+    line = next(ln for ln in one.lines if ln.startswith("lc fixes from rtk"))
+    n_fix = int(line.split("rtk-fix ")[1].split(",")[0])
+    assert n_fix >= 0.98 * int(sc.sim.tracked.any(axis=1).sum()), line
+    # no base: a one-line error naming the variants and the key
+    nobase = replace(cfg, gnss=replace(cfg.gnss, base_obs=None, differential="none"))
+    with pytest.raises(ConfigError, match="gnss.base_obs: the variants rtk, lc-rtk need"):
+        pipeline.compare(nobase, ["spp", "rtk", "lc-rtk"], out_dir=tmp_path / "x")
+    with pytest.raises(ConfigError, match="not available yet"):
+        pipeline.compare(cfg, ["tc-rtk"], out_dir=tmp_path / "y")

@@ -1112,8 +1112,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument(
         "--variants",
         default="spp,lc-kf,tc-kf,tc-iae,tc-mls",
-        help="comma-separated: spp, lc-kf, lc-iae, lc-mls, tc-kf, tc-iae, tc-mls "
-        "(default: %(default)s)",
+        help="comma-separated: spp, dgps, rtk, lc-rtk, lc-kf, lc-iae, lc-mls, tc-kf, tc-iae, "
+        "tc-mls, tc-rtk; dgps, rtk, lc-rtk and tc-rtk need gnss.base_obs (default: %(default)s)",
     )
     cp.add_argument("--truth", help="reference trajectory (default: [output] truth)")
     cp.add_argument("--out-dir", help="folder of the solutions (default: that of [output] file)")

@@ -26,6 +26,7 @@ __all__ = [
     "CompareResult",
     "RunResult",
     "compare",
+    "needs_base",
     "open_imu_file",
     "read_imu_file",
     "run",
@@ -143,7 +144,7 @@ def run(
         from .io.export import require_geoid
 
         require_geoid(np.zeros(1), np.zeros(1))  # before the work: is the EGM96 grid there?
-    if cfg.gnss.differential != "none":
+    if cfg.gnss.differential != "none" and cfg.filter.mode != "lc":
         raise ConfigError(
             f'gnss.differential = "{cfg.gnss.differential}": lc/tc against a base station is '
             "not available yet (use filter.mode dgps or rtk)"
@@ -169,6 +170,11 @@ def run(
             lines.append(f"  {fixes.note}")
         spp = gobs = nav = None
         inputs: list[Path] = [g.solution]
+        tags = fixes.t_tag
+    elif cfg.filter.mode == "lc" and cfg.gnss.differential != "none":  # lc on DGNSS/RTK
+        fixes, rtk_run = _differential_fixes(cfg, lines)
+        spp = gobs = nav = None
+        inputs = [cfg.gnss.obs, cfg.gnss.base_obs, *cfg.gnss.nav]  # type: ignore[list-item]
         tags = fixes.t_tag
     elif cfg.filter.mode in DIFFERENTIAL_MODES:  # GNSS-only DGNSS/RTK against a base
         from .fusion.rtk import run_rtk_files
@@ -238,6 +244,11 @@ def run(
         if cfg.filter.mode in ("spp", *DIFFERENTIAL_MODES)
         else f"{cfg.filter.mode}-{cfg.filter.method}"
     )
+    if cfg.gnss.differential != "none" and cfg.filter.mode in ("lc", "tc"):
+        kind = "rtk" if cfg.gnss.differential == "phase" else "dgps"
+        label = f"{cfg.filter.mode}-{kind}" + (
+            f"-{cfg.filter.method}" if cfg.filter.method != "kf" else ""
+        )
     table = None
     if truth is not None:
         from .evaluate import ERROR_TABLE_NOTE, format_error_table, position_errors
@@ -276,6 +287,40 @@ def run(
         lines.append(f"wrote {kind}: {p}")
     res.solution = sol
     return res
+
+
+def _differential_fixes(cfg: Options, lines: list[str]) -> tuple[Any, Any]:
+    """LC on a base station (``gnss.differential`` code or phase): the DGNSS (``code``) or RTK
+    (``phase``) filter of :mod:`tightnav.fusion.rtk` on ``gnss.obs`` against
+    ``gnss.base_obs`` with the ``[rtk]`` options, its antenna positions and velocities with
+    their sigmas as the fixes (:meth:`~tightnav.fusion.models.position_fix.Fixes.from_solution`,
+    as a solution file's); returns the fixes and the :class:`~tightnav.fusion.rtk.RtkRun`."""
+    from dataclasses import replace
+
+    from .fusion.models.position_fix import Fixes
+    from .fusion.rtk import MODE_DGPS, MODE_FIX, MODE_FLOAT, run_rtk_files
+    from .io.results import solution_from_rtk
+
+    g = cfg.gnss
+    mode = "dgps" if g.differential == "code" else "rtk"
+    dcfg = replace(
+        cfg,
+        filter=replace(cfg.filter, mode=mode),
+        output=replace(cfg.output, rate_hz=None),
+    )
+    rtk_run = run_rtk_files(g.obs, g.base_obs, list(g.nav), dcfg)  # type: ignore[arg-type]
+    lines.append(rtk_run.summary())
+    sol = solution_from_rtk(rtk_run.result)
+    fixes = Fixes.from_solution(sol, source=g.obs)
+    m = np.asarray(sol.mode)
+    counts = ", ".join(
+        f"{name} {int(np.count_nonzero(m == name))}" for name in (MODE_FIX, MODE_FLOAT, MODE_DGPS)
+    )
+    lines.append(
+        f"lc fixes from {mode} against {g.base_obs}: {fixes.n} ({counts}), "
+        f"{int(fixes.valid.sum())} usable"
+    )
+    return fixes, rtk_run
 
 
 def _read_run_truth(cfg: Options, lines: list[str]) -> Any:
@@ -416,14 +461,15 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
             f"output.rate_hz: {r_out:g} Hz exceeds the rate of {cfg.imu.file} ({imu_hz:.6g} Hz); "
             'use "imu" for a row at every sample'
         )
-    src = cfg.gnss.solution if fixes is not None else cfg.gnss.obs
+    src = cfg.gnss.solution if cfg.gnss.solution is not None else cfg.gnss.obs
     ok = fixes.valid if fixes is not None else spp.valid
     if not ok.any():
         raise ConfigError(f"{src}: no epoch with a GNSS fix to start the filter from")
     t_fix = fixes.t_fix if fixes is not None else spp.t_gps_s
     t_gnss = (float(t_fix[ok][0]), float(t_fix[ok][-1]))
     if cfg.init.start_tow_s is not None and fixes is not None:
-        raise ConfigError("init.start_tow_s: not with gnss.solution (cut the solution file)")
+        what = "gnss.solution" if cfg.gnss.solution is not None else "gnss.differential"
+        raise ConfigError(f"init.start_tow_s: not with {what} (cut the input files)")
     if cfg.init.start_tow_s is not None:
         week = np.floor(t_gnss[0] / 604800.0)
         t0 = week * 604800.0 + cfg.init.start_tow_s
@@ -532,16 +578,30 @@ def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202
     return gobs.epochs(k, gobs.n_epochs), sp2
 
 
-#: Variants of :func:`compare`: label -> (filter.mode, filter.method).
-VARIANTS: dict[str, tuple[str, str]] = {
-    "spp": ("spp", "kf"),
-    "lc-kf": ("lc", "kf"),
-    "lc-iae": ("lc", "iae"),
-    "lc-mls": ("lc", "mls"),
-    "tc-kf": ("tc", "kf"),
-    "tc-iae": ("tc", "iae"),
-    "tc-mls": ("tc", "mls"),
+#: Variants of :func:`compare`: label -> (filter.mode, filter.method, gnss.differential).
+#: Those of :func:`needs_base` run against ``gnss.base_obs``.
+VARIANTS: dict[str, tuple[str, str, str]] = {
+    "spp": ("spp", "kf", "none"),
+    "dgps": ("dgps", "kf", "none"),
+    "rtk": ("rtk", "kf", "none"),
+    "lc-rtk": ("lc", "kf", "phase"),
+    "lc-kf": ("lc", "kf", "none"),
+    "lc-iae": ("lc", "iae", "none"),
+    "lc-mls": ("lc", "mls", "none"),
+    "tc-kf": ("tc", "kf", "none"),
+    "tc-iae": ("tc", "iae", "none"),
+    "tc-mls": ("tc", "mls", "none"),
+    "tc-rtk": ("tc", "kf", "phase"),
 }
+
+
+def needs_base(variant: str) -> bool:
+    """Whether the :data:`VARIANTS` entry ``variant`` runs against a base station (modes
+    dgps/rtk, or lc/tc with ``gnss.differential`` code/phase)."""
+    mode, _, diff = VARIANTS[variant]
+    return mode in DIFFERENTIAL_MODES or diff != "none"
+
+
 #: The seed's comparison: SPP, LC and the three TC filters.
 DEFAULT_VARIANTS = ("spp", "lc-kf", "tc-kf", "tc-iae", "tc-mls")
 
@@ -589,8 +649,14 @@ def compare(
     ref = Path(truth) if truth is not None else cfg.output.truth
     if ref is None:
         raise ConfigError("compare needs a reference trajectory: [output] truth or --truth")
-    if cfg.imu.file is None and any(VARIANTS[v][0] != "spp" for v in variants):
+    if cfg.imu.file is None and any(VARIANTS[v][0] in ("lc", "tc") for v in variants):
         raise ConfigError("imu.file: the lc/tc variants need an IMU file")
+    based = [v for v in variants if needs_base(v)]
+    if based and cfg.gnss.base_obs is None:
+        raise ConfigError(
+            f"gnss.base_obs: the variants {', '.join(based)} need a base station (set "
+            "gnss.base_obs and its position)"
+        )
     folder = Path(out_dir) if out_dir is not None else cfg.output.file.parent
     stem = cfg.output.file.stem
     from .io.export import output_files
@@ -611,10 +677,14 @@ def compare(
     res = CompareResult()
     sols = {}
     for v in variants:
-        mode, method = VARIANTS[v]
-        rate = None if mode == "spp" and cfg.output.rate_hz == "imu" else cfg.output.rate_hz
+        mode, method, diff = VARIANTS[v]
+        gnss_only = mode in ("spp", *DIFFERENTIAL_MODES)
+        rate = None if gnss_only and cfg.output.rate_hz == "imu" else cfg.output.rate_hz
         c = replace(
             cfg,
+            gnss=replace(
+                cfg.gnss, differential=diff, base_obs=cfg.gnss.base_obs if needs_base(v) else None
+            ),
             filter=replace(cfg.filter, mode=mode, method=method),
             output=replace(cfg.output, truth=None, plots=False, rate_hz=rate),
         )
@@ -629,6 +699,14 @@ def compare(
     for v, s in sols.items():
         res.tables[v] = position_errors(s, truth_sol, span_s=span)
     res.lines += ["", f"against {ref}:", ERROR_TABLE_NOTE, format_error_table(res.tables)]  # type: ignore[arg-type]
+    antenna = [v for v in variants if VARIANTS[v][0] in ("spp", *DIFFERENTIAL_MODES)]
+    if antenna and any(VARIANTS[v][0] in ("lc", "tc") for v in variants):
+        if np.any(np.asarray(cfg.imu.lever_arm_m) != 0.0):
+            res.lines.append(
+                f"note: the rows of {', '.join(antenna)} are the antenna's, those of lc/tc the "
+                f"IMU's: with imu.lever_arm_m = {list(cfg.imu.lever_arm_m)} m the former's "
+                "errors include the lever arm"
+            )
     res.lines += _motion_lines(res.tables)
     if cfg.output.plots:
         from .plots import plot_errors, plot_trajectory

@@ -382,3 +382,56 @@ def test_reported_sigmas_against_the_errors_on_the_real_pair(
         assert 1.0 < e["nees_position"] < 6.0  # honest: measured 2.89
     else:
         assert e["nees_position"] < 3.0  # pessimistic: measured 0.73
+
+
+# -- the simulated kinematic drive (tightnav.sim.scenario.rtk_drive) ---------------------------
+
+
+def test_rtk_on_the_simulated_drive_against_the_exact_truth(tmp_path: Path) -> None:
+    """5 minutes of the RTK benchmark drive (3 mm phase and 0.3 m code at zenith, 1/sin(el),
+    random slips with and without LLI, a 30 s total outage, a base 3.6 km away): fixed at
+    ≥ 98 % of the epochs with GNSS, no fix more than 10 cm off, no unflagged slip on a used
+    satellite missed, and the fixed positions at the noise level. A double difference holds
+    four phases: σ ≈ 2 × 3 mm at zenith (more below), times a horizontal DOP of about 1 and a
+    vertical one of about 1.5 with the 10° mask: 10 mm horizontal and 15 mm vertical RMS
+    bound what that noise gives (the benchmark measures 6.5 / 10 mm on 10 minutes)."""
+    from tightnav.sim.scenario import DRIVE_T0_GPS_S, rtk_drive
+
+    t0 = DRIVE_T0_GPS_S
+    given = [("G05", t0 + 60, 3, False), ("E24", t0 + 200, -1, False), ("G13", t0 + 100, 5, True)]
+    sc = rtk_drive(300.0, tmp_path, slips=given)
+    f = sc.files
+    opt = _options(
+        **{
+            "gnss.iono": "klobuchar", "gnss.tropo": "saastamoinen",
+            "filter.elevation_weighting": "sin", "rtk.code_sd_m": 0.3,
+            "rtk.phase_sd_m": 0.003, "rtk.doppler_sd_mps": 0.05,
+        }
+    )  # fmt: skip
+    res = run_rtk_files(f["rover"], f["base"], list(f["nav"]), opt, base_ecef_m=sc.base_r_e).result
+    sim = sc.sim
+    n_gnss = int(sim.tracked.any(axis=1).sum())
+    fixed = res.mode == "rtk-fix"
+    assert fixed.sum() >= 0.98 * n_gnss
+    i = np.searchsorted(sim.t_gps_s, res.t_gps_s)
+    L, lam, _ = ecef_to_geodetic(sim.r_ea_e[0])
+    e = (res.r_ea_e[fixed] - sim.r_ea_e[i[fixed]]) @ C_e_enu(float(L), float(lam)).T
+    assert np.max(np.linalg.norm(e, axis=1)) < 0.10
+    assert _rms(np.hypot(e[:, 0], e[:, 1])) < 0.010
+    assert _rms(e[:, 2]) < 0.015
+    # the first epoch after the outage restarts every ambiguity (LLI): fixed again within 2 s
+    dark = np.flatnonzero(~sim.tracked.any(axis=1))
+    assert dark.size == 30
+    t_back = sim.t_gps_s[dark[-1] + 1]
+    assert res.t_gps_s[fixed & (res.t_gps_s >= t_back)][0] - t_back <= 2.0
+    # every unflagged slip of a satellite above the mask restarted its ambiguity that epoch
+    events = {(t, name.split("_")[0]) for t, name, fr, _ in res.slip_log if fr == 0}
+    unflagged = [s for s in sim.slip_log if not s.flagged]
+    checked = 0
+    assert len(unflagged) >= 2
+    for s in unflagged:
+        k = int(np.searchsorted(sim.t_gps_s, s.t_gps_s))
+        if np.degrees(sim.el_rad[k, sim.sat_index(s.sat)]) >= 10.0:
+            assert (sim.t_gps_s[k], s.sat) in events, s
+            checked += 1
+    assert checked >= 2

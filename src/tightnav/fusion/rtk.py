@@ -93,6 +93,9 @@ class RtkResult:
     age_s: np.ndarray  #: (E,) age of the base data
     slips: dict[str, int] = field(default_factory=dict)  #: satellite -> slips detected
     slips_by: dict[str, int] = field(default_factory=dict)  #: detector -> count
+    #: every ambiguity restart for a slip: (time GPS s, signal e.g. ``G05_1C``, frequency
+    #: index 0/1, detector)
+    slip_log: list[tuple[float, str, int, str]] = field(default_factory=list)
     ref_changes: int = 0  #: reference-satellite changes
     skipped: dict[str, int] = field(default_factory=dict)  #: reason -> epochs
 
@@ -498,6 +501,7 @@ class _RtkFilter:
         sdv = np.full((E, 3), np.nan)
         slips: dict[str, int] = {}
         slips_by: dict[str, int] = {}
+        slip_log: list[tuple[float, str, int, str]] = []
         skipped: dict[str, int] = {}
         self.n_ref_changes = 0
         ro = self.ro
@@ -570,6 +574,7 @@ class _RtkFilter:
                     why.setdefault(str(ep.sat[i]), reason)
                     slipped.add(name)
                     self._reset_amb(name, n0, var0)
+                    slip_log.append((t, name, f, reason))
                 for sat_, reason in why.items():
                     slips[sat_] = slips.get(sat_, 0) + 1
                     slips_by[reason] = slips_by.get(reason, 0) + 1
@@ -603,6 +608,7 @@ class _RtkFilter:
                                 (ro.init_amb_sd_m / ep.lam[culprit]) ** 2)  # fmt: skip
                 slips[s] = slips.get(s, 0) + 1
                 slips_by["innovation"] = slips_by.get("innovation", 0) + 1
+                slip_log.append((t, str(ep.name[culprit]), int(ep.freq[culprit]), "innovation"))
             if upd is None:
                 skip("no double differences")
                 continue
@@ -639,6 +645,7 @@ class _RtkFilter:
             age_s=np.asarray(self.age, dtype=np.float64),
             slips=slips,
             slips_by={k_: c for k_, c in slips_by.items() if c},
+            slip_log=slip_log,
             ref_changes=self.n_ref_changes,
             skipped=skipped,
         )
