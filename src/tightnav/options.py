@@ -1215,6 +1215,10 @@ class RtkOptions(_Section):
     ar_min_lock_epochs: int = option(
         1, lo=1, hi=10000, doc="an ambiguity takes part in the fix after this many epochs"
     )
+    wide_lane: bool = option(
+        True, doc="l1+l2: fix the wide-lane (L1 − L2) double differences first, then L1 given "
+        "them; the joint search on all ambiguities where that fails",
+    )  # fmt: skip
 
 
 _SECTIONS: dict[str, type[_Section]] = {

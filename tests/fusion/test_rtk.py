@@ -435,3 +435,51 @@ def test_rtk_on_the_simulated_drive_against_the_exact_truth(tmp_path: Path) -> N
             assert (sim.t_gps_s[k], s.sat) in events, s
             checked += 1
     assert checked >= 2
+
+
+@pytest.mark.parametrize(("systems", "code_sd_m"), [(("G", "E"), 0.3), (("G",), 3.0)])
+def test_wide_lane_first_against_the_joint_search(
+    tmp_path: Path, systems: tuple[str, ...], code_sd_m: float
+) -> None:
+    """``rtk.frequencies = "l1+l2"`` on the simulated drive with L2/E5b (5 minutes, the
+    benchmark's phase noise, slips and outage; code 0.3 m with GPS + Galileo, and 3 m with GPS
+    alone, where the first fix takes a few epochs): the wide-lane-first route fixes at least
+    the epochs of the joint search (``rtk.wide_lane = false``), as early, after the outage as
+    early, never more than 10 cm off, with at least as many ambiguities fixed on average."""
+    from tightnav.sim.scenario import rtk_drive
+
+    sc = rtk_drive(
+        300.0, tmp_path, second_frequency=True, pseudorange_sd_m=code_sd_m, systems=systems
+    )
+    f, sim = sc.files, sc.sim
+    L, lam, _ = ecef_to_geodetic(sim.r_ea_e[0])
+    C = C_e_enu(float(L), float(lam))
+    t_back = sim.t_gps_s[np.flatnonzero(~sim.tracked.any(axis=1))[-1] + 1]
+    out = {}
+    for wide_lane in (False, True):
+        opt = _options(
+            **{
+                "gnss.systems": systems, "gnss.iono": "klobuchar", "gnss.tropo": "saastamoinen",
+                "filter.elevation_weighting": "sin", "rtk.code_sd_m": code_sd_m,
+                "rtk.phase_sd_m": 0.003, "rtk.doppler_sd_mps": 0.05,
+                "rtk.frequencies": "l1+l2", "rtk.wide_lane": wide_lane,
+            }
+        )  # fmt: skip
+        res = run_rtk_files(f["rover"], f["base"], list(f["nav"]), opt, base_ecef_m=sc.base_r_e)
+        r = res.result
+        fixed = r.mode == "rtk-fix"
+        i = np.searchsorted(sim.t_gps_s, r.t_gps_s)
+        err = np.linalg.norm((r.r_ea_e - sim.r_ea_e[i]) @ C.T, axis=1)
+        out[wide_lane] = {
+            "fixed": fixed,
+            "first": r.t_gps_s[fixed][0],
+            "refix": r.t_gps_s[fixed & (r.t_gps_s >= t_back)][0],
+            "wrong": int(np.sum(err[fixed] > 0.10)),
+            "n_fixed": float(r.num_fixed[fixed].mean()),
+        }
+    wl, joint = out[True], out[False]
+    assert np.all(wl["fixed"] >= joint["fixed"])  # every epoch the joint search fixes
+    assert wl["first"] <= joint["first"] and wl["refix"] <= joint["refix"]
+    assert wl["wrong"] == 0 and joint["wrong"] == 0
+    assert wl["n_fixed"] >= joint["n_fixed"]
+    assert wl["fixed"].sum() >= 0.95 * sim.tracked.any(axis=1).sum()

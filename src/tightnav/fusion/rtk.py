@@ -34,7 +34,12 @@ Per rover epoch (base brought to the rover's epoch by
    (:func:`tightnav.gnss.lambda_ils.lambda_ils`); with ratio ≥ ``rtk.min_ratio`` the position is
    conditioned on the integers (``x − P Dᵀ Q⁻¹ (â − ǎ)``) and the epoch is ``rtk-fix``; otherwise,
    with ``rtk.partial_ar``, the lowest satellites are left out one at a time while at least
-   ``rtk.min_fix`` ambiguities remain. The float filter is not changed by the fix
+   ``rtk.min_fix`` ambiguities remain. With two frequencies (``rtk.wide_lane``) the
+   wide-lane double differences ``N₁ − N₂`` (86 cm for GPS L1/L2) are fixed first and the
+   float solution conditioned on them, then the first-frequency ones (and the second-frequency
+   ones the wide-lane does not determine); that fix is taken where its integers are also the
+   best of the joint search on all ambiguities (whose ratio may fail), otherwise the joint
+   search as above. The float filter is not changed by the fix
    (continuous ambiguity resolution) unless ``rtk.fix_and_hold``: then the fixed
    double-differenced ambiguities are applied to it as measurements (σ 0.001 cycle).
    A carrier phase flagged with a half-cycle ambiguity (LLI bit 1) is not used that epoch.
@@ -727,7 +732,9 @@ class _RtkFilter:
         self, ep: _Epoch, kinds: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float, int] | None:
         """LAMBDA on the double-differenced ambiguities of this epoch's phase rows, with the
-        ratio test and partial resolution (module docstring)."""
+        ratio test and partial resolution (module docstring); with two frequencies and
+        ``rtk.wide_lane`` the wide-lane first (:meth:`_resolve_wide_lane`), the joint search
+        where that does not fix."""
         ro = self.ro
         pairs = [
             (int(i), int(j))
@@ -739,37 +746,138 @@ class _RtkFilter:
         if len(pairs) < ro.min_fix:
             return None
         pairs.sort(key=lambda p: -ep.el_r[p[0]])  # highest first: partial AR drops the last
-        n = self.layout.n
-        first_ratio = np.nan
-        while len(pairs) >= ro.min_fix:
-            D = np.zeros((len(pairs), n))
-            for a, (i, j) in enumerate(pairs):
-                D[a, self._amb(str(ep.name[i]))] = 1.0
-                D[a, self._amb(str(ep.name[j]))] = -1.0
-            a_f = D @ self.x
-            PD = self.P @ D.T
-            Qa = D @ PD
+        D = self._dd_rows(ep, pairs)
+        if ro.wide_lane and len(self.sigs) == 2:
+            wl = self._resolve_wide_lane(ep, pairs)
+            if wl is not None:  # taken where its integers are the joint search's best too
+                x_f, P_f, r, Dh, zh = wl
+                try:
+                    best = lambda_ils(D @ self.x, D @ self.P @ D.T).candidates[0]
+                except (ValueError, IndexError):
+                    best = None
+                if best is not None and np.array_equal(np.round(D @ x_f), best):
+                    self._hold(Dh, zh)
+                    return x_f, P_f, r, Dh.shape[0]
+        found, first_ratio = self._search(D, self.x, self.P)
+        if found is None:
+            return self.x, self.P, float(first_ratio), 0
+        Df, z, r = found
+        x_f, P_f = _condition(self.x, self.P, Df, z)
+        self._hold(Df, z)
+        return x_f, P_f, float(r), Df.shape[0]
+
+    def _dd_rows(self, ep: _Epoch, pairs: list[tuple[int, int]]) -> np.ndarray:
+        """(len(pairs), n): the double difference ``N_i − N_j`` of each pair of signals."""
+        D = np.zeros((len(pairs), self.layout.n))
+        for a, (i, j) in enumerate(pairs):
+            D[a, self._amb(str(ep.name[i]))] = 1.0
+            D[a, self._amb(str(ep.name[j]))] = -1.0
+        return D
+
+    def _search(
+        self, D: np.ndarray, x: np.ndarray, P: np.ndarray, partial: bool = True
+    ) -> tuple[tuple[np.ndarray, np.ndarray, float] | None, float]:
+        """LAMBDA on the ambiguity combinations ``D x`` (rows ordered highest satellite first)
+        with the ratio test; with ``partial`` and ``rtk.partial_ar`` the last rows left out one
+        at a time while ``rtk.min_fix`` remain. Returns ``((D used, integers, ratio) or None,
+        first ratio)``."""
+        ro = self.ro
+        first = np.nan
+        k = D.shape[0]
+        while k >= ro.min_fix:
+            Dk = D[:k]
             try:
-                res = lambda_ils(a_f, Qa)
+                res = lambda_ils(Dk @ x, Dk @ P @ Dk.T)
             except ValueError:
-                return None
-            if np.isnan(first_ratio):
-                first_ratio = res.ratio
+                return None, first
+            if np.isnan(first):
+                first = res.ratio
             if res.candidates.shape[0] >= 2 and res.ratio >= ro.min_ratio:
-                G = np.linalg.solve(Qa, PD.T).T  # P Dᵀ Q⁻¹
-                x_f = self.x - G @ (a_f - res.candidates[0])
-                P_f = self.P - G @ PD.T
-                if ro.fix_and_hold:  # the float filter held to the integers
-                    self.x, self.P = kalman_update_nb(
-                        np.ascontiguousarray(self.x), np.ascontiguousarray(self.P),
-                        np.ascontiguousarray(D), np.ascontiguousarray(res.candidates[0] - a_f),
-                        np.eye(len(pairs)) * HOLD_VAR_CYC2,
-                    )  # fmt: skip
-                return x_f, P_f, float(res.ratio), len(pairs)
-            if not ro.partial_ar:
+                return (Dk, res.candidates[0], float(res.ratio)), first
+            if not (partial and ro.partial_ar):
                 break
-            pairs = pairs[:-1]
-        return self.x, self.P, float(first_ratio), 0
+            k -= 1
+        return None, first
+
+    def _hold(self, D: np.ndarray, z: np.ndarray) -> None:
+        """``rtk.fix_and_hold``: the float filter held to the fixed integers ``D x = z``."""
+        if not self.ro.fix_and_hold:
+            return
+        self.x, self.P = kalman_update_nb(
+            np.ascontiguousarray(self.x), np.ascontiguousarray(self.P),
+            np.ascontiguousarray(D), np.ascontiguousarray(z - D @ self.x),
+            np.eye(D.shape[0]) * HOLD_VAR_CYC2,
+        )  # fmt: skip
+
+    def _resolve_wide_lane(
+        self, ep: _Epoch, pairs: list[tuple[int, int]]
+    ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray] | None:
+        """Wide-lane first (two frequencies): the double-differenced wide-lane ambiguities
+        ``(N₁ − N₂)_i − (N₁ − N₂)_j`` of the first-frequency pairs whose satellites have both
+        signals (their wavelength c/(f₁ − f₂), 86 cm for GPS L1/L2, makes them easy to fix)
+        are searched and, when the ratio test passes, the float solution is conditioned on
+        them; then the first-frequency pairs and the second-frequency pairs not determined by
+        the wide-lane integers are searched on that conditioned solution. Both steps take all
+        their ambiguities or none (a partial subset passes the ratio test too easily here);
+        a fix of both returns the solution conditioned on all integers, the ratio of the
+        second step and the integer combinations fixed (``D``, ``z``); otherwise None."""
+        n2 = {str(ep.sat[i]): int(i) for i in np.flatnonzero(ep.freq == 1)}
+        # the signals of the pairs: present this epoch and locked long enough
+        lock_ok = {str(ep.name[i]) for p in pairs for i in p}
+        wl_pairs: list[tuple[int, int, int, int]] = []
+        for i, j in pairs:
+            if ep.freq[i] != 0:
+                continue
+            si, sj = str(ep.sat[i]), str(ep.sat[j])
+            i2, j2 = n2.get(si), n2.get(sj)
+            if i2 is None or j2 is None:
+                continue
+            if str(ep.name[i2]) in lock_ok and str(ep.name[j2]) in lock_ok:
+                wl_pairs.append((i, j, i2, j2))
+        if len(wl_pairs) < self.ro.min_fix:
+            return None
+        Dw = np.zeros((len(wl_pairs), self.layout.n))
+        for a, (i, j, i2, j2) in enumerate(wl_pairs):
+            for idx, sign in ((i, 1.0), (j, -1.0), (i2, -1.0), (j2, 1.0)):
+                Dw[a, self._amb(str(ep.name[idx]))] += sign
+        found_w, _ = self._search(Dw, self.x, self.P, partial=False)
+        if found_w is None:
+            return None
+        Dw_f, zw, _ = found_w
+        x_w, P_w = _condition(self.x, self.P, Dw_f, zw)
+        # satellites whose wide-lane is fixed against each first-frequency reference
+        fixed_wl: dict[int, set[str]] = {}  # reference index -> satellites (itself included)
+        for i, j, _i2, _j2 in wl_pairs[: Dw_f.shape[0]]:
+            fixed_wl.setdefault(j, {str(ep.sat[j])}).add(str(ep.sat[i]))
+        # with one reference per system, an L2 pair of two covered satellites of one system is
+        # the L1 double difference minus the wide-lane one: determined already
+        ref_sys = {str(ep.system[j]): sats for j, sats in fixed_wl.items()}
+        rest = [
+            (i, j)
+            for i, j in pairs
+            if ep.freq[i] == 0
+            or not (
+                str(ep.sat[i]) in ref_sys.get(str(ep.system[i]), ())
+                and str(ep.sat[j]) in ref_sys.get(str(ep.system[j]), ())
+            )
+        ]
+        D2 = self._dd_rows(ep, rest)
+        found, _ = self._search(D2, x_w, P_w, partial=False)
+        if found is None:
+            return None
+        D2_f, z2, r2 = found
+        x_f, P_f = _condition(x_w, P_w, D2_f, z2)
+        return x_f, P_f, float(r2), np.vstack([Dw_f, D2_f]), np.concatenate([zw, z2])
+
+
+def _condition(
+    x: np.ndarray, P: np.ndarray, D: np.ndarray, z: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state and covariance conditioned on the integers ``D x = z``:
+    ``x − P Dᵀ Q⁻¹ (D x − z)``, ``P − P Dᵀ Q⁻¹ D P`` with ``Q = D P Dᵀ``."""
+    PD = P @ D.T
+    G = np.linalg.solve(D @ PD, PD.T).T  # P Dᵀ Q⁻¹
+    return x - G @ (D @ x - z), P - G @ PD.T
 
 
 @dataclass
