@@ -156,7 +156,7 @@ def main() -> int:
         n_fl = sum(s.flagged for s in sim.slip_log)
         print(
             f"== rtk_drive: {sc.trajectory.duration_s:.0f} s, {sim.n_epochs} epochs, base "
-            f"{base_km:.1f} km from the start, outage {dark.size} epochs (to GPS s "
+            f"{base_km:.1f} km from the start, outage of {dark.size} epochs (GNSS back "
             f"{t_after - sim.t_gps_s[0]:.0f} s after the first epoch), "
             f"{len(sim.slip_log)} slips ({n_fl} flagged), {a.frequencies}; simulated in "
             f"{time.perf_counter() - t0:.1f} s"
@@ -174,11 +174,11 @@ def main() -> int:
                 lines = report(v, sc, res.t_gps_s[ok], res.r_ea_e[ok], res.mode[ok], True, t_after)
                 n_gnss = int(np.count_nonzero(sim.tracked.any(axis=1)))
                 fixed = int(np.count_nonzero(res.mode == MODE_FIX))
-                lines.insert(
-                    1, f"    fix rate {fixed} of {n_gnss} epochs with GNSS "
-                    f"({100.0 * fixed / n_gnss:.1f} %)",
-                )  # fmt: skip
                 if mode == "rtk":
+                    lines.insert(
+                        1, f"    fix rate {fixed} of {n_gnss} epochs with GNSS "
+                        f"({100.0 * fixed / n_gnss:.1f} %)",
+                    )  # fmt: skip
                     lines += slip_lines(sc, res.slip_log, c.gnss.elevation_mask_deg, dual)
             else:
                 try:
