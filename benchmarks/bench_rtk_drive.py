@@ -12,9 +12,9 @@ GNSS outage in the middle, a static base 3.6 km away with its own clock and nois
 are written to a temporary folder and run as a user would: ``rtk``/``dgps`` through
 :func:`tightnav.fusion.rtk.run_rtk_files`, the lc/tc variants through
 :func:`tightnav.pipeline.run` (:data:`tightnav.pipeline.VARIANTS`: ``lc-rtk``, and ``tc-rtk``
-once it exists). Filter options: the defaults with the simulated sigmas (``[rtk]`` code 0.3 m,
-phase 3 mm, Doppler 0.05 m/s, ``filter.elevation_weighting = "sin"``) and the scenario's IMU
-process noise; mask 10°.
+once it exists). Options: :meth:`tightnav.sim.scenario.DriveScenario.run_options` (the
+defaults with the simulated sigmas: ``[rtk]`` code 0.3 m, phase 3 mm, Doppler 0.05 m/s,
+``filter.elevation_weighting = "sin"``, the scenario's IMU process noise); mask 10°.
 
 Prints per variant: epochs fixed (fix rate over the epochs with GNSS), horizontal / vertical RMS
 against the exact truth (GNSS-only: the antenna at the true reception time; lc/tc: the IMU
@@ -43,27 +43,6 @@ from tightnav.pipeline import VARIANTS, run  # noqa: E402
 from tightnav.sim.scenario import DriveScenario, rtk_drive  # noqa: E402
 
 WRONG_FIX_M = 0.10
-
-
-def options(sc: DriveScenario, folder: Path, frequencies: str):  # noqa: ANN201
-    """The run options of the drive's files (module docstring)."""
-    f = sc.files or {}
-    return sc.filter_options("kf").with_(
-        {
-            "gnss.obs": f["rover"],
-            "gnss.nav": tuple(f["nav"]),
-            "gnss.base_obs": f["base"],
-            "gnss.base_position_ecef_m": tuple(float(x) for x in sc.base_r_e),
-            "imu.file": f["imu"],
-            "output.file": folder / "solution.csv",
-            "output.format": ("csv",),
-            "filter.elevation_weighting": "sin",
-            "rtk.code_sd_m": 0.3,
-            "rtk.phase_sd_m": 0.003,
-            "rtk.doppler_sd_mps": 0.05,
-            "rtk.frequencies": frequencies,
-        }
-    )
 
 
 def enu_errors(sc: DriveScenario, t: np.ndarray, r: np.ndarray, antenna: bool) -> np.ndarray:
@@ -161,7 +140,7 @@ def main() -> int:
             f"{len(sim.slip_log)} slips ({n_fl} flagged), {a.frequencies}; simulated in "
             f"{time.perf_counter() - t0:.1f} s"
         )
-        opt = options(sc, folder, a.frequencies)
+        opt = sc.run_options(**{"output.format": ("csv",), "rtk.frequencies": a.frequencies})
         for v in variants:
             mode, method, diff = VARIANTS[v]
             t1 = time.perf_counter()

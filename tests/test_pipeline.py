@@ -228,25 +228,6 @@ def test_internal_error_mid_run_writes_nothing(example: Path, monkeypatch, capsy
     assert list(out.parent.iterdir()) == []
 
 
-def _rtk_drive_options(sc, folder: Path, **kw):  # noqa: ANN001, ANN202 - test helper
-    """Run options of an rtk_drive's files: lc against the base (differential phase)."""
-    from tightnav.config import _check_tree
-
-    f = sc.files
-    cfg = sc.filter_options("kf").with_(
-        {
-            "gnss.obs": f["rover"], "gnss.nav": tuple(f["nav"]), "gnss.base_obs": f["base"],
-            "gnss.base_position_ecef_m": tuple(float(x) for x in sc.base_r_e),
-            "gnss.differential": "phase", "filter.mode": "lc", "imu.file": f["imu"],
-            "output.file": folder / "solution.csv", "output.format": ("csv",),
-            "output.truth": f["truth"], "filter.elevation_weighting": "sin",
-            "rtk.code_sd_m": 0.3, "rtk.phase_sd_m": 0.003, "rtk.doppler_sd_mps": 0.05, **kw,
-        }
-    )  # fmt: skip
-    _check_tree(cfg)  # a valid configuration: lc + differential phase + base_obs
-    return cfg
-
-
 def test_lc_on_rtk_fixes_and_the_compare_rows(tmp_path: Path) -> None:
     """``filter.mode = "lc"`` with ``gnss.differential = "phase"``: the RTK filter's fixes as the
     LC measurements (rows keep the lc status; the summary counts the fix kinds), through
@@ -260,12 +241,14 @@ def test_lc_on_rtk_fixes_and_the_compare_rows(tmp_path: Path) -> None:
     Variants that need a base without one, and tc-rtk (not built yet), are one-line errors."""
     from dataclasses import replace
 
+    from tightnav.config import _check_tree
     from tightnav.errors import ConfigError
     from tightnav.io.solution import read_solution_csv
     from tightnav.sim.scenario import rtk_drive
 
     sc = rtk_drive(300.0, tmp_path / "drive")
-    cfg = _rtk_drive_options(sc, tmp_path)
+    cfg = sc.run_options("lc", differential="phase", **{"output.format": ("csv",)})
+    _check_tree(cfg)  # a valid configuration: lc + differential phase + base_obs
     res = pipeline.compare(cfg, ["spp", "rtk", "lc-rtk"], out_dir=tmp_path / "cmp")
     assert set(res.tables) == {"spp", "rtk", "lc-rtk"}
     text = res.summary()

@@ -227,6 +227,13 @@ def test_base_station_files_and_header(tmp_path) -> None:
     truth = read_truth(files["truth"])
     r, *_ = sc.trajectory.evaluate(truth.t_gps_s[:3])
     np.testing.assert_allclose(truth.r_eb_e[:3], r, atol=1e-3)
+    with pytest.raises(ValueError, match="write the files first"):
+        sc.run_options()
+    o = sc.write_files(tmp_path / "again").run_options("lc", differential="phase")
+    assert o.gnss.base_obs == tmp_path / "again" / "base.obs" and o.filter.mode == "lc"
+    assert o.gnss.base_position_ecef_m == pytest.approx(tuple(sc.base_r_e), abs=1e-9)
+    assert o.rtk.phase_sd_m == pytest.approx(0.01 * C_MPS / 1575.42e6)  # 0.01 cycle of L1
+    assert o.filter.elevation_weighting == "equal"  # the noise of mems_drive's default
     again = sc.with_gnss(seed=9)
     assert again.base_sim is not None and again.files is None
     np.testing.assert_array_equal(again.base_r_e, sc.base_r_e)

@@ -330,6 +330,44 @@ class DriveScenario:
         )
         return Options(gnss=self.options).with_(out).with_(overrides)
 
+    def run_options(
+        self,
+        mode: str = "rtk",
+        method: str = "kf",
+        differential: str = "none",
+        **overrides: Any,
+    ) -> Options:
+        """The options of a run on the files of :meth:`write_files` (ValueError before):
+        :meth:`filter_options` with the rover, navigation, base (and its exact position), IMU
+        and truth files, ``output.file`` beside them, ``filter.mode``/``method`` and
+        ``gnss.differential`` as given, the elevation weighting of the simulated noise
+        (``none`` → ``equal``, ``sin`` → ``sin``, ``rtklib`` → ``sin2``) and the ``[rtk]``
+        sigmas of the simulation (code, L1 carrier phase in m, Doppler); ``overrides`` as in
+        :meth:`filter_options`. ``filter.elevation_weighting`` follows the noise here (not
+        in :meth:`filter_options`)."""
+        if self.files is None:
+            raise ValueError("run_options: write the files first (DriveScenario.write_files)")
+        f, cfg = self.files, self.sim.config
+        weighting = {"none": "equal", "sin": "sin", "rtklib": "sin2"}[cfg.noise_elevation_model]
+        out: dict[str, Any] = {
+            "gnss.obs": f["rover"],
+            "gnss.nav": tuple(f["nav"]),
+            "imu.file": f["imu"],
+            "output.file": Path(f["rover"]).parent / "solution.csv",
+            "output.truth": f["truth"],
+            "filter.mode": mode,
+            "filter.method": method,
+            "filter.elevation_weighting": weighting,
+            "gnss.differential": differential,
+            "rtk.code_sd_m": float(cfg.pseudorange_sd_m),
+            "rtk.phase_sd_m": float(cfg.carrier_phase_sd_cycles * C_MPS / F_L1_HZ),
+            "rtk.doppler_sd_mps": float(cfg.doppler_sd_mps),
+        }
+        if "base" in f:
+            out["gnss.base_obs"] = f["base"]
+            out["gnss.base_position_ecef_m"] = tuple(float(x) for x in self.base_r_e)
+        return self.filter_options(method).with_(out).with_(overrides)
+
     def with_gnss(self, options: ObservableOptions | None = None, **changes: Any) -> DriveScenario:
         """The same trajectory, IMU record and navigation data with the GNSS simulated again
         with ``changes`` to :attr:`sim`'s :class:`~tightnav.sim.gnss.GnssSimConfig` (its field
