@@ -273,6 +273,12 @@ def test_lc_on_rtk_fixes_and_the_compare_rows(tmp_path: Path) -> None:
     line = next(ln for ln in one.lines if ln.startswith("lc fixes from rtk"))
     n_fix = int(line.split("rtk-fix ")[1].split(",")[0])
     assert n_fix >= 0.98 * int(sc.sim.tracked.any(axis=1).sum()), line
+    # DGNSS fixes (differential "code"): dgps rows only, the lc status kept
+    dg = pipeline.run(replace(cfg, gnss=replace(cfg.gnss, differential="code")),
+                      tmp_path / "lcd.csv", progress=False)  # fmt: skip
+    line = next(ln for ln in dg.lines if ln.startswith("lc fixes from dgps"))
+    assert "rtk-fix 0, rtk-float 0, dgps " in line, line
+    assert set(np.asarray(dg.solution.mode)) == {"lc", "ins"}
     # no base: a one-line error naming the variants and the key
     nobase = replace(cfg, gnss=replace(cfg.gnss, base_obs=None, differential="none"))
     with pytest.raises(ConfigError, match="gnss.base_obs: the variants rtk, lc-rtk need"):
