@@ -2,8 +2,9 @@
 
 :func:`run` reads the RINEX and IMU files of an :class:`~tightnav.options.Options`, solves SPP
 (always: it initialises the filters), then the configured mode — ``spp``, ``lc`` or ``tc`` with
-the configured method — and writes the solution in the formats of ``[output] format`` (CSV,
-RTKLIB .pos, NMEA, KML, GeoJSON) and plots on request.
+the configured method (lc with ``gnss.differential`` code/phase: on the DGNSS/RTK fixes
+against ``gnss.base_obs`` instead of SPP), or dgps/rtk — and writes the solution in the
+formats of ``[output] format`` (CSV, RTKLIB .pos, NMEA, KML, GeoJSON) and plots on request.
 """
 
 from __future__ import annotations
@@ -633,7 +634,8 @@ def compare(
     ``[output] truth``) over the same span (availability comparable); with ``[output] plots``
     also the error and trajectory PNGs of all variants.
 
-    Raises ConfigError for an unknown variant, no reference, or LC/TC without ``imu.file``.
+    Raises ConfigError for an unknown variant, no reference, LC/TC without ``imu.file``, or a
+    variant against a base (:func:`needs_base`) without ``gnss.base_obs``.
     """
     from dataclasses import replace
 
