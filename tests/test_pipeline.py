@@ -283,5 +283,7 @@ def test_lc_on_rtk_fixes_and_the_compare_rows(tmp_path: Path) -> None:
     nobase = replace(cfg, gnss=replace(cfg.gnss, base_obs=None, differential="none"))
     with pytest.raises(ConfigError, match="gnss.base_obs: the variants rtk, lc-rtk need"):
         pipeline.compare(nobase, ["spp", "rtk", "lc-rtk"], out_dir=tmp_path / "x")
+    with pytest.raises(ConfigError, match="gnss.base_obs: dgps needs a base station"):
+        pipeline.compare(nobase, ["dgps"], out_dir=tmp_path / "x")
     with pytest.raises(ConfigError, match="not available yet"):
         pipeline.compare(cfg, ["tc-rtk"], out_dir=tmp_path / "y")

@@ -655,9 +655,9 @@ def compare(
         raise ConfigError("imu.file: the lc/tc variants need an IMU file")
     based = [v for v in variants if needs_base(v)]
     if based and cfg.gnss.base_obs is None:
+        what = f"the variants {', '.join(based)} need" if len(based) > 1 else f"{based[0]} needs"
         raise ConfigError(
-            f"gnss.base_obs: the variants {', '.join(based)} need a base station (set "
-            "gnss.base_obs and its position)"
+            f"gnss.base_obs: {what} a base station (set gnss.base_obs and its position)"
         )
     folder = Path(out_dir) if out_dir is not None else cfg.output.file.parent
     stem = cfg.output.file.stem
