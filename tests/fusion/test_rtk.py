@@ -382,3 +382,104 @@ def test_reported_sigmas_against_the_errors_on_the_real_pair(
         assert 1.0 < e["nees_position"] < 6.0  # honest: measured 2.89
     else:
         assert e["nees_position"] < 3.0  # pessimistic: measured 0.73
+
+
+# -- the simulated kinematic drive (tightnav.sim.scenario.rtk_drive) ---------------------------
+
+
+def test_rtk_on_the_simulated_drive_against_the_exact_truth(tmp_path: Path) -> None:
+    """5 minutes of the RTK benchmark drive (3 mm phase and 0.3 m code at zenith, 1/sin(el),
+    random slips with and without LLI, a 30 s total outage, a base 3.6 km away): fixed at
+    ≥ 98 % of the epochs with GNSS, no fix more than 10 cm off, no unflagged slip on a used
+    satellite missed, and the fixed positions at the noise level. A double difference holds
+    four phases: σ ≈ 2 × 3 mm at zenith (more below), times a horizontal DOP of about 1 and a
+    vertical one of about 1.5 with the 10° mask: 10 mm horizontal and 15 mm vertical RMS
+    bound what that noise gives (the benchmark measures 6.5 / 10 mm on 10 minutes)."""
+    from tightnav.sim.scenario import DRIVE_T0_GPS_S, rtk_drive
+
+    t0 = DRIVE_T0_GPS_S
+    given = [("G05", t0 + 60, 3, False), ("E24", t0 + 200, -1, False), ("G13", t0 + 100, 5, True)]
+    sc = rtk_drive(300.0, tmp_path, slips=given)
+    f = sc.files
+    opt = _options(
+        **{
+            "gnss.iono": "klobuchar", "gnss.tropo": "saastamoinen",
+            "filter.elevation_weighting": "sin", "rtk.code_sd_m": 0.3,
+            "rtk.phase_sd_m": 0.003, "rtk.doppler_sd_mps": 0.05,
+        }
+    )  # fmt: skip
+    res = run_rtk_files(f["rover"], f["base"], list(f["nav"]), opt, base_ecef_m=sc.base_r_e).result
+    sim = sc.sim
+    n_gnss = int(sim.tracked.any(axis=1).sum())
+    fixed = res.mode == "rtk-fix"
+    assert fixed.sum() >= 0.98 * n_gnss
+    i = np.searchsorted(sim.t_gps_s, res.t_gps_s)
+    L, lam, _ = ecef_to_geodetic(sim.r_ea_e[0])
+    e = (res.r_ea_e[fixed] - sim.r_ea_e[i[fixed]]) @ C_e_enu(float(L), float(lam)).T
+    assert np.max(np.linalg.norm(e, axis=1)) < 0.10
+    assert _rms(np.hypot(e[:, 0], e[:, 1])) < 0.010
+    assert _rms(e[:, 2]) < 0.015
+    # the first epoch after the outage restarts every ambiguity (LLI): fixed again within 2 s
+    dark = np.flatnonzero(~sim.tracked.any(axis=1))
+    assert dark.size == 30
+    t_back = sim.t_gps_s[dark[-1] + 1]
+    assert res.t_gps_s[fixed & (res.t_gps_s >= t_back)][0] - t_back <= 2.0
+    # every unflagged slip of a satellite above the mask restarted its ambiguity that epoch
+    events = {(t, name.split("_")[0]) for t, name, fr, _ in res.slip_log if fr == 0}
+    unflagged = [s for s in sim.slip_log if not s.flagged]
+    checked = 0
+    assert len(unflagged) >= 2
+    for s in unflagged:
+        k = int(np.searchsorted(sim.t_gps_s, s.t_gps_s))
+        if np.degrees(sim.el_rad[k, sim.sat_index(s.sat)]) >= 10.0:
+            assert (sim.t_gps_s[k], s.sat) in events, s
+            checked += 1
+    assert checked >= 2
+
+
+@pytest.mark.parametrize(("systems", "code_sd_m"), [(("G", "E"), 0.3), (("G",), 3.0)])
+def test_wide_lane_first_against_the_joint_search(
+    tmp_path: Path, systems: tuple[str, ...], code_sd_m: float
+) -> None:
+    """``rtk.frequencies = "l1+l2"`` on the simulated drive with L2/E5b (5 minutes, the
+    benchmark's phase noise, slips and outage; code 0.3 m with GPS + Galileo, and 3 m with GPS
+    alone, where the first fix takes a few epochs): the wide-lane-first route fixes at least
+    the epochs of the joint search (``rtk.wide_lane = false``), as early, after the outage as
+    early, never more than 10 cm off, with at least as many ambiguities fixed on average."""
+    from tightnav.sim.scenario import rtk_drive
+
+    sc = rtk_drive(
+        300.0, tmp_path, second_frequency=True, pseudorange_sd_m=code_sd_m, systems=systems
+    )
+    f, sim = sc.files, sc.sim
+    L, lam, _ = ecef_to_geodetic(sim.r_ea_e[0])
+    C = C_e_enu(float(L), float(lam))
+    t_back = sim.t_gps_s[np.flatnonzero(~sim.tracked.any(axis=1))[-1] + 1]
+    out = {}
+    for wide_lane in (False, True):
+        opt = _options(
+            **{
+                "gnss.systems": systems, "gnss.iono": "klobuchar", "gnss.tropo": "saastamoinen",
+                "filter.elevation_weighting": "sin", "rtk.code_sd_m": code_sd_m,
+                "rtk.phase_sd_m": 0.003, "rtk.doppler_sd_mps": 0.05,
+                "rtk.frequencies": "l1+l2", "rtk.wide_lane": wide_lane,
+            }
+        )  # fmt: skip
+        res = run_rtk_files(f["rover"], f["base"], list(f["nav"]), opt, base_ecef_m=sc.base_r_e)
+        r = res.result
+        fixed = r.mode == "rtk-fix"
+        i = np.searchsorted(sim.t_gps_s, r.t_gps_s)
+        err = np.linalg.norm((r.r_ea_e - sim.r_ea_e[i]) @ C.T, axis=1)
+        out[wide_lane] = {
+            "fixed": fixed,
+            "first": r.t_gps_s[fixed][0],
+            "refix": r.t_gps_s[fixed & (r.t_gps_s >= t_back)][0],
+            "wrong": int(np.sum(err[fixed] > 0.10)),
+            "n_fixed": float(r.num_fixed[fixed].mean()),
+        }
+    wl, joint = out[True], out[False]
+    assert np.all(wl["fixed"] >= joint["fixed"])  # every epoch the joint search fixes
+    assert wl["first"] <= joint["first"] and wl["refix"] <= joint["refix"]
+    assert wl["wrong"] == 0 and joint["wrong"] == 0
+    assert wl["n_fixed"] >= joint["n_fixed"]
+    assert wl["fixed"].sum() >= 0.95 * sim.tracked.any(axis=1).sum()

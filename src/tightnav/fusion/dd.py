@@ -23,7 +23,9 @@
   (``rtk.min_ratio``) and partial resolution (``rtk.partial_ar``: the lowest satellites left out
   one at a time while ``rtk.min_fix`` remain); a fix conditions the state on the integers,
   ``x − P Dᵀ Q⁻¹ (â − ǎ)``, ``P − P Dᵀ Q⁻¹ D P`` (:class:`Fix`, which also carries the
-  fix-and-hold pseudo-measurements, :meth:`Fix.hold_rows`).
+  fix-and-hold pseudo-measurements, :meth:`Fix.hold_rows`); with two frequencies
+  :func:`resolve_wide_lane` first: the wide-lane double differences, then the first frequency
+  given them, taken where the joint search agrees.
 
 Units: SI (GPS s, m, m/s); ambiguities in cycles.
 """
@@ -61,6 +63,7 @@ __all__ = [
     "highest_refs",
     "phase_culprit",
     "resolve",
+    "resolve_wide_lane",
 ]
 
 #: variance (cycles²) of the pseudo-measurements that hold the ambiguities to a fix
@@ -467,3 +470,108 @@ def resolve(
             break
         cols = cols[:-1]
     return Fix(x, P, float(first_ratio), 0)
+
+
+def _condition(
+    x: np.ndarray, P: np.ndarray, D: np.ndarray, z: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state and covariance conditioned on the integers ``D x = z``:
+    ``x − P Dᵀ Q⁻¹ (D x − z)``, ``P − P Dᵀ Q⁻¹ D P`` with ``Q = D P Dᵀ``."""
+    PD = P @ D.T
+    G = np.linalg.solve(D @ PD, PD.T).T  # P Dᵀ Q⁻¹
+    return x - G @ (D @ x - z), P - G @ PD.T
+
+
+def _search_all(
+    x: np.ndarray, P: np.ndarray, D: np.ndarray, ro: RtkOptions
+) -> tuple[np.ndarray, float] | None:
+    """LAMBDA on all the combinations ``D x`` at once (no partial resolution): the integers and
+    the ratio when the ratio test passes, else None."""
+    try:
+        res = lambda_ils(D @ x, D @ P @ D.T)
+    except ValueError:
+        return None
+    if res.candidates.shape[0] >= 2 and res.ratio >= ro.min_ratio:
+        return res.candidates[0], float(res.ratio)
+    return None
+
+
+def resolve_wide_lane(
+    x: np.ndarray,
+    P: np.ndarray,
+    ep: DdEpoch,
+    pairs: list[tuple[int, int]],
+    col: dict[str, int],
+    ro: RtkOptions,
+) -> Fix | None:
+    """Wide-lane first (two frequencies, ``rtk.wide_lane``): the double-differenced wide-lane
+    ambiguities ``(N₁ − N₂)_i − (N₁ − N₂)_j`` of the first-frequency pairs of ``pairs`` whose
+    satellites have both signals (their wavelength c/(f₁ − f₂), 86 cm for GPS L1/L2, makes them
+    easy to fix) are searched and, when the ratio test passes, the state is conditioned on
+    them; then the first-frequency pairs and the second-frequency pairs the wide-lane integers
+    do not determine are searched on that conditioned state. Both steps take all their
+    ambiguities or none (a partial subset passes the ratio test too easily). The result is
+    taken only where its integers are also the best of the joint search on every pair of
+    ``pairs`` (whose ratio may fail): else None, and the caller's joint search
+    (:func:`resolve`) decides. ``col``: the state column of each signal's ambiguity
+    (``ep.name``). The :class:`Fix` carries every fixed combination (wide-lane and
+    first-step rows) for fix-and-hold, and the ratio of the second step."""
+    n = x.size
+
+    def rows(combos: list[list[tuple[int, float]]]) -> np.ndarray:
+        D = np.zeros((len(combos), n))
+        for a, terms in enumerate(combos):
+            for idx, sign in terms:
+                D[a, col[str(ep.name[idx])]] += sign
+        return D
+
+    n2 = {str(ep.sat[i]): int(i) for i in np.flatnonzero(ep.freq == 1)}
+    locked = {str(ep.name[i]) for p in pairs for i in p}
+    wl: list[tuple[int, int, int, int]] = []
+    for i, j in pairs:
+        if ep.freq[i] != 0:
+            continue
+        i2, j2 = n2.get(str(ep.sat[i])), n2.get(str(ep.sat[j]))
+        if i2 is None or j2 is None:
+            continue
+        if str(ep.name[i2]) in locked and str(ep.name[j2]) in locked:
+            wl.append((i, j, i2, j2))
+    if len(wl) < ro.min_fix:
+        return None
+    Dw = rows([[(i, 1.0), (j, -1.0), (i2, -1.0), (j2, 1.0)] for i, j, i2, j2 in wl])
+    found_w = _search_all(x, P, Dw, ro)
+    if found_w is None:
+        return None
+    zw = found_w[0]
+    x_w, P_w = _condition(x, P, Dw, zw)
+    # with one reference per system, a second-frequency pair of two satellites whose
+    # wide-lanes are fixed against the same reference is the first-frequency double
+    # difference minus the wide-lane one: determined already
+    covered: dict[str, set[str]] = {}
+    for i, j, _i2, _j2 in wl:
+        covered.setdefault(str(ep.system[j]), {str(ep.sat[j])}).add(str(ep.sat[i]))
+    rest = [
+        (i, j)
+        for i, j in pairs
+        if ep.freq[i] == 0
+        or not (
+            str(ep.sat[i]) in covered.get(str(ep.system[i]), ())
+            and str(ep.sat[j]) in covered.get(str(ep.system[j]), ())
+        )
+    ]
+    D1 = rows([[(i, 1.0), (j, -1.0)] for i, j in rest])
+    found = _search_all(x_w, P_w, D1, ro)
+    if found is None:
+        return None
+    z1, ratio = found
+    x_f, P_f = _condition(x_w, P_w, D1, z1)
+    # the joint search on every pair must agree with the cascade's integers
+    Dj = rows([[(i, 1.0), (j, -1.0)] for i, j in pairs])
+    try:
+        best = lambda_ils(Dj @ x, Dj @ P @ Dj.T).candidates[0]
+    except (ValueError, IndexError):
+        return None
+    if not np.array_equal(np.round(Dj @ x_f), best):
+        return None
+    D = np.vstack([Dw, D1])
+    return Fix(x_f, P_f, ratio, D.shape[0], D, D @ x, np.concatenate([zw, z1]))

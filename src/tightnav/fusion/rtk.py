@@ -34,7 +34,12 @@ Per rover epoch (base brought to the rover's epoch by
    (:func:`tightnav.gnss.lambda_ils.lambda_ils`); with ratio ≥ ``rtk.min_ratio`` the position is
    conditioned on the integers (``x − P Dᵀ Q⁻¹ (â − ǎ)``) and the epoch is ``rtk-fix``; otherwise,
    with ``rtk.partial_ar``, the lowest satellites are left out one at a time while at least
-   ``rtk.min_fix`` ambiguities remain. The float filter is not changed by the fix
+   ``rtk.min_fix`` ambiguities remain. With two frequencies (``rtk.wide_lane``) the
+   wide-lane double differences ``N₁ − N₂`` (86 cm for GPS L1/L2) are fixed first and the
+   float solution conditioned on them, then the first-frequency ones (and the second-frequency
+   ones the wide-lane does not determine); that fix is taken where its integers are also the
+   best of the joint search on all ambiguities (whose ratio may fail), otherwise the joint
+   search as above. The float filter is not changed by the fix
    (continuous ambiguity resolution) unless ``rtk.fix_and_hold``: then the fixed
    double-differenced ambiguities are applied to it as measurements (σ 0.001 cycle).
    A carrier phase flagged with a half-cycle ambiguity (LLI bit 1) is not used that epoch.
@@ -74,6 +79,7 @@ from .dd import (
     highest_refs,
     phase_culprit,
     resolve,
+    resolve_wide_lane,
 )
 from .kernels import kalman_update_nb
 from .layout import StateLayout
@@ -108,6 +114,9 @@ class RtkResult:
     age_s: np.ndarray  #: (E,) age of the base data
     slips: dict[str, int] = field(default_factory=dict)  #: satellite -> slips detected
     slips_by: dict[str, int] = field(default_factory=dict)  #: detector -> count
+    #: every ambiguity restart for a slip: (time GPS s, signal e.g. ``G05_1C``, frequency
+    #: index 0/1, detector)
+    slip_log: list[tuple[float, str, int, str]] = field(default_factory=list)
     ref_changes: int = 0  #: reference-satellite changes
     skipped: dict[str, int] = field(default_factory=dict)  #: reason -> epochs
 
@@ -327,6 +336,7 @@ class _RtkFilter:
         sdv = np.full((E, 3), np.nan)
         slips: dict[str, int] = {}
         slips_by: dict[str, int] = {}
+        slip_log: list[tuple[float, str, int, str]] = []
         skipped: dict[str, int] = {}
         ro = self.ro
 
@@ -387,6 +397,7 @@ class _RtkFilter:
                     why.setdefault(str(ep.sat[i]), reason)
                     slipped.add(name)
                     self._reset_amb(name, n0, var0)
+                    slip_log.append((t, name, int(ep.freq[i]), reason))
                 for sat_, reason in why.items():
                     slips[sat_] = slips.get(sat_, 0) + 1
                     slips_by[reason] = slips_by.get(reason, 0) + 1
@@ -420,6 +431,7 @@ class _RtkFilter:
                                 (ro.init_amb_sd_m / ep.lam[culprit]) ** 2)  # fmt: skip
                 slips[s] = slips.get(s, 0) + 1
                 slips_by["innovation"] = slips_by.get("innovation", 0) + 1
+                slip_log.append((t, str(ep.name[culprit]), int(ep.freq[culprit]), "innovation"))
             if upd is None:
                 skip("no double differences")
                 continue
@@ -456,6 +468,7 @@ class _RtkFilter:
             age_s=np.asarray(self.age, dtype=np.float64),
             slips=slips,
             slips_by={k_: c for k_, c in slips_by.items() if c},
+            slip_log=slip_log,
             ref_changes=self.refs.n_changes,
             skipped=skipped,
         )
@@ -525,11 +538,17 @@ class _RtkFilter:
         self, ep: DdEpoch, kinds: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float, int] | None:
         """LAMBDA on the double-differenced ambiguities of this epoch's phase rows, with the
-        ratio test and partial resolution (module docstring;
-        :func:`tightnav.fusion.dd.resolve`)."""
+        ratio test and partial resolution (module docstring; with two frequencies and
+        ``rtk.wide_lane`` the wide-lane first, :func:`tightnav.fusion.dd.resolve_wide_lane`;
+        else, or where that does not fix, :func:`tightnav.fusion.dd.resolve`)."""
         pairs = ar_pairs(ep, kinds, self.lock, self.ro.ar_min_lock_epochs)
-        cols = [(self._amb(str(ep.name[i])), self._amb(str(ep.name[j]))) for i, j in pairs]
-        fix = resolve(self.x, self.P, cols, self.ro)
+        fix = None
+        if self.ro.wide_lane and len(self.sigs) == 2:
+            col = {str(ep.name[i]): self._amb(str(ep.name[i])) for p in pairs for i in p}
+            fix = resolve_wide_lane(self.x, self.P, ep, pairs, col, self.ro)
+        if fix is None:
+            cols = [(self._amb(str(ep.name[i])), self._amb(str(ep.name[j]))) for i, j in pairs]
+            fix = resolve(self.x, self.P, cols, self.ro)
         if fix is None:
             return None
         if fix.n_fixed and self.ro.fix_and_hold:  # the float filter held to the integers

@@ -74,6 +74,7 @@ from ..dd import (
     dd_rows,
     phase_culprit,
     resolve,
+    resolve_wide_lane,
 )
 from ..kernels import feedback_nb, kalman_update_nb
 from ..layout import StateLayout
@@ -438,13 +439,18 @@ class DifferentialModel:
             if "AMB_" + s in lay:
                 self.lock[s] = self.lock.get(s, 0) + 1
         ep = last.ep
-        pairs = ar_pairs(ep, last.kinds, self.lock, self.ro.ar_min_lock_epochs)
-        cols = [
-            (lay.index("AMB_" + str(ep.name[i])), lay.index("AMB_" + str(ep.name[j])))
-            for i, j in pairs
+        pairs = [
+            (i, j)
+            for i, j in ar_pairs(ep, last.kinds, self.lock, self.ro.ar_min_lock_epochs)
             if "AMB_" + str(ep.name[i]) in lay and "AMB_" + str(ep.name[j]) in lay
         ]
-        fix = resolve(flt.x, flt.P, cols, self.ro)
+        col = {str(ep.name[i]): lay.index("AMB_" + str(ep.name[i])) for p in pairs for i in p}
+        fix = None
+        if self.ro.wide_lane and len(self.sigs) == 2:  # wide-lane first, then the joint search
+            fix = resolve_wide_lane(flt.x, flt.P, ep, pairs, col, self.ro)
+        if fix is None:
+            cols = [(col[str(ep.name[i])], col[str(ep.name[j])]) for i, j in pairs]
+            fix = resolve(flt.x, flt.P, cols, self.ro)
         if fix is None:
             return EpochOutcome(STATUS_RTK_FLOAT, age_s=age)
         if fix.n_fixed == 0:
