@@ -1343,6 +1343,14 @@ def test_run_config_tc_rtk_on_the_sample(tmp_path: Path, capsys) -> None:
     hrms = {ln.split()[0]: float(ln.split()[10]) for ln in lines[i + 1 : i + 3]}
     assert set(hrms) == {"tc-kf", "tc-rtk"} and hrms["tc-rtk"] < 0.1 * hrms["tc-kf"], hrms
     assert (tmp_path / "sol_tc-rtk.csv").exists()
+    # the auxiliary models (ZUPT, NHC) build their rows on the filter's layout of the moment:
+    # the ambiguity blocks come and go (the first real static log crashed here)
+    aux = body.replace("[imu]", 'differential = "phase"\n[filter]\nmode = "tc"\n[imu]')
+    cfg.write_text(aux + "[zupt]\nenabled = true\n[nhc]\nenabled = true\n")
+    code, txt, _ = _run(["run", str(cfg)], capsys)
+    assert code == 0 and "nhc" in txt, txt
+    sol = read_solution_csv(tmp_path / "sol.csv")
+    assert np.mean(np.asarray(sol.mode) == "rtk-fix") >= 0.95
     cfg.write_text(
         body.replace(f'base_obs = "{_BASE_120}"\n', "").replace(
             "[imu]", '[filter]\nmode = "tc"\n[imu]'

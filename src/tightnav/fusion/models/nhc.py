@@ -86,5 +86,11 @@ class NhcModel(GridEpochs):
         if float(np.linalg.norm(snap.v_eb_e)) < self.min_speed:
             return None
         return nhc_rows(
-            snap.v_eb_e, snap.C_b_e, snap.omega_ib_b, self.C_b_v, self.l_bp_b, self.sd, self.layout
+            snap.v_eb_e,
+            snap.C_b_e,
+            snap.omega_ib_b,
+            self.C_b_v,
+            self.l_bp_b,
+            self.sd,
+            snap.layout,  # the filter's layout now (per-item blocks come and go)
         )

@@ -88,7 +88,7 @@ class ZuptModel(GridEpochs):
     def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
         if float(np.linalg.norm(snap.v_eb_e)) > self.max_speed:
             return None  # the filter knows it moves: constant velocity looks still to an IMU
-        lay = self.layout
+        lay = snap.layout  # the filter's layout now (per-item blocks come and go)
         n = lay.n
         H = [np.zeros((3, n))]
         H[0][:, lay["VEL"]] = -np.eye(3)
