@@ -230,3 +230,69 @@ def test_a_gap_longer_than_max_gap_restarts_the_ambiguities(rose: Rose) -> None:
     print(f"\n[figure] 70 s outages: {rep.restarts} restarts, re-fixed after {refix} s, "
           f"wrong fixes {wrong}")  # fmt: skip
     assert rep.restarts == 2 and len(refix) == 2 and max(refix) <= 5.0 and wrong == 0
+
+
+@pytest.mark.parametrize("hold", [False, True])
+def test_tc_rtk_on_the_real_septentrio_pair_with_a_static_imu(
+    shared_data, tmp_path, hold: bool
+) -> None:
+    """Real GNSS: the MatRTKLIB Septentrio rover and base 1 m apart (../shared/data/
+    matrtklib-static, L1 G+E+C+J, mask 15°), with an industrial-MEMS IMU simulated at rest at
+    ``rover_position.txt`` for 330 s (the GNSS covers 300 of them), levelled statically with the
+    heading unknown and ZUPT on, through ``tightnav run`` (mode tc, differential phase). The
+    fixed rows sit within millimetres of the surveyed point (GNSS-only RTK there: median
+    1.1 mm; RTKLIB 1.0 mm) inside their reported 2DRMS. The 20 s of IMU after the last GNSS
+    epoch: with fix-and-hold the INS carries the fixed position on (mm); without it, the float
+    filter's own state is what coasts (about 10 cm off: the continuous-AR float solution)."""
+    from tightnav.config import load_config
+    from tightnav.frames import C_e_enu, geodetic_to_ecef
+    from tightnav.pipeline import run
+    from tightnav.sim.imu import simulate_from_config
+
+    d = shared_data / "matrtklib-static"
+    lat, lon, h = (float(v) for v in (d / "rover_position.txt").read_text().split())
+    base = ", ".join((d / "base_position.txt").read_text().split())
+    sim = {
+        "seed": 5,
+        "trajectory": {
+            "rate_hz": 10.0,
+            "segments": [{"type": "static", "duration_s": 330.0}],
+            "start": {"lat_deg": lat, "lon_deg": lon, "height_m": h, "heading_deg": 30.0,
+                      "gps_week": 2320, "gps_tow_s": 116390.0},  # 10 s before the first epoch
+        },
+        "imu": {"preset": "industrial-mems", "rate_hz": 100.0},
+    }  # fmt: skip
+    simulate_from_config(sim, tmp_path / "sim")
+    (tmp_path / "run.toml").write_text(
+        f'[gnss]\nobs = "{d / "rover.obs"}"\nbase_obs = "{d / "base.obs"}"\n'
+        f'base_position_llh = [{base}]\nnav = ["{d / "base.nav"}"]\ndifferential = "phase"\n'
+        'systems = ["G", "E", "C", "J"]\nelevation_mask_deg = 15.0\n'
+        '[imu]\nfile = "sim/imu.csv"\ngyro_arw_deg_sqrt_h = 0.15\naccel_vrw_mps_sqrt_h = 0.04\n'
+        "gyro_bias_instability_deg_h = 3.0\naccel_bias_instability_mg = 0.02\n"
+        "gyro_bias_sd_deg_h = 100.0\naccel_bias_sd_mg = 5.0\n"
+        f'[init]\nalignment = "static"\n[rtk]\nfix_and_hold = {str(hold).lower()}\n'
+        '[filter]\nmode = "tc"\n[zupt]\nenabled = true\n[output]\nfile = "sol.csv"\n'
+    )
+    res = run(load_config(tmp_path / "run.toml"), command="test")
+    s = res.solution
+    m = np.asarray(s.mode)
+    L, lam = np.radians(lat), np.radians(lon)
+    r0 = np.asarray(geodetic_to_ecef(L, lam, h)).reshape(3)
+    figures = []
+    for kind in ("rtk-fix", "ins"):
+        e = (s.r_eb_e[m == kind] - r0) @ C_e_enu(L, lam).T
+        sd = s.sd_enu_m[m == kind]
+        dh = np.hypot(e[:, 0], e[:, 1])
+        inside = float(np.mean(dh <= 2.0 * np.hypot(sd[:, 0], sd[:, 1])))
+        figures.append((int((m == kind).sum()), float(np.median(dh)), float(dh.max()), inside))
+    (n_fix, med, worst, inside), (n_ins, med_ins, worst_ins, _) = figures
+    print(
+        f"\n[figure] real Septentrio pair, TC-RTK with a static simulated IMU (hold {hold}): "
+        f"{n_fix} of 300 epochs fixed, horizontal from rover_position.txt median "
+        f"{med * 1e3:.2f} mm max {worst * 1e3:.2f} mm, inside 2DRMS {inside:.1%}; {n_ins} INS rows "
+        f"after the GNSS: median {med_ins * 1e3:.1f} mm"
+    )
+    assert n_fix == 300 and med < 3e-3 and worst < 1e-2 and inside >= 0.95
+    assert n_ins == 20
+    if hold:
+        assert worst_ins < 0.02
