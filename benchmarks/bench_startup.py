@@ -14,7 +14,8 @@ alternated round by round (the machine is shared), wall clock:
   ``simulate-drive`` example (simulated once, not timed) with a warm Numba cache;
 - with ``--cold``: the same ``tightnav run`` once with an empty Numba cache
   (``NUMBA_CACHE_DIR`` a new temporary folder: every kernel compiled), and whether the
-  "compiling kernels" notice was shown.
+  "compiling kernels" notice was shown; then, in another empty cache, ``tightnav compile``
+  (the ahead-of-time warm-up of every command's kernels) and the same run after it.
 """
 
 from __future__ import annotations
@@ -126,6 +127,16 @@ def main() -> None:
             print(
                 f"  tightnav run, empty Numba cache: {wall:.2f} s (+{wall - warm:.2f} s over the "
                 f"warm median); notice shown: {'yes' if notice else 'no'}"
+            )
+            with tempfile.TemporaryDirectory() as cache:
+                env = {"NUMBA_CACHE_DIR": cache}
+                t_comp, _ = _run(["-c", CLI, "compile"], env)
+                wall, err = _run(stages["tightnav run (example, warm cache)"], env)
+            notice = "compiling kernels" in err
+            print(
+                f"  tightnav compile, empty Numba cache: {t_comp:.2f} s; tightnav run after it: "
+                f"{wall:.2f} s (+{wall - warm:.2f} s over the warm median); notice shown: "
+                f"{'yes' if notice else 'no'}"
             )
 
 

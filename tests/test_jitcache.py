@@ -56,3 +56,29 @@ def test_the_cli_gives_the_notice_on_stderr(monkeypatch, capsys, tmp_path: Path)
     out = capsys.readouterr()
     assert code == 2 and out.err.splitlines()[0] == jitcache.NOTICE
     assert jitcache.NOTICE not in out.out
+
+
+@pytest.mark.slow
+def test_compile_command_warms_every_command(tmp_path: Path) -> None:
+    """`tightnav compile` in an empty Numba cache: every kernel module of COMMAND_KERNELS has
+    its cache afterwards, so a later run gives no notice (separate interpreters: Numba reads
+    NUMBA_CACHE_DIR when it starts)."""
+    import os
+    import subprocess
+
+    pytest.importorskip("numba")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    src = str(Path(jitcache.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    modules = sorted({m for ms in jitcache.COMMAND_KERNELS.values() for m in ms})
+    probe = f"from tightnav.jitcache import cold_modules; print(cold_modules({modules!r}))"
+    before = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert before.stdout.strip() == repr(modules)
+    cli = "import sys; from tightnav.cli import main; sys.exit(main())"
+    p = subprocess.run(
+        [sys.executable, "-c", cli, "compile"], env=env, capture_output=True, text=True
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.startswith("kernels compiled and cached in ")
+    after = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert after.stdout.strip() == "[]"

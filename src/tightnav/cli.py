@@ -380,6 +380,23 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    """Compile the Numba kernels of every command once (or load them when cached)."""
+    from .jitcache import warm_cache
+
+    t = time.perf_counter()
+    cold = warm_cache()
+    if cold:
+        print(
+            f"kernels compiled in {time.perf_counter() - t:.1f} s, but Numba wrote no cache for "
+            f"{', '.join(cold)} (is the cache folder writable? NUMBA_CACHE_DIR sets it): "
+            "every run compiles them again"
+        )
+        return 1
+    print(f"kernels compiled and cached in {time.perf_counter() - t:.1f} s")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """The comparison table (SPP, LC, TC-KF, TC-IAE, TC-MLS) on the shipped sample."""
     from .demo import run_demo
@@ -1143,6 +1160,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dm.add_argument("--out-dir", default="out", help="where to write results (default ./out)")
     dm.set_defaults(func=cmd_demo)
+
+    co = sub.add_parser(
+        "compile",
+        help="compile the Numba kernels once (otherwise the first run does it)",
+        description="Compiles the Numba kernels of the filter and INS commands (run, compare, "
+        "demo, batch, ins) into Numba's on-disk cache by running them on a short simulated "
+        "drive, so that no later run compiles; run it once after installing or upgrading. "
+        "Exit status 1 when the cache could not be written.",
+    )
+    co.set_defaults(func=cmd_compile)
     return p
 
 
