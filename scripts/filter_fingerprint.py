@@ -12,6 +12,14 @@ match)::
     python scripts/filter_fingerprint.py --compare /tmp/before.npz
 
 Exit status 1 when any array differs by more than ``--rtol`` (default 1e-9) or changed shape.
+
+``--scale column`` divides each difference by the largest magnitude of its column instead
+(``|a − b| / max over the epochs of |b|``, per trailing index: per state, per axis, per
+satellite…): a change of arithmetic that is right to the last bits (another order of the sums,
+another solve) moves every figure by ~1e-16 of the magnitudes it is made of, and a figure that
+crosses zero (a roll angle of 1e-5 rad in a column of ±0.05 rad, a bias near 0) then shows a
+large relative difference that says nothing; its difference on the scale of its column does.
+``--new FILE`` compares a saved fingerprint instead of running the cases again.
 """
 
 from __future__ import annotations
@@ -171,7 +179,9 @@ def _demo() -> dict[str, np.ndarray]:
     return out
 
 
-def _compare(new: dict[str, np.ndarray], old: np.lib.npyio.NpzFile, rtol: float) -> bool:
+def _compare(
+    new: dict[str, np.ndarray], old: np.lib.npyio.NpzFile, rtol: float, scale: str = "value"
+) -> bool:
     ok = True
     keys = sorted(set(new) | set(old.files))
     worst: dict[str, float] = {}
@@ -199,7 +209,13 @@ def _compare(new: dict[str, np.ndarray], old: np.lib.npyio.NpzFile, rtol: float)
             worst[run] = np.inf
             continue
         f = np.isfinite(b)
-        rel = float(np.max(np.abs(a[f] - b[f]) / np.maximum(np.abs(b[f]), 1e-300), initial=0.0))
+        if scale == "column" and b.ndim >= 1 and b.shape[0] > 0:
+            ref = np.broadcast_to(np.nanmax(np.where(f, np.abs(b), np.nan), axis=0), b.shape)
+            with np.errstate(invalid="ignore"):
+                ref = np.where(np.isfinite(ref), ref, 0.0)
+        else:
+            ref = np.abs(b)
+        rel = float(np.max(np.abs(a[f] - b[f]) / np.maximum(ref[f], 1e-300), initial=0.0))
         worst[run] = max(worst.get(run, 0.0), rel)
         if rel > rtol:
             print(f"  {k}: max relative difference {rel:.3e}")
@@ -216,7 +232,20 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--compare", type=Path, help="compare with this earlier .npz")
     ap.add_argument("--rtol", type=float, default=1e-9)
     ap.add_argument("--only", help="comma-separated run names")
+    ap.add_argument(
+        "--scale",
+        choices=("value", "column"),
+        default="value",
+        help="relative to each value (default) or to the largest magnitude of its column",
+    )
+    ap.add_argument("--new", type=Path, help="with --compare: a saved fingerprint, not a run")
     args = ap.parse_args(argv)
+    if args.new is not None:
+        if args.compare is None:
+            ap.error("--new needs --compare")
+        saved = np.load(args.new)
+        return 0 if _compare({k: saved[k] for k in saved.files}, np.load(args.compare),
+                             args.rtol, args.scale) else 1  # fmt: skip
     todo = cases()
     if args.only:
         todo = {k: v for k, v in todo.items() if k in args.only.split(",")}
@@ -238,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
             files = sorted(keep)
 
         old = _D(old)  # type: ignore[assignment]
-    return 0 if _compare(new, old, args.rtol) else 1
+    return 0 if _compare(new, old, args.rtol, args.scale) else 1
 
 
 if __name__ == "__main__":
