@@ -24,6 +24,7 @@ from ..constants import C_MPS, F_L1_HZ, OMEGA_IE_RADPS
 from ..time import BDT_MINUS_GPST_S, SECONDS_PER_DAY, SECONDS_PER_WEEK, gps_seconds_to_calendar
 
 __all__ = [
+    "day_of_year",
     "iono_frequency_scale",
     "klobuchar_bds",
     "klobuchar_gps",
@@ -233,6 +234,13 @@ def niell_mapping(
     return mh + dm, mw
 
 
+def day_of_year(t_gps_s: float) -> float:
+    """Day of the year with its fraction (1.0 = 1 January 0 h) of a GPS time (s), as the Niell
+    mapping's seasonal term takes it."""
+    y, mo, dd, hh, mi, ss = gps_seconds_to_calendar(t_gps_s)
+    return (_dt.date(y, mo, dd) - _dt.date(y, 1, 1)).days + 1 + (hh + mi / 60 + ss / 3600) / 24
+
+
 def saastamoinen(
     L_b: float | np.ndarray,
     h_b: float | np.ndarray,
@@ -266,9 +274,7 @@ def saastamoinen(
     elif mapping == "niell":
         if t_gps_s is None:
             raise ValueError("mapping='niell' needs t_gps_s (day of year)")
-        y, mo, dd, hh, mi, ss = gps_seconds_to_calendar(float(t_gps_s))
-        doy = (_dt.date(y, mo, dd) - _dt.date(y, 1, 1)).days + 1 + (hh + mi / 60 + ss / 3600) / 24
-        mh, mw = niell_mapping(L_b, h_b, safe, doy)
+        mh, mw = niell_mapping(L_b, h_b, safe, day_of_year(float(t_gps_s)))
         d = zhd * mh + zwd * mw
     else:
         raise ValueError("mapping must be 'cosz' or 'niell'")

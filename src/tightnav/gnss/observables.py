@@ -807,6 +807,44 @@ def _where_evaluated(
     return res
 
 
+_EMPTY = np.zeros(0)
+
+
+def _correct_epoch_compiled(
+    gobs: GnssObservables,
+    k: int,
+    sl: slice,
+    nav: NavData,
+    r_ea_e: np.ndarray,
+    opt: ObservableOptions,
+) -> tuple[np.ndarray, ...]:
+    """``(el, az, iono, tropo, pr, rr)`` of epoch ``k`` (rows ``sl``) for the receiver at
+    ``r_ea_e``: :func:`line_of_sight`, :func:`elevation_azimuth_from_los`,
+    :func:`atmospheric_delays` and the corrected pseudoranges and range rates in one compiled
+    call (:func:`tightnav.gnss.epoch_kernels.correct_epoch_nb`, imported at the first call)."""
+    from . import epoch_kernels as ek
+
+    iono_mode = ek.IONO_KLOBUCHAR if opt.iono == "klobuchar" else ek.IONO_NONE
+    iono = nav.iono
+    if opt.tropo != "saastamoinen":
+        tropo_mode, doy = ek.TROPO_NONE, 0.0
+    elif opt.tropo_mapping == "niell":
+        tropo_mode, doy = ek.TROPO_NIELL, corrections.day_of_year(float(gobs.t_rx_gps_s[k]))
+    else:
+        tropo_mode, doy = ek.TROPO_COSZ, 0.0
+
+    def c(a: np.ndarray | None) -> np.ndarray:  # one signature: C-contiguous float64
+        return _EMPTY if a is None else np.ascontiguousarray(a, dtype=np.float64)
+
+    return ek.correct_epoch_nb(
+        c(r_ea_e), c(gobs.r_ej_e[sl]), c(gobs.v_ej_e[sl]), c(gobs.pseudorange_raw_m[sl]),
+        c(gobs.dt_sv_s[sl]), c(gobs.doppler_hz[sl]), c(gobs.freq_hz[sl]),
+        c(gobs.ddt_sv_sps[sl]), np.ascontiguousarray(gobs.system[sl] == "C"),
+        float(gobs.t_rx_gps_s[k]), iono_mode, c(iono.get("GPSA")), c(iono.get("GPSB")),
+        c(iono.get("BDSA")), c(iono.get("BDSB")), tropo_mode, doy, ek.NIELL_TABLES,
+    )  # fmt: skip
+
+
 def correct_epoch(
     gobs: GnssObservables,
     k: int,
@@ -819,25 +857,20 @@ def correct_epoch(
 
     Elevation/azimuth and the atmospheric delays use ``r_ea_e`` (an SPP or INS position is
     good enough: a 10 m error changes them by millimetres). With ``apply_masks`` the
-    satellites below the elevation mask or under the C/N0 mask are removed.
+    satellites below the elevation mask or under the C/N0 mask are removed. The corrections
+    are those of :func:`line_of_sight`, :func:`elevation_azimuth_from_los` and
+    :func:`atmospheric_delays`, computed in one compiled call
+    (:mod:`tightnav.gnss.epoch_kernels`).
     """
     opt = options or ObservableOptions()
     sl = gobs.rows(k)
-    r_ea_e = np.asarray(r_ea_e, dtype=np.float64)
-    los = line_of_sight(r_ea_e, gobs.r_ej_e[sl], gobs.v_ej_e[sl])
-    el, az, L, lam, h = elevation_azimuth_from_los(r_ea_e, los.u_as_e)
-    iono, tropo = atmospheric_delays(
-        nav, gobs.system[sl], gobs.freq_hz[sl], gobs.t_rx_gps_s[k], L, lam, h, el, az, opt
-    )
-    pr = gobs.pseudorange_raw_m[sl] + C_MPS * gobs.dt_sv_s[sl] - iono - tropo
+    el, az, iono, tropo, pr, rr = _correct_epoch_compiled(gobs, k, sl, nav, r_ea_e, opt)
     meas = EpochMeasurements(
         t_rx_gps_s=float(gobs.t_rx_gps_s[k]),
         sat=gobs.sat[sl],
         system=gobs.system[sl],
         pseudorange_m=pr,
-        range_rate_mps=(
-            -gobs.doppler_hz[sl] * C_MPS / gobs.freq_hz[sl] + C_MPS * gobs.ddt_sv_sps[sl]
-        ),  # as GnssObservables.range_rate_mps, on this epoch's rows only
+        range_rate_mps=rr,  # as GnssObservables.range_rate_mps, on this epoch's rows only
         r_ej_e=gobs.r_ej_e[sl],
         v_ej_e=gobs.v_ej_e[sl],
         dt_sv_s=gobs.dt_sv_s[sl],
