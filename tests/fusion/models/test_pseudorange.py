@@ -192,3 +192,98 @@ def test_sin_elevation_rules() -> None:
     g = 1.0 / np.clip(np.sin(meas.el_rad), 0.05, 1.0) ** 2
     np.testing.assert_allclose(np.diag(ms.R)[: meas.n], 4.0 * g)
     np.testing.assert_allclose(np.diag(ms.R)[meas.n :], 0.01 * g)
+
+
+def _tc_rows_numpy(meas, r_eb_e, v_eb_e, C_b_e, omega_ib_b, x, isb_col, options, layout, dt_s):
+    """The NumPy form of the TC rows that the compiled tc_rows_nb replaced (the reference)."""
+    from tightnav.earth import OMEGA_IE_SKEW
+    from tightnav.fusion.models.base import cross3
+    from tightnav.gnss.observables import light_time_factor, line_of_sight, range_rate
+
+    n = layout.n
+    A, V, P_, BG = (layout[b] for b in ("ATT", "VEL", "POS", "BG"))
+    clk, clkd = layout.index("CLK"), layout.index("CLKD")
+    lev = np.asarray(options.imu.lever_arm_m, dtype=np.float64)
+    r_ea, v_ea = antenna_state(r_eb_e, v_eb_e, C_b_e, omega_ib_b, lev)
+    r_ea = r_ea - v_ea * dt_s
+    los = line_of_sight(r_ea, meas.r_ej_e, meas.v_ej_e)
+    u = los.u_as_e
+    isb = np.where(isb_col >= 0, x[np.maximum(isb_col, 0)], 0.0)
+    pr_pred = los.range_m + x[clk] + isb
+    rr_pred = range_rate(los, r_ea, v_ea) + x[clkd]
+    Cl = C_b_e @ lev
+    H_pr = np.zeros((meas.n, n))
+    H_pr[:, P_] = u
+    H_pr[:, A] = -u @ skew(Cl)
+    H_pr[:, clk] = 1.0
+    rows = np.flatnonzero(isb_col >= 0)
+    H_pr[rows, isb_col[rows]] = 1.0
+    f = options.filter
+    gain = elevation_gain(meas.el_rad, f.elevation_weighting)
+    if f.cn0_weighting:
+        cn0 = np.where(np.isfinite(meas.cn0_dbhz), meas.cn0_dbhz, f.cn0_ref_dbhz)
+        gain = gain * 10.0 ** (np.clip(f.cn0_ref_dbhz - cn0, 0.0, None) / 10.0)
+    var_pr = f.pseudorange_sd_m**2 * gain
+    if meas.pr_var_factor is not None:
+        var_pr = var_pr * meas.pr_var_factor
+    dz, H, var, sat = [meas.pseudorange_m - pr_pred], [H_pr], [var_pr], [meas.sat]
+    ok = np.isfinite(meas.range_rate_mps)
+    if f.use_range_rate and ok.any():
+        uo = u[ok] * light_time_factor(los)[ok, None]
+        w_l = C_b_e @ cross3(omega_ib_b, lev)
+        H_rr = np.zeros((int(ok.sum()), n))
+        H_rr[:, V] = uo
+        H_rr[:, A] = uo @ (OMEGA_IE_SKEW @ skew(Cl) - skew(w_l))
+        H_bg = -uo @ C_b_e @ skew(lev)
+        H_rr[:, BG] = H_bg
+        if layout.scale_factors:
+            H_rr[:, layout["SG"]] = H_bg * np.asarray(omega_ib_b)[None, :]
+        H_rr[:, clkd] = 1.0
+        dz.append(meas.range_rate_mps[ok] - rr_pred[ok])
+        H.append(H_rr)
+        g_rr = gain[ok] ** 2 if f.elevation_weighting == "seed" else gain[ok]
+        var.append(f.range_rate_sd_mps**2 * g_rr)
+        sat.append(meas.sat[ok])
+    return np.concatenate(dz), np.vstack(H), np.concatenate(var), np.concatenate(sat)
+
+
+@pytest.mark.parametrize("rule", ["seed", "sin", "sin2", "equal"])
+def test_compiled_rows_match_the_numpy_form(rule: str) -> None:
+    """tc_measurements (one compiled call, pseudorange_nb.tc_rows_nb) against the NumPy form
+    it replaced: ISBs, gyro scale factors, C/N0 weighting, missing Dopplers, an iono-free
+    noise factor, no range rates; dz within 1e-9 m (of ranges of 2e7 m), H and R within
+    1e-12 relative to their largest entry."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(3)
+    for trial in range(12):
+        lay = StateLayout(("G", "E"), scale_factors=trial % 2 == 1)
+        meas = _epoch(9)
+        meas = replace(
+            meas,
+            pseudorange_m=rng.uniform(2.0e7, 2.5e7, 9),
+            range_rate_mps=np.where(rng.random(9) < 0.3, np.nan, rng.normal(0, 800.0, 9)),
+            cn0_dbhz=np.where(rng.random(9) < 0.2, np.nan, rng.uniform(25.0, 50.0, 9)),
+            el_rad=np.radians(rng.uniform(0.5, 89.0, 9)),
+            pr_var_factor=rng.uniform(2.0, 9.0, 9) if trial % 3 == 2 else None,
+        )
+        cfg = Options().with_({
+            "imu.lever_arm_m": tuple(LEVER * (trial % 4)),
+            "filter.elevation_weighting": rule,
+            "filter.cn0_weighting": trial % 2 == 0,
+            "filter.use_range_rate": trial != 5,
+        })  # fmt: skip
+        x = rng.normal(0.0, 1.0, lay.n) * 10.0
+        C = exp_so3(rng.normal(0.0, 1.0, 3))
+        w = rng.normal(0.0, 0.3, 3)
+        isb_col = isb_columns(lay, meas.system)
+        dt = float(rng.uniform(-1e-3, 1e-3))
+        ms = tc_measurements(meas, R0, V0, C, w, x, isb_col, cfg, lay, dt_s=dt)
+        dz, H, var, sat = _tc_rows_numpy(meas, R0, V0, C, w, x, isb_col, cfg, lay, dt)
+        assert np.array_equal(ms.sat, sat)
+        assert np.array_equal(ms.kind[: meas.n], np.full(meas.n, KIND_PSEUDORANGE))
+        assert np.all(ms.kind[meas.n :] == KIND_RANGE_RATE) and ms.m == dz.size
+        assert np.max(np.abs(ms.dz - dz)) <= 1e-9
+        assert np.max(np.abs(ms.H - H)) <= 1e-12 * np.abs(H).max()
+        np.testing.assert_allclose(np.diag(ms.R), var, rtol=1e-12)
+        assert np.count_nonzero(ms.R - np.diag(np.diag(ms.R))) == 0

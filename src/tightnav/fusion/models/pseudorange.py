@@ -39,22 +39,17 @@ from __future__ import annotations
 import numpy as np
 
 from ...constants import C_MPS
-from ...earth import OMEGA_IE_SKEW
 from ...gnss.observables import (
     EpochMeasurements,
     GnssObservables,
     correct_epoch,
-    light_time_factor,
-    line_of_sight,
-    range_rate,
     select,
 )
 from ...gnss.rinex.nav import NavData
 from ...gnss.spp import SHARED_CLOCK
 from ...options import Options
-from ...rotation import skew
 from ..layout import StateLayout
-from .base import MeasurementSet, NavSnapshot, antenna_state, cross3, register_kind
+from .base import MeasurementSet, NavSnapshot, register_kind
 
 __all__ = [
     "KIND_PSEUDORANGE",
@@ -118,74 +113,32 @@ def tc_measurements(
     ``isb_col`` (m,) the ISB state index of each satellite's system (−1 for the reference
     clock system, :func:`isb_columns`). ``dt_s``: the nominal state's time minus the signal
     reception time (s); the antenna is moved back by ``v_ea dt_s`` (first order) to the
-    reception time.
+    reception time. One compiled call
+    (:func:`tightnav.fusion.models.pseudorange_nb.tc_rows_nb`).
     """
-    n = layout.n
-    A, V, P_, BG = (layout[b] for b in ("ATT", "VEL", "POS", "BG"))
-    clk, clkd = layout.index("CLK"), layout.index("CLKD")
-    lev = np.asarray(options.imu.lever_arm_m, dtype=np.float64)
-    r_ea, v_ea = antenna_state(r_eb_e, v_eb_e, C_b_e, omega_ib_b, lev)
-    r_ea = r_ea - v_ea * dt_s
-    los = line_of_sight(r_ea, meas.r_ej_e, meas.v_ej_e)
-    u = los.u_as_e
-    m_sat = meas.n
-    isb = (
-        np.where(isb_col >= 0, x[np.maximum(isb_col, 0)], 0.0)
-        if len(layout.clock_systems) > 1
-        else 0.0
-    )
-    pr_pred = los.range_m + x[clk] + isb
-    rr_pred = range_rate(los, r_ea, v_ea) + x[clkd]
+    from .pseudorange_nb import ELEVATION_RULES, tc_rows_nb  # compiled: loaded at first use
 
-    Cl = C_b_e @ lev
-    H_pr = np.zeros((m_sat, n))
-    H_pr[:, P_] = u
-    H_pr[:, A] = -u @ skew(Cl)
-    H_pr[:, clk] = 1.0
-    rows = np.flatnonzero(isb_col >= 0)
-    H_pr[rows, isb_col[rows]] = 1.0
+    f = options.filter
 
-    gain = elevation_gain(meas.el_rad, options.filter.elevation_weighting)
-    if options.filter.cn0_weighting:
-        cn0 = np.where(np.isfinite(meas.cn0_dbhz), meas.cn0_dbhz, options.filter.cn0_ref_dbhz)
-        gain = gain * 10.0 ** (np.clip(options.filter.cn0_ref_dbhz - cn0, 0.0, None) / 10.0)
-    var_pr = options.filter.pseudorange_sd_m**2 * gain
-    if meas.pr_var_factor is not None:  # iono-free combination: the noise of both signals
-        var_pr = var_pr * meas.pr_var_factor
+    def c(a: np.ndarray) -> np.ndarray:  # one signature: C-contiguous float64
+        return np.ascontiguousarray(a, dtype=np.float64)
 
-    dz = [meas.pseudorange_m - pr_pred]
-    H = [H_pr]
-    var = [var_pr]
-    kind = [np.full(m_sat, KIND_PSEUDORANGE)]
-    sat = [meas.sat]
-    if options.filter.use_range_rate:
-        ok = np.isfinite(meas.range_rate_mps)
-        if ok.any():
-            uo = u[ok] * light_time_factor(los)[ok, None]  # ∂ρ̇/∂(antenna velocity)
-            w_l = C_b_e @ cross3(omega_ib_b, lev)
-            H_rr = np.zeros((int(ok.sum()), n))
-            H_rr[:, V] = uo
-            H_rr[:, A] = uo @ (OMEGA_IE_SKEW @ skew(Cl) - skew(w_l))
-            H_bg = -uo @ C_b_e @ skew(lev)
-            H_rr[:, BG] = H_bg
-            if layout.scale_factors:
-                H_rr[:, layout["SG"]] = H_bg * np.asarray(omega_ib_b)[None, :]
-            H_rr[:, clkd] = 1.0
-            dz.append(meas.range_rate_mps[ok] - rr_pred[ok])
-            H.append(H_rr)
-            # the seed squares its gain for the range rate; the sin rules are variance gains
-            g_rr = gain[ok] ** 2 if options.filter.elevation_weighting == "seed" else gain[ok]
-            var.append(options.filter.range_rate_sd_mps**2 * g_rr)
-            kind.append(np.full(int(ok.sum()), KIND_RANGE_RATE))
-            sat.append(meas.sat[ok])
-    v = np.concatenate(var)
-    return MeasurementSet(
-        dz=np.concatenate(dz),
-        H=np.vstack(H),
-        R=np.diag(v),
-        kind=np.concatenate(kind),
-        sat=np.concatenate(sat),
-    )
+    dz, H, var, row_sat = tc_rows_nb(
+        c(r_eb_e), c(v_eb_e), c(C_b_e), c(omega_ib_b), c(options.imu.lever_arm_m), float(dt_s),
+        c(x), layout.kernel_index, layout.n, np.ascontiguousarray(isb_col, dtype=np.int64),
+        c(meas.r_ej_e), c(meas.v_ej_e), c(meas.pseudorange_m), c(meas.range_rate_mps),
+        c(meas.el_rad), c(meas.cn0_dbhz),
+        _NO_FACTOR if meas.pr_var_factor is None else c(meas.pr_var_factor),
+        ELEVATION_RULES.get(f.elevation_weighting, ELEVATION_RULES["equal"]),
+        bool(f.cn0_weighting), float(f.cn0_ref_dbhz), f.pseudorange_sd_m**2,
+        f.range_rate_sd_mps**2, bool(f.use_range_rate), bool(layout.scale_factors),
+    )  # fmt: skip
+    kind = np.full(dz.shape[0], KIND_RANGE_RATE)
+    kind[: meas.n] = KIND_PSEUDORANGE
+    return MeasurementSet(dz=dz, H=H, R=np.diag(var), kind=kind, sat=meas.sat[row_sat])
+
+
+_NO_FACTOR = np.zeros(0)
 
 
 class PseudorangeModel:
