@@ -40,9 +40,10 @@ the recorded epochs — states, biases, clocks and all sigmas (from ``P^s``). Th
 three n×n matrices per node (~7.8 kB for 18 states).
 
 Speed: the prediction of an epoch (interval increments, strapdown, covariance steps, clock,
-Φ for the smoother) is one compiled call, and so are the Kalman update and the feedback; the
-per-epoch GNSS corrections (:func:`tightnav.gnss.observables.correct_epoch`) and the TC
-measurement model are NumPy and take most of the time per epoch (``benchmarks/bench_filter.py``).
+Φ for the smoother) is one compiled call, and so are the Kalman update and the feedback, the
+per-epoch GNSS corrections (:func:`tightnav.gnss.observables.correct_epoch`), the TC rows
+(:func:`~tightnav.fusion.models.pseudorange.tc_measurements`) and the M-LS gain iteration; what
+is left per epoch is the Python between those calls (``benchmarks/bench_epoch.py``).
 Memory: the IMU is read through an :class:`~tightnav.imu.buffer.ImuBuffer` — a whole record,
 or a stream of chunks of which about two are held at a time; the GNSS observables are held
 whole (O(epochs)); output rows are kept finished in blocks (~0.4 kB per row).

@@ -888,7 +888,7 @@ def correct_epoch(
     keep = el >= np.radians(opt.elevation_mask_deg)
     if opt.cn0_mask_dbhz > 0:
         keep &= ~(gobs.cn0_dbhz[sl] < opt.cn0_mask_dbhz)
-    return select(meas, keep)
+    return meas if keep.all() else select(meas, keep)
 
 
 def select(meas: EpochMeasurements, keep: np.ndarray) -> EpochMeasurements:
