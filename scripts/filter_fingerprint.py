@@ -210,9 +210,8 @@ def _compare(
             continue
         f = np.isfinite(b)
         if scale == "column" and b.ndim >= 1 and b.shape[0] > 0:
-            ref = np.broadcast_to(np.nanmax(np.where(f, np.abs(b), np.nan), axis=0), b.shape)
-            with np.errstate(invalid="ignore"):
-                ref = np.where(np.isfinite(ref), ref, 0.0)
+            mag = np.where(f, np.abs(b), 0.0)  # NaN/inf entries do not set the scale
+            ref = np.broadcast_to(mag.max(axis=0), b.shape)
         else:
             ref = np.abs(b)
         rel = float(np.max(np.abs(a[f] - b[f]) / np.maximum(ref[f], 1e-300), initial=0.0))
