@@ -16,6 +16,7 @@ Angles in radians (elevation ``el``, azimuth ``az`` clockwise from north, geodet
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import math
 
 import numpy as np
@@ -236,9 +237,25 @@ def niell_mapping(
 
 def day_of_year(t_gps_s: float) -> float:
     """Day of the year with its fraction (1.0 = 1 January 0 h) of a GPS time (s), as the Niell
-    mapping's seasonal term takes it."""
-    y, mo, dd, hh, mi, ss = gps_seconds_to_calendar(t_gps_s)
-    return (_dt.date(y, mo, dd) - _dt.date(y, 1, 1)).days + 1 + (hh + mi / 60 + ss / 3600) / 24
+    mapping's seasonal term takes it: the calendar of :func:`~tightnav.time.gps_seconds_to_calendar`
+    (the date looked up once per day, the time of day in integer arithmetic, the same figures)."""
+    whole = math.floor(t_gps_s)
+    frac = float(t_gps_s - whole)
+    day, sod = divmod(int(whole), SECONDS_PER_DAY_INT)
+    hh, rest = divmod(sod, 3600)
+    mi, sec = divmod(rest, 60)
+    ss = sec + frac
+    return _day_number(day) + 1 + (hh + mi / 60 + ss / 3600) / 24
+
+
+SECONDS_PER_DAY_INT = 86400
+
+
+@functools.lru_cache(maxsize=64)
+def _day_number(day: int) -> int:
+    """Days since 1 January of the GPS day ``day`` (days since the GPS epoch)."""
+    y, mo, dd, _, _, _ = gps_seconds_to_calendar(float(day * SECONDS_PER_DAY_INT))
+    return (_dt.date(y, mo, dd) - _dt.date(y, 1, 1)).days
 
 
 def saastamoinen(

@@ -170,6 +170,8 @@ class PseudorangeModel:
         self._allowed = set(options.gnss.systems)
         self._lever = options.lever_arm
         self._meas: tuple[int, EpochMeasurements] | None = None
+        #: isb_columns by an epoch's system letters (a few patterns per file; not changed)
+        self._isb: dict[tuple[str, bytes], np.ndarray] = {}
 
     @property
     def n_epochs(self) -> int:
@@ -204,6 +206,14 @@ class PseudorangeModel:
         self._meas = (k, meas)
         return meas
 
+    def _isb_columns(self, system: np.ndarray) -> np.ndarray:
+        """:func:`isb_columns` of the layout, kept per pattern of system letters."""
+        key = (system.dtype.str, system.tobytes())
+        col = self._isb.get(key)
+        if col is None:
+            col = self._isb[key] = isb_columns(self.layout, system)
+        return col
+
     def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
         meas = self._epoch_measurements(k, snap)
         if meas is None or meas.n == 0:
@@ -217,7 +227,7 @@ class PseudorangeModel:
             snap.C_b_e,
             snap.omega_ib_b,
             snap.x,
-            isb_columns(lay, meas.system),
+            self._isb_columns(meas.system),
             self.options,
             lay,
             dt_s=snap.t_gps_s - t_true,
