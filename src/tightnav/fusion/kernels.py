@@ -180,6 +180,13 @@ def mls_gains_nb(
     measurement units; C-contiguous float64."""
     m = dz.shape[0]
     gains = np.ones(m)
+    # a diagonal R (the TC and LC rows): v and diag(Q_v) element by element — the same
+    # figures as the products with R_g (its off-diagonal zeros add exact zeros), m³ fewer flops
+    diag_R = True
+    for a in range(m):
+        for b in range(m):
+            if a != b and R[a, b] != 0.0:
+                diag_R = False
     for _ in range(iterations):
         use = np.flatnonzero(gains < rejected)
         mu = use.shape[0]
@@ -201,11 +208,20 @@ def mls_gains_nb(
         X = np.linalg.solve(S, rhs)
         Sinv_dz = np.ascontiguousarray(X[:, 0])
         sigma0_2 = max((dzu @ Sinv_dz) / mu, 1.0)
-        v = Ru @ Sinv_dz
-        Qv = Ru @ np.ascontiguousarray(X[:, 1:])
+        qv = np.empty(mu)  # diag(Q_v)
+        if diag_R:
+            v = np.empty(mu)
+            for a in range(mu):
+                v[a] = Ru[a, a] * Sinv_dz[a]
+                qv[a] = Ru[a, a] * X[a, 1 + a]
+        else:
+            v = Ru @ Sinv_dz
+            Qv = Ru @ np.ascontiguousarray(X[:, 1:])
+            for a in range(mu):
+                qv[a] = Qv[a, a]
         new = gains.copy()
         for a in range(mu):
-            d = max(Qv[a, a], 1e-30)
+            d = max(qv[a], 1e-30)
             g = igg3_gain_nb(v[a] / math.sqrt(sigma0_2) / math.sqrt(d), k0, k1, rejected)
             new[use[a]] = min(gains[use[a]] * g, rejected)
         same = True
