@@ -825,7 +825,7 @@ def _correct_epoch_compiled(
     from . import epoch_kernels as ek
 
     iono_mode = ek.IONO_KLOBUCHAR if opt.iono == "klobuchar" else ek.IONO_NONE
-    iono = nav.iono
+    iono = nav.iono if iono_mode == ek.IONO_KLOBUCHAR else {}  # nav read only when needed
     if opt.tropo != "saastamoinen":
         tropo_mode, doy = ek.TROPO_NONE, 0.0
     elif opt.tropo_mapping == "niell":
