@@ -292,3 +292,18 @@ def test_differential_lc_tc_needs_a_base(folder: Path) -> None:
     for text, message in bad:
         with pytest.raises(ConfigError, match=message):
             load_config(_write(folder, text))
+
+
+def test_iono_error_states_only_where_they_mean_something(folder: Path) -> None:
+    ok = FULL.replace("smoother = false", "smoother = false\niono_residual_sd_factor = 0.5")
+    cfg = load_config(_write(folder, ok))
+    assert cfg.filter.iono_residual_sd_factor == 0.5 and cfg.gnss.iono == "klobuchar"
+    bad = [
+        (ok.replace('mode = "tc"', 'mode = "lc"'), "only with tc on pseudoranges"),
+        (ok.replace("elevation_mask_deg = 10.0", 'elevation_mask_deg = 10.0\niono = "off"'),
+         'only with gnss.iono = "klobuchar"'),
+        (ok.replace("smoother = false", "smoother = true"), "only with no smoother"),
+    ]  # fmt: skip
+    for text, message in bad:
+        with pytest.raises(ConfigError, match=message):
+            load_config(_write(folder, text))

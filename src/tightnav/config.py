@@ -233,6 +233,17 @@ def _check_tree(opts: Options) -> None:
             raise ConfigError("gnss.obs: missing (required)")
         if not g.nav and not str(g.obs).lower().endswith(".ubx"):  # a UBX log has its own
             raise ConfigError("gnss.nav: missing (required)")
+    f = opts.filter
+    if f.iono_residual_sd_factor > 0.0:
+        why = None
+        if mode != "tc" or g.differential != "none":
+            why = "tc on pseudoranges (filter.mode tc, gnss.differential none)"
+        elif g.iono != "klobuchar":
+            why = f'gnss.iono = "klobuchar" (it is {g.iono!r})'
+        elif f.smoother:
+            why = "no smoother (the states come and go with the satellites)"
+        if why is not None:
+            raise ConfigError(f"filter.iono_residual_sd_factor: only with {why}")
     if g.differential != "none":
         if mode not in ("lc", "tc"):
             raise ConfigError(

@@ -942,6 +942,16 @@ class FilterOptions(_Section):
     )
     cn0_ref_dbhz: float = option(45.0, unit="dB-Hz", lo=0.0, hi=70.0)
     use_range_rate: bool = option(True, doc="Doppler range rates as measurements")
+    iono_residual_sd_factor: float = option(
+        0.0, lo=0.0, hi=10.0,
+        doc="tc with gnss.iono klobuchar: the broadcast ionosphere's error as a Gauss-Markov "
+        "state per satellite, its sigma this fraction of the satellite's Klobuchar delay "
+        "(0: off, the error is white noise in the pseudorange sigma)",
+    )  # fmt: skip
+    iono_residual_tau_s: float = option(
+        1800.0, unit="s", lo=1.0, hi=1e6,
+        doc="correlation time of the per-satellite ionosphere-error states",
+    )  # fmt: skip
     k0: float = option(1.5, lo=0.1, hi=100.0, doc="IGG-III: full weight up to k0")
     k1: float = option(4.0, lo=0.1, hi=1000.0, doc="IGG-III: zero weight beyond k1")
     mls_iterations: int = option(3, lo=1, hi=50, doc="M-LS re-updates at most")

@@ -43,9 +43,10 @@ def _hrms(e: np.ndarray) -> float:
 
 
 @functools.cache
-def _tc_on_station(d: Path, station: str, iono: str) -> dict[str, float]:
+def _tc_on_station(d: Path, station: str, iono: str, iono_factor: float = 0.0) -> dict[str, float]:
     """TC on the real RINEX of ``station`` with an IMU simulated at rest at its surveyed point;
-    the errors against that point and the reported sigmas (printed)."""
+    the errors against that point and the reported sigmas (printed). ``iono_factor``:
+    ``filter.iono_residual_sd_factor`` (the broadcast ionosphere's error as states)."""
     llh = _station_llh(d, station)
     if station == "rover":
         assert llh == LLH
@@ -73,6 +74,7 @@ def _tc_on_station(d: Path, station: str, iono: str) -> dict[str, float]:
         pseudorange_sd_m=1.0,
         range_rate_sd_mps=0.05,
         elevation_weighting="sin2",
+        iono_residual_sd_factor=iono_factor,
     )
     init = initial_state_from_spp(
         gobs, nav, imu, cfg.with_(alignment="given", attitude_deg=(0.0, 0.0, 30.0)), spp=spp
@@ -91,7 +93,8 @@ def _tc_on_station(d: Path, station: str, iono: str) -> dict[str, float]:
     nees = float(np.mean(np.sum((e / sd) ** 2, axis=1)))
     mean_e = e.mean(axis=0)
     print(
-        f"\n[figure] real Septentrio RINEX, {station}, {iono}: TC hRMS {h_tc:.3f} m, SPP "
+        f"\n[figure] real Septentrio RINEX, {station}, {iono} (iono states {iono_factor}): "
+        f"TC hRMS {h_tc:.3f} m, SPP "
         f"{h_spp:.3f} m; vRMS {np.sqrt(np.mean(e[:, 2] ** 2)):.3f} / "
         f"{np.sqrt(np.mean(es[:, 2] ** 2)):.3f} m; mean error E/N/U {mean_e[0]:+.2f} "
         f"{mean_e[1]:+.2f} {mean_e[2]:+.2f} m; reported sd E/N/U (median) "
@@ -116,13 +119,18 @@ def test_tc_on_real_septentrio_rinex(shared_data: Path, iono: str, station: str)
             assert f["h_tc"] < 0.7 * f["h_spp"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap: the TC's R treats the broadcast ionosphere's residual (a 2.3 m north "
-    "offset over these 5 minutes) as white noise, so the sigma shrinks to 0.2 m around a biased "
-    "position; needs a time-correlated error model",
-)
 @pytest.mark.parametrize("station", ["rover", "base"])
-def test_tc_sigma_covers_the_klobuchar_residual(shared_data: Path, station: str) -> None:
-    f = _tc_on_station(shared_data / "matrtklib-static", station, "klobuchar")
-    assert f["inside"] >= 0.9
+def test_tc_sigma_covers_the_klobuchar_residual_with_iono_states(
+    shared_data: Path, station: str
+) -> None:
+    """With Klobuchar the TC's R alone treats the broadcast ionosphere's residual (a 2.3 m north
+    offset over these 5 minutes) as white noise: the sigma shrinks to 0.2 m around a biased
+    position (0 % inside 2DRMS, NEES above 200). With the residual as one Gauss-Markov state per
+    satellite (``filter.iono_residual_sd_factor = 0.5``, RTKLIB's broadcast-iono error) the
+    sigmas cover the error (inside 2DRMS, NEES near 3) and the position stays SPP's."""
+    d = shared_data / "matrtklib-static"
+    white = _tc_on_station(d, station, "klobuchar")
+    assert white["inside"] < 0.1 and white["nees"] > 50.0  # the gap the states close
+    f = _tc_on_station(d, station, "klobuchar", 0.5)
+    assert f["inside"] >= 0.95 and 1.0 < f["nees"] < 6.0
+    assert f["h_tc"] <= f["h_spp"] + 0.1

@@ -287,3 +287,51 @@ def test_compiled_rows_match_the_numpy_form(rule: str) -> None:
         assert np.max(np.abs(ms.H - H)) <= 1e-12 * np.abs(H).max()
         np.testing.assert_allclose(np.diag(ms.R), var, rtol=1e-12)
         assert np.count_nonzero(ms.R - np.diag(np.diag(ms.R))) == 0
+
+
+@pytest.mark.slow
+def test_iono_error_states_make_the_sigmas_cover_a_correlated_iono_error() -> None:
+    """The simulated drive's true ionosphere per satellite is the Klobuchar delay times
+    ``1 + 0.5 z`` (``z ~ N(0, 1)``, one per satellite, constant): the residual the receiver
+    keeps after Klobuchar is correlated in time, as in real data. As white noise in the
+    pseudorange sigma the filter averages it down and reports sigmas that do not cover the
+    error (NEES in the hundreds); with one Gauss-Markov state per satellite of sigma 0.5 I
+    (``filter.iono_residual_sd_factor``) the errors against the exact truth sit inside the
+    reported 2DRMS and the position NEES averaged over six draws of ``z`` is near 3 (one
+    draw of a few constant biases is a single sample: its NEES varies from draw to draw)."""
+    from dataclasses import replace
+
+    from tightnav.evaluate import position_errors
+    from tightnav.fusion.engine import run_tc
+    from tightnav.gnss.observables import correct_epoch
+    from tightnav.sim.scenario import mems_drive
+
+    sc = mems_drive(pseudorange_sd_m=0.3, gnss_seed=8)
+    g = sc.gobs
+    iono = np.zeros(g.sat.size)  # the Klobuchar delay of every row at the true antenna
+    for k in range(g.n_epochs):
+        a, b = int(g.epoch_start[k]), int(g.epoch_start[k + 1])
+        if b > a:
+            meas = correct_epoch(g, k, sc.nav, sc.sim.r_ea_e[k], sc.options, apply_masks=False)
+            row = {s: a + i for i, s in enumerate(g.sat[a:b].tolist())}
+            iono[[row[s] for s in meas.sat.tolist()]] = meas.iono_m
+    truth = sc.trajectory.to_solution()
+    sats = np.unique(g.sat).tolist()
+    nees, inside = [], []
+    for seed in range(6):
+        z = dict(zip(sats, np.random.default_rng(seed).standard_normal(len(sats)), strict=True))
+        pr = g.pseudorange_raw_m + 0.5 * np.array([z[s] for s in g.sat.tolist()]) * iono
+        gobs = replace(g, pseudorange_raw_m=pr)
+        for factor in (0.0, 0.5) if seed == 0 else (0.5,):
+            cfg = sc.filter_options("kf", pseudorange_sd_m=0.3, iono_residual_sd_factor=factor)
+            tab = position_errors(run_tc(gobs, sc.nav, sc.imu, cfg).to_solution(), truth)
+            if factor == 0.0:
+                white = (tab.rms_h_m, tab.share_in_2drms, tab.nees_position)
+            else:
+                nees.append(tab.nees_position)
+                inside.append(tab.share_in_2drms)
+    print(f"\n[figure] correlated iono error on the simulated drive: white R (hRMS, inside "
+          f"2DRMS, NEES) {np.round(white, 3)}; iono states over 6 draws: inside 2DRMS "
+          f"{np.round(inside, 3)}, NEES {np.round(nees, 2)}, mean {np.mean(nees):.2f}")  # fmt: skip
+    assert white[2] > 50.0 and white[1] < 0.5  # white noise in R: sigmas far too small
+    assert min(inside) >= 0.95 and 1.5 < float(np.mean(nees)) < 4.5

@@ -32,6 +32,18 @@ Measurement variances (the seed's 6.6): ``σ_ρ² g`` and ``σ_ρ̇² g²`` with
 ``g = 1/(2 sin el)`` below 30° and 1 above (``elevation_weighting = "seed"``; ``"equal"``: 1);
 or ``σ² g`` for both with ``g = 1/sin² el`` (``"sin"``) or ``1 + 1/sin² el`` (``"sin2"``);
 optional C/N0 weighting multiplies both by ``10^((C/N0_ref − C/N0)/10)`` where C/N0 < ref.
+
+The broadcast ionosphere's error (``filter.iono_residual_sd_factor`` > 0, with Klobuchar): it
+changes over tens of minutes, so as white noise in ``σ_ρ`` the filter would average it away and
+report a sigma far below the error it leaves. Instead each satellite gets a state ``ION_<sat>``
+(m, a total value, added to its predicted pseudorange: ``H[ION] = 1``), a first-order
+Gauss-Markov process with the correlation time ``filter.iono_residual_tau_s`` and the sigma
+``factor · I_klob`` of that satellite's Klobuchar slant delay at the epoch: started at 0 with
+that variance when the satellite appears, ``x ← φ x``, ``P ← Φ P Φᵀ + σ²(1 − φ²)`` with
+``φ = exp(−Δt/τ)`` at each epoch (the INS prediction leaves per-item blocks unchanged; the two
+transitions act on different states), removed after :data:`ION_MAX_GAP_S` without the satellite.
+The layout change reaches the filter as the rows' :class:`~tightnav.fusion.models.base.
+StateChange`; the range rates do not see these states.
 """
 
 from __future__ import annotations
@@ -49,9 +61,10 @@ from ...gnss.rinex.nav import NavData
 from ...gnss.spp import SHARED_CLOCK
 from ...options import Options
 from ..layout import StateLayout
-from .base import MeasurementSet, NavSnapshot, register_kind
+from .base import MeasurementSet, NavSnapshot, StateChange, register_kind
 
 __all__ = [
+    "ION_MAX_GAP_S",
     "KIND_PSEUDORANGE",
     "KIND_RANGE_RATE",
     "PseudorangeModel",
@@ -65,6 +78,8 @@ KIND_RANGE_RATE = register_kind("range_rate", "m/s", summary="rr")
 
 #: Status of an epoch updated with GNSS measurements (tightly coupled).
 STATUS_TC = "tc"
+#: an ionosphere-error state is dropped after this long without its satellite (s)
+ION_MAX_GAP_S = 60.0
 
 
 def elevation_gain(el_rad: np.ndarray, rule: str = "seed") -> np.ndarray:
@@ -172,6 +187,11 @@ class PseudorangeModel:
         self._meas: tuple[int, EpochMeasurements] | None = None
         #: isb_columns by an epoch's system letters (a few patterns per file; not changed)
         self._isb: dict[tuple[str, bytes], np.ndarray] = {}
+        f = options.filter
+        self._ion_factor, self._ion_tau = f.iono_residual_sd_factor, f.iono_residual_tau_s
+        self._ion_t: float | None = None  # time of the last Gauss-Markov step
+        self._ion_seen: dict[str, float] = {}  # satellite -> last epoch with it
+        self._ion_var: dict[str, float] = {}  # satellite -> its latest steady-state variance
 
     @property
     def n_epochs(self) -> int:
@@ -218,17 +238,61 @@ class PseudorangeModel:
         meas = self._epoch_measurements(k, snap)
         if meas is None or meas.n == 0:
             return None
-        lay = self.layout
-        t_true = t_tag - snap.x[lay.index("CLK")] / C_MPS
-        return tc_measurements(
+        lay, x, state = self.layout, snap.x, None
+        if self._ion_factor > 0.0:
+            state = self._iono_states(t_tag, meas, snap)
+            lay = snap.layout if state is None else state.layout
+            x = snap.x if state is None else state.x
+        t_true = t_tag - x[lay.index("CLK")] / C_MPS
+        ms = tc_measurements(
             meas,
             snap.r_eb_e,
             snap.v_eb_e,
             snap.C_b_e,
             snap.omega_ib_b,
-            snap.x,
+            x,
             self._isb_columns(meas.system),
             self.options,
             lay,
             dt_s=snap.t_gps_s - t_true,
         )
+        if self._ion_factor > 0.0:
+            cols = np.array([lay.index("ION_" + str(s)) for s in meas.sat], dtype=np.int64)
+            rows = np.arange(meas.n)
+            ms.H[rows, cols] = 1.0
+            ms.dz[: meas.n] -= x[cols]
+            ms.state = state
+        return ms
+
+    def _iono_states(
+        self, t_tag: float, meas: EpochMeasurements, snap: NavSnapshot
+    ) -> StateChange | None:
+        """The ionosphere-error states at ``t_tag`` (module docstring): the Gauss-Markov step
+        since the last epoch, blocks for new satellites, none for those gone longer than
+        :data:`ION_MAX_GAP_S`; None when nothing changes (a second call for the same epoch)."""
+        lay = snap.layout
+        for s_, i_m in zip(meas.sat.tolist(), meas.iono_m.tolist(), strict=True):
+            self._ion_seen[s_] = t_tag
+            self._ion_var[s_] = (self._ion_factor * abs(i_m)) ** 2
+        dt = 0.0 if self._ion_t is None else t_tag - self._ion_t
+        self._ion_t = t_tag
+        present = [b.name[4:] for b in lay.blocks if b.name.startswith("ION_")]
+        have = set(present)
+        add = [s_ for s_ in meas.sat.tolist() if s_ not in have]
+        gone = [s_ for s_ in present if t_tag - self._ion_seen[s_] > ION_MAX_GAP_S]
+        if not add and not gone and dt <= 0.0:
+            return None
+        x, P = snap.x.copy(), snap.P.copy()
+        if dt > 0.0 and present:
+            phi = float(np.exp(-dt / self._ion_tau))
+            idx = np.array([lay.index("ION_" + s_) for s_ in present], dtype=np.int64)
+            x[idx] *= phi
+            P[idx, :] *= phi
+            P[:, idx] *= phi
+            q = np.array([self._ion_var[s_] for s_ in present]) * (1.0 - phi * phi)
+            P[idx, idx] += q
+        if add or gone:
+            new = lay.with_blocks([("ION_" + s_, 1) for s_ in add], ["ION_" + s_ for s_ in gone])
+            x, P = lay.transfer(x, P, new, {"ION_" + s_: self._ion_var[s_] for s_ in add})
+            lay = new
+        return StateChange(lay, x, P)
