@@ -980,3 +980,104 @@ def test_chunked_reading_of_real_files(shared_data: Path, monkeypatch) -> None:
             m.setattr(obs_mod, "STREAM_CHUNK_BYTES", 300_000)
             part = read_obs(path)
         _same_obs(whole, part)
+
+
+@pytest.mark.parametrize("chunk", [400, 20000])
+def test_hatanaka_streamed_through_crx2rnx_gives_the_whole_file_result(
+    tmp_path: Path, v3_file: Path, fixtures, monkeypatch, chunk: int
+) -> None:
+    """A Hatanaka file (plain and gzip) decompressed through the crx2rnx pipe and read in
+    chunks equals the file decompressed and read whole (and a truncated one)."""
+    hatanaka = pytest.importorskip("hatanaka")
+    from tightnav.gnss.rinex import obs as obs_mod
+    from tightnav.gnss.rinex._open import CrxStream
+
+    rover = fixtures / "rinex" / "matrtklib_rover_3epochs.obs"
+    files = []
+    for src in [*_v3_variants(tmp_path, v3_file), rover]:
+        crx = tmp_path / f"{src.stem}.crx"
+        try:
+            crx.write_bytes(hatanaka.rnx2crx(src.read_bytes()))
+        except hatanaka.HatanakaException:  # a garbage record: not compressible
+            continue
+        gz = tmp_path / f"{src.stem}.crx.gz"
+        gz.write_bytes(gzip.compress(crx.read_bytes()))
+        files += [crx, gz]
+    cut = tmp_path / "cut.crx"  # a truncated CRINEX file: what crx2rnx makes of it, both ways
+    cut.write_bytes(files[0].read_bytes()[:-40])
+    files.append(cut)
+    assert len(files) == 5
+
+    def read(path: Path, kc: dict | None):  # the ObsData, or the message of the error
+        try:
+            return read_obs(path, keep_codes=kc)
+        except InputFileError as exc:
+            return str(exc)
+
+    for path in files:
+        for kc in (None, {"G": ["C1C"]}):
+            whole = read(path, kc)
+            with monkeypatch.context() as m:
+                m.setattr(obs_mod, "STREAM_CHUNK_BYTES", chunk)
+                s = obs_mod._open_streamed(path, [])
+                assert isinstance(s, CrxStream) or path.stat().st_size <= chunk // 2
+                s is not None and s.close()
+                part = read(path, kc)
+            if isinstance(whole, str):
+                assert part == whole and "truncated" in whole
+            else:
+                _same_obs(whole, part)
+
+
+def test_obs_stream_chunks_join_to_the_file(tmp_path: Path, fixtures, monkeypatch) -> None:
+    """ObsStream's chunks of a file read in chunks: whole epochs in file order, each with
+    its own satellites; together the epochs and values of read_obs; the file's warnings and
+    epoch count after the iteration."""
+    from tightnav.gnss.rinex import obs as obs_mod
+
+    rover = fixtures / "rinex" / "matrtklib_rover_3epochs.obs"
+    whole = read_obs(rover)
+    with monkeypatch.context() as m:
+        m.setattr(obs_mod, "STREAM_CHUNK_BYTES", 3000)
+        with obs_mod.ObsStream(rover) as stream:
+            assert stream.chunked
+            chunks = list(stream)
+    assert len(chunks) >= 2 and stream.n_epochs == whole.n_epochs
+    assert stream.warnings == whole.warnings and stream.header is chunks[0].header
+    np.testing.assert_array_equal(np.concatenate([c.t_gps_s for c in chunks]), whole.t_gps_s)
+    k = 0
+    for c in chunks:
+        for sys_, names in c.sats.items():
+            for j, sat in enumerate(names):
+                col = whole.sats[sys_].index(sat)
+                np.testing.assert_array_equal(c.values[sys_][:, j],
+                                              whole.values[sys_][k:k + c.n_epochs, col])  # fmt: skip
+        k += c.n_epochs
+    small = obs_mod.ObsStream(rover)  # below the threshold: one ObsData, read_obs's
+    assert not small.chunked
+    (one,) = list(small)
+    _same_obs(one, whole)
+    with pytest.raises(RuntimeError):
+        list(small)
+
+
+@pytest.mark.shared
+def test_hatanaka_skip_is_counted_when_streamed(shared_data: Path, tmp_path: Path,
+                                                monkeypatch) -> None:  # fmt: skip
+    """crx2rnx's skip message and the missing epochs, through the pipe as read whole (the
+    RINEX 3 file of the MatRTKLIB rover with a CRINEX line repeated)."""
+    hatanaka = pytest.importorskip("hatanaka")
+    from tightnav.gnss.rinex import obs as obs_mod
+
+    src = shared_data / "matrtklib-static" / "rover.obs"
+    lines = hatanaka.rnx2crx(src.read_bytes()).split(b"\n")
+    k = next(i for i, ln in enumerate(lines) if ln.startswith(b">")) + 40
+    p = tmp_path / "rover.crx"
+    p.write_bytes(b"\n".join(lines[:k] + [lines[k]] + lines[k:]))
+    whole = read_obs(p)
+    assert any(w.startswith("Hatanaka decompression: crx2rnx: line") for w in whole.warnings)
+    with monkeypatch.context() as m:
+        m.setattr(obs_mod, "STREAM_CHUNK_BYTES", 200_000)
+        with obs_mod.ObsStream(p) as stream:
+            assert stream.chunked
+        _same_obs(whole, read_obs(p))

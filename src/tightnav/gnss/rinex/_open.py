@@ -110,6 +110,86 @@ class TextStream:
             close()
 
 
+class CrxStream(TextStream):
+    """The RINEX text of a Hatanaka-compressed observation file (plain or gzip), decompressed
+    as it is read: the ``crx2rnx`` program of the ``hatanaka`` package (which offers no
+    incremental decompression of its own) runs with its output piped to this stream, the
+    compressed text fed to it from the file (gzip: decompressed by a thread as it goes).
+    :meth:`finish`, after the last read, reports what :func:`read_rinex_bytes` would: it
+    raises for a failed decompression and appends crx2rnx's warnings to ``warnings``.
+
+    Raises ImportError or AttributeError when the ``hatanaka`` package (or the helpers of
+    it used here) is not there: the caller then reads the file whole."""
+
+    def __init__(self, p: Path, gz: bool, warnings: list[str]) -> None:
+        import subprocess
+        import tempfile
+        import threading
+
+        import hatanaka.hatanaka as hk
+
+        self._hk, self._p, self._warnings = hk, p, warnings
+        self._err = tempfile.TemporaryFile()  # crx2rnx's messages (a file: no pipe to drain)
+        self._src = None
+        self._feeder: threading.Thread | None = None
+        if gz:
+            self._proc = hk._popen(
+                "crx2rnx", ["-"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._err
+            )
+            self._feeder = threading.Thread(target=self._feed, args=(p,), daemon=True)
+            self._feeder.start()
+        else:
+            self._src = open(p, "rb")  # noqa: SIM115 - closed by close()
+            self._proc = hk._popen(
+                "crx2rnx", ["-"], stdin=self._src, stdout=subprocess.PIPE, stderr=self._err
+            )
+        out = self._proc.stdout
+        super().__init__(iter(lambda: out.read(1 << 16), b""))
+
+    def _feed(self, p: Path) -> None:
+        """Write the gzip file's text into crx2rnx's input (a thread)."""
+        stdin = self._proc.stdin
+        try:
+            for piece in gunzip_pieces(p, p.read_bytes(), self._warnings):
+                stdin.write(piece)
+        except (OSError, ValueError, InputFileError):
+            pass  # crx2rnx stopped (closed), or no gzip text: finish() reports it
+        finally:
+            try:
+                stdin.close()
+            except OSError:
+                pass
+
+    def finish(self) -> None:
+        """After the text is read: crx2rnx's exit status and messages, as the whole-file
+        decompression reports them."""
+        if self._feeder is not None:
+            self._feeder.join()
+        code = self._proc.wait()
+        self._err.seek(0)
+        stderr = self._err.read()
+        try:
+            with _py_warnings.catch_warnings(record=True) as caught:
+                _py_warnings.simplefilter("always")
+                self._hk._check("crx2rnx", code, stderr)
+        except Exception as exc:  # hatanaka raises assorted errors on bad input
+            raise InputFileError(
+                self._p, f"cannot decompress (Hatanaka/compress): {exc}"
+            ) from None
+        self._warnings.extend(_hatanaka_warning(str(w.message)) for w in caught)
+
+    def close(self) -> None:
+        """Stop crx2rnx (if still running) and release the files."""
+        if self._proc.poll() is None:
+            self._proc.kill()
+        self._proc.wait()
+        if self._feeder is not None:
+            self._feeder.join()
+        for f in (self._proc.stdout, self._src, self._err):
+            if f is not None:
+                f.close()
+
+
 def _lines_of(parts: list[bytes]) -> int:
     return sum(x.count(b"\n") for x in parts)
 

@@ -44,7 +44,7 @@ files and RINEX 2 are read whole.
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -58,7 +58,7 @@ from ._open import read_rinex_bytes
 if TYPE_CHECKING:
     import xarray as xr
 
-__all__ = ["ObsHeader", "ObsData", "read_obs"]
+__all__ = ["ObsData", "ObsHeader", "ObsStream", "read_obs"]
 
 _SP = 32  # ord(" ")
 _F_WIDTH = 16  # one observation: F14.3 value, I1 LLI, I1 SSI
@@ -580,74 +580,199 @@ def read_obs(path: str | Path, keep_codes: Mapping[str, Collection[str]] | None 
         InputFileError: missing/unreadable file, not an observation file, header without
             END OF HEADER or with unreadable observation types, or no readable epoch.
     """
-    decompression: list[str] = []
-    spath = str(path)
-    stream = _open_streamed(path, decompression)
-    try:
-        raw = read_rinex_bytes(path, decompression) if stream is None else _head(stream)
-        return _read_obs(raw, spath, decompression, keep_codes, stream)
-    finally:
-        if stream is not None:
-            stream.close()
+    with ObsStream(path, keep_codes) as stream:
+        parts = list(stream)
+        if not stream.chunked:
+            return parts[0]
+        return _join_obs(parts, stream)
 
 
-def _open_streamed(path: str | Path, decompression: list[str]):  # noqa: ANN202
-    """A binary stream of the text of ``path`` for chunked reading when it is a RINEX 3
-    observation file, plain or gzip, of more than twice :data:`STREAM_CHUNK_BYTES` of text
-    (gzip: as its trailer says), else None (read whole). Gzip warnings go to
-    ``decompression`` as when read whole."""
-    from ._open import TextStream, gunzip_pieces
+class ObsStream:
+    """The epochs of a RINEX observation file as a sequence of :class:`ObsData` chunks, for
+    a consumer that handles them one by one (:func:`read_obs` joins them).
 
-    p = Path(path)
-    try:
-        if not p.is_file():
-            return None
-        size = p.stat().st_size
-        with open(p, "rb") as f:
-            magic = f.read(2)
-            f.seek(max(size - 4, 0))
-            isize = int.from_bytes(f.read(4), "little")  # gzip: text size (mod 2^32)
-        if magic == b"\x1f\x8b":
-            if isize <= 2 * STREAM_CHUNK_BYTES:
-                return None
-            stream = TextStream(gunzip_pieces(p, p.read_bytes(), decompression))
-        elif size > 2 * STREAM_CHUNK_BYTES:
-            stream = open(p, "rb")  # noqa: SIM115 - closed by read_obs
-        else:
-            return None
-    except (OSError, TightnavError):
-        return None  # the whole-file reader reports it
-    first = stream.peek(200)[:200] if isinstance(stream, TextStream) else stream.read(200)
-    version = _float_or_none(first[:9].decode("latin-1"))
-    if b"COMPACT RINEX FORMAT" in first or first[:2] == b"\x1f\x9d" or not version or version < 3:
-        stream.close()  # Hatanaka, compress, RINEX 2: read whole
-        return None
-    if not isinstance(stream, TextStream):
-        stream.seek(0)
-    return stream
+    A file that is read in chunks (module docstring, ``chunked``) gives one ObsData per chunk
+    of whole epochs, in file order: each with the file's header, its own epochs and its own
+    satellites (``sats`` of the chunk), and no events or warnings; a file read whole gives
+    one ObsData, :func:`read_obs`'s. After the iteration, ``events``, ``warnings`` and
+    ``n_epochs`` are those of the whole file (as :func:`read_obs` gives them). Iterate once;
+    use as a context manager (or call :meth:`close`) to release the file early.
+
+    Args:
+        path: file name.
+        keep_codes: as in :func:`read_obs`.
+
+    Raises:
+        InputFileError: as :func:`read_obs`, from the iteration.
+    """
+
+    def __init__(
+        self, path: str | Path, keep_codes: Mapping[str, Collection[str]] | None = None
+    ) -> None:
+        self.path = str(path)
+        self.keep_codes = keep_codes
+        self.header: ObsHeader | None = None  #: the file's header (after the first chunk)
+        self.events: list[tuple[int, int, list[str]]] = []
+        self.warnings: list[str] = []
+        self.n_epochs = 0
+        self._decompression: list[str] = []
+        self._src = path
+        self._stream = _open_streamed(path, self._decompression)
+        self.chunked = self._stream is not None  #: read in chunks (else one ObsData)
+        self._used = False
+
+    def __iter__(self) -> Iterator[ObsData]:
+        if self._used:
+            raise RuntimeError("an ObsStream is iterated once")
+        self._used = True
+        try:
+            if self._stream is None:
+                raw = read_rinex_bytes(self._src, self._decompression)
+                obs = _read_obs(raw, self.path, self._decompression, self.keep_codes)
+                self.header, self.events, self.warnings = obs.header, obs.events, obs.warnings
+                self.n_epochs = obs.n_epochs
+                yield obs
+            else:
+                yield from self._chunks()
+        finally:
+            self.close()
+
+    def _chunks(self) -> Iterator[ObsData]:
+        f = self._stream
+        head = _parse_head(_head(f), self.path)
+        hp, warn = head.hp, head.warn
+        if not hp.obs_types:
+            raise InputFileError(self.path, "header has no SYS / # / OBS TYPES record")
+        scale = _apply_scale(hp, head.version, dict(hp.obs_types), {})
+        glo: list[str] = []
+        t_first = t_last = math.nan
+        n_back = 0
+        parts = _v3_parts(f, head.body, head.first_lineno, hp, warn, self.path,
+                          self.keep_codes, self.events)  # fmt: skip
+        for t_parts, flags, clock, sats, values, lli, ssi, obs_types in parts:
+            t_gps = _to_gps(t_parts, head.time_system)
+            if self.header is None:
+                self.header = head.make_header(self.path, obs_types, scale)
+                glo = _glo_warning(head, t_parts, t_gps)
+                t_first = float(t_gps[0])
+            d = np.diff(np.concatenate([[t_last], t_gps])) if self.n_epochs else np.diff(t_gps)
+            n_back += int(np.count_nonzero(d <= 0))
+            t_last = float(t_gps[-1])
+            self.n_epochs += t_gps.size
+            yield ObsData(
+                header=self.header,
+                t_gps_s=t_gps,
+                epoch_flag=flags.astype(np.int8),
+                clock_offset_s=clock,
+                sats=sats,
+                values=values,
+                lli=lli,
+                ssi=ssi,
+            )
+        if hasattr(f, "finish"):
+            f.finish()  # raises when crx2rnx failed; its warnings to the decompression list
+        warn.plain.extend(glo)
+        warn.plain.extend(self._decompression)
+        if self._decompression:
+            interval = hp.info.get("interval_s")
+            warn.plain.extend(_missing_epochs(t_first, t_last, self.n_epochs, interval))  # type: ignore[arg-type]
+        if n_back:
+            warn.plain.append(f"{n_back} epoch(s) not later than the previous one (kept in file order)")
+        self.warnings = warn.messages()
+
+    def close(self) -> None:
+        """Release the file (and stop a decompression under way)."""
+        if self._stream is not None:
+            self._stream.close()
+
+    def __enter__(self) -> ObsStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
-def _head(f) -> bytes:  # noqa: ANN001
-    """The start of a streamed file: at least through the END OF HEADER line."""
-    buf = f.read(1 << 16)
-    while True:
-        pos = buf.find(b"END OF HEADER")
-        if pos >= 0 and buf.find(b"\n", pos) >= 0:
-            return buf
-        more = f.read(1 << 16)
-        if not more:
-            return buf
-        buf += more
+def _join_obs(parts: list[ObsData], stream: ObsStream) -> ObsData:
+    """The chunks of a streamed file as one :class:`ObsData` (satellites: the union, sorted
+    by PRN as in a whole file); each chunk's arrays are freed once copied."""
+    n_ep = sum(p.n_epochs for p in parts)
+    sats: dict[str, list[str]] = {}
+    values: dict[str, np.ndarray] = {}
+    lli: dict[str, np.ndarray] = {}
+    ssi: dict[str, np.ndarray] = {}
+    obs_types = parts[-1].header.obs_types
+    for sys_ in parts[0].sats:
+        names = sorted({s for p in parts for s in p.sats[sys_]}, key=lambda x: int(x[1:]))
+        col = {s: i for i, s in enumerate(names)}
+        k = len(obs_types[sys_])
+        values[sys_] = np.full((n_ep, len(names), k), np.nan)
+        lli[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
+        ssi[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
+        e0 = 0
+        for p in parts:
+            e1 = e0 + p.n_epochs
+            idx = np.array([col[s] for s in p.sats[sys_]], dtype=np.int64)
+            if idx.size:
+                values[sys_][e0:e1, idx] = p.values[sys_]
+                lli[sys_][e0:e1, idx] = p.lli[sys_]
+                ssi[sys_][e0:e1, idx] = p.ssi[sys_]
+            for d in (p.values, p.lli, p.ssi):  # copied: free it (peak: one system twice)
+                del d[sys_]
+            e0 = e1
+        sats[sys_] = names
+    return ObsData(
+        header=parts[0].header,
+        t_gps_s=np.concatenate([p.t_gps_s for p in parts]),
+        epoch_flag=np.concatenate([p.epoch_flag for p in parts]),
+        clock_offset_s=np.concatenate([p.clock_offset_s for p in parts]),
+        sats=sats,
+        values=values,
+        lli=lli,
+        ssi=ssi,
+        events=stream.events,
+        warnings=stream.warnings,
+    )
 
 
-def _read_obs(
-    raw: bytes,
-    spath: str,
-    decompression: list[str],
-    keep_codes: Mapping[str, Collection[str]] | None,
-    stream,  # noqa: ANN001 - the rest of the file to read in chunks, or None
-) -> ObsData:
-    """:func:`read_obs` on the text ``raw`` (the whole file, or its start when ``stream``)."""
+@dataclass
+class _Head:
+    """What :func:`_parse_head` found before the data records."""
+
+    version: float
+    file_system: str
+    time_system: str
+    hp: _HeaderParser
+    warn: _Warnings
+    first_lineno: int  #: line number of the first data line
+    body: bytes  #: the text after the END OF HEADER line
+
+    def make_header(
+        self, path: str, obs_types: dict[str, list[str]], scale: dict[str, dict[str, float]]
+    ) -> ObsHeader:
+        hp = self.hp
+        tf = hp.info.get("time_first")
+        t_first = None
+        if tf is not None:
+            t_first = float(_to_gps(tuple(np.array([x]) for x in tf), self.time_system)[0])
+        return ObsHeader(
+            path=path,
+            version=self.version,
+            file_system=self.file_system,
+            marker_name=str(hp.info.get("marker_name", "")),
+            approx_position_m=hp.info.get("approx_position_m"),  # type: ignore[arg-type]
+            antenna_delta_hen_m=hp.info.get("antenna_delta_hen_m"),  # type: ignore[arg-type]
+            interval_s=hp.info.get("interval_s"),  # type: ignore[arg-type]
+            time_system=self.time_system,
+            leap_seconds=hp.info.get("leap_seconds"),  # type: ignore[arg-type]
+            obs_types=obs_types,
+            glonass_slots=hp.glonass_slots,
+            scale_factors=scale,
+            time_first_obs_gps_s=t_first,
+        )
+
+
+def _parse_head(raw: bytes, spath: str) -> _Head:
+    """The header of the text ``raw`` (the whole file or its start)."""
     nl = raw.find(b"\n")
     first = (raw[: nl if nl >= 0 else 200][:200]).decode("latin-1")
     if "RINEX VERSION / TYPE" not in first:
@@ -674,69 +799,60 @@ def _read_obs(
         hp.feed(line, i + 1)
     hp.check_complete(len(header_lines))
     file_system = first[40:41].strip() or "G"
-    if stream is not None:
-        if not hp.obs_types:
-            raise InputFileError(spath, "header has no SYS / # / OBS TYPES record")
-        res = _read_v3_chunked(stream, body, len(header_lines) + 1, hp, warn, spath, keep_codes)
-        version_scale = _apply_scale(hp, version, dict(hp.obs_types), {})
-    elif version >= 3.0:
-        if not hp.obs_types:
-            raise InputFileError(spath, "header has no SYS / # / OBS TYPES record")
-        res = _read_v3(_Lines(body, len(header_lines) + 1), hp, warn, spath)
-    else:
-        lines = _Lines(body, len(header_lines) + 1)
-        if not hp.types_v2:
-            raise InputFileError(spath, "header has no # / TYPES OF OBSERV record")
-        res = _read_v2(lines, hp, warn, spath, file_system)
-    (t_parts, flags, clock, sats, values, lli, ssi, events, obs_types) = res
-
     time_system = str(hp.info.get("time_system_first") or "") or _DEFAULT_TIME_SYSTEM.get(
         file_system, "GPS"
     )
-    t_gps = _to_gps(t_parts, time_system)
-    if file_system == "G" and time_system == "GLO" and t_gps.size:
-        # allowed by RINEX 2.11 (GLO = UTC time tags) but unusual for a GPS-only receiver: the
-        # tags are read as UTC, as declared; if they are in fact GPS time every position is off
-        leap = float(t_gps[0] - _to_gps(tuple(np.array([x[0]]) for x in t_parts), "GPS")[0])
-        warn.plain.append(
-            "TIME OF FIRST OBS declares GLO (UTC) time tags in a GPS-only file: read as UTC "
-            f"({leap:g} s added for GPS time); if the receiver wrote GPS time, set the time "
-            "system to GPS (the SPP residual test will fail)"
-        )
-    tf = hp.info.get("time_first")
-    t_first = None
-    if tf is not None:
-        t_first = float(_to_gps(tuple(np.array([x]) for x in tf), time_system)[0])
+    return _Head(version, file_system, time_system, hp, warn, len(header_lines) + 1, body)
+
+
+def _glo_warning(head: _Head, t_parts: tuple, t_gps: np.ndarray) -> list[str]:
+    """The warning about UTC (GLO) time tags in a GPS-only file, given the first epochs."""
+    if not (head.file_system == "G" and head.time_system == "GLO" and t_gps.size):
+        return []
+    # allowed by RINEX 2.11 (GLO = UTC time tags) but unusual for a GPS-only receiver: the
+    # tags are read as UTC, as declared; if they are in fact GPS time every position is off
+    leap = float(t_gps[0] - _to_gps(tuple(np.array([x[0]]) for x in t_parts), "GPS")[0])
+    return [
+        "TIME OF FIRST OBS declares GLO (UTC) time tags in a GPS-only file: read as UTC "
+        f"({leap:g} s added for GPS time); if the receiver wrote GPS time, set the time "
+        "system to GPS (the SPP residual test will fail)"
+    ]
+
+
+def _read_obs(
+    raw: bytes,
+    spath: str,
+    decompression: list[str],
+    keep_codes: Mapping[str, Collection[str]] | None,
+) -> ObsData:
+    """:func:`read_obs` of the whole text ``raw``."""
+    head = _parse_head(raw, spath)
+    hp, warn, version = head.hp, head.warn, head.version
+    lines = _Lines(head.body, head.first_lineno)
+    if version >= 3.0:
+        if not hp.obs_types:
+            raise InputFileError(spath, "header has no SYS / # / OBS TYPES record")
+        res = _read_v3(lines, hp, warn, spath)
+    else:
+        if not hp.types_v2:
+            raise InputFileError(spath, "header has no # / TYPES OF OBSERV record")
+        res = _read_v2(lines, hp, warn, spath, head.file_system)
+    (t_parts, flags, clock, sats, values, lli, ssi, events, obs_types) = res
+    t_gps = _to_gps(t_parts, head.time_system)
+    warn.plain.extend(_glo_warning(head, t_parts, t_gps))
     warn.plain.extend(decompression)
     if decompression:
-        warn.plain.extend(_missing_epochs(t_gps, hp.info.get("interval_s")))  # type: ignore[arg-type]
+        t_ends = (float(t_gps[0]), float(t_gps[-1])) if t_gps.size else (0.0, 0.0)
+        interval = hp.info.get("interval_s")
+        warn.plain.extend(_missing_epochs(*t_ends, t_gps.size, interval))  # type: ignore[arg-type]
     if t_gps.size > 1 and np.any(np.diff(t_gps) <= 0):
         bad = int(np.count_nonzero(np.diff(t_gps) <= 0))
         warn.plain.append(f"{bad} epoch(s) not later than the previous one (kept in file order)")
-
-    if stream is not None:  # applied chunk by chunk
-        scale = version_scale
-    else:
-        scale = _apply_scale(hp, version, obs_types, values)
-    if keep_codes is not None and stream is None:
+    scale = _apply_scale(hp, version, obs_types, values)
+    if keep_codes is not None:
         _select_codes(obs_types, values, lli, ssi, keep_codes)
-    header = ObsHeader(
-        path=spath,
-        version=version,
-        file_system=file_system,
-        marker_name=str(hp.info.get("marker_name", "")),
-        approx_position_m=hp.info.get("approx_position_m"),  # type: ignore[arg-type]
-        antenna_delta_hen_m=hp.info.get("antenna_delta_hen_m"),  # type: ignore[arg-type]
-        interval_s=hp.info.get("interval_s"),  # type: ignore[arg-type]
-        time_system=time_system,
-        leap_seconds=hp.info.get("leap_seconds"),  # type: ignore[arg-type]
-        obs_types=obs_types,
-        glonass_slots=hp.glonass_slots,
-        scale_factors=scale,
-        time_first_obs_gps_s=t_first,
-    )
     return ObsData(
-        header=header,
+        header=head.make_header(spath, obs_types, scale),
         t_gps_s=t_gps,
         epoch_flag=flags.astype(np.int8),
         clock_offset_s=clock,
@@ -749,13 +865,76 @@ def _read_obs(
     )
 
 
-def _missing_epochs(t_gps: np.ndarray, interval_s: float | None) -> list[str]:
+def _open_streamed(path: str | Path, decompression: list[str]):  # noqa: ANN202
+    """A binary stream of the text of ``path`` for chunked reading when it is a RINEX 3
+    observation file, plain or gzip, of more than twice :data:`STREAM_CHUNK_BYTES` of text
+    (gzip: as its trailer says), or Hatanaka-compressed (plain or gzip) of more than half
+    :data:`STREAM_CHUNK_BYTES` of compressed text (through ``crx2rnx``:
+    :class:`~tightnav.gnss.rinex._open.CrxStream`), else None (read whole). Decompression
+    warnings go to ``decompression`` as when read whole."""
+    from ._open import CrxStream, TextStream, gunzip_pieces
+
+    p = Path(path)
+    try:
+        if not p.is_file():
+            return None
+        size = p.stat().st_size
+        with open(p, "rb") as f:
+            magic = f.read(2)
+            f.seek(max(size - 4, 0))
+            isize = int.from_bytes(f.read(4), "little")  # gzip: text size (mod 2^32)
+        gz = magic == b"\x1f\x8b"
+        text_size = isize if gz else size
+        if gz:
+            with open(p, "rb") as f:
+                crx = b"COMPACT RINEX FORMAT" in next(gunzip_pieces(p, f.read(1 << 12), []), b"")
+        else:
+            with open(p, "rb") as f:
+                crx = b"COMPACT RINEX FORMAT" in f.read(200)
+        if crx:
+            if text_size <= STREAM_CHUNK_BYTES // 2:
+                return None
+            stream = CrxStream(p, gz, decompression)
+        elif text_size <= 2 * STREAM_CHUNK_BYTES:
+            return None
+        elif gz:
+            stream = TextStream(gunzip_pieces(p, p.read_bytes(), decompression))
+        else:
+            stream = open(p, "rb")  # noqa: SIM115 - closed by ObsStream
+    except (OSError, TightnavError, ImportError, AttributeError):
+        return None  # the whole-file reader reports it (or decompresses without a pipe)
+    first = stream.peek(200)[:200] if isinstance(stream, TextStream) else stream.read(200)
+    version = _float_or_none(first[:9].decode("latin-1"))
+    if b"COMPACT RINEX FORMAT" in first or first[:2] == b"\x1f\x9d" or not version or version < 3:
+        stream.close()  # compress, RINEX 2, not RINEX: read whole
+        return None
+    if not isinstance(stream, TextStream):
+        stream.seek(0)
+    return stream
+
+
+def _head(f) -> bytes:  # noqa: ANN001
+    """The start of a streamed file: at least through the END OF HEADER line."""
+    buf = f.read(1 << 16)
+    while True:
+        pos = buf.find(b"END OF HEADER")
+        if pos >= 0 and buf.find(b"\n", pos) >= 0:
+            return buf
+        more = f.read(1 << 16)
+        if not more:
+            return buf
+        buf += more
+
+
+def _missing_epochs(
+    t_first: float, t_last: float, n_epochs: int, interval_s: float | None
+) -> list[str]:
     """After a lossy decompression: how many epochs the time tags lack at the header's
     INTERVAL between the first and last epoch read (a loss at the very end is not seen)."""
-    if interval_s is None or not interval_s > 0 or t_gps.size < 2:
+    if interval_s is None or not interval_s > 0 or n_epochs < 2:
         return []
-    expected = int(round(float(t_gps[-1] - t_gps[0]) / interval_s)) + 1
-    missing = expected - t_gps.size
+    expected = int(round(float(t_last - t_first) / interval_s)) + 1
+    missing = expected - n_epochs
     if missing <= 0:
         return []
     return [
@@ -945,7 +1124,7 @@ def _read_v3(
     return (t_parts, flags, clock_k, sats, values, lli, ssi, events, dict(hp.obs_types))
 
 
-def _read_v3_chunked(
+def _v3_parts(
     f,  # noqa: ANN001 - binary file positioned after the text ``body``
     body: bytes,
     first_lineno: int,
@@ -953,14 +1132,14 @@ def _read_v3_chunked(
     warn: _Warnings,
     path: str,
     keep_codes: Mapping[str, Collection[str]] | None,
-) -> tuple:
+    events: list,
+) -> Iterator[tuple]:
     """:func:`_read_v3` of a file read in chunks of whole epochs (each cut before a ``>``
-    line) of about :data:`STREAM_CHUNK_BYTES`; the scale factors and ``keep_codes`` are
-    applied to each chunk; the chunks' arrays are joined at the end."""
+    line) of about :data:`STREAM_CHUNK_BYTES`, one result per chunk with an observation
+    epoch (:func:`_keep`'s tuple), the scale factors and ``keep_codes`` applied; the event
+    records go to ``events`` as they are met."""
     state: dict = {"final": False, "short": False}
-    parts: list[tuple] = []
-    events: list = []
-    buf, lineno, eof = body, first_lineno, False
+    buf, lineno, eof, n_parts = body, first_lineno, False, 0
     while True:
         while not eof and (len(buf) < STREAM_CHUNK_BYTES or buf.rfind(b"\n>") < 0):
             more = f.read(STREAM_CHUNK_BYTES)
@@ -974,19 +1153,20 @@ def _read_v3_chunked(
         state["final"] = eof
         lines = _Lines(piece, lineno)
         lineno += lines.n
+        del piece
         res = _read_v3(lines, hp, warn, path, state)
+        del lines
+        events += state.pop("events", [])
         if res is not None:
-            events += state.pop("events", []) + res[7]
+            events += res[7]
             obs_types = dict(hp.obs_types)
             _apply_scale(hp, 3.0, obs_types, res[4])
-            parts.append(_keep(res, obs_types, keep_codes))
-        else:
-            events += state.pop("events", [])
+            n_parts += 1
+            yield _keep(res, obs_types, keep_codes)
         if eof:
             break
-    if not parts:
+    if not n_parts:
         raise InputFileError(path, "no readable observation epoch", state.get("first_mk"))
-    return _join(parts, events)
 
 
 def _select_codes(
@@ -1009,39 +1189,6 @@ def _keep(res: tuple, obs_types: dict, keep_codes: Mapping[str, Collection[str]]
     if keep_codes is not None:
         _select_codes(obs_types, values, lli, ssi, keep_codes)
     return t_parts, flags, clock, sats, values, lli, ssi, obs_types
-
-
-def _join(parts: list[tuple], events: list) -> tuple:
-    """The chunks' results as one (satellites: the union, sorted by PRN as in a whole file)."""
-    t_parts = tuple(np.concatenate([p[0][j] for p in parts]) for j in range(len(parts[0][0])))
-    flags = np.concatenate([p[1] for p in parts])
-    clock = np.concatenate([p[2] for p in parts])
-    obs_types = parts[-1][7]
-    n_ep = flags.size
-    sats: dict[str, list[str]] = {}
-    values: dict[str, np.ndarray] = {}
-    lli: dict[str, np.ndarray] = {}
-    ssi: dict[str, np.ndarray] = {}
-    for sys_ in parts[0][3]:
-        names = sorted({s for p in parts for s in p[3][sys_]}, key=lambda x: int(x[1:]))
-        col = {s: i for i, s in enumerate(names)}
-        k = len(obs_types[sys_])
-        values[sys_] = np.full((n_ep, len(names), k), np.nan)
-        lli[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
-        ssi[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
-        e0 = 0
-        for p in parts:
-            e1 = e0 + p[1].size
-            idx = np.array([col[s] for s in p[3][sys_]], dtype=np.int64)
-            if idx.size:
-                values[sys_][e0:e1, idx] = p[4][sys_]
-                lli[sys_][e0:e1, idx] = p[5][sys_]
-                ssi[sys_][e0:e1, idx] = p[6][sys_]
-            for j in (4, 5, 6):  # copied: free the chunk's array (peak: one system twice)
-                del p[j][sys_]
-            e0 = e1
-        sats[sys_] = names
-    return (t_parts, flags, clock, sats, values, lli, ssi, events, dict(obs_types))
 
 
 _CHUNK_BYTES = 8_000_000  # size of the byte matrix decoded at once (bounds memory use)
