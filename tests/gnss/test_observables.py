@@ -246,3 +246,63 @@ def test_iono_free_on_single_frequency_data_says_what_is_missing() -> None:
     for s in ("G", "E"):
         key = next(k for k in gobs.skipped if k.startswith(f"{s}: none of the second-frequency"))
         assert gobs.skipped[key] == int(np.isfinite(obs.get(s, "C1C")).sum())
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"exclude_sats": ("G05", "E11", "R99")},
+        {"iono": "iono-free", "systems": ("G", "E", "C", "J", "R")},
+        {"systems": ("G", "R", "E")},
+    ],
+)
+def test_observables_built_chunk_by_chunk_equal_the_whole_file(
+    shared_data: Path, tmp_path: Path, monkeypatch, kw: dict
+) -> None:
+    """ObservablesBuilder over ObsStream's chunks (a small chunk size forced), joined: the
+    arrays, the skipped counts (satellite lists of all chunks) and the carrier-phase columns of
+    build_observables on the file read whole; a copy of the file 6 h later follows it (no
+    valid ephemeris there)."""
+    from dataclasses import fields
+
+    from tightnav.gnss.observables import GnssOptions, ObservablesBuilder
+    from tightnav.gnss.rinex import obs as obs_mod
+
+    d = shared_data / "matrtklib-static"
+    text = (d / "rover.obs").read_text()
+    eoh = text.index("\n", text.index("END OF HEADER")) + 1
+    later = "".join(  # the epochs 6 h later
+        ln[:13] + f"{int(ln[13:15]) + 6:2d}" + ln[15:] if ln.startswith(">") else ln
+        for ln in text[eoh:].splitlines(keepends=True)
+    )
+    path = tmp_path / "rover_twice.obs"
+    path.write_text(text + later)
+    nav = read_nav(d / "base.nav")
+    opt = GnssOptions(**kw)
+    whole = build_observables(read_obs(path), nav, opt)
+    assert whole.skipped  # something was skipped
+    with monkeypatch.context() as m:
+        m.setattr(obs_mod, "STREAM_CHUNK_BYTES", 150_000)
+        builder = ObservablesBuilder(nav, opt)
+        with obs_mod.ObsStream(path) as stream:
+            assert stream.chunked
+            parts = [builder.add(c) for c in stream]
+    assert len(parts) > 5
+    joined = builder.join(parts)
+    assert joined.skipped == whole.skipped and list(joined.skipped) == list(whole.skipped)
+    # GLONASS orbits are integrated with equal RK4 steps over the rows of one call, their
+    # number set by the row farthest from its ephemeris time: a chunk's steps differ from
+    # the whole file's, the states by far less than a millimetre
+    glo = whole.system == "R"
+    for f in fields(whole):
+        a, b = getattr(joined, f.name), getattr(whole, f.name)
+        if f.name in ("r_ej_e", "v_ej_e"):
+            np.testing.assert_array_equal(a[~glo], b[~glo], err_msg=f.name)
+            tol = 1e-3 if f.name == "r_ej_e" else 1e-6
+            np.testing.assert_allclose(a[glo], b[glo], rtol=0, atol=tol, err_msg=f.name)
+        elif isinstance(b, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=f.name)
+        else:
+            assert a == b, f.name

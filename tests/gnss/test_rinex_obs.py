@@ -1050,8 +1050,8 @@ def test_obs_stream_chunks_join_to_the_file(tmp_path: Path, fixtures, monkeypatc
         for sys_, names in c.sats.items():
             for j, sat in enumerate(names):
                 col = whole.sats[sys_].index(sat)
-                np.testing.assert_array_equal(c.values[sys_][:, j],
-                                              whole.values[sys_][k:k + c.n_epochs, col])  # fmt: skip
+                ref = whole.values[sys_][k : k + c.n_epochs, col]
+                np.testing.assert_array_equal(c.values[sys_][:, j], ref)
         k += c.n_epochs
     small = obs_mod.ObsStream(rover)  # below the threshold: one ObsData, read_obs's
     assert not small.chunked

@@ -422,8 +422,107 @@ def build_observables(
     Satellites without a usable ephemeris (none, unhealthy or too old), or without the carrier
     frequency (GLONASS without channel number), are dropped and counted in ``skipped``.
     """
-    opt = options or ObservableOptions()
-    skipped: dict[str, int] = {}
+    builder = ObservablesBuilder(nav, options)
+    return builder.join([builder.add(obs)])
+
+
+class ObservablesBuilder:
+    """:func:`build_observables` over the chunks of a file (:class:`~tightnav.gnss.rinex.obs.
+    ObsStream`), one at a time: :meth:`add` gives the observables of a chunk, :meth:`join`
+    puts chunks' observables together, with the ``skipped`` counts and the carrier-phase
+    columns as :func:`build_observables` gives them for the whole file."""
+
+    def __init__(self, nav: NavData, options: ObservableOptions | None = None) -> None:
+        self.nav = nav
+        self.options = options or ObservableOptions()
+        self._skips: list[tuple] = []
+        self._any_phase = False
+        self.n_rows = 0  #: rows of all chunks added so far
+
+    def add(self, obs: ObsData) -> GnssObservables:
+        """The observables of the epochs of ``obs`` (its ``skipped``: this chunk's counts;
+        carrier-phase columns NaN where absent, unless iono-free)."""
+        gobs, skips, any_phase = _build_part(obs, self.nav, self.options)
+        self._skips += skips
+        self._any_phase |= any_phase
+        self.n_rows += gobs.sat.size
+        return gobs
+
+    @property
+    def skipped(self) -> dict[str, int]:
+        """What the chunks added so far skipped, counted over all of them."""
+        return _format_skips(self._skips)
+
+    def join(self, parts: Sequence[GnssObservables]) -> GnssObservables:
+        """The observables of ``parts`` (chunks from :meth:`add`, in epoch order) as one,
+        ``skipped`` and the carrier-phase columns those of all chunks added."""
+        g = concat_observables(parts)
+        no_phase = self.options.iono == "iono-free" or not self._any_phase
+        return replace(
+            g,
+            skipped=self.skipped,
+            phase_cyc=None if no_phase else g.phase_cyc,
+            lli=None if no_phase else g.lli,
+        )
+
+
+def concat_observables(parts: Sequence[GnssObservables]) -> GnssObservables:
+    """Observables of consecutive epochs (``parts`` in epoch order) as one (``skipped``: the
+    first part's; a column that some parts lack is NaN there, LLI 0)."""
+    if len(parts) == 1:
+        return parts[0]
+    kw: dict[str, object] = {}
+    for name in GnssObservables.__dataclass_fields__:
+        vals = [getattr(p, name) for p in parts]
+        if name == "epoch_start":
+            offs = np.cumsum([0] + [int(v[-1]) for v in vals[:-1]])
+            kw[name] = np.concatenate(
+                [vals[0][:1]] + [v[1:] + o for v, o in zip(vals, offs, strict=True)]
+            )
+        elif name == "skipped":
+            kw[name] = dict(vals[0])
+        elif all(v is None for v in vals):
+            kw[name] = None
+        else:
+            fill, dt = (0, np.int8) if name == "lli" else (np.nan, np.float64)
+            kw[name] = np.concatenate(
+                [
+                    v if v is not None else np.full(p.sat.shape, fill, dt)
+                    for v, p in zip(vals, parts, strict=True)
+                ]
+            )
+    return GnssObservables(**kw)  # type: ignore[arg-type]
+
+
+def _format_skips(items: Sequence[tuple]) -> dict[str, int]:
+    """The ``skipped`` dict of :func:`build_observables` from :func:`_build_part`'s items of
+    one or more chunks: ``(rank, kind, key, count, satellites)``; kind ``flag`` (counted
+    once), ``count`` (added), ``excluded`` / ``noeph`` (added; the key lists the satellites
+    of all chunks), in the order of ``rank``."""
+    acc: dict[tuple, list] = {}
+    for rank, kind, key, n, sats in items:
+        a = acc.setdefault(rank, [kind, key, 0, set()])
+        a[2] = max(a[2], n) if kind == "flag" else a[2] + n
+        a[3].update(sats)
+    out: dict[str, int] = {}
+    for rank in sorted(acc):
+        kind, key, n, sats = acc[rank]
+        names = sorted(sats)
+        if kind == "excluded":
+            key = f"excluded by option ({', '.join(names)})"
+        elif kind == "noeph":
+            key = f"no valid ephemeris ({', '.join(names[:12])}{'…' if len(names) > 12 else ''})"
+        out[key] = n
+    return out
+
+
+def _build_part(
+    obs: ObsData, nav: NavData, opt: ObservableOptions
+) -> tuple[GnssObservables, list[tuple], bool]:
+    """:func:`build_observables` of one chunk: the observables (``skipped`` of the chunk;
+    carrier phase NaN where absent, unless iono-free), the items of :func:`_format_skips` and
+    whether any pseudorange had a carrier phase."""
+    items: list[tuple] = []
     ep_list: list[np.ndarray] = []
     sat_list: list[np.ndarray] = []
     cols: dict[str, list[np.ndarray]] = {
@@ -436,35 +535,42 @@ def build_observables(
     }
     cols2: dict[str, list[np.ndarray]] = {"pr": [], "code": []}  # iono-free: second signal
     dual = opt.iono == "iono-free"
-    for system in opt.systems:
+    for i_sys, system in enumerate(opt.systems):
         if system not in obs.sats:
             continue
         codes = opt.codes.get(system, DEFAULT_CODES[system])
         picked = _pick_signal_phase(obs, system, codes)
         if picked is None:
-            skipped[f"{system}: none of the codes {'/'.join(codes)} in the file"] = 1
+            items.append(
+                (
+                    (i_sys, 0),
+                    "flag",
+                    f"{system}: none of the codes {'/'.join(codes)} in the file",
+                    1,
+                    (),
+                )
+            )
             continue
         pr, dop, snr, which, phase, lli = picked
         if dual:
             codes2 = opt.codes2.get(system, DEFAULT_CODES2[system])
             picked2 = _pick_signal(obs, system, codes2)
             if picked2 is None:
-                skipped[f"{system}: none of the second-frequency codes {'/'.join(codes2)}"] = int(
-                    np.isfinite(pr).sum()
-                )
+                key = f"{system}: none of the second-frequency codes {'/'.join(codes2)}"
+                items.append(((i_sys, 1), "count", key, int(np.isfinite(pr).sum()), ()))
                 continue
             pr2, _, _, which2 = picked2
         sats = np.asarray(obs.sats[system], dtype="U3")
         excluded = np.isin(sats, np.asarray(opt.exclude_sats, dtype="U3"))
         if excluded.any():
             n_ex = int(np.isfinite(pr[:, excluded]).sum())
-            skipped[f"excluded by option ({', '.join(sats[excluded])})"] = n_ex
+            items.append(((i_sys, 2), "excluded", "", n_ex, tuple(sats[excluded].tolist())))
             pr[:, excluded] = np.nan
         if dual:
             single = np.isfinite(pr) & ~np.isfinite(pr2)
             if single.any():
                 key = f"{system}: no second-frequency pseudorange (iono-free)"
-                skipped[key] = skipped.get(key, 0) + int(single.sum())
+                items.append(((i_sys, 3), "count", key, int(single.sum()), ()))
                 pr[single] = np.nan
         ei, si = np.nonzero(np.isfinite(pr))
         ep_list.append(ei)
@@ -527,21 +633,21 @@ def build_observables(
     if dual:
         no_f2 = keep & ~np.isfinite(pr)
         if no_f2.any():
-            skipped["second-frequency carrier unknown (iono-free)"] = int(no_f2.sum())
+            key = "second-frequency carrier unknown (iono-free)"
+            items.append(((len(opt.systems), 0), "count", key, int(no_f2.sum()), ()))
         keep &= np.isfinite(pr)
     n_noeph = int(np.count_nonzero(~np.asarray(st.valid, dtype=bool)))
     if n_noeph:
         bad = np.unique(sat[~np.asarray(st.valid, dtype=bool)])
-        skipped[f"no valid ephemeris ({', '.join(bad[:12])}{'…' if bad.size > 12 else ''})"] = (
-            n_noeph
-        )
+        items.append(((len(opt.systems), 1), "noeph", "", n_noeph, tuple(bad.tolist())))
     n_nofreq = int(np.count_nonzero(np.asarray(st.valid, dtype=bool) & ~np.isfinite(freq)))
     if n_nofreq:
-        skipped["GLONASS without frequency channel"] = n_nofreq
+        key = "GLONASS without frequency channel"
+        items.append(((len(opt.systems), 2), "count", key, n_nofreq, ()))
     sv_var = broadcast_variance(nav, sat, np.asarray(st.eph_index))
     counts = np.bincount(ep[keep], minlength=obs.n_epochs)
     start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    return GnssObservables(
+    gobs = GnssObservables(
         t_rx_gps_s=np.asarray(obs.t_gps_s, dtype=np.float64),
         epoch_start=start,
         sat=sat[keep],
@@ -557,12 +663,13 @@ def build_observables(
         dt_sv_s=dt_sv[keep],
         ddt_sv_sps=np.asarray(st.ddt_sv_sps)[keep],
         sv_var_m2=np.asarray(sv_var, dtype=np.float64)[keep],
-        skipped=skipped,
+        skipped=_format_skips(items),
         code2=code2[keep] if dual else None,
         pr_var_factor=var_factor[keep] if dual else None,
-        phase_cyc=None if dual or not np.isfinite(phase).any() else phase[keep],
-        lli=None if dual or not np.isfinite(phase).any() else lli[keep],
+        phase_cyc=None if dual else phase[keep],
+        lli=None if dual else lli[keep],
     )
+    return gobs, items, bool(np.isfinite(phase).any())
 
 
 @dataclass

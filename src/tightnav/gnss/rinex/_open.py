@@ -173,9 +173,7 @@ class CrxStream(TextStream):
                 _py_warnings.simplefilter("always")
                 self._hk._check("crx2rnx", code, stderr)
         except Exception as exc:  # hatanaka raises assorted errors on bad input
-            raise InputFileError(
-                self._p, f"cannot decompress (Hatanaka/compress): {exc}"
-            ) from None
+            raise InputFileError(self._p, f"cannot decompress (Hatanaka/compress): {exc}") from None
         self._warnings.extend(_hatanaka_warning(str(w.message)) for w in caught)
 
     def close(self) -> None:

@@ -677,7 +677,9 @@ class ObsStream:
             interval = hp.info.get("interval_s")
             warn.plain.extend(_missing_epochs(t_first, t_last, self.n_epochs, interval))  # type: ignore[arg-type]
         if n_back:
-            warn.plain.append(f"{n_back} epoch(s) not later than the previous one (kept in file order)")
+            warn.plain.append(
+                f"{n_back} epoch(s) not later than the previous one (kept in file order)"
+            )
         self.warnings = warn.messages()
 
     def close(self) -> None:
