@@ -239,7 +239,7 @@ def cmd_spp(args: argparse.Namespace) -> int:
     check_outputs(_output_names(files), {"obs": args.obs, "nav": args.nav})
     t0 = time.perf_counter()
     opt = _spp_options(args)
-    run = run_spp_files(args.obs, args.nav, opt)
+    run = run_spp_files(args.obs, args.nav, opt, keep_observables=False)
     sol = solution_from_spp(run.result)
     prov = make_provenance(" ".join(["tightnav", *sys.argv[1:]]), [args.obs, *args.nav])
     write_outputs(files, sol, prov)  # each file through atomic_output: errors name it

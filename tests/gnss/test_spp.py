@@ -503,3 +503,52 @@ def test_fde_wtest_pick_matches_one_trial_per_satellite(monkeypatch) -> None:
     assert fast.excluded == slow.excluded
     np.testing.assert_array_equal(fast.r_ea_e, slow.r_ea_e)
     np.testing.assert_array_equal(fast.chi2, slow.chi2)
+
+
+@pytest.mark.shared
+def test_spp_of_a_file_read_in_chunks_is_that_of_the_whole_file(
+    shared_data: Path, tmp_path: Path, monkeypatch
+) -> None:
+    """run_spp_files on a file read in chunks (a small chunk size forced; the epochs solved
+    in the same groups of 120 from the first one) gives the solutions, the skipped counts,
+    the summary and the observables of the file read whole (the MatRTKLIB rover followed by
+    a copy 6 h later, whose epochs have no valid ephemeris)."""
+    from dataclasses import fields
+
+    from tightnav.gnss.rinex import obs as obs_mod
+
+    d = shared_data / "matrtklib-static"
+    text = (d / "rover.obs").read_text()
+    eoh = text.index("\n", text.index("END OF HEADER")) + 1
+    later = "".join(
+        ln[:13] + f"{int(ln[13:15]) + 6:2d}" + ln[15:] if ln.startswith(">") else ln
+        for ln in text[eoh:].splitlines(keepends=True)
+    )
+    path = tmp_path / "rover_twice.obs"
+    path.write_text(text + later)
+    opt = SppOptions()
+    whole = run_spp_files(path, [d / "base.nav"], opt)
+    with monkeypatch.context() as m:
+        m.setattr(obs_mod, "STREAM_CHUNK_BYTES", 100_000)
+        part = run_spp_files(path, [d / "base.nav"], opt)
+        lean = run_spp_files(path, [d / "base.nav"], opt, keep_observables=False)
+    assert whole.result.valid.sum() > 250 and whole.result.skipped
+    assert part.summary() == whole.summary() == lean.summary()
+    assert lean.observables is None
+    for f in fields(whole.result):
+        a, b = getattr(part.result, f.name), getattr(whole.result, f.name)
+        if isinstance(b, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=f.name)
+            np.testing.assert_array_equal(getattr(lean.result, f.name), b, err_msg=f.name)
+        elif f.name == "isb_m":
+            assert a.keys() == b.keys()
+            for k in a:
+                np.testing.assert_array_equal(a[k], b[k])
+        else:
+            assert a == b, f.name
+    for f in fields(whole.observables):
+        a, b = getattr(part.observables, f.name), getattr(whole.observables, f.name)
+        if isinstance(b, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=f.name)
+        else:
+            assert a == b, f.name

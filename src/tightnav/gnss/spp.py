@@ -36,7 +36,7 @@ candidates tried, one re-solve each.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +50,7 @@ from .observables import (
     _enu_el_az,
     _los_components,
     atmospheric_delays,
+    concat_observables,
     light_time_factor,
     line_of_sight,
     range_rate,
@@ -672,6 +673,12 @@ def solve_spp_chunked(
         solve_spp(gobs.epochs(k, min(k + chunk_epochs, E)), nav, options, r_approx_e)
         for k in range(0, E, chunk_epochs)
     ]
+    return concat_spp(parts, dict(gobs.skipped))
+
+
+def concat_spp(parts: Sequence[SppResult], skipped: dict[str, int]) -> SppResult:
+    """The results of consecutive epochs (``parts`` in epoch order) as one, with the
+    ``skipped`` counts of the whole (every part carries only its own)."""
     kw: dict[str, object] = {}
     for name in SppResult.__dataclass_fields__:
         vals = [getattr(p, name) for p in parts]
@@ -679,11 +686,63 @@ def solve_spp_chunked(
             kw[name] = {s: np.concatenate([v[s] for v in vals]) for s in vals[0]}
         elif name == "excluded":
             kw[name] = [e for v in vals for e in v]
-        elif name == "skipped":  # every chunk carries the file's counts: once
-            kw[name] = dict(gobs.skipped)
+        elif name == "skipped":
+            kw[name] = dict(skipped)
         else:
             kw[name] = np.concatenate(vals)
     return SppResult(**kw)  # type: ignore[arg-type]
+
+
+class _SppStream:
+    """:func:`solve_spp_chunked` over observables that come chunk by chunk (:meth:`add`):
+    solved in the same groups of ``chunk_epochs`` epochs, counted from the first epoch of the
+    file, so the solutions are those of the whole file's observables solved at once."""
+
+    def __init__(
+        self,
+        nav: NavData,
+        options: SppOptions,
+        r_approx_e: np.ndarray | None,
+        chunk_epochs: int = SPP_CHUNK_EPOCHS,
+    ) -> None:
+        self.nav, self.options, self.r_approx_e = nav, options, r_approx_e
+        self.chunk_epochs = chunk_epochs
+        self._pending: list[GnssObservables] = []
+        self._n_pending = 0
+        self._parts: list[SppResult] = []
+
+    def _solve(self, g: GnssObservables) -> None:
+        opt, r0 = self.options, self.r_approx_e
+        self._parts.append(solve_spp_chunked(g, self.nav, opt, self.chunk_epochs, r0))
+
+    def add(self, g: GnssObservables) -> None:
+        """Solve what ``g`` completes of the groups of epochs; keep the rest for later."""
+        self._pending.append(g)
+        self._n_pending += g.n_epochs
+        if self._n_pending < self.chunk_epochs:
+            return
+        both = concat_observables(self._pending)
+        k = self._n_pending // self.chunk_epochs * self.chunk_epochs
+        self._solve(both.epochs(0, k))
+        rest = both.epochs(k, self._n_pending)
+        self._pending = [replace(rest, **_copied(rest))] if rest.n_epochs else []
+        self._n_pending = rest.n_epochs
+
+    def finish(self, skipped: dict[str, int]) -> SppResult:
+        """The solutions of every epoch added, with the file's ``skipped`` counts."""
+        if self._pending:
+            self._solve(concat_observables(self._pending))
+        self._pending = []
+        return concat_spp(self._parts, skipped)
+
+
+def _copied(g: GnssObservables) -> dict[str, np.ndarray]:
+    """The arrays of ``g`` copied (views of a larger chunk would hold all of it)."""
+    return {
+        n: getattr(g, n).copy()
+        for n in g.__dataclass_fields__
+        if isinstance(getattr(g, n), np.ndarray)
+    }
 
 
 @dataclass
@@ -723,42 +782,82 @@ _NO_OWN_NAV = " (only a u-blox UBX log with RXM-SFRBX ephemerides brings its own
 
 
 def run_spp_files(
-    obs_path: str | Path, nav_paths: Sequence[str | Path], options: SppOptions | None = None
+    obs_path: str | Path,
+    nav_paths: Sequence[str | Path],
+    options: SppOptions | None = None,
+    *,
+    keep_observables: bool = True,
 ) -> SppRun:
     """Read a RINEX observation file and navigation file(s) and solve SPP for every epoch.
 
     ``obs_path`` may also be a u-blox UBX log (:func:`tightnav.gnss.ubx.is_ubx_file`): its
     RXM-RAWX observations are used, with the ephemerides of its RXM-SFRBX frames when no
     navigation file is given.
+
+    A long RINEX file is read, turned into observables and solved in chunks of epochs
+    (:class:`~tightnav.gnss.rinex.obs.ObsStream`): what is held grows with the file only by
+    the per-epoch results and, with ``keep_observables`` (``SppRun.observables``, for a
+    filter run after), the observables' rows.
     """
-    from .observables import build_observables, needed_codes
+    from .observables import ObservablesBuilder, needed_codes
     from .rinex.nav import read_nav
-    from .ubx import read_observations
+    from .rinex.obs import ObsStream
+    from .ubx import is_ubx_file, read_observations
 
     opt = options or SppOptions()
-    obs, own_nav = read_observations(obs_path, keep_codes=needed_codes(opt.observables))
-    if nav_paths:
-        nav = read_nav(list(nav_paths))
-    elif own_nav is not None:  # a UBX log's own ephemerides
-        nav = own_nav
+    codes = needed_codes(opt.observables)
+    stream = None
+    if is_ubx_file(obs_path):
+        obs, own_nav = read_observations(obs_path, keep_codes=codes)
+        chunks = iter([obs])
+        del obs
     else:
-        raise InputFileError(obs_path, f"no navigation file given{_NO_OWN_NAV}")
-    gobs = build_observables(obs, nav, opt.observables)
-    if opt.observables.iono == "iono-free" and gobs.sat.size == 0:
-        why = "; ".join(k for k in gobs.skipped if "second-frequency" in k) or "no pseudoranges"
+        stream = ObsStream(obs_path, keep_codes=codes)
+        chunks, own_nav = iter(stream), None
+    try:
+        held = [next(chunks)]  # the header (and a small file) read before the navigation
+        if nav_paths:
+            nav = read_nav(list(nav_paths))
+        elif own_nav is not None:  # a UBX log's own ephemerides
+            nav = own_nav
+        else:
+            raise InputFileError(obs_path, f"no navigation file given{_NO_OWN_NAV}")
+        header = held[0].header
+        builder = ObservablesBuilder(nav, opt.observables)
+        solver = _SppStream(nav, opt, header.approx_position_m)
+        kept: list[GnssObservables] = []
+        n_epochs = 0
+        while True:
+            obs = held.pop() if held else next(chunks, None)
+            if obs is None:
+                break
+            n_epochs += obs.n_epochs
+            warnings = obs.warnings
+            g = builder.add(obs)
+            del obs  # the chunk's observations are no longer needed
+            solver.add(g)
+            if keep_observables:
+                kept.append(g)
+            del g
+    finally:
+        if stream is not None:
+            stream.close()
+    if opt.observables.iono == "iono-free" and builder.n_rows == 0:
+        why = "; ".join(k for k in builder.skipped if "second-frequency" in k) or "no pseudoranges"
         raise InputFileError(
             obs_path,
             f"iono-free needs two frequencies per satellite and none has them ({why}); "
             "use the Klobuchar model for single-frequency data",
         )
-    res = solve_spp_chunked(gobs, nav, opt, r_approx_e=obs.header.approx_position_m)
-    warnings = [*obs.warnings, *nav.warnings]
+    res = solver.finish(builder.skipped)
+    if stream is not None:
+        warnings = stream.warnings
     return SppRun(
         result=res,
         obs_path=str(obs_path),
         nav_paths=[str(p) for p in nav_paths],
-        n_epochs_read=obs.n_epochs,
-        warnings=warnings,
-        observables=gobs,
+        n_epochs_read=n_epochs,
+        warnings=[*warnings, *nav.warnings],
+        observables=builder.join(kept) if keep_observables else None,
         nav=nav,
     )
