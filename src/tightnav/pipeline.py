@@ -181,11 +181,12 @@ def run(
     else:
         fixes = None
         spp_opt = SppOptions(observables=cfg.gnss, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
-        spp_run = run_spp_files(cfg.gnss.obs, list(cfg.gnss.nav), spp_opt)
+        keep = cfg.filter.mode != "spp"  # the filter needs the observables, SPP's rows not
+        spp_run = run_spp_files(cfg.gnss.obs, list(cfg.gnss.nav), spp_opt, keep_observables=keep)
         spp, gobs, nav = spp_run.result, spp_run.observables, spp_run.nav
         lines.append(spp_run.summary())
         inputs = [cfg.gnss.obs, *cfg.gnss.nav]  # type: ignore[list-item]
-        tags = gobs.t_rx_gps_s
+        tags = spp.t_rx_gps_s
     if cfg.filter.mode not in ("spp", *DIFFERENTIAL_MODES):
         inputs.append(cfg.imu.file)  # type: ignore[arg-type]
     prov = make_provenance(command or " ".join(["tightnav", *sys.argv[1:]]), inputs)

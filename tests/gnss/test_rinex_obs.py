@@ -974,10 +974,13 @@ def test_chunked_reading_of_real_files(shared_data: Path, monkeypatch) -> None:
     from tightnav.gnss.rinex import obs as obs_mod
 
     for path in (shared_data / "matrtklib-static" / "rover.obs",
-                 *sorted((shared_data / "spirent-static-4h").rglob("*.*O"))[:1]):  # fmt: skip
+                 *sorted((shared_data / "spirent-static-4h").rglob("*.*O"))[:1],
+                 *sorted((shared_data / "rtklib-rinex2").glob("*.05o"))):  # fmt: skip
         whole = read_obs(path)
         with monkeypatch.context() as m:
-            m.setattr(obs_mod, "STREAM_CHUNK_BYTES", 300_000)
+            m.setattr(obs_mod, "STREAM_CHUNK_BYTES", 300_000 if path.suffix != ".05o" else 20_000)
+            with obs_mod.ObsStream(path) as s:
+                assert s.chunked
             part = read_obs(path)
         _same_obs(whole, part)
 
@@ -1081,3 +1084,80 @@ def test_hatanaka_skip_is_counted_when_streamed(shared_data: Path, tmp_path: Pat
         with obs_mod.ObsStream(p) as stream:
             assert stream.chunked
         _same_obs(whole, read_obs(p))
+
+
+def _v2_variants(tmp_path: Path, v2_file: Path) -> list[Path]:
+    """The synthetic RINEX 2 file and damaged copies: garbage inside a record, a damaged
+    epoch line, a truncated last epoch; and a GPS file whose types an event redefines."""
+    lines = _lines_of(v2_file)
+    k = next(i for i, ln in enumerate(lines) if ln.startswith(" 00  1  1  0  0  0.0000000  0"))
+    garbage = [*lines[: k + 2], "THIS LINE IS GARBAGE", *lines[k + 2 :]]
+    damaged = [*lines[:k], lines[k][:9] + "x" + lines[k][10:], *lines[k + 1 :]]
+    out = [v2_file]
+    for name, ls in (("garbage", garbage), ("damaged", damaged)):
+        p = tmp_path / f"{name}.00o"
+        p.write_text("\n".join(ls) + "\n")
+        out.append(p)
+    trunc = tmp_path / "trunc.00o"
+    trunc.write_text(v2_file.read_text()[:-40])
+    text = _v2_header("G", types=["C1", "L1"])
+    for e in range(6):
+        text += "\n".join(_v2_epoch_lines((2005, 4, 2, 0, e, 0.0), 0, ["G01", "G07"])) + "\n"
+        n_types = 2 if e < 3 else 3
+        for prn in (1, 7):
+            text += "".join(_field(1e7 + 1000.0 * e + prn + j / 8, 0, 0) for j in range(n_types))
+            text += "\n"
+        if e == 2:
+            text += "                            4  1\n"
+            text += _hline("     3    C1    S1    L1", "# / TYPES OF OBSERV") + "\n"
+    redef = tmp_path / "redef.05o"
+    redef.write_text(text)
+    return [*out, trunc, redef]
+
+
+@pytest.mark.parametrize("chunk", [150, 700, 20000])
+def test_chunked_reading_of_rinex2_gives_the_whole_file_result(
+    tmp_path: Path, v2_file: Path, monkeypatch, chunk: int
+) -> None:
+    """A RINEX 2 file (plain, gzip, Hatanaka) read in chunks (forced with a small
+    STREAM_CHUNK_BYTES; an epoch cut by a chunk's end carried over to the next) equals the
+    file read whole: arrays, satellites, observation types (redefined by an event), warnings,
+    events."""
+    from tightnav.gnss.rinex import obs as obs_mod
+
+    files = _v2_variants(tmp_path, v2_file)
+    for path in files[:]:
+        data = gzip.compress(path.read_bytes())
+        (tmp_path / f"{path.name}.gz").write_bytes(data)
+        files.append(tmp_path / f"{path.name}.gz")
+    hatanaka = pytest.importorskip("hatanaka")
+    for path in files[:5]:  # rnx2crx rejects some (cycle-slip records with data)
+        crx = tmp_path / f"{path.stem}.crx"
+        try:
+            crx.write_bytes(hatanaka.rnx2crx(path.read_bytes()))
+        except hatanaka.HatanakaException:
+            continue
+        files.append(crx)
+    assert files[-1].suffix == ".crx"
+
+    def read(path: Path, kc: dict | None):  # the ObsData, or the message of the error
+        try:
+            return read_obs(path, keep_codes=kc)
+        except InputFileError as exc:
+            return str(exc)
+
+    n_streamed = 0
+    for path in files:
+        for kc in (None, {"G": ["C1", "S1"]}):
+            whole = read(path, kc)
+            with monkeypatch.context() as m:
+                m.setattr(obs_mod, "STREAM_CHUNK_BYTES", chunk)
+                with obs_mod.ObsStream(path) as s:
+                    n_streamed += s.chunked
+                part = read(path, kc)
+            if isinstance(whole, str):
+                assert part == whole
+            else:
+                _same_obs(whole, part)
+    if chunk == 150:  # every file streamed
+        assert n_streamed == 2 * len(files)

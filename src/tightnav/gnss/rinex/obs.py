@@ -620,6 +620,7 @@ class ObsStream:
         self._stream = _open_streamed(path, self._decompression)
         self.chunked = self._stream is not None  #: read in chunks (else one ObsData)
         self._used = False
+        self._v2: tuple | None = None  # RINEX 2: the header and _read_v2's state
 
     def __iter__(self) -> Iterator[ObsData]:
         if self._used:
@@ -641,20 +642,29 @@ class ObsStream:
         f = self._stream
         head = _parse_head(_head(f), self.path)
         hp, warn = head.hp, head.warn
-        if not hp.obs_types:
-            raise InputFileError(self.path, "header has no SYS / # / OBS TYPES record")
-        scale = _apply_scale(hp, head.version, dict(hp.obs_types), {})
         glo: list[str] = []
         t_first = t_last = math.nan
         n_back = 0
-        parts = _v3_parts(f, head.body, head.first_lineno, hp, warn, self.path,
-                          self.keep_codes, self.events)  # fmt: skip
-        for t_parts, flags, clock, sats, values, lli, ssi, obs_types in parts:
+        if head.version >= 3.0:
+            if not hp.obs_types:
+                raise InputFileError(self.path, "header has no SYS / # / OBS TYPES record")
+            parts = _v3_parts(f, head.body, head.first_lineno, hp, warn, self.path,
+                              self.keep_codes, self.events)  # fmt: skip
+        else:
+            if not hp.types_v2:
+                raise InputFileError(self.path, "header has no # / TYPES OF OBSERV record")
+            self._v2 = (head, {})
+            kw = {"keep_codes": self.keep_codes, "events": self.events, "state": self._v2[1]}
+            parts = _v2_parts(f, head.body, head.first_lineno, hp, warn, self.path,
+                              head.file_system, **kw)  # fmt: skip
+        for t_parts, flags, clock, sats, values, lli, ssi, obs_types, scale in parts:
             t_gps = _to_gps(t_parts, head.time_system)
             if self.header is None:
-                self.header = head.make_header(self.path, obs_types, scale)
                 glo = _glo_warning(head, t_parts, t_gps)
                 t_first = float(t_gps[0])
+            h = self.header
+            if h is None or h.obs_types != obs_types or h.scale_factors != scale:
+                self.header = head.make_header(self.path, obs_types, scale)
             d = np.diff(np.concatenate([[t_last], t_gps])) if self.n_epochs else np.diff(t_gps)
             n_back += int(np.count_nonzero(d <= 0))
             t_last = float(t_gps[-1])
@@ -696,34 +706,56 @@ class ObsStream:
 
 def _join_obs(parts: list[ObsData], stream: ObsStream) -> ObsData:
     """The chunks of a streamed file as one :class:`ObsData` (satellites: the union, sorted
-    by PRN as in a whole file); each chunk's arrays are freed once copied."""
+    by PRN as in a whole file; RINEX 2: the systems and observation types of all chunks, as
+    read whole); each chunk's arrays are freed once copied."""
     n_ep = sum(p.n_epochs for p in parts)
+    header = parts[0].header
+    if stream._v2 is None:
+        keys = list(parts[0].sats)
+        obs_types = parts[-1].header.obs_types
+    else:  # as _read_v2 and _read_obs of the whole file
+        head, state = stream._v2
+        keys = sorted({s for p in parts for s, names in p.sats.items() if names})
+        if head.file_system != "M" and head.file_system not in keys:
+            keys.append(head.file_system)
+        union = _union(state["typesets"])
+        full = {sy: list(union) for sy in keys}
+        scale = _apply_scale(head.hp, head.version, full, {})
+        kc = stream.keep_codes or {}
+        obs_types = {sy: [c for c in t if sy not in kc or c in kc[sy]] for sy, t in full.items()}
+        header = head.make_header(stream.path, obs_types, scale)
     sats: dict[str, list[str]] = {}
     values: dict[str, np.ndarray] = {}
     lli: dict[str, np.ndarray] = {}
     ssi: dict[str, np.ndarray] = {}
-    obs_types = parts[-1].header.obs_types
-    for sys_ in parts[0].sats:
-        names = sorted({s for p in parts for s in p.sats[sys_]}, key=lambda x: int(x[1:]))
+    for sys_ in keys:
+        names = sorted({s for p in parts for s in p.sats.get(sys_, [])}, key=lambda x: int(x[1:]))
         col = {s: i for i, s in enumerate(names)}
-        k = len(obs_types[sys_])
+        types = obs_types[sys_]
+        k = len(types)
         values[sys_] = np.full((n_ep, len(names), k), np.nan)
         lli[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
         ssi[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
         e0 = 0
         for p in parts:
             e1 = e0 + p.n_epochs
-            idx = np.array([col[s] for s in p.sats[sys_]], dtype=np.int64)
+            idx = np.array([col[s] for s in p.sats.get(sys_, [])], dtype=np.int64)
             if idx.size:
-                values[sys_][e0:e1, idx] = p.values[sys_]
-                lli[sys_][e0:e1, idx] = p.lli[sys_]
-                ssi[sys_][e0:e1, idx] = p.ssi[sys_]
+                ptypes = p.header.obs_types[sys_]
+                if ptypes == types:
+                    at: tuple = (slice(e0, e1), idx)
+                else:  # RINEX 2 before a redefinition of the types: fewer columns
+                    cols = np.array([types.index(c) for c in ptypes], dtype=np.int64)
+                    at = (slice(e0, e1), idx[:, None], cols[None, :])
+                values[sys_][at] = p.values[sys_]
+                lli[sys_][at] = p.lli[sys_]
+                ssi[sys_][at] = p.ssi[sys_]
             for d in (p.values, p.lli, p.ssi):  # copied: free it (peak: one system twice)
-                del d[sys_]
+                d.pop(sys_, None)
             e0 = e1
         sats[sys_] = names
     return ObsData(
-        header=parts[0].header,
+        header=header,
         t_gps_s=np.concatenate([p.t_gps_s for p in parts]),
         epoch_flag=np.concatenate([p.epoch_flag for p in parts]),
         clock_offset_s=np.concatenate([p.clock_offset_s for p in parts]),
@@ -907,8 +939,8 @@ def _open_streamed(path: str | Path, decompression: list[str]):  # noqa: ANN202
         return None  # the whole-file reader reports it (or decompresses without a pipe)
     first = stream.peek(200)[:200] if isinstance(stream, TextStream) else stream.read(200)
     version = _float_or_none(first[:9].decode("latin-1"))
-    if b"COMPACT RINEX FORMAT" in first or first[:2] == b"\x1f\x9d" or not version or version < 3:
-        stream.close()  # compress, RINEX 2, not RINEX: read whole
+    if b"COMPACT RINEX FORMAT" in first or first[:2] == b"\x1f\x9d" or not version or version < 2:
+        stream.close()  # compress, not RINEX: read whole
         return None
     if not isinstance(stream, TextStream):
         stream.seek(0)
@@ -1138,8 +1170,8 @@ def _v3_parts(
 ) -> Iterator[tuple]:
     """:func:`_read_v3` of a file read in chunks of whole epochs (each cut before a ``>``
     line) of about :data:`STREAM_CHUNK_BYTES`, one result per chunk with an observation
-    epoch (:func:`_keep`'s tuple), the scale factors and ``keep_codes`` applied; the event
-    records go to ``events`` as they are met."""
+    epoch (:func:`_keep`'s tuple and the scale factors applied), ``keep_codes`` applied; the
+    event records go to ``events`` as they are met."""
     state: dict = {"final": False, "short": False}
     buf, lineno, eof, n_parts = body, first_lineno, False, 0
     while True:
@@ -1162,9 +1194,12 @@ def _v3_parts(
         if res is not None:
             events += res[7]
             obs_types = dict(hp.obs_types)
-            _apply_scale(hp, 3.0, obs_types, res[4])
+            scale = _apply_scale(hp, 3.0, obs_types, res[4])
             n_parts += 1
-            yield _keep(res, obs_types, keep_codes)
+            part = (*_keep(res, obs_types, keep_codes), scale)
+            del res
+            yield part
+            del part
         if eof:
             break
     if not n_parts:
@@ -1321,11 +1356,26 @@ def _record_like_v2(line: bytes) -> bool:
     return True
 
 
-def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys: str) -> tuple:
+def _read_v2(
+    lines: _Lines,
+    hp: _HeaderParser,
+    warn: _Warnings,
+    path: str,
+    fsys: str,
+    state: dict | None = None,
+) -> tuple | None:
+    """The records of the RINEX 2 data lines ``lines``. ``state``: None for a whole file; for
+    a chunk (:func:`_v2_parts`) a dict carried from chunk to chunk — ``final`` (the last
+    chunk), ``typesets`` and ``cur`` (the observation type sets so far, the one in use),
+    ``seen`` (an earlier chunk had an epoch) — to which ``stop`` is set: the first line not
+    used, where an epoch begins whose end (or the line after it) is not in the chunk; None is
+    returned for a chunk without an observation epoch."""
     L = lines.lines
     n = lines.n
-    typesets: list[list[str]] = [list(hp.types_v2 or [])]
-    cur = 0
+    final = state is None or state["final"]
+    typesets: list[list[str]] = state["typesets"] if state else [list(hp.types_v2 or [])]
+    cur = state["cur"] if state else 0
+    stop = n
     ep_time: list[tuple] = []
     ep_flag: list[int] = []
     ep_clock: list[float] = []
@@ -1350,7 +1400,10 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
         ep = _epoch_v2(line)
         if ep is None:
             j = resync(i + 1)
-            if j >= n and not ep_time:
+            if j >= n and not final:
+                stop = i
+                break
+            if j >= n and not ep_time and not (state and state["seen"]):
                 raise InputFileError(path, "cannot read an epoch line", lines.lineno(i))
             # observation records after the unreadable line: it was an epoch line, and that
             # one epoch is lost; otherwise stray lines between epochs (nothing lost)
@@ -1362,6 +1415,9 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
             i = j
             continue
         tparts, flag, ns, clk = ep
+        if not final and i + 1 + ns >= n:  # the record (or the line after it) beyond the chunk
+            stop = i
+            break
         if 2 <= flag <= 5:
             cnt = min(ns, n - i - 1)
             txt = [lines.text(j) for j in range(i + 1, i + 1 + cnt)]
@@ -1383,6 +1439,9 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
         nl_rec = max(1, -(-k // 5))
         ncont = (ns - 1) // 12 if ns > 0 else 0
         end = i + 1 + ncont + ns * nl_rec
+        if not final and end >= n:
+            stop = i
+            break
         if end > n:
             warn.plain.append(f"truncated last epoch at line {lines.lineno(i)} dropped")
             break
@@ -1415,8 +1474,14 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
         e2 = end
         while e2 < n and not L[e2].strip():
             e2 += 1
+        if not final and e2 >= n:
+            stop = i
+            break
         if not okl or (e2 < n and _epoch_v2(L[e2]) is None and _record_like_v2(L[e2])):
             j = resync(i + 1 + ncont)
+            if j >= n and not final:
+                stop = i
+                break
             warn.add(
                 "epochs whose records do not match their satellite list skipped", [lines.lineno(i)]
             )
@@ -1433,15 +1498,19 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
             rec_sat.extend(sats)
             rec_ts.extend([cur] * ns)
         i = end
+    if state is not None:
+        state.update(cur=cur, stop=stop)
+        state["seen"] = state["seen"] or bool(ep_time)
     n_ep = len(ep_time)
+    if final and len(typesets) > 1:
+        warn.plain.append(f"observation types redefined inside the file: {len(typesets)} sets")
+    if n_ep == 0 and state is not None:
+        state.setdefault("events", []).extend(events)
+        return None
     if n_ep == 0:
         raise InputFileError(path, "no readable observation epoch", lines.lineno(0))
-    # observation types: union of all type sets, in order of appearance
-    union: list[str] = []
-    for ts in typesets:
-        union.extend(t for t in ts if t not in union)
-    if len(typesets) > 1:
-        warn.plain.append(f"observation types redefined inside the file: {len(typesets)} sets")
+    # observation types: union of all type sets (so far), in order of appearance
+    union = _union(typesets)
     ku = len(union)
     starts = np.asarray(rec_start, dtype=np.int64)
     r_ep = np.asarray(rec_ep, dtype=np.int64)
@@ -1517,3 +1586,69 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
         events,
         obs_types,
     )
+
+
+def _union(typesets: list[list[str]]) -> list[str]:
+    """The observation types of all type sets, in order of appearance."""
+    union: list[str] = []
+    for ts in typesets:
+        union.extend(t for t in ts if t not in union)
+    return union
+
+
+def _v2_parts(
+    f,  # noqa: ANN001 - binary file positioned after the text ``body``
+    body: bytes,
+    first_lineno: int,
+    hp: _HeaderParser,
+    warn: _Warnings,
+    path: str,
+    fsys: str,
+    keep_codes: Mapping[str, Collection[str]] | None,
+    events: list,
+    state: dict,
+) -> Iterator[tuple]:
+    """:func:`_read_v2` of a file read in chunks of about :data:`STREAM_CHUNK_BYTES` of
+    lines; an epoch not complete in a chunk is carried over to the next. One result per chunk
+    with an observation epoch (:func:`_keep`'s tuple and the scale factors applied),
+    ``keep_codes`` applied; the event records go to ``events``; ``state`` (:func:`_read_v2`'s)
+    is filled."""
+    state.update(final=False, typesets=[list(hp.types_v2 or [])], cur=0, seen=False)
+    buf, lineno, eof, n_parts = body, first_lineno, False, 0
+    want = STREAM_CHUNK_BYTES
+    while True:
+        while not eof and (len(buf) < want or buf.rfind(b"\n") < 0):
+            more = f.read(STREAM_CHUNK_BYTES)
+            eof = not more
+            buf += more
+        if eof:
+            piece, buf = buf, b""
+        else:
+            cut = buf.rfind(b"\n") + 1
+            piece, buf = buf[:cut], buf[cut:]
+        state["final"] = eof
+        lines = _Lines(piece, lineno)
+        del piece
+        res = _read_v2(lines, hp, warn, path, fsys, state)
+        stop = state["stop"]
+        events += state.pop("events", [])
+        if not eof:
+            rest = lines.lines[stop:]
+            buf = b"".join(ln + b"\n" for ln in rest) + buf
+            # nothing used: a longer chunk (an epoch longer than the chunk)
+            want = len(buf) + STREAM_CHUNK_BYTES if stop == 0 else STREAM_CHUNK_BYTES
+        lineno += stop
+        del lines
+        if res is not None:
+            events += res[7]
+            obs_types = res[8]
+            scale = _apply_scale(hp, 2.0, obs_types, res[4])
+            n_parts += 1
+            part = (*_keep(res, obs_types, keep_codes), scale)
+            del res
+            yield part
+            del part
+        if eof:
+            break
+    if not n_parts:
+        raise InputFileError(path, "no readable observation epoch", first_lineno)
