@@ -34,11 +34,14 @@ and counted in :attr:`ObsData.warnings`:
 - epoch flags 2–5 (event records: their lines are recorded in :attr:`ObsData.events`), flag 6
   (cycle-slip records: their lines are skipped; they are not epochs).
 
-Memory: a plain or gzip RINEX 3 file of more than twice :data:`STREAM_CHUNK_BYTES` of text
-is read (and decompressed) and parsed in chunks of whole epochs of about that size, the scale
-factors and ``keep_codes`` applied to each chunk, so the text of the whole file is never held
-(a gzip file's compressed bytes are); the result is the same as reading it whole. Hatanaka
-files and RINEX 2 are read whole.
+Memory: a plain or gzip RINEX 2 or 3 file of more than twice :data:`STREAM_CHUNK_BYTES` of
+text, or a Hatanaka file (plain or gzip) of more than half of it, is read (and decompressed:
+Hatanaka through the ``crx2rnx`` program of the ``hatanaka`` package, piped) and parsed in
+chunks of whole epochs of about that size, the scale factors and ``keep_codes`` applied to
+each chunk, so the text of the whole file is never held (a gzip file's compressed bytes are).
+:class:`ObsStream` gives the chunks one by one (what SPP and the filter runs consume);
+:func:`read_obs` joins them, the same result as reading the file whole — except that the
+order of the counted warnings may differ when a file has several kinds of damage.
 """
 
 from __future__ import annotations
@@ -65,7 +68,7 @@ _F_WIDTH = 16  # one observation: F14.3 value, I1 LLI, I1 SSI
 _V2_LINE = 80  # RINEX 2: five observations per 80-character line
 _MAX_LISTED = 10  # line numbers listed in one warning
 #: Bytes of a plain RINEX 3 file parsed at once (module docstring: files above twice this size)
-STREAM_CHUNK_BYTES = 32 << 20
+STREAM_CHUNK_BYTES = 8 << 20
 
 
 @dataclass
@@ -630,9 +633,12 @@ class ObsStream:
             if self._stream is None:
                 raw = read_rinex_bytes(self._src, self._decompression)
                 obs = _read_obs(raw, self.path, self._decompression, self.keep_codes)
+                del raw
                 self.header, self.events, self.warnings = obs.header, obs.events, obs.warnings
                 self.n_epochs = obs.n_epochs
-                yield obs
+                box = [obs]
+                del obs  # held by the consumer only
+                yield box.pop()
             else:
                 yield from self._chunks()
         finally:
@@ -669,7 +675,7 @@ class ObsStream:
             n_back += int(np.count_nonzero(d <= 0))
             t_last = float(t_gps[-1])
             self.n_epochs += t_gps.size
-            yield ObsData(
+            chunk = ObsData(
                 header=self.header,
                 t_gps_s=t_gps,
                 epoch_flag=flags.astype(np.int8),
@@ -679,6 +685,10 @@ class ObsStream:
                 lli=lli,
                 ssi=ssi,
             )
+            del t_parts, flags, clock, sats, values, lli, ssi, t_gps  # held by the consumer only
+            box = [chunk]
+            del chunk
+            yield box.pop()
         if hasattr(f, "finish"):
             f.finish()  # raises when crx2rnx failed; its warnings to the decompression list
         warn.plain.extend(glo)
