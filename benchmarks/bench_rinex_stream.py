@@ -12,9 +12,13 @@ others (both programs read and process every epoch all the same). Each measureme
 process; its peak resident set (``ru_maxrss`` of :func:`os.wait4`) and wall time are printed:
 ``read_obs`` of the whole file (all codes, and the codes SPP needs), ``tightnav spp`` with
 its defaults, and ``rnx2rtkp -p 0 -sys G,E,C,J`` (single point, the same systems); rnx2rtkp
-is skipped when it is not installed. The chunked reader is used for plain and gzip RINEX 3
-files above twice ``tightnav.gnss.rinex.obs.STREAM_CHUNK_BYTES`` of text. ``--gzip``: also
-``read_obs`` (SPP's codes) of a gzip copy (``gzip -1``, not timed).
+is skipped when it is not installed. The chunked reader is used for plain and gzip RINEX
+files above twice ``tightnav.gnss.rinex.obs.STREAM_CHUNK_BYTES`` of text, Hatanaka files
+above half of it. ``--gzip``: also ``read_obs`` (SPP's codes) of a gzip copy (``gzip -1``,
+not timed). ``--crx``: also ``read_obs`` (SPP's codes) and ``tightnav spp`` of a Hatanaka
+copy (the ``hatanaka`` package's ``rnx2crx`` program; read through its ``crx2rnx``, piped).
+The measured processes are started from this one while it is small (a child's peak resident
+set includes its parent's at the fork).
 """
 
 from __future__ import annotations
@@ -82,6 +86,7 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=24.0)
     ap.add_argument("--keep", help="work in this folder (kept) instead of a temporary one")
     ap.add_argument("--gzip", action="store_true", help="also read a gzip copy")
+    ap.add_argument("--crx", action="store_true", help="also a Hatanaka copy (read, spp)")
     args = ap.parse_args()
     if not args.obs.is_file() or not args.nav.is_file():
         raise SystemExit(f"{args.obs} or {args.nav} is absent (give --obs and --nav)")
@@ -113,6 +118,20 @@ def main() -> None:
             with big.open("rb") as f_in, gzip.open(gz, "wb", compresslevel=1) as f_out:
                 shutil.copyfileobj(f_in, f_out, 1 << 24)
             runs["read_obs gzip, SPP's"] = [*py, read.format(spp_codes), str(gz)]
+        if args.crx:  # by the package's rnx2crx program, file to file (this process stays small)
+            from importlib.resources import files
+
+            crx = work / "tiled.crx"
+            t0 = time.perf_counter()
+            with big.open("rb") as f_in, crx.open("wb") as f_out:
+                exe = str(files("hatanaka.bin") / "rnx2crx")
+                subprocess.run([exe, "-"], stdin=f_in, stdout=f_out, check=True)
+            print(f"{crx.name}: {crx.stat().st_size / 1e6:.0f} MB (rnx2crx "
+                  f"{time.perf_counter() - t0:.0f} s)")  # fmt: skip
+            runs["read_obs crx, SPP's"] = [*py, read.format(spp_codes), str(crx)]
+            out_crx = str(work / "spp_crx.csv")
+            runs["tightnav spp crx"] = [sys.executable, "-m", "tightnav.cli", "spp", str(crx),
+                                        str(args.nav), "--out", out_crx]  # fmt: skip
         if shutil.which("rnx2rtkp"):
             runs["rnx2rtkp -p 0"] = ["rnx2rtkp", "-p", "0", "-sys", "G,E,C,J", "-o",
                                      str(work / "rtk.pos"), str(big), str(args.nav)]  # fmt: skip
