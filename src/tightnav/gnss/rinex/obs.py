@@ -34,17 +34,20 @@ and counted in :attr:`ObsData.warnings`:
 - epoch flags 2–5 (event records: their lines are recorded in :attr:`ObsData.events`), flag 6
   (cycle-slip records: their lines are skipped; they are not epochs).
 
-Memory: a plain or gzip RINEX 3 file of more than twice :data:`STREAM_CHUNK_BYTES` of text
-is read (and decompressed) and parsed in chunks of whole epochs of about that size, the scale
-factors and ``keep_codes`` applied to each chunk, so the text of the whole file is never held
-(a gzip file's compressed bytes are); the result is the same as reading it whole. Hatanaka
-files and RINEX 2 are read whole.
+Memory: a plain or gzip RINEX 2 or 3 file of more than twice :data:`STREAM_CHUNK_BYTES` of
+text, or a Hatanaka file (plain or gzip) of more than half of it, is read (and decompressed:
+Hatanaka through the ``crx2rnx`` program of the ``hatanaka`` package, piped) and parsed in
+chunks of whole epochs of about that size, the scale factors and ``keep_codes`` applied to
+each chunk, so the text of the whole file is never held (a gzip file's compressed bytes are).
+:class:`ObsStream` gives the chunks one by one (what SPP and the filter runs consume);
+:func:`read_obs` joins them, the same result as reading the file whole — except that the
+order of the counted warnings may differ when a file has several kinds of damage.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -58,14 +61,14 @@ from ._open import read_rinex_bytes
 if TYPE_CHECKING:
     import xarray as xr
 
-__all__ = ["ObsHeader", "ObsData", "read_obs"]
+__all__ = ["ObsData", "ObsHeader", "ObsStream", "read_obs"]
 
 _SP = 32  # ord(" ")
 _F_WIDTH = 16  # one observation: F14.3 value, I1 LLI, I1 SSI
 _V2_LINE = 80  # RINEX 2: five observations per 80-character line
 _MAX_LISTED = 10  # line numbers listed in one warning
 #: Bytes of a plain RINEX 3 file parsed at once (module docstring: files above twice this size)
-STREAM_CHUNK_BYTES = 32 << 20
+STREAM_CHUNK_BYTES = 8 << 20
 
 
 @dataclass
@@ -580,74 +583,240 @@ def read_obs(path: str | Path, keep_codes: Mapping[str, Collection[str]] | None 
         InputFileError: missing/unreadable file, not an observation file, header without
             END OF HEADER or with unreadable observation types, or no readable epoch.
     """
-    decompression: list[str] = []
-    spath = str(path)
-    stream = _open_streamed(path, decompression)
-    try:
-        raw = read_rinex_bytes(path, decompression) if stream is None else _head(stream)
-        return _read_obs(raw, spath, decompression, keep_codes, stream)
-    finally:
-        if stream is not None:
-            stream.close()
+    with ObsStream(path, keep_codes) as stream:
+        parts = list(stream)
+        if not stream.chunked:
+            return parts[0]
+        return _join_obs(parts, stream)
 
 
-def _open_streamed(path: str | Path, decompression: list[str]):  # noqa: ANN202
-    """A binary stream of the text of ``path`` for chunked reading when it is a RINEX 3
-    observation file, plain or gzip, of more than twice :data:`STREAM_CHUNK_BYTES` of text
-    (gzip: as its trailer says), else None (read whole). Gzip warnings go to
-    ``decompression`` as when read whole."""
-    from ._open import TextStream, gunzip_pieces
+class ObsStream:
+    """The epochs of a RINEX observation file as a sequence of :class:`ObsData` chunks, for
+    a consumer that handles them one by one (:func:`read_obs` joins them).
 
-    p = Path(path)
-    try:
-        if not p.is_file():
-            return None
-        size = p.stat().st_size
-        with open(p, "rb") as f:
-            magic = f.read(2)
-            f.seek(max(size - 4, 0))
-            isize = int.from_bytes(f.read(4), "little")  # gzip: text size (mod 2^32)
-        if magic == b"\x1f\x8b":
-            if isize <= 2 * STREAM_CHUNK_BYTES:
-                return None
-            stream = TextStream(gunzip_pieces(p, p.read_bytes(), decompression))
-        elif size > 2 * STREAM_CHUNK_BYTES:
-            stream = open(p, "rb")  # noqa: SIM115 - closed by read_obs
+    A file that is read in chunks (module docstring, ``chunked``) gives one ObsData per chunk
+    of whole epochs, in file order: each with the file's header, its own epochs and its own
+    satellites (``sats`` of the chunk), and no events or warnings; a file read whole gives
+    one ObsData, :func:`read_obs`'s. After the iteration, ``events``, ``warnings`` and
+    ``n_epochs`` are those of the whole file (as :func:`read_obs` gives them). Iterate once;
+    use as a context manager (or call :meth:`close`) to release the file early.
+
+    Args:
+        path: file name.
+        keep_codes: as in :func:`read_obs`.
+
+    Raises:
+        InputFileError: as :func:`read_obs`, from the iteration.
+    """
+
+    def __init__(
+        self, path: str | Path, keep_codes: Mapping[str, Collection[str]] | None = None
+    ) -> None:
+        self.path = str(path)
+        self.keep_codes = keep_codes
+        self.header: ObsHeader | None = None  #: the file's header (after the first chunk)
+        self.events: list[tuple[int, int, list[str]]] = []
+        self.warnings: list[str] = []
+        self.n_epochs = 0
+        self._decompression: list[str] = []
+        self._src = path
+        self._stream = _open_streamed(path, self._decompression)
+        self.chunked = self._stream is not None  #: read in chunks (else one ObsData)
+        self._used = False
+        self._v2: tuple | None = None  # RINEX 2: the header and _read_v2's state
+
+    def __iter__(self) -> Iterator[ObsData]:
+        if self._used:
+            raise RuntimeError("an ObsStream is iterated once")
+        self._used = True
+        try:
+            if self._stream is None:
+                raw = read_rinex_bytes(self._src, self._decompression)
+                obs = _read_obs(raw, self.path, self._decompression, self.keep_codes)
+                del raw
+                self.header, self.events, self.warnings = obs.header, obs.events, obs.warnings
+                self.n_epochs = obs.n_epochs
+                box = [obs]
+                del obs  # held by the consumer only
+                yield box.pop()
+            else:
+                yield from self._chunks()
+        finally:
+            self.close()
+
+    def _chunks(self) -> Iterator[ObsData]:
+        f = self._stream
+        head = _parse_head(_head(f), self.path)
+        hp, warn = head.hp, head.warn
+        glo: list[str] = []
+        t_first = t_last = math.nan
+        n_back = 0
+        if head.version >= 3.0:
+            if not hp.obs_types:
+                raise InputFileError(self.path, "header has no SYS / # / OBS TYPES record")
+            parts = _v3_parts(f, head.body, head.first_lineno, hp, warn, self.path,
+                              self.keep_codes, self.events)  # fmt: skip
         else:
-            return None
-    except (OSError, TightnavError):
-        return None  # the whole-file reader reports it
-    first = stream.peek(200)[:200] if isinstance(stream, TextStream) else stream.read(200)
-    version = _float_or_none(first[:9].decode("latin-1"))
-    if b"COMPACT RINEX FORMAT" in first or first[:2] == b"\x1f\x9d" or not version or version < 3:
-        stream.close()  # Hatanaka, compress, RINEX 2: read whole
-        return None
-    if not isinstance(stream, TextStream):
-        stream.seek(0)
-    return stream
+            if not hp.types_v2:
+                raise InputFileError(self.path, "header has no # / TYPES OF OBSERV record")
+            self._v2 = (head, {})
+            kw = {"keep_codes": self.keep_codes, "events": self.events, "state": self._v2[1]}
+            parts = _v2_parts(f, head.body, head.first_lineno, hp, warn, self.path,
+                              head.file_system, **kw)  # fmt: skip
+        for t_parts, flags, clock, sats, values, lli, ssi, obs_types, scale in parts:
+            t_gps = _to_gps(t_parts, head.time_system)
+            if self.header is None:
+                glo = _glo_warning(head, t_parts, t_gps)
+                t_first = float(t_gps[0])
+            h = self.header
+            if h is None or h.obs_types != obs_types or h.scale_factors != scale:
+                self.header = head.make_header(self.path, obs_types, scale)
+            d = np.diff(np.concatenate([[t_last], t_gps])) if self.n_epochs else np.diff(t_gps)
+            n_back += int(np.count_nonzero(d <= 0))
+            t_last = float(t_gps[-1])
+            self.n_epochs += t_gps.size
+            chunk = ObsData(
+                header=self.header,
+                t_gps_s=t_gps,
+                epoch_flag=flags.astype(np.int8),
+                clock_offset_s=clock,
+                sats=sats,
+                values=values,
+                lli=lli,
+                ssi=ssi,
+            )
+            del t_parts, flags, clock, sats, values, lli, ssi, t_gps  # held by the consumer only
+            box = [chunk]
+            del chunk
+            yield box.pop()
+        if hasattr(f, "finish"):
+            f.finish()  # raises when crx2rnx failed; its warnings to the decompression list
+        warn.plain.extend(glo)
+        warn.plain.extend(self._decompression)
+        if self._decompression:
+            interval = hp.info.get("interval_s")
+            warn.plain.extend(_missing_epochs(t_first, t_last, self.n_epochs, interval))  # type: ignore[arg-type]
+        if n_back:
+            warn.plain.append(
+                f"{n_back} epoch(s) not later than the previous one (kept in file order)"
+            )
+        self.warnings = warn.messages()
+
+    def close(self) -> None:
+        """Release the file (and stop a decompression under way)."""
+        if self._stream is not None:
+            self._stream.close()
+
+    def __enter__(self) -> ObsStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
-def _head(f) -> bytes:  # noqa: ANN001
-    """The start of a streamed file: at least through the END OF HEADER line."""
-    buf = f.read(1 << 16)
-    while True:
-        pos = buf.find(b"END OF HEADER")
-        if pos >= 0 and buf.find(b"\n", pos) >= 0:
-            return buf
-        more = f.read(1 << 16)
-        if not more:
-            return buf
-        buf += more
+def _join_obs(parts: list[ObsData], stream: ObsStream) -> ObsData:
+    """The chunks of a streamed file as one :class:`ObsData` (satellites: the union, sorted
+    by PRN as in a whole file; RINEX 2: the systems and observation types of all chunks, as
+    read whole); each chunk's arrays are freed once copied."""
+    n_ep = sum(p.n_epochs for p in parts)
+    header = parts[0].header
+    if stream._v2 is None:
+        keys = list(parts[0].sats)
+        obs_types = parts[-1].header.obs_types
+    else:  # as _read_v2 and _read_obs of the whole file
+        head, state = stream._v2
+        keys = sorted({s for p in parts for s, names in p.sats.items() if names})
+        if head.file_system != "M" and head.file_system not in keys:
+            keys.append(head.file_system)
+        union = _union(state["typesets"])
+        full = {sy: list(union) for sy in keys}
+        scale = _apply_scale(head.hp, head.version, full, {})
+        kc = stream.keep_codes or {}
+        obs_types = {sy: [c for c in t if sy not in kc or c in kc[sy]] for sy, t in full.items()}
+        header = head.make_header(stream.path, obs_types, scale)
+    sats: dict[str, list[str]] = {}
+    values: dict[str, np.ndarray] = {}
+    lli: dict[str, np.ndarray] = {}
+    ssi: dict[str, np.ndarray] = {}
+    for sys_ in keys:
+        names = sorted({s for p in parts for s in p.sats.get(sys_, [])}, key=lambda x: int(x[1:]))
+        col = {s: i for i, s in enumerate(names)}
+        types = obs_types[sys_]
+        k = len(types)
+        values[sys_] = np.full((n_ep, len(names), k), np.nan)
+        lli[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
+        ssi[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
+        e0 = 0
+        for p in parts:
+            e1 = e0 + p.n_epochs
+            idx = np.array([col[s] for s in p.sats.get(sys_, [])], dtype=np.int64)
+            if idx.size:
+                ptypes = p.header.obs_types[sys_]
+                if ptypes == types:
+                    at: tuple = (slice(e0, e1), idx)
+                else:  # RINEX 2 before a redefinition of the types: fewer columns
+                    cols = np.array([types.index(c) for c in ptypes], dtype=np.int64)
+                    at = (slice(e0, e1), idx[:, None], cols[None, :])
+                values[sys_][at] = p.values[sys_]
+                lli[sys_][at] = p.lli[sys_]
+                ssi[sys_][at] = p.ssi[sys_]
+            for d in (p.values, p.lli, p.ssi):  # copied: free it (peak: one system twice)
+                d.pop(sys_, None)
+            e0 = e1
+        sats[sys_] = names
+    return ObsData(
+        header=header,
+        t_gps_s=np.concatenate([p.t_gps_s for p in parts]),
+        epoch_flag=np.concatenate([p.epoch_flag for p in parts]),
+        clock_offset_s=np.concatenate([p.clock_offset_s for p in parts]),
+        sats=sats,
+        values=values,
+        lli=lli,
+        ssi=ssi,
+        events=stream.events,
+        warnings=stream.warnings,
+    )
 
 
-def _read_obs(
-    raw: bytes,
-    spath: str,
-    decompression: list[str],
-    keep_codes: Mapping[str, Collection[str]] | None,
-    stream,  # noqa: ANN001 - the rest of the file to read in chunks, or None
-) -> ObsData:
-    """:func:`read_obs` on the text ``raw`` (the whole file, or its start when ``stream``)."""
+@dataclass
+class _Head:
+    """What :func:`_parse_head` found before the data records."""
+
+    version: float
+    file_system: str
+    time_system: str
+    hp: _HeaderParser
+    warn: _Warnings
+    first_lineno: int  #: line number of the first data line
+    body: bytes  #: the text after the END OF HEADER line
+
+    def make_header(
+        self, path: str, obs_types: dict[str, list[str]], scale: dict[str, dict[str, float]]
+    ) -> ObsHeader:
+        hp = self.hp
+        tf = hp.info.get("time_first")
+        t_first = None
+        if tf is not None:
+            t_first = float(_to_gps(tuple(np.array([x]) for x in tf), self.time_system)[0])
+        return ObsHeader(
+            path=path,
+            version=self.version,
+            file_system=self.file_system,
+            marker_name=str(hp.info.get("marker_name", "")),
+            approx_position_m=hp.info.get("approx_position_m"),  # type: ignore[arg-type]
+            antenna_delta_hen_m=hp.info.get("antenna_delta_hen_m"),  # type: ignore[arg-type]
+            interval_s=hp.info.get("interval_s"),  # type: ignore[arg-type]
+            time_system=self.time_system,
+            leap_seconds=hp.info.get("leap_seconds"),  # type: ignore[arg-type]
+            obs_types=obs_types,
+            glonass_slots=hp.glonass_slots,
+            scale_factors=scale,
+            time_first_obs_gps_s=t_first,
+        )
+
+
+def _parse_head(raw: bytes, spath: str) -> _Head:
+    """The header of the text ``raw`` (the whole file or its start)."""
     nl = raw.find(b"\n")
     first = (raw[: nl if nl >= 0 else 200][:200]).decode("latin-1")
     if "RINEX VERSION / TYPE" not in first:
@@ -674,69 +843,60 @@ def _read_obs(
         hp.feed(line, i + 1)
     hp.check_complete(len(header_lines))
     file_system = first[40:41].strip() or "G"
-    if stream is not None:
-        if not hp.obs_types:
-            raise InputFileError(spath, "header has no SYS / # / OBS TYPES record")
-        res = _read_v3_chunked(stream, body, len(header_lines) + 1, hp, warn, spath, keep_codes)
-        version_scale = _apply_scale(hp, version, dict(hp.obs_types), {})
-    elif version >= 3.0:
-        if not hp.obs_types:
-            raise InputFileError(spath, "header has no SYS / # / OBS TYPES record")
-        res = _read_v3(_Lines(body, len(header_lines) + 1), hp, warn, spath)
-    else:
-        lines = _Lines(body, len(header_lines) + 1)
-        if not hp.types_v2:
-            raise InputFileError(spath, "header has no # / TYPES OF OBSERV record")
-        res = _read_v2(lines, hp, warn, spath, file_system)
-    (t_parts, flags, clock, sats, values, lli, ssi, events, obs_types) = res
-
     time_system = str(hp.info.get("time_system_first") or "") or _DEFAULT_TIME_SYSTEM.get(
         file_system, "GPS"
     )
-    t_gps = _to_gps(t_parts, time_system)
-    if file_system == "G" and time_system == "GLO" and t_gps.size:
-        # allowed by RINEX 2.11 (GLO = UTC time tags) but unusual for a GPS-only receiver: the
-        # tags are read as UTC, as declared; if they are in fact GPS time every position is off
-        leap = float(t_gps[0] - _to_gps(tuple(np.array([x[0]]) for x in t_parts), "GPS")[0])
-        warn.plain.append(
-            "TIME OF FIRST OBS declares GLO (UTC) time tags in a GPS-only file: read as UTC "
-            f"({leap:g} s added for GPS time); if the receiver wrote GPS time, set the time "
-            "system to GPS (the SPP residual test will fail)"
-        )
-    tf = hp.info.get("time_first")
-    t_first = None
-    if tf is not None:
-        t_first = float(_to_gps(tuple(np.array([x]) for x in tf), time_system)[0])
+    return _Head(version, file_system, time_system, hp, warn, len(header_lines) + 1, body)
+
+
+def _glo_warning(head: _Head, t_parts: tuple, t_gps: np.ndarray) -> list[str]:
+    """The warning about UTC (GLO) time tags in a GPS-only file, given the first epochs."""
+    if not (head.file_system == "G" and head.time_system == "GLO" and t_gps.size):
+        return []
+    # allowed by RINEX 2.11 (GLO = UTC time tags) but unusual for a GPS-only receiver: the
+    # tags are read as UTC, as declared; if they are in fact GPS time every position is off
+    leap = float(t_gps[0] - _to_gps(tuple(np.array([x[0]]) for x in t_parts), "GPS")[0])
+    return [
+        "TIME OF FIRST OBS declares GLO (UTC) time tags in a GPS-only file: read as UTC "
+        f"({leap:g} s added for GPS time); if the receiver wrote GPS time, set the time "
+        "system to GPS (the SPP residual test will fail)"
+    ]
+
+
+def _read_obs(
+    raw: bytes,
+    spath: str,
+    decompression: list[str],
+    keep_codes: Mapping[str, Collection[str]] | None,
+) -> ObsData:
+    """:func:`read_obs` of the whole text ``raw``."""
+    head = _parse_head(raw, spath)
+    hp, warn, version = head.hp, head.warn, head.version
+    lines = _Lines(head.body, head.first_lineno)
+    if version >= 3.0:
+        if not hp.obs_types:
+            raise InputFileError(spath, "header has no SYS / # / OBS TYPES record")
+        res = _read_v3(lines, hp, warn, spath)
+    else:
+        if not hp.types_v2:
+            raise InputFileError(spath, "header has no # / TYPES OF OBSERV record")
+        res = _read_v2(lines, hp, warn, spath, head.file_system)
+    (t_parts, flags, clock, sats, values, lli, ssi, events, obs_types) = res
+    t_gps = _to_gps(t_parts, head.time_system)
+    warn.plain.extend(_glo_warning(head, t_parts, t_gps))
     warn.plain.extend(decompression)
     if decompression:
-        warn.plain.extend(_missing_epochs(t_gps, hp.info.get("interval_s")))  # type: ignore[arg-type]
+        t_ends = (float(t_gps[0]), float(t_gps[-1])) if t_gps.size else (0.0, 0.0)
+        interval = hp.info.get("interval_s")
+        warn.plain.extend(_missing_epochs(*t_ends, t_gps.size, interval))  # type: ignore[arg-type]
     if t_gps.size > 1 and np.any(np.diff(t_gps) <= 0):
         bad = int(np.count_nonzero(np.diff(t_gps) <= 0))
         warn.plain.append(f"{bad} epoch(s) not later than the previous one (kept in file order)")
-
-    if stream is not None:  # applied chunk by chunk
-        scale = version_scale
-    else:
-        scale = _apply_scale(hp, version, obs_types, values)
-    if keep_codes is not None and stream is None:
+    scale = _apply_scale(hp, version, obs_types, values)
+    if keep_codes is not None:
         _select_codes(obs_types, values, lli, ssi, keep_codes)
-    header = ObsHeader(
-        path=spath,
-        version=version,
-        file_system=file_system,
-        marker_name=str(hp.info.get("marker_name", "")),
-        approx_position_m=hp.info.get("approx_position_m"),  # type: ignore[arg-type]
-        antenna_delta_hen_m=hp.info.get("antenna_delta_hen_m"),  # type: ignore[arg-type]
-        interval_s=hp.info.get("interval_s"),  # type: ignore[arg-type]
-        time_system=time_system,
-        leap_seconds=hp.info.get("leap_seconds"),  # type: ignore[arg-type]
-        obs_types=obs_types,
-        glonass_slots=hp.glonass_slots,
-        scale_factors=scale,
-        time_first_obs_gps_s=t_first,
-    )
     return ObsData(
-        header=header,
+        header=head.make_header(spath, obs_types, scale),
         t_gps_s=t_gps,
         epoch_flag=flags.astype(np.int8),
         clock_offset_s=clock,
@@ -749,13 +909,76 @@ def _read_obs(
     )
 
 
-def _missing_epochs(t_gps: np.ndarray, interval_s: float | None) -> list[str]:
+def _open_streamed(path: str | Path, decompression: list[str]):  # noqa: ANN202
+    """A binary stream of the text of ``path`` for chunked reading when it is a RINEX 3
+    observation file, plain or gzip, of more than twice :data:`STREAM_CHUNK_BYTES` of text
+    (gzip: as its trailer says), or Hatanaka-compressed (plain or gzip) of more than half
+    :data:`STREAM_CHUNK_BYTES` of compressed text (through ``crx2rnx``:
+    :class:`~tightnav.gnss.rinex._open.CrxStream`), else None (read whole). Decompression
+    warnings go to ``decompression`` as when read whole."""
+    from ._open import CrxStream, TextStream, gunzip_pieces
+
+    p = Path(path)
+    try:
+        if not p.is_file():
+            return None
+        size = p.stat().st_size
+        with open(p, "rb") as f:
+            magic = f.read(2)
+            f.seek(max(size - 4, 0))
+            isize = int.from_bytes(f.read(4), "little")  # gzip: text size (mod 2^32)
+        gz = magic == b"\x1f\x8b"
+        text_size = isize if gz else size
+        if gz:
+            with open(p, "rb") as f:
+                crx = b"COMPACT RINEX FORMAT" in next(gunzip_pieces(p, f.read(1 << 12), []), b"")
+        else:
+            with open(p, "rb") as f:
+                crx = b"COMPACT RINEX FORMAT" in f.read(200)
+        if crx:
+            if text_size <= STREAM_CHUNK_BYTES // 2:
+                return None
+            stream = CrxStream(p, gz, decompression)
+        elif text_size <= 2 * STREAM_CHUNK_BYTES:
+            return None
+        elif gz:
+            stream = TextStream(gunzip_pieces(p, p.read_bytes(), decompression))
+        else:
+            stream = open(p, "rb")  # noqa: SIM115 - closed by ObsStream
+    except (OSError, TightnavError, ImportError, AttributeError):
+        return None  # the whole-file reader reports it (or decompresses without a pipe)
+    first = stream.peek(200)[:200] if isinstance(stream, TextStream) else stream.read(200)
+    version = _float_or_none(first[:9].decode("latin-1"))
+    if b"COMPACT RINEX FORMAT" in first or first[:2] == b"\x1f\x9d" or not version or version < 2:
+        stream.close()  # compress, not RINEX: read whole
+        return None
+    if not isinstance(stream, TextStream):
+        stream.seek(0)
+    return stream
+
+
+def _head(f) -> bytes:  # noqa: ANN001
+    """The start of a streamed file: at least through the END OF HEADER line."""
+    buf = f.read(1 << 16)
+    while True:
+        pos = buf.find(b"END OF HEADER")
+        if pos >= 0 and buf.find(b"\n", pos) >= 0:
+            return buf
+        more = f.read(1 << 16)
+        if not more:
+            return buf
+        buf += more
+
+
+def _missing_epochs(
+    t_first: float, t_last: float, n_epochs: int, interval_s: float | None
+) -> list[str]:
     """After a lossy decompression: how many epochs the time tags lack at the header's
     INTERVAL between the first and last epoch read (a loss at the very end is not seen)."""
-    if interval_s is None or not interval_s > 0 or t_gps.size < 2:
+    if interval_s is None or not interval_s > 0 or n_epochs < 2:
         return []
-    expected = int(round(float(t_gps[-1] - t_gps[0]) / interval_s)) + 1
-    missing = expected - t_gps.size
+    expected = int(round(float(t_last - t_first) / interval_s)) + 1
+    missing = expected - n_epochs
     if missing <= 0:
         return []
     return [
@@ -945,7 +1168,7 @@ def _read_v3(
     return (t_parts, flags, clock_k, sats, values, lli, ssi, events, dict(hp.obs_types))
 
 
-def _read_v3_chunked(
+def _v3_parts(
     f,  # noqa: ANN001 - binary file positioned after the text ``body``
     body: bytes,
     first_lineno: int,
@@ -953,14 +1176,14 @@ def _read_v3_chunked(
     warn: _Warnings,
     path: str,
     keep_codes: Mapping[str, Collection[str]] | None,
-) -> tuple:
+    events: list,
+) -> Iterator[tuple]:
     """:func:`_read_v3` of a file read in chunks of whole epochs (each cut before a ``>``
-    line) of about :data:`STREAM_CHUNK_BYTES`; the scale factors and ``keep_codes`` are
-    applied to each chunk; the chunks' arrays are joined at the end."""
+    line) of about :data:`STREAM_CHUNK_BYTES`, one result per chunk with an observation
+    epoch (:func:`_keep`'s tuple and the scale factors applied), ``keep_codes`` applied; the
+    event records go to ``events`` as they are met."""
     state: dict = {"final": False, "short": False}
-    parts: list[tuple] = []
-    events: list = []
-    buf, lineno, eof = body, first_lineno, False
+    buf, lineno, eof, n_parts = body, first_lineno, False, 0
     while True:
         while not eof and (len(buf) < STREAM_CHUNK_BYTES or buf.rfind(b"\n>") < 0):
             more = f.read(STREAM_CHUNK_BYTES)
@@ -974,19 +1197,23 @@ def _read_v3_chunked(
         state["final"] = eof
         lines = _Lines(piece, lineno)
         lineno += lines.n
+        del piece
         res = _read_v3(lines, hp, warn, path, state)
+        del lines
+        events += state.pop("events", [])
         if res is not None:
-            events += state.pop("events", []) + res[7]
+            events += res[7]
             obs_types = dict(hp.obs_types)
-            _apply_scale(hp, 3.0, obs_types, res[4])
-            parts.append(_keep(res, obs_types, keep_codes))
-        else:
-            events += state.pop("events", [])
+            scale = _apply_scale(hp, 3.0, obs_types, res[4])
+            n_parts += 1
+            part = (*_keep(res, obs_types, keep_codes), scale)
+            del res
+            yield part
+            del part
         if eof:
             break
-    if not parts:
+    if not n_parts:
         raise InputFileError(path, "no readable observation epoch", state.get("first_mk"))
-    return _join(parts, events)
 
 
 def _select_codes(
@@ -1009,39 +1236,6 @@ def _keep(res: tuple, obs_types: dict, keep_codes: Mapping[str, Collection[str]]
     if keep_codes is not None:
         _select_codes(obs_types, values, lli, ssi, keep_codes)
     return t_parts, flags, clock, sats, values, lli, ssi, obs_types
-
-
-def _join(parts: list[tuple], events: list) -> tuple:
-    """The chunks' results as one (satellites: the union, sorted by PRN as in a whole file)."""
-    t_parts = tuple(np.concatenate([p[0][j] for p in parts]) for j in range(len(parts[0][0])))
-    flags = np.concatenate([p[1] for p in parts])
-    clock = np.concatenate([p[2] for p in parts])
-    obs_types = parts[-1][7]
-    n_ep = flags.size
-    sats: dict[str, list[str]] = {}
-    values: dict[str, np.ndarray] = {}
-    lli: dict[str, np.ndarray] = {}
-    ssi: dict[str, np.ndarray] = {}
-    for sys_ in parts[0][3]:
-        names = sorted({s for p in parts for s in p[3][sys_]}, key=lambda x: int(x[1:]))
-        col = {s: i for i, s in enumerate(names)}
-        k = len(obs_types[sys_])
-        values[sys_] = np.full((n_ep, len(names), k), np.nan)
-        lli[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
-        ssi[sys_] = np.zeros((n_ep, len(names), k), dtype=np.int8)
-        e0 = 0
-        for p in parts:
-            e1 = e0 + p[1].size
-            idx = np.array([col[s] for s in p[3][sys_]], dtype=np.int64)
-            if idx.size:
-                values[sys_][e0:e1, idx] = p[4][sys_]
-                lli[sys_][e0:e1, idx] = p[5][sys_]
-                ssi[sys_][e0:e1, idx] = p[6][sys_]
-            for j in (4, 5, 6):  # copied: free the chunk's array (peak: one system twice)
-                del p[j][sys_]
-            e0 = e1
-        sats[sys_] = names
-    return (t_parts, flags, clock, sats, values, lli, ssi, events, dict(obs_types))
 
 
 _CHUNK_BYTES = 8_000_000  # size of the byte matrix decoded at once (bounds memory use)
@@ -1172,11 +1366,26 @@ def _record_like_v2(line: bytes) -> bool:
     return True
 
 
-def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys: str) -> tuple:
+def _read_v2(
+    lines: _Lines,
+    hp: _HeaderParser,
+    warn: _Warnings,
+    path: str,
+    fsys: str,
+    state: dict | None = None,
+) -> tuple | None:
+    """The records of the RINEX 2 data lines ``lines``. ``state``: None for a whole file; for
+    a chunk (:func:`_v2_parts`) a dict carried from chunk to chunk — ``final`` (the last
+    chunk), ``typesets`` and ``cur`` (the observation type sets so far, the one in use),
+    ``seen`` (an earlier chunk had an epoch) — to which ``stop`` is set: the first line not
+    used, where an epoch begins whose end (or the line after it) is not in the chunk; None is
+    returned for a chunk without an observation epoch."""
     L = lines.lines
     n = lines.n
-    typesets: list[list[str]] = [list(hp.types_v2 or [])]
-    cur = 0
+    final = state is None or state["final"]
+    typesets: list[list[str]] = state["typesets"] if state else [list(hp.types_v2 or [])]
+    cur = state["cur"] if state else 0
+    stop = n
     ep_time: list[tuple] = []
     ep_flag: list[int] = []
     ep_clock: list[float] = []
@@ -1201,7 +1410,10 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
         ep = _epoch_v2(line)
         if ep is None:
             j = resync(i + 1)
-            if j >= n and not ep_time:
+            if j >= n and not final:
+                stop = i
+                break
+            if j >= n and not ep_time and not (state and state["seen"]):
                 raise InputFileError(path, "cannot read an epoch line", lines.lineno(i))
             # observation records after the unreadable line: it was an epoch line, and that
             # one epoch is lost; otherwise stray lines between epochs (nothing lost)
@@ -1213,6 +1425,9 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
             i = j
             continue
         tparts, flag, ns, clk = ep
+        if not final and i + 1 + ns >= n:  # the record (or the line after it) beyond the chunk
+            stop = i
+            break
         if 2 <= flag <= 5:
             cnt = min(ns, n - i - 1)
             txt = [lines.text(j) for j in range(i + 1, i + 1 + cnt)]
@@ -1234,6 +1449,9 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
         nl_rec = max(1, -(-k // 5))
         ncont = (ns - 1) // 12 if ns > 0 else 0
         end = i + 1 + ncont + ns * nl_rec
+        if not final and end >= n:
+            stop = i
+            break
         if end > n:
             warn.plain.append(f"truncated last epoch at line {lines.lineno(i)} dropped")
             break
@@ -1266,8 +1484,14 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
         e2 = end
         while e2 < n and not L[e2].strip():
             e2 += 1
+        if not final and e2 >= n:
+            stop = i
+            break
         if not okl or (e2 < n and _epoch_v2(L[e2]) is None and _record_like_v2(L[e2])):
             j = resync(i + 1 + ncont)
+            if j >= n and not final:
+                stop = i
+                break
             warn.add(
                 "epochs whose records do not match their satellite list skipped", [lines.lineno(i)]
             )
@@ -1284,15 +1508,19 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
             rec_sat.extend(sats)
             rec_ts.extend([cur] * ns)
         i = end
+    if state is not None:
+        state.update(cur=cur, stop=stop)
+        state["seen"] = state["seen"] or bool(ep_time)
     n_ep = len(ep_time)
+    if final and len(typesets) > 1:
+        warn.plain.append(f"observation types redefined inside the file: {len(typesets)} sets")
+    if n_ep == 0 and state is not None:
+        state.setdefault("events", []).extend(events)
+        return None
     if n_ep == 0:
         raise InputFileError(path, "no readable observation epoch", lines.lineno(0))
-    # observation types: union of all type sets, in order of appearance
-    union: list[str] = []
-    for ts in typesets:
-        union.extend(t for t in ts if t not in union)
-    if len(typesets) > 1:
-        warn.plain.append(f"observation types redefined inside the file: {len(typesets)} sets")
+    # observation types: union of all type sets (so far), in order of appearance
+    union = _union(typesets)
     ku = len(union)
     starts = np.asarray(rec_start, dtype=np.int64)
     r_ep = np.asarray(rec_ep, dtype=np.int64)
@@ -1368,3 +1596,69 @@ def _read_v2(lines: _Lines, hp: _HeaderParser, warn: _Warnings, path: str, fsys:
         events,
         obs_types,
     )
+
+
+def _union(typesets: list[list[str]]) -> list[str]:
+    """The observation types of all type sets, in order of appearance."""
+    union: list[str] = []
+    for ts in typesets:
+        union.extend(t for t in ts if t not in union)
+    return union
+
+
+def _v2_parts(
+    f,  # noqa: ANN001 - binary file positioned after the text ``body``
+    body: bytes,
+    first_lineno: int,
+    hp: _HeaderParser,
+    warn: _Warnings,
+    path: str,
+    fsys: str,
+    keep_codes: Mapping[str, Collection[str]] | None,
+    events: list,
+    state: dict,
+) -> Iterator[tuple]:
+    """:func:`_read_v2` of a file read in chunks of about :data:`STREAM_CHUNK_BYTES` of
+    lines; an epoch not complete in a chunk is carried over to the next. One result per chunk
+    with an observation epoch (:func:`_keep`'s tuple and the scale factors applied),
+    ``keep_codes`` applied; the event records go to ``events``; ``state`` (:func:`_read_v2`'s)
+    is filled."""
+    state.update(final=False, typesets=[list(hp.types_v2 or [])], cur=0, seen=False)
+    buf, lineno, eof, n_parts = body, first_lineno, False, 0
+    want = STREAM_CHUNK_BYTES
+    while True:
+        while not eof and (len(buf) < want or buf.rfind(b"\n") < 0):
+            more = f.read(STREAM_CHUNK_BYTES)
+            eof = not more
+            buf += more
+        if eof:
+            piece, buf = buf, b""
+        else:
+            cut = buf.rfind(b"\n") + 1
+            piece, buf = buf[:cut], buf[cut:]
+        state["final"] = eof
+        lines = _Lines(piece, lineno)
+        del piece
+        res = _read_v2(lines, hp, warn, path, fsys, state)
+        stop = state["stop"]
+        events += state.pop("events", [])
+        if not eof:
+            rest = lines.lines[stop:]
+            buf = b"".join(ln + b"\n" for ln in rest) + buf
+            # nothing used: a longer chunk (an epoch longer than the chunk)
+            want = len(buf) + STREAM_CHUNK_BYTES if stop == 0 else STREAM_CHUNK_BYTES
+        lineno += stop
+        del lines
+        if res is not None:
+            events += res[7]
+            obs_types = res[8]
+            scale = _apply_scale(hp, 2.0, obs_types, res[4])
+            n_parts += 1
+            part = (*_keep(res, obs_types, keep_codes), scale)
+            del res
+            yield part
+            del part
+        if eof:
+            break
+    if not n_parts:
+        raise InputFileError(path, "no readable observation epoch", first_lineno)
