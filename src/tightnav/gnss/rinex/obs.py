@@ -1168,6 +1168,20 @@ def _read_v3(
     return (t_parts, flags, clock_k, sats, values, lli, ssi, events, dict(hp.obs_types))
 
 
+def _next_piece(f, buf: bytes, want: int, marker: bytes) -> tuple[bytes, bytes, bool]:  # noqa: ANN001
+    """The next piece of a file read in chunks: ``f`` (binary) read on in blocks of
+    :data:`STREAM_CHUNK_BYTES` until ``buf`` holds at least ``want`` bytes and a ``marker``;
+    returns (the text up to the line end before the last ``marker``, the rest, False), or at
+    the end of the file (all of ``buf``, empty, True)."""
+    while len(buf) < want or buf.rfind(marker) < 0:
+        more = f.read(STREAM_CHUNK_BYTES)
+        if not more:
+            return buf, b"", True
+        buf += more
+    cut = buf.rfind(marker) + 1
+    return buf[:cut], buf[cut:], False
+
+
 def _v3_parts(
     f,  # noqa: ANN001 - binary file positioned after the text ``body``
     body: bytes,
@@ -1183,17 +1197,9 @@ def _v3_parts(
     epoch (:func:`_keep`'s tuple and the scale factors applied), ``keep_codes`` applied; the
     event records go to ``events`` as they are met."""
     state: dict = {"final": False, "short": False}
-    buf, lineno, eof, n_parts = body, first_lineno, False, 0
+    buf, lineno, n_parts = body, first_lineno, 0
     while True:
-        while not eof and (len(buf) < STREAM_CHUNK_BYTES or buf.rfind(b"\n>") < 0):
-            more = f.read(STREAM_CHUNK_BYTES)
-            eof = not more
-            buf += more
-        if eof:
-            piece, buf = buf, b""
-        else:
-            cut = buf.rfind(b"\n>") + 1
-            piece, buf = buf[:cut], buf[cut:]
+        piece, buf, eof = _next_piece(f, buf, STREAM_CHUNK_BYTES, b"\n>")
         state["final"] = eof
         lines = _Lines(piece, lineno)
         lineno += lines.n
@@ -1624,18 +1630,10 @@ def _v2_parts(
     ``keep_codes`` applied; the event records go to ``events``; ``state`` (:func:`_read_v2`'s)
     is filled."""
     state.update(final=False, typesets=[list(hp.types_v2 or [])], cur=0, seen=False)
-    buf, lineno, eof, n_parts = body, first_lineno, False, 0
+    buf, lineno, n_parts = body, first_lineno, 0
     want = STREAM_CHUNK_BYTES
     while True:
-        while not eof and (len(buf) < want or buf.rfind(b"\n") < 0):
-            more = f.read(STREAM_CHUNK_BYTES)
-            eof = not more
-            buf += more
-        if eof:
-            piece, buf = buf, b""
-        else:
-            cut = buf.rfind(b"\n") + 1
-            piece, buf = buf[:cut], buf[cut:]
+        piece, buf, eof = _next_piece(f, buf, want, b"\n")
         state["final"] = eof
         lines = _Lines(piece, lineno)
         del piece
