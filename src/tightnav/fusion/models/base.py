@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -36,6 +36,7 @@ __all__ = [
     "MeasurementSet",
     "GridEpochs",
     "NavSnapshot",
+    "ReceiverEpochs",
     "StateChange",
     "StateReset",
     "antenna_state",
@@ -257,6 +258,27 @@ class GridEpochs:
 
     def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
         return t_tag
+
+
+class ReceiverEpochs:
+    """Epochs of a GNSS model over observables ``self.gobs``
+    (:class:`~tightnav.gnss.observables.GnssObservables`): its receiver time tags (GPS s);
+    the model gives its own :meth:`state_time`."""
+
+    gobs: Any
+
+    @property
+    def n_epochs(self) -> int:
+        """Number of epochs of the observables."""
+        return int(self.gobs.n_epochs)
+
+    @property
+    def epoch_tags(self) -> np.ndarray:
+        """Receiver time tags of all epochs (GPS s)."""
+        return self.gobs.t_rx_gps_s
+
+    def epoch_tag(self, k: int) -> float | None:
+        return float(self.gobs.t_rx_gps_s[k]) if k < self.gobs.n_epochs else None
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

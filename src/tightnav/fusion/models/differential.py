@@ -83,6 +83,7 @@ from .base import (
     EpochOutcome,
     MeasurementSet,
     NavSnapshot,
+    ReceiverEpochs,
     StateChange,
     antenna_state,
     cross3,
@@ -166,7 +167,7 @@ class _EpochRows:
     phase_names: list[str]
 
 
-class DifferentialModel:
+class DifferentialModel(ReceiverEpochs):
     """The TC-DGNSS/TC-RTK model over a rover's observables and the base on its epochs
     (module docstring).
 
@@ -224,19 +225,6 @@ class DifferentialModel:
         self._last: _EpochRows | None = None
 
     # -- epochs -------------------------------------------------------------------------------
-
-    @property
-    def n_epochs(self) -> int:
-        """Number of rover epochs."""
-        return self.gobs.n_epochs
-
-    @property
-    def epoch_tags(self) -> np.ndarray:
-        """Receiver time tags of all epochs (GPS s)."""
-        return self.gobs.t_rx_gps_s
-
-    def epoch_tag(self, k: int) -> float | None:
-        return float(self.gobs.t_rx_gps_s[k]) if k < self.gobs.n_epochs else None
 
     def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
         return t_tag - float(self.clock_m[k]) / C_MPS

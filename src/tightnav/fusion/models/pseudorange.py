@@ -61,7 +61,7 @@ from ...gnss.rinex.nav import NavData
 from ...gnss.spp import SHARED_CLOCK
 from ...options import Options
 from ..layout import StateLayout
-from .base import MeasurementSet, NavSnapshot, StateChange, register_kind
+from .base import MeasurementSet, NavSnapshot, ReceiverEpochs, StateChange, register_kind
 
 __all__ = [
     "ION_MAX_GAP_S",
@@ -156,7 +156,7 @@ def tc_measurements(
 _NO_FACTOR = np.zeros(0)
 
 
-class PseudorangeModel:
+class PseudorangeModel(ReceiverEpochs):
     """The tightly coupled GNSS model over a file's observables (module docstring).
 
     ``gobs``/``nav``: GNSS observables and navigation data; ``options``: the run's options
@@ -192,19 +192,6 @@ class PseudorangeModel:
         self._ion_t: float | None = None  # time of the last Gauss-Markov step
         self._ion_seen: dict[str, float] = {}  # satellite -> last epoch with it
         self._ion_var: dict[str, float] = {}  # satellite -> its latest steady-state variance
-
-    @property
-    def n_epochs(self) -> int:
-        """Number of epochs of the observables."""
-        return self.gobs.n_epochs
-
-    @property
-    def epoch_tags(self) -> np.ndarray:
-        """Receiver time tags of all epochs (GPS s)."""
-        return self.gobs.t_rx_gps_s
-
-    def epoch_tag(self, k: int) -> float | None:
-        return float(self.gobs.t_rx_gps_s[k]) if k < self.gobs.n_epochs else None
 
     def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
         return t_tag - clock_pred_m / C_MPS
