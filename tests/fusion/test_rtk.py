@@ -483,3 +483,43 @@ def test_wide_lane_first_against_the_joint_search(
     assert wl["wrong"] == 0 and joint["wrong"] == 0
     assert wl["n_fixed"] >= joint["n_fixed"]
     assert wl["fixed"].sum() >= 0.95 * sim.tracked.any(axis=1).sum()
+
+
+def _whole_and_chunked(monkeypatch, rover: Path, base: Path, nav: list, opt: Options) -> None:
+    """``run_rtk_files`` with the files read in one chunk each and in chunks of 40 kB: the
+    same solution, slips and warnings, bit for bit."""
+    import tightnav.gnss.rinex.obs as obs_mod
+
+    def once():  # noqa: ANN202
+        r = run_rtk_files(rover, base, nav, opt, base_ecef_m=ROSE_BASE_ECEF)
+        return r.result, r.warnings, r.n_rover_epochs, r.n_base_epochs
+
+    whole = once()
+    with monkeypatch.context() as m:
+        m.setattr(obs_mod, "STREAM_CHUNK_BYTES", 40_000)
+        chunked = once()
+    a, b = whole[0], chunked[0]
+    assert whole[1:] == chunked[1:]
+    np.testing.assert_array_equal(a.r_ea_e, b.r_ea_e)
+    np.testing.assert_array_equal(a.mode, b.mode)
+    np.testing.assert_array_equal(a.ratio, b.ratio)
+    assert a.slips == b.slips and a.slips_by == b.slips_by
+    assert (a.mode == "rtk-fix").sum() >= 0.95 * (a.mode != "").sum() > 100
+
+
+def test_rover_and_base_read_in_chunks_give_the_same_run(monkeypatch) -> None:
+    """The shipped rover (810 kB: about 20 chunks of 40 kB) and the 120 s base (4 chunks)."""
+    _whole_and_chunked(monkeypatch, SAMPLE / "rover.obs", BASE_120, NAV, _options())
+
+
+@pytest.mark.shared
+def test_dual_frequency_rtk_read_in_chunks_gives_the_same_run(shared_data, monkeypatch) -> None:
+    """The whole rose with L1+L2: the second-frequency signals built chunk by chunk too."""
+    d = shared_data / "spirent-rose"
+    _whole_and_chunked(
+        monkeypatch,
+        d / "iono-none_tropo-none" / "Rover-dynamic_MO_Spirent.obs",
+        d / "iono-none_tropo-none" / "Base-static_MO_Spirent.obs",
+        [d / "RINEX_GN_Spirent.23N", d / "RINEX_EN_Spirent.23L"],
+        _options(**{"rtk.frequencies": "l1+l2"}),
+    )

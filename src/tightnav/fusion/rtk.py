@@ -56,6 +56,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -598,6 +599,63 @@ class DifferentialInputs:
     warnings: list[str] = field(default_factory=list)
 
 
+@dataclass
+class _FileInfo:
+    """What :func:`read_differential` keeps of an observation file besides its observables."""
+
+    header: Any
+    warnings: list[str]
+    n_epochs: int
+
+
+def _signals(
+    path: str | Path,
+    ubx: dict,
+    nav: NavData,
+    gopt: Any,
+    codes: Any,
+    dual: bool,
+) -> tuple[_FileInfo, GnssObservables, GnssObservables | None]:
+    """The observables of an observation file (and with ``dual`` its second-frequency signals,
+    :func:`~tightnav.gnss.observables.second_frequency`): a UBX log of ``ubx`` (path →
+    (observations, own navigation), read whole), or a RINEX file read, turned into observables
+    and joined chunk by chunk (:class:`~tightnav.gnss.rinex.obs.ObsStream`,
+    :class:`~tightnav.gnss.observables.ObservablesBuilder`), so that only the observables of
+    the whole file are held, not its observation arrays."""
+    from dataclasses import replace
+
+    from ..gnss.observables import ObservablesBuilder, concat_observables, second_frequency
+    from ..gnss.rinex.obs import ObsStream
+
+    builder = ObservablesBuilder(nav, gopt)
+    first: list[GnssObservables] = []
+    second: list[GnssObservables] = []
+    n_epochs = 0
+    if path in ubx:
+        chunks, stream = iter([ubx[path][0]]), None
+    else:
+        stream = ObsStream(path, keep_codes=codes)
+        chunks = iter(stream)
+    header, warnings = None, []
+    try:
+        for obs in chunks:
+            header, warnings = obs.header, obs.warnings
+            n_epochs += obs.n_epochs
+            g = builder.add(obs)
+            first.append(g)
+            if dual:
+                second.append(second_frequency(obs, g, gopt))
+            del obs, g
+    finally:
+        if stream is not None:
+            stream.close()
+    if stream is not None:
+        header, warnings = stream.header, stream.warnings
+    g1 = builder.join(first)
+    g2 = replace(concat_observables(second), skipped=g1.skipped) if dual else None
+    return _FileInfo(header, list(warnings), n_epochs), g1, g2
+
+
 def read_differential(
     rover_obs: str | Path,
     base_obs: str | Path,
@@ -615,9 +673,9 @@ def read_differential(
     the base header's APPROX POSITION (with a warning)."""
     from ..errors import InputFileError
     from ..gnss.differential import base_position, base_residuals, to_epochs
-    from ..gnss.observables import build_observables, needed_codes, second_frequency
+    from ..gnss.observables import needed_codes
     from ..gnss.rinex.nav import read_nav
-    from ..gnss.ubx import read_observations
+    from ..gnss.ubx import is_ubx_file, read_observations
 
     gopt = options.gnss
     if gopt.iono == "iono-free":
@@ -629,18 +687,22 @@ def read_differential(
         )
     dual = phase and options.rtk.frequencies == "l1+l2"
     codes = needed_codes(gopt, phase=phase, second_frequency=dual)
-    rover, rover_nav = read_observations(rover_obs, keep_codes=codes)
-    base, base_nav = read_observations(base_obs, keep_codes=codes)
+    # a UBX log is read whole (its own ephemerides may be the navigation data); a RINEX file
+    # in chunks of epochs, after the navigation data (:func:`_signals`)
+    ubx = {p: read_observations(p, keep_codes=codes) for p in (rover_obs, base_obs)
+           if is_ubx_file(p)}  # fmt: skip
     if nav_paths:
         nav = read_nav(list(nav_paths))
-    elif rover_nav is not None or base_nav is not None:  # a UBX log's own ephemerides
-        nav = rover_nav if rover_nav is not None else base_nav
+    elif any(own is not None for _, own in ubx.values()):  # a UBX log's own ephemerides
+        nav = next(own for _, own in ubx.values() if own is not None)
     else:
         raise InputFileError(
             rover_obs,
             "no navigation file given (only a u-blox UBX log with RXM-SFRBX ephemerides "
             "brings its own)",
         )
+    rover, g_r, g_r2 = _signals(rover_obs, ubx, nav, gopt, codes, dual)
+    base, g_b, g_b2 = _signals(base_obs, ubx, nav, gopt, codes, dual)
     if base_llh_deg is None and base_ecef_m is None:
         base_llh_deg, base_ecef_m = gopt.base_position_llh, gopt.base_position_ecef_m
     r_b, source, warn = base_position(base.header, base_llh_deg, base_ecef_m)
@@ -648,8 +710,6 @@ def read_differential(
     warnings += list(nav.warnings)
     if warn:
         warnings.append(warn)
-    g_r = build_observables(rover, nav, gopt)
-    g_b = build_observables(base, nav, gopt)
     if g_r.sat.size == 0:
         raise InputFileError(rover_obs, "no usable pseudoranges for the systems chosen")
     if g_b.sat.size == 0:
@@ -660,8 +720,8 @@ def read_differential(
     ro = options.rtk
     rovers, bases = [g_r], [g_b]
     if dual:
-        rovers.append(second_frequency(rover, g_r, gopt))
-        bases.append(second_frequency(base, g_b, gopt))
+        rovers.append(g_r2)
+        bases.append(g_b2)
         for which, g2 in ((rover_obs, rovers[1]), (base_obs, bases[1])):
             if not np.isfinite(g2.phase_cyc).any():
                 raise InputFileError(
@@ -691,8 +751,8 @@ def read_differential(
             return f"{one(t[0])} to {one(t[-1])} GPST" if t.size else "no epochs"
 
         raise DataError(
-            f"{base_obs} ({span(base.t_gps_s)}) has no epoch within rtk.max_age_s = "
-            f"{ro.max_age_s:g} s of the rover {rover_obs} ({span(rover.t_gps_s)})"
+            f"{base_obs} ({span(g_b.t_rx_gps_s)}) has no epoch within rtk.max_age_s = "
+            f"{ro.max_age_s:g} s of the rover {rover_obs} ({span(g_r.t_rx_gps_s)})"
         )
     for k_, c in g_r.skipped.items():
         warnings.append(f"rover skipped: {k_}: {c}")
