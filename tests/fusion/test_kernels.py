@@ -103,3 +103,77 @@ def test_compiled_mls_gains_match_numpy() -> None:
                 n_down += int(((got > 1.0) & (got < REJECTED_GAIN)).sum())
     # both branches of the IGG-III gain exercised
     assert n_rej >= 5 and n_down >= 5, (n_rej, n_down)
+
+
+def test_compiled_gain_weighted_update_matches_weighted_R() -> None:
+    """kernels.kalman_update_gains_nb (rows selected and inflated inside) against the Kalman
+    update of the rows kept with robust.weighted_R's covariance: identical figures; the prior
+    back when every row is rejected."""
+    from tightnav.fusion import robust
+    from tightnav.fusion.kernels import kalman_update_gains_nb, kalman_update_nb
+
+    rng = np.random.default_rng(8)
+    for trial in range(20):
+        m, n = int(rng.integers(3, 25)), 17
+        H = rng.standard_normal((m, n))
+        A = rng.standard_normal((n, n))
+        P = A @ A.T * 0.1 + np.eye(n)
+        R = np.diag(rng.uniform(0.5, 9.0, m))
+        if trial % 3 == 2:
+            B = rng.standard_normal((m, m)) * 0.1
+            R = R + B @ B.T
+        x, dz = rng.standard_normal(n), rng.standard_normal(m)
+        gains = np.ones(m)
+        if trial % 2:
+            gains[rng.choice(m, 2, replace=False)] = [3.5, robust.REJECTED_GAIN]
+        use = gains < robust.REJECTED_GAIN
+        want = kalman_update_nb(
+            x, P, np.ascontiguousarray(H[use]), dz[use], robust.weighted_R(R, gains, use)
+        )
+        got = kalman_update_gains_nb(x, P, H, dz, R, gains, robust.REJECTED_GAIN)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+    rej = np.full(m, robust.REJECTED_GAIN)
+    xo, Po = kalman_update_gains_nb(x, P, H, dz, R, rej, robust.REJECTED_GAIN)
+    np.testing.assert_array_equal(xo, x)
+    np.testing.assert_array_equal(Po, P)
+
+
+def test_compiled_mean_rates() -> None:
+    """kernels.mean_rates_nb against the sums of the samples ending in (t_a, t_b]: at least
+    one sample (the one ending after t_a), corrected ``(mean − b) / (1 + s)``."""
+    from tightnav.fusion.kernels import mean_rates_nb
+
+    rng = np.random.default_rng(3)
+    n = 40
+    dt = rng.uniform(0.008, 0.012, n)
+    t = 10.0 + np.cumsum(dt)
+    A, U = rng.normal(0.0, 1e-3, (n, 3)), rng.normal(0.0, 1e-1, (n, 3))
+    b_g, b_a = np.array([1e-4, -2e-4, 3e-4]), np.array([0.01, -0.02, 0.03])
+    s_g, s_a = np.array([1e-3, -2e-3, 5e-4]), np.array([-1e-3, 3e-3, 2e-4])
+    for t_a, t_b in [(t[4] - 1e-6, t[4]), (t[2], t[9]), (t[10] + 1e-4, t[10] + 2e-4), (0.0, 99.0)]:
+        f, w = mean_rates_nb(t, dt, A, U, b_g, b_a, s_g, s_a, t_a, t_b)
+        k = (t > t_a) & (t <= t_b)
+        if not k.any():
+            k = np.flatnonzero(t > t_a)[:1]
+        T = dt[k].sum()
+        np.testing.assert_allclose(f, (U[k].sum(axis=0) / T - b_a) / (1.0 + s_a), rtol=1e-13)
+        np.testing.assert_allclose(w, (A[k].sum(axis=0) / T - b_g) / (1.0 + s_g), rtol=1e-13)
+
+
+def test_mls_gains_without_positive_definite_S() -> None:
+    """A diagonal R whose S = H P Hᵀ + R is not positive definite (a broken covariance): the
+    Cholesky path gives up and the general solve gives the same gains as the NumPy form."""
+    from tightnav.fusion.kernels import mls_gains_nb
+    from tightnav.fusion.robust import REJECTED_GAIN
+
+    rng = np.random.default_rng(2)
+    m, n = 6, 17
+    H = rng.standard_normal((m, n))
+    P = -np.eye(n)  # negative definite
+    R = np.diag(np.full(m, 0.5))
+    dz = rng.standard_normal(m)
+    fixed = np.zeros(m, dtype=bool)
+    want = _mls_gains_numpy(dz, H, P, R, fixed, 1.5, 4.0, 3)
+    got = mls_gains_nb(dz, H, P, R, fixed, 1.5, 4.0, 3, REJECTED_GAIN)
+    np.testing.assert_allclose(got, want, rtol=1e-9)

@@ -632,7 +632,7 @@ def _update(
     if ms.num_sats is not None:
         return ms.num_sats, n_rej, model.status
     common = kinds_with(clock_common=True)[ms.kind]
-    return int(np.unique(ms.sat[ok & common]).size), n_rej, model.status
+    return len(set(ms.sat[ok & common].tolist())), n_rej, model.status
 
 
 def _smooth(

@@ -44,7 +44,8 @@ from .kernels import (
     block_bounds_nb,
     feedback_nb,
     interval_increments_nb,
-    kalman_update_nb,
+    kalman_update_gains_nb,
+    mean_rates_nb,
     predict_blocks_nb,
 )
 from .layout import StateLayout
@@ -169,14 +170,9 @@ class ErrorStateFilter:
         """Corrected mean (f_ib_b m/s², omega_ib_b rad/s) of the samples ending in
         (t_a, t_b] (at least one sample: the one ending after ``t_a``)."""
         b = self.imu
-        i0 = int(np.searchsorted(b.t, t_a, side="right"))
-        i1 = int(np.searchsorted(b.t, t_b, side="right"))
-        i0 = min(i0, b.t.shape[0] - 1)
-        i1 = max(i1, i0 + 1)
-        T = float(b.dt[i0:i1].sum())
-        f = (b.u[i0:i1].sum(axis=0) / T - self.b_a) / (1.0 + self.s_a)
-        w = (b.a[i0:i1].sum(axis=0) / T - self.b_g) / (1.0 + self.s_g)
-        return f, w
+        return mean_rates_nb(
+            b.t, b.dt, b.a, b.u, self.b_g, self.b_a, self.s_g, self.s_a, float(t_a), float(t_b)
+        )
 
     def snapshot(self) -> NavSnapshot:
         """The current nominal state for the measurement models (copies)."""
@@ -399,21 +395,14 @@ class ErrorStateFilter:
         :data:`~tightnav.fusion.robust.REJECTED_GAIN` dropped); returns ``(x⁺, P⁺)`` without
         changing the filter."""
         P = self.P if P is None else P
-        use = gains < robust.REJECTED_GAIN
-        if use.all() and (gains == 1.0).all():
-            H, dz, R = ms.H, ms.dz, ms.R
-        else:
-            H = ms.H[use]
-            dz = ms.dz[use]
-            R = robust.weighted_R(ms.R, gains, use)
-        if H.shape[0] == 0:
-            return self.x.copy(), P.copy()
-        return kalman_update_nb(
+        return kalman_update_gains_nb(
             self.x,
             P,
-            np.ascontiguousarray(H, dtype=np.float64),
-            np.ascontiguousarray(dz, dtype=np.float64),
-            np.ascontiguousarray(R, dtype=np.float64),
+            np.ascontiguousarray(ms.H, dtype=np.float64),
+            np.ascontiguousarray(ms.dz, dtype=np.float64),
+            np.ascontiguousarray(ms.R, dtype=np.float64),
+            np.ascontiguousarray(gains, dtype=np.float64),
+            robust.REJECTED_GAIN,
         )
 
     def update(self, ms: MeasurementSet, weighting: robust.Weighting) -> np.ndarray:

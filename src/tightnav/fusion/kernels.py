@@ -5,13 +5,16 @@ sample from Python):
 
 - :func:`interval_increments_nb`: the bias-corrected IMU increments over the interval to
   predict, the straddling samples split at its ends;
+- :func:`mean_rates_nb`: the corrected mean rates of the samples before a time (for the
+  measurement models' snapshot);
 - :func:`block_bounds_nb`: those increments cut into covariance steps of about
   ``propagation_interval_s``;
 - :func:`predict_blocks_nb`: the whole prediction — strapdown steps
   (:func:`tightnav.ins.mechanization.integrate_increments_nb`), one covariance step per block
   with the seed's Φ (:func:`tightnav.fusion.dynamics.transition_nb`), the clock, and the product
   of the blocks' Φs for the smoother; gravity terms from :func:`gravity_terms_nb`;
-- :func:`kalman_update_nb`: the Kalman update of the state and covariance;
+- :func:`kalman_update_nb`: the Kalman update of the state and covariance (with the robust
+  weighting's variance gains: :func:`kalman_update_gains_nb`);
 - :func:`mls_gains_nb`: the M-LS-KF's iterated IGG-III variance gains of one update
   (:class:`tightnav.fusion.robust.MlsWeighting`);
 - :func:`feedback_nb`: the closed-loop correction of the strapdown state.
@@ -38,7 +41,9 @@ __all__ = [
     "feedback_nb",
     "gravity_terms_nb",
     "interval_increments_nb",
+    "kalman_update_gains_nb",
     "kalman_update_nb",
+    "mean_rates_nb",
     "mls_gains_nb",
     "predict_blocks_nb",
 ]
@@ -102,6 +107,41 @@ def interval_increments_nb(
 
 
 @njit(cache=True)
+def mean_rates_nb(
+    t: np.ndarray,
+    dt: np.ndarray,
+    A: np.ndarray,
+    U: np.ndarray,
+    b_g: np.ndarray,
+    b_a: np.ndarray,
+    s_g: np.ndarray,
+    s_a: np.ndarray,
+    t_a: float,
+    t_b: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Corrected mean specific force (m/s²) and angular rate (rad/s) of the samples ending in
+    (``t_a``, ``t_b``] (at least one: the one ending after ``t_a``); compiled
+    :meth:`tightnav.fusion.filter.ErrorStateFilter.mean_rates`. Arguments as
+    :func:`interval_increments_nb`."""
+    n = t.shape[0]
+    i0 = min(np.searchsorted(t, t_a, side="right"), n - 1)
+    i1 = max(np.searchsorted(t, t_b, side="right"), i0 + 1)
+    T = 0.0
+    for i in range(i0, i1):
+        T += dt[i]
+    f = np.zeros(3)
+    w = np.zeros(3)
+    for i in range(i0, i1):
+        for c in range(3):
+            f[c] += U[i, c]
+            w[c] += A[i, c]
+    for c in range(3):
+        f[c] = (f[c] / T - b_a[c]) / (1.0 + s_a[c])
+        w[c] = (w[c] / T - b_g[c]) / (1.0 + s_g[c])
+    return f, w
+
+
+@njit(cache=True)
 def block_bounds_nb(end: np.ndarray, t_a: float, step: float) -> np.ndarray:
     """Row bounds of the covariance blocks of about ``step`` (s) in the increments ending at
     ``end`` (GPS s; an interval starting at ``t_a``, GPS s): ``[0, …, len(end)]``, strictly
@@ -145,6 +185,43 @@ def kalman_update_nb(
 
 
 @njit(cache=True)
+def kalman_update_gains_nb(
+    x: np.ndarray,
+    P: np.ndarray,
+    H: np.ndarray,
+    dz: np.ndarray,
+    R: np.ndarray,
+    gains: np.ndarray,
+    rejected: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`kalman_update_nb` with the rows' variances inflated by ``gains`` (m,): the rows
+    with a gain below ``rejected`` and their covariance ``G½ R G½``
+    (:func:`tightnav.fusion.robust.weighted_R`); the prior unchanged (copies) when no row is
+    left."""
+    m = dz.shape[0]
+    use = np.flatnonzero(gains < rejected)
+    mu = use.shape[0]
+    if mu == 0:
+        return x.copy(), P.copy()
+    plain = mu == m
+    for i in range(m):
+        if gains[i] != 1.0:
+            plain = False
+    if plain:
+        return kalman_update_nb(x, P, H, dz, R)
+    s = np.sqrt(gains[use])
+    Hu = np.empty((mu, H.shape[1]))
+    dzu = np.empty(mu)
+    Ru = np.empty((mu, mu))
+    for a in range(mu):
+        Hu[a] = H[use[a]]
+        dzu[a] = dz[use[a]]
+        for b in range(mu):
+            Ru[a, b] = R[use[a], use[b]] * s[a] * s[b]
+    return kalman_update_nb(x, P, Hu, dzu, Ru)
+
+
+@njit(cache=True)
 def igg3_gain_nb(a: float, k0: float, k1: float, rejected: float) -> float:
     """IGG-III variance gain of one standardised residual (the formula of
     :func:`tightnav.fusion.robust.igg3_gain`, element by element; ``rejected`` beyond ``k1``
@@ -155,6 +232,113 @@ def igg3_gain_nb(a: float, k0: float, k1: float, rejected: float) -> float:
     if a > k0:
         return min((k1 - k0) ** 2 / k0 * a / (k1 - a) ** 2, rejected)
     return 1.0
+
+
+@njit(cache=True)
+def _chol_solve_diag_nb(S: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``S⁻¹ b`` and ``diag(S⁻¹)`` of a symmetric positive definite ``S`` (m, m) by its
+    Cholesky factor ``S = L Lᵀ`` (``diag(S⁻¹)_i = Σ_k (L⁻¹)_ki²``); False when ``S`` is not
+    positive definite (to the factorisation)."""
+    m = S.shape[0]
+    L = np.zeros((m, m))
+    for j in range(m):
+        d = S[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return b, b, False
+        ljj = math.sqrt(d)
+        L[j, j] = ljj
+        for i in range(j + 1, m):
+            t = S[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / ljj
+    # L⁻¹ (lower triangular), column by column
+    Li = np.zeros((m, m))
+    for c in range(m):
+        Li[c, c] = 1.0 / L[c, c]
+        for i in range(c + 1, m):
+            t = 0.0
+            for k in range(c, i):
+                t -= L[i, k] * Li[k, c]
+            Li[i, c] = t / L[i, i]
+    y = np.zeros(m)  # L⁻¹ b
+    for i in range(m):
+        t = 0.0
+        for k in range(i + 1):
+            t += Li[i, k] * b[k]
+        y[i] = t
+    x = np.zeros(m)  # L⁻ᵀ y
+    dg = np.zeros(m)
+    for i in range(m):
+        t = 0.0
+        q = 0.0
+        for k in range(i, m):
+            t += Li[k, i] * y[k]
+            q += Li[k, i] * Li[k, i]
+        x[i] = t
+        dg[i] = q
+    return x, dg, True
+
+
+@njit(cache=True)
+def _mls_gains_diag_nb(
+    dz: np.ndarray,
+    H: np.ndarray,
+    P: np.ndarray,
+    R: np.ndarray,
+    fixed: np.ndarray,
+    k0: float,
+    k1: float,
+    iterations: int,
+    rejected: float,
+) -> np.ndarray:
+    """:func:`mls_gains_nb` for a diagonal ``R``: ``H P Hᵀ`` once (the prior does not change
+    between the iterations), then per iteration ``S = (H P Hᵀ)_use + R_g`` factorised by
+    Cholesky for ``S⁻¹ δz`` and ``diag(S⁻¹)`` (``diag(Q_v) = R_g² diag(S⁻¹)``). Returns an
+    empty array when an ``S`` is not positive definite (the caller then takes the general
+    path)."""
+    m = dz.shape[0]
+    gains = np.ones(m)
+    HPHt = H @ P @ H.T
+    for _ in range(iterations):
+        use = np.flatnonzero(gains < rejected)
+        mu = use.shape[0]
+        if mu == 0:
+            break
+        S = np.empty((mu, mu))
+        dzu = np.empty(mu)
+        ru = np.empty(mu)
+        for a in range(mu):
+            ua = use[a]
+            s = math.sqrt(gains[ua])
+            ru[a] = R[ua, ua] * s * s
+            dzu[a] = dz[ua]
+            for b in range(mu):
+                S[a, b] = HPHt[ua, use[b]]
+            S[a, a] += ru[a]
+        Sinv_dz, dSinv, ok = _chol_solve_diag_nb(S, dzu)
+        if not ok:
+            return np.zeros(0)
+        sigma0_2 = max((dzu @ Sinv_dz) / mu, 1.0)
+        new = gains.copy()
+        for a in range(mu):
+            d = max(ru[a] * ru[a] * dSinv[a], 1e-30)
+            g = igg3_gain_nb(
+                ru[a] * Sinv_dz[a] / math.sqrt(sigma0_2) / math.sqrt(d), k0, k1, rejected
+            )
+            new[use[a]] = min(gains[use[a]] * g, rejected)
+        same = True
+        for i in range(m):
+            if fixed[i]:
+                new[i] = 1.0
+            if abs(new[i] - gains[i]) > 1e-8 + 1e-5 * abs(gains[i]):
+                same = False
+        if same:
+            break
+        gains = new
+    return gains
 
 
 @njit(cache=True)
@@ -177,7 +361,8 @@ def mls_gains_nb(
     IGG-III gain (:func:`igg3_gain_nb`, capped at ``rejected``); rows ``fixed`` keep gain 1;
     stops when the gains change no more than ``numpy.allclose``'s default tolerances or no row
     is left. ``dz`` (m,) innovations, ``H`` (m, n), ``R`` (m, m) nominal covariance, in the
-    measurement units; C-contiguous float64."""
+    measurement units; C-contiguous float64. A diagonal ``R`` takes
+    :func:`_mls_gains_diag_nb` (Cholesky, ``H P Hᵀ`` once), the general solve otherwise."""
     m = dz.shape[0]
     gains = np.ones(m)
     # a diagonal R (the TC and LC rows): v and diag(Q_v) element by element — the same
@@ -187,6 +372,10 @@ def mls_gains_nb(
         for b in range(m):
             if a != b and R[a, b] != 0.0:
                 diag_R = False
+    if diag_R:
+        out = _mls_gains_diag_nb(dz, H, P, R, fixed, k0, k1, iterations, rejected)
+        if out.shape[0] == m:
+            return out
     for _ in range(iterations):
         use = np.flatnonzero(gains < rejected)
         mu = use.shape[0]

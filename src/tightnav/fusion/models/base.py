@@ -97,7 +97,7 @@ _FLAGS: dict[tuple[tuple[str, object], ...], np.ndarray] = {}
 def kinds_with(**props: object) -> np.ndarray:
     """A lookup table over the kind codes: ``kinds_with(clock_common=True)[ms.kind]`` is the
     mask of the rows of ``ms`` whose kind has those properties (cached; fast per epoch)."""
-    key = (*sorted(props.items()), ("_n", len(KINDS)))
+    key = (*props.items(), ("_n", len(KINDS)))  # the call sites' order: one entry each
     table = _FLAGS.get(key)
     if table is None:
         table = np.array(
