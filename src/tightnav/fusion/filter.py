@@ -47,6 +47,7 @@ from .kernels import (
     kalman_update_gains_nb,
     mean_rates_nb,
     predict_blocks_nb,
+    standardised_innovations_nb,
 )
 from .layout import StateLayout
 from .models.base import (
@@ -410,9 +411,12 @@ class ErrorStateFilter:
         (:mod:`tightnav.fusion.robust`), then the closed-loop feedback; returns the mask of
         the accepted rows. Records the standardised innovations, the kinds, the gains, the
         correction ``x⁺ − x⁻`` and the prior covariance (for the smoother)."""
-        HP = ms.H @ self.P
-        s2 = np.einsum("ij,ij->i", HP, ms.H) + np.diag(ms.R)
-        self.last_innov = ms.dz / np.sqrt(np.maximum(s2, 1e-300))
+        self.last_innov = standardised_innovations_nb(
+            np.ascontiguousarray(ms.dz, dtype=np.float64),
+            np.ascontiguousarray(ms.H, dtype=np.float64),
+            self.P,
+            np.ascontiguousarray(ms.R, dtype=np.float64),
+        )
         self.last_kind = ms.kind
         x, P, gains, P_prior = weighting.solve(ms, self.P, self.solve)
         self.last_starved = bool(weighting.last_starved)

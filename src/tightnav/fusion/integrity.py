@@ -39,6 +39,7 @@ import numpy as np
 
 from ..options import Options
 from .initial import UNKNOWN_HEADING_SD_RAD, course_heading_sd
+from .kernels import state_fault_nb
 from .models.base import KINDS, kinds_with
 from .models.position_fix import FixLookup
 
@@ -157,11 +158,11 @@ class IntegrityMonitor:
 
     def _reason(self, flt: ErrorStateFilter) -> str | None:
         """Why the filter looks diverged, or None."""
-        x, P = flt.x, flt.P
         sd = flt.sd
-        if not math.isfinite(float(P.sum()) + float(x.sum()) + float(sd.r_eb_e.sum())):
+        fault = state_fault_nb(flt.P, flt.x, sd.r_eb_e)
+        if fault == 1:
             return "non-finite state or covariance"
-        if float(np.diagonal(P).min()) <= 0.0:
+        if fault == 2:
             return "covariance lost its positive diagonal"
         v_e = sd.v_eb_e
         speed = math.sqrt(float(v_e @ v_e))

@@ -17,7 +17,9 @@ sample from Python):
   weighting's variance gains: :func:`kalman_update_gains_nb`);
 - :func:`mls_gains_nb`: the M-LS-KF's iterated IGG-III variance gains of one update
   (:class:`tightnav.fusion.robust.MlsWeighting`);
-- :func:`feedback_nb`: the closed-loop correction of the strapdown state.
+- :func:`feedback_nb`: the closed-loop correction of the strapdown state;
+- :func:`standardised_innovations_nb`, :func:`state_fault_nb`: the per-epoch checks (the
+  recorded innovations, the integrity monitor's sanity test).
 
 Units: SI throughout (s, m, m/s, m/s², rad, rad/s); increments in rad and m/s; states as in
 :mod:`tightnav.fusion.layout`.
@@ -46,6 +48,8 @@ __all__ = [
     "mean_rates_nb",
     "mls_gains_nb",
     "predict_blocks_nb",
+    "standardised_innovations_nb",
+    "state_fault_nb",
 ]
 
 
@@ -219,6 +223,42 @@ def kalman_update_gains_nb(
         for b in range(mu):
             Ru[a, b] = R[use[a], use[b]] * s[a] * s[b]
     return kalman_update_nb(x, P, Hu, dzu, Ru)
+
+
+@njit(cache=True)
+def standardised_innovations_nb(
+    dz: np.ndarray, H: np.ndarray, P: np.ndarray, R: np.ndarray
+) -> np.ndarray:
+    """``δz / √diag(H P Hᵀ + R)`` (m,) of an update's rows (the variance floored at 1e-300);
+    arguments as :func:`kalman_update_nb`."""
+    m, n = H.shape
+    HP = H @ P
+    out = np.empty(m)
+    for i in range(m):
+        s2 = 0.0
+        for j in range(n):
+            s2 += HP[i, j] * H[i, j]
+        out[i] = dz[i] / math.sqrt(max(s2 + R[i, i], 1e-300))
+    return out
+
+
+@njit(cache=True)
+def state_fault_nb(P: np.ndarray, x: np.ndarray, r: np.ndarray) -> int:
+    """0 when the state is sane, 1 when ``P``, ``x`` or ``r`` has a non-finite value, 2 when a
+    diagonal element of ``P`` is not positive (the integrity monitor's first checks)."""
+    t = 0.0
+    for v in P.flat:
+        t += v
+    for v in x:
+        t += v
+    for v in r:
+        t += v
+    if not math.isfinite(t):
+        return 1
+    for i in range(P.shape[0]):
+        if P[i, i] <= 0.0:
+            return 2
+    return 0
 
 
 @njit(cache=True)

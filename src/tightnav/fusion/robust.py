@@ -160,11 +160,11 @@ class Weighting(Protocol):
         ...
 
 
-def _starved(ms: object, gains: np.ndarray, share: float) -> bool:
-    """More than ``share`` of the robust rows refused (gain ≥ :data:`STARVED_GAIN`)."""
-    fixed = _fixed_rows(ms)
+def _starved(gains: np.ndarray, fixed: np.ndarray | None, share: float) -> bool:
+    """More than ``share`` of the robust rows (those not ``fixed``, :func:`_fixed_rows`)
+    refused (gain ≥ :data:`STARVED_GAIN`)."""
     g = gains if fixed is None else gains[~fixed]
-    return g.size > 1 and float(np.mean(g >= STARVED_GAIN)) > share
+    return g.size > 1 and np.count_nonzero(g >= STARVED_GAIN) / g.size > share
 
 
 def starved_update(ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
@@ -221,11 +221,17 @@ class _StarvableWeighting:
         self.last_starved = False
 
     def _fallback(
-        self, ms: object, gains: np.ndarray, P: np.ndarray, solve: Solve
+        self,
+        ms: object,
+        gains: np.ndarray,
+        fixed: np.ndarray | None,
+        P: np.ndarray,
+        solve: Solve,
     ) -> WeightedUpdate | None:
-        """:func:`starved_update` (counted) when ``gains`` are starved, else None."""
+        """:func:`starved_update` (counted) when ``gains`` are starved (``fixed``: the rows of
+        :func:`_fixed_rows`), else None."""
         self.last_starved = self.starved_share is not None and _starved(
-            ms, gains, self.starved_share
+            gains, fixed, self.starved_share
         )
         if not self.last_starved:
             return None
@@ -246,7 +252,7 @@ class IaeWeighting(_StarvableWeighting):
         fixed = _fixed_rows(ms)
         if fixed is not None:
             gains[fixed] = 1.0
-        if (starved := self._fallback(ms, gains, P, solve)) is not None:
+        if (starved := self._fallback(ms, gains, fixed, P, solve)) is not None:
             return starved
         x, Pn = solve(ms, gains, P)
         return x, Pn, gains, P
@@ -281,7 +287,7 @@ class MlsWeighting(_StarvableWeighting):
             int(self.iterations),
             REJECTED_GAIN,
         )
-        if (starved := self._fallback(ms, gains, P, solve)) is not None:
+        if (starved := self._fallback(ms, gains, fixed, P, solve)) is not None:
             return starved
         x, Pn = solve(ms, gains, P)
         return x, Pn, gains, P
