@@ -177,3 +177,30 @@ def test_mls_gains_without_positive_definite_S() -> None:
     want = _mls_gains_numpy(dz, H, P, R, fixed, 1.5, 4.0, 3)
     got = mls_gains_nb(dz, H, P, R, fixed, 1.5, 4.0, 3, REJECTED_GAIN)
     np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def test_compiled_innovation_summary() -> None:
+    """kernels.innovation_summary_nb against the NumPy summaries: RMS per group of kinds (NaN
+    for a group without rows), the largest |v| (NaN propagated), the down-weighted rows."""
+    from tightnav.fusion.kernels import innovation_summary_nb
+
+    rng = np.random.default_rng(4)
+    groups = np.array([[True, False, False, True], [False, True, False, False]])
+    for trial in range(10):
+        m = int(rng.integers(1, 20))
+        v = rng.standard_normal(m) * 3.0
+        kind = rng.integers(0, 4 if trial % 3 else 3, m)  # some trials: no row of kind 3
+        if trial == 7:
+            kind[:] = 2  # no row of either group
+        gains = np.where(rng.random(m) < 0.3, rng.uniform(1.0, 5.0, m), 1.0)
+        gains[rng.random(m) < 0.1] = 1e12
+        rms, mx, n_down = innovation_summary_nb(v, kind, groups, gains, 1e12)
+        for g in range(2):
+            vk = v[groups[g][kind]]
+            want = np.sqrt(vk @ vk / vk.size) if vk.size else np.nan
+            np.testing.assert_allclose(rms[g], want, rtol=1e-14)
+        assert mx == np.abs(v).max()
+        assert n_down == np.count_nonzero((gains > 1.0) & (gains < 1e12))
+    v[0] = np.nan
+    _, mx, n_down = innovation_summary_nb(v, kind, groups, np.zeros(0), 1e12)
+    assert np.isnan(mx) and n_down == 0

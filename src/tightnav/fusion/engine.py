@@ -448,6 +448,9 @@ def run_models(
     E = sum(max(getattr(models[i], "n_epochs", 0) - ks[i], 0) for i in recording)
     #: optional output columns the models fill (an outcome's ratio, num_fixed, age_s)
     filled = tuple(dict.fromkeys(c for m in models for c in getattr(m, "filled_columns", ())))
+    #: the models' optional hooks, looked up once
+    wants = [getattr(m, "wants", None) for m in models]
+    afters = [getattr(m, "after_update", None) for m in models]
     clk_i = lay.index("CLK") if lay.has_clock else -1
     clkd_i = lay.index("CLKD") if lay.has_clock else -1
     sink = None
@@ -515,7 +518,7 @@ def run_models(
             ks[i] += 1
             if not flt.imu_covers(t_target):
                 break
-            if not getattr(model, "wants", lambda k, t: True)(k, t_tag):
+            if wants[i] is not None and not wants[i](k, t_tag):
                 continue
             flt.forget_update()
             if output_times is not None:
@@ -535,7 +538,7 @@ def run_models(
                 if flt.last_dx is not None:
                     store_node()
                 continue
-            after = getattr(model, "after_update", None)
+            after = afters[i]
             outcome = after(k, flt, status) if after is not None else None
             if outcome is not None:
                 status = outcome.status

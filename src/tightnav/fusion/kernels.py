@@ -18,8 +18,9 @@ sample from Python):
 - :func:`mls_gains_nb`: the M-LS-KF's iterated IGG-III variance gains of one update
   (:class:`tightnav.fusion.robust.MlsWeighting`);
 - :func:`feedback_nb`: the closed-loop correction of the strapdown state;
-- :func:`standardised_innovations_nb`, :func:`state_fault_nb`: the per-epoch checks (the
-  recorded innovations, the integrity monitor's sanity test).
+- :func:`standardised_innovations_nb`, :func:`innovation_summary_nb`, :func:`state_fault_nb`:
+  the per-epoch bookkeeping (the recorded innovations and their summaries, the integrity
+  monitor's sanity test).
 
 Units: SI throughout (s, m, m/s, m/s², rad, rad/s); increments in rad and m/s; states as in
 :mod:`tightnav.fusion.layout`.
@@ -42,6 +43,7 @@ __all__ = [
     "block_bounds_nb",
     "feedback_nb",
     "gravity_terms_nb",
+    "innovation_summary_nb",
     "interval_increments_nb",
     "kalman_update_gains_nb",
     "kalman_update_nb",
@@ -240,6 +242,38 @@ def standardised_innovations_nb(
             s2 += HP[i, j] * H[i, j]
         out[i] = dz[i] / math.sqrt(max(s2 + R[i, i], 1e-300))
     return out
+
+
+@njit(cache=True)
+def innovation_summary_nb(
+    v: np.ndarray, kind: np.ndarray, groups: np.ndarray, gains: np.ndarray, rejected: float
+) -> tuple[np.ndarray, float, int]:
+    """The output row's summaries of one update's standardised innovations ``v`` (m,) of kind
+    codes ``kind`` (m,): the RMS of the rows of each group (``groups`` (G, n_kinds) a
+    kind-code table per group; NaN for a group without rows), the largest ``|v|`` (NaN when
+    any is NaN) and the rows down-weighted (``1 < gains < rejected``; ``gains`` empty: 0)."""
+    G = groups.shape[0]
+    ss = np.zeros(G)
+    cnt = np.zeros(G, dtype=np.int64)
+    mx = -np.inf
+    for i in range(v.shape[0]):
+        a = abs(v[i])
+        if a > mx or a != a:
+            if mx == mx:  # NaN stays
+                mx = a
+        for g in range(G):
+            if groups[g, kind[i]]:
+                ss[g] += v[i] * v[i]
+                cnt[g] += 1
+    rms = np.full(G, np.nan)
+    for g in range(G):
+        if cnt[g]:
+            rms[g] = math.sqrt(ss[g] / cnt[g])
+    n_down = 0
+    for i in range(gains.shape[0]):
+        if gains[i] > 1.0 and gains[i] < rejected:
+            n_down += 1
+    return rms, mx, n_down
 
 
 @njit(cache=True)

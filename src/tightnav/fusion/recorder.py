@@ -27,8 +27,9 @@ from ..imu.buffer import ImuBuffer
 from ..rotation import dcm_to_euler321
 from ..units import G0_MPS2
 from . import robust
+from .kernels import innovation_summary_nb
 from .layout import ATT, POS, VEL, StateLayout
-from .models.base import kinds_with
+from .models.base import KINDS, kinds_with
 
 if TYPE_CHECKING:
     from .filter import OutputState
@@ -511,17 +512,31 @@ def record(
     out["status"][j] = status
     v = st.innov
     if v is not None and v.size:
-        kind = st.innov_kind
-        for key, group in _SUMMARIES:
-            vk = v[kinds_with(summary=group)[kind]]
-            if vk.size:
-                out[key][j] = math.sqrt(float(vk @ vk) / vk.size)
-        out["innov_max_abs"][j] = float(np.abs(v).max())
         g = st.gains
+        rms, mx, n_down = innovation_summary_nb(
+            v, st.innov_kind, _summary_table(), _NO_GAINS if g is None else g,
+            robust.REJECTED_GAIN,
+        )  # fmt: skip
+        for (key, _), r in zip(_SUMMARIES, rms.tolist(), strict=True):
+            if not math.isnan(r):
+                out[key][j] = r
+        out["innov_max_abs"][j] = mx
         if g is not None:
-            out["num_downweighted"][j] = int(
-                np.count_nonzero((g > 1.0) & (g < robust.REJECTED_GAIN))
-            )
+            out["num_downweighted"][j] = n_down
+
+
+_NO_GAINS = np.zeros(0)
+_SUMMARY_TABLES: dict[int, np.ndarray] = {}
+
+
+def _summary_table() -> np.ndarray:
+    """The kind-code tables of :data:`_SUMMARIES` stacked (G, kinds), per number of registered
+    kinds (:func:`~tightnav.fusion.models.base.kinds_with`)."""
+    n = len(KINDS)
+    t = _SUMMARY_TABLES.get(n)
+    if t is None:
+        t = _SUMMARY_TABLES[n] = np.stack([kinds_with(summary=grp) for _, grp in _SUMMARIES])
+    return t
 
 
 def finish_rows(out: dict[str, np.ndarray], lever_arm: np.ndarray) -> None:
