@@ -34,7 +34,7 @@ def clock_jump(ms: MeasurementSet, var_clock_m2: float, threshold_m: float) -> f
     smallest common innovation taken for a jump (module docstring).
     """
     rows = kinds_with(clock_common=True)[ms.kind]
-    if rows.sum() == 0:
+    if not np.count_nonzero(rows):
         return 0.0
     dz = ms.dz[rows]
     if float(np.abs(dz).max()) <= threshold_m:

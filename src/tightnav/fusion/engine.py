@@ -629,8 +629,9 @@ def _update(
             if ms is None:
                 return 0, 0, STATUS_INS
     ok = flt.update(ms, weighting)
-    n_rej = int((~ok).sum())
-    if not ok.any():
+    n_ok = int(np.count_nonzero(ok))
+    n_rej = ok.size - n_ok
+    if n_ok == 0:
         return 0, n_rej, STATUS_INS
     if ms.num_sats is not None:
         return ms.num_sats, n_rej, model.status

@@ -143,7 +143,7 @@ def _fixed_rows(ms: object) -> np.ndarray | None:
     from .models.base import kinds_with
 
     fixed = kinds_with(robust=False)[ms.kind]  # type: ignore[attr-defined]
-    return fixed if fixed.any() else None
+    return fixed if np.count_nonzero(fixed) else None
 
 
 class Weighting(Protocol):
