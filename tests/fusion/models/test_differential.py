@@ -232,9 +232,9 @@ def test_a_gap_longer_than_max_gap_restarts_the_ambiguities(rose: Rose) -> None:
     assert rep.restarts == 2 and len(refix) == 2 and max(refix) <= 5.0 and wrong == 0
 
 
-@pytest.mark.parametrize("hold", [False, True])
+@pytest.mark.parametrize(("mode", "hold"), [("tc", False), ("tc", True), ("lc", False)])
 def test_tc_rtk_on_the_real_septentrio_pair_with_a_static_imu(
-    shared_data, tmp_path, hold: bool
+    shared_data, tmp_path, mode: str, hold: bool
 ) -> None:
     """Real GNSS: the MatRTKLIB Septentrio rover and base 1 m apart (../shared/data/
     matrtklib-static, L1 G+E+C+J, mask 15°), with an industrial-MEMS IMU simulated at rest at
@@ -243,7 +243,8 @@ def test_tc_rtk_on_the_real_septentrio_pair_with_a_static_imu(
     fixed rows sit within millimetres of the surveyed point (GNSS-only RTK there: median
     1.1 mm; RTKLIB 1.0 mm) inside their reported 2DRMS. The 20 s of IMU after the last GNSS
     epoch: with fix-and-hold the INS carries the fixed position on (mm); without it, the float
-    filter's own state is what coasts (about 10 cm off: the continuous-AR float solution)."""
+    filter's own state is what coasts (about 10 cm off: the continuous-AR float solution).
+    The same files with ``mode = "lc"``: the RTK fixes as the LC measurements (rows ``lc``)."""
     from tightnav.config import load_config
     from tightnav.frames import C_e_enu, geodetic_to_ecef
     from tightnav.pipeline import run
@@ -271,7 +272,7 @@ def test_tc_rtk_on_the_real_septentrio_pair_with_a_static_imu(
         "gyro_bias_instability_deg_h = 3.0\naccel_bias_instability_mg = 0.02\n"
         "gyro_bias_sd_deg_h = 100.0\naccel_bias_sd_mg = 5.0\n"
         f'[init]\nalignment = "static"\n[rtk]\nfix_and_hold = {str(hold).lower()}\n'
-        '[filter]\nmode = "tc"\n[zupt]\nenabled = true\n[output]\nfile = "sol.csv"\n'
+        f'[filter]\nmode = "{mode}"\n[zupt]\nenabled = true\n[output]\nfile = "sol.csv"\n'
     )
     res = run(load_config(tmp_path / "run.toml"), command="test")
     s = res.solution
@@ -279,7 +280,7 @@ def test_tc_rtk_on_the_real_septentrio_pair_with_a_static_imu(
     L, lam = np.radians(lat), np.radians(lon)
     r0 = np.asarray(geodetic_to_ecef(L, lam, h)).reshape(3)
     figures = []
-    for kind in ("rtk-fix", "ins"):
+    for kind in ("rtk-fix" if mode == "tc" else "lc", "ins"):
         e = (s.r_eb_e[m == kind] - r0) @ C_e_enu(L, lam).T
         sd = s.sd_enu_m[m == kind]
         dh = np.hypot(e[:, 0], e[:, 1])
@@ -287,12 +288,13 @@ def test_tc_rtk_on_the_real_septentrio_pair_with_a_static_imu(
         figures.append((int((m == kind).sum()), float(np.median(dh)), float(dh.max()), inside))
     (n_fix, med, worst, inside), (n_ins, med_ins, worst_ins, _) = figures
     print(
-        f"\n[figure] real Septentrio pair, TC-RTK with a static simulated IMU (hold {hold}): "
+        f"\n[figure] real Septentrio pair, {mode.upper()}-RTK with a static simulated IMU "
+        f"(hold {hold}): "
         f"{n_fix} of 300 epochs fixed, horizontal from rover_position.txt median "
         f"{med * 1e3:.2f} mm max {worst * 1e3:.2f} mm, inside 2DRMS {inside:.1%}; {n_ins} INS rows "
         f"after the GNSS: median {med_ins * 1e3:.1f} mm"
     )
     assert n_fix == 300 and med < 3e-3 and worst < 1e-2 and inside >= 0.95
     assert n_ins == 20
-    if hold:
+    if hold or mode == "lc":
         assert worst_ins < 0.02
