@@ -396,23 +396,46 @@ def _mls_gains_diag_nb(
         if not ok:
             return np.zeros(0)
         sigma0_2 = max((dzu @ Sinv_dz) / mu, 1.0)
-        new = gains.copy()
+        v = np.empty(mu)
+        qv = np.empty(mu)  # diag(Q_v) = R_g² diag(S⁻¹)
         for a in range(mu):
-            d = max(ru[a] * ru[a] * dSinv[a], 1e-30)
-            g = igg3_gain_nb(
-                ru[a] * Sinv_dz[a] / math.sqrt(sigma0_2) / math.sqrt(d), k0, k1, rejected
-            )
-            new[use[a]] = min(gains[use[a]] * g, rejected)
-        same = True
-        for i in range(m):
-            if fixed[i]:
-                new[i] = 1.0
-            if abs(new[i] - gains[i]) > 1e-8 + 1e-5 * abs(gains[i]):
-                same = False
+            v[a] = ru[a] * Sinv_dz[a]
+            qv[a] = ru[a] * ru[a] * dSinv[a]
+        new, same = _igg3_step_nb(gains, use, v, qv, sigma0_2, fixed, k0, k1, rejected)
         if same:
             break
         gains = new
     return gains
+
+
+@njit(cache=True)
+def _igg3_step_nb(
+    gains: np.ndarray,
+    use: np.ndarray,
+    v: np.ndarray,
+    qv: np.ndarray,
+    sigma0_2: float,
+    fixed: np.ndarray,
+    k0: float,
+    k1: float,
+    rejected: float,
+) -> tuple[np.ndarray, bool]:
+    """One M-LS iteration's new gains from the post-fit residuals ``v`` and ``diag(Q_v)``
+    ``qv`` of the rows ``use``: each gain times the IGG-III gain of ``v / σ₀ / √qv`` (capped
+    at ``rejected``), rows ``fixed`` at 1; and whether no gain changed beyond
+    ``numpy.allclose``'s default tolerances."""
+    new = gains.copy()
+    for a in range(use.shape[0]):
+        d = max(qv[a], 1e-30)
+        g = igg3_gain_nb(v[a] / math.sqrt(sigma0_2) / math.sqrt(d), k0, k1, rejected)
+        new[use[a]] = min(gains[use[a]] * g, rejected)
+    same = True
+    for i in range(gains.shape[0]):
+        if fixed[i]:
+            new[i] = 1.0
+        if abs(new[i] - gains[i]) > 1e-8 + 1e-5 * abs(gains[i]):
+            same = False
+    return new, same
 
 
 @njit(cache=True)
@@ -482,17 +505,7 @@ def mls_gains_nb(
             Qv = Ru @ np.ascontiguousarray(X[:, 1:])
             for a in range(mu):
                 qv[a] = Qv[a, a]
-        new = gains.copy()
-        for a in range(mu):
-            d = max(qv[a], 1e-30)
-            g = igg3_gain_nb(v[a] / math.sqrt(sigma0_2) / math.sqrt(d), k0, k1, rejected)
-            new[use[a]] = min(gains[use[a]] * g, rejected)
-        same = True
-        for i in range(m):
-            if fixed[i]:
-                new[i] = 1.0
-            if abs(new[i] - gains[i]) > 1e-8 + 1e-5 * abs(gains[i]):
-                same = False
+        new, same = _igg3_step_nb(gains, use, v, qv, sigma0_2, fixed, k0, k1, rejected)
         if same:
             break
         gains = new
