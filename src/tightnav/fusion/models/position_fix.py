@@ -420,7 +420,7 @@ class PositionFixModel:
             self._lever,
             r_m,
             cov_r,
-            self.layout,
+            snap.layout,  # the filter's layout of the moment
             v_m if has_v else None,
             cov_v,
             C_e_m=Cenu,

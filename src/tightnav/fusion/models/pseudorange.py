@@ -225,11 +225,12 @@ class PseudorangeModel(ReceiverEpochs):
         meas = self._epoch_measurements(k, snap)
         if meas is None or meas.n == 0:
             return None
-        lay, x, state = self.layout, snap.x, None
+        # the filter's layout of the moment (per-item blocks come and go between epochs)
+        lay, x, state = snap.layout, snap.x, None
         if self._ion_factor > 0.0:
             state = self._iono_states(t_tag, meas, snap)
-            lay = snap.layout if state is None else state.layout
-            x = snap.x if state is None else state.x
+            if state is not None:
+                lay, x = state.layout, state.x
         t_true = t_tag - x[lay.index("CLK")] / C_MPS
         ms = tc_measurements(
             meas,
