@@ -212,11 +212,19 @@ def test_example_config_reads_the_log_through_a_mapping_and_lc_on_the_solution(
     ins = sol.subset(np.asarray(sol.mode) == "ins")
     t_ins = position_errors(ins, truth_of_quality(pos, [1], "pos"))
     share_out, n_out, nees_out = share_inside_2drms(ins, t_ins)
+    lc = sol.subset(np.asarray(sol.mode) == "lc")
+    t_lc = position_errors(lc, truth_of_quality(pos, [1], "pos"))
+    sd_h = {
+        name: float(np.median(np.hypot(x.sd_enu_m[:, 0], x.sd_enu_m[:, 1])))
+        for name, x in (("lc", lc), ("ins", ins))
+    }
     print(
         f"\n[figure] drive example (LC on the Q=1 RTK fixes, ZUPT, 15 s outages): end errors "
         f"{np.array2string(h, precision=2)} m, median {np.median(h):.2f} m, max {h.max():.2f} m;"
         f" inside 2DRMS: outage epochs {share_out:.1%} of {n_out} (NEES {nees_out:.1f}), all "
-        f"epochs {share_all:.1%} of {n_all} (NEES {nees_all:.1f})"
+        f"epochs {share_all:.1%} of {n_all} (NEES {nees_all:.1f}); horizontal RMS error "
+        f"against the median horizontal sd: lc rows {t_lc.rms_h_m:.3f} / {sd_h['lc']:.3f} m, "
+        f"outage rows {t_ins.rms_h_m:.2f} / {sd_h['ins']:.2f} m"
     )
     assert h.size == 6
     assert np.median(h) < 15.0 and h.max() < 40.0  # LC + ZUPT: of the LC-only size (9 / 24 m)
