@@ -31,8 +31,9 @@ the filter is timed:
 
 With ``--whole-run`` also ``tightnav run`` end to end on the files (``pipeline.run``: RINEX
 read, SPP of all epochs, IMU CSV streamed, TC, solution CSV written), as KF-GINS's figure
-includes its own file reading. With ``--stream`` also the run as ``tightnav run`` does it: the
-IMU written to a canonical IMU CSV and read back in chunks
+includes its own file reading; with ``--side-by-side-only`` as well, that end-to-end run (TC-KF
+and TC-MLS, best of ``--repeat``) at each ``--gnss-hz`` rate after its side-by-side. With
+``--stream`` also the run as ``tightnav run`` does it: the IMU written to a canonical IMU CSV and read back in chunks
 (:func:`tightnav.imu.io.open_imu_stream` → :class:`tightnav.imu.buffer.ImuBuffer`), timed
 with the parsing, and its traced peak over the first half and the whole span (bounded
 memory: the same peak). With ``--lc`` also ``run_lc`` (SPP solved beforehand, not timed, and
@@ -238,9 +239,10 @@ def _streamed(sc, cfg, repeat: int) -> None:
         )
 
 
-def _whole_run(sc, nav_paths: list[Path]) -> None:
+def _whole_run(sc, nav_paths: list[Path], method: str = "kf", repeat: int = 1) -> None:
     """``tightnav run`` end to end on files (``pipeline.run``: RINEX reading, SPP of every
-    epoch, IMU CSV streamed, TC, solution CSV written): wall time and traced peak."""
+    epoch, IMU CSV streamed, TC with ``method``, solution CSV written): wall time (best of
+    ``repeat``) and traced peak."""
     from tightnav.config import load_config
     from tightnav.imu.io import write_imu_csv
     from tightnav.pipeline import run
@@ -260,13 +262,14 @@ def _whole_run(sc, nav_paths: list[Path]) -> None:
             f"accel_noise_psd_m2ps3 = {s['accel_noise_psd_m2ps3']}\n"
             f"gyro_bias_psd_rad2ps3 = {s['gyro_bias_psd_rad2ps3']}\n"
             f"accel_bias_psd_m2ps5 = {s['accel_bias_psd_m2ps5']}\n"
-            '[filter]\nmode = "tc"\nmethod = "kf"\nelevation_weighting = "equal"\n'
+            f'[filter]\nmode = "tc"\nmethod = "{method}"\nelevation_weighting = "equal"\n'
             '[output]\nfile = "solution.csv"\n'
         )
         cfg = load_config(folder / "run.toml")
-        secs, res = _timed(lambda: run(cfg), 1)
+        secs, res = _timed(lambda: run(cfg), repeat)
         span = float(sc.imu.t_gps_s[-1] - sc.imu.t_gps_s[0])
-        _report("tightnav run (files to CSV)", secs, sc.imu.n, span, secs * 3600.0 / span)
+        label = f"tightnav run, TC-{method.upper()} (files to CSV)"
+        _report(label, secs, sc.imu.n, span, secs * 3600.0 / span)
         print(f"  {len(res.solution)} epochs written; " + res.lines[-2].strip())
         peak, rss = _peak_memory(lambda: run(cfg))
         print(f"  peak {peak:.1f} MiB traced, max RSS +{rss:.1f} MiB (inputs and outputs included)")
@@ -458,9 +461,12 @@ def main() -> None:
     args = ap.parse_args()
     rates = [float(r) for r in args.gnss_hz.split(",") if r] or ([1.0] if args.kfgins else [])
     for hz in rates:
-        sc_r, nav_name_r, _ = _simulate(args.minutes, 1.0 / hz)
+        sc_r, nav_name_r, nav_paths_r = _simulate(args.minutes, 1.0 / hz)
         print(f"side-by-side at {hz:g} Hz GNSS ({sc_r.gobs.n_epochs} epochs, nav {nav_name_r}):")
         _side_by_side(sc_r, args.kfgins, args.repeat, f"{hz:g} Hz")
+        if args.whole_run and args.side_by_side_only:  # end to end from files at this rate
+            for method in ("kf", "mls"):
+                _whole_run(sc_r, nav_paths_r, method, args.repeat)
     if args.side_by_side_only:
         return
 
