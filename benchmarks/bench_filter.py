@@ -33,7 +33,8 @@ With ``--whole-run`` also ``tightnav run`` end to end on the files (``pipeline.r
 read, SPP of all epochs, IMU CSV streamed, TC, solution CSV written), as KF-GINS's figure
 includes its own file reading; with ``--side-by-side-only`` as well, that end-to-end run (TC-KF
 and TC-MLS, best of ``--repeat``) at each ``--gnss-hz`` rate after its side-by-side. With
-``--stream`` also the run as ``tightnav run`` does it: the IMU written to a canonical IMU CSV and read back in chunks
+``--stream`` also the run as ``tightnav run`` does it: the IMU written to a canonical IMU CSV
+and read back in chunks
 (:func:`tightnav.imu.io.open_imu_stream` → :class:`tightnav.imu.buffer.ImuBuffer`), timed
 with the parsing, and its traced peak over the first half and the whole span (bounded
 memory: the same peak). With ``--lc`` also ``run_lc`` (SPP solved beforehand, not timed, and
