@@ -109,10 +109,14 @@ def test_moving_alignment_on_a_static_log_is_a_one_line_error(shared_data: Path)
     assert "\n" not in str(exc.value) and 'alignment = "auto"' in str(exc.value)
 
 
-def test_the_vn310_log_runs_from_a_configuration_file(shared_data: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("iono_factor", [0.0, 0.5])
+def test_the_vn310_log_runs_from_a_configuration_file(
+    shared_data: Path, tmp_path: Path, iono_factor: float
+) -> None:
     """No Python: ``[imu] format = "vectornav"`` in a run TOML, TC + ZUPT on the Reach RINEX.
     The reported velocity sigma is compared with the velocity error (the truth is zero), the
-    position sigma with the spread (no surveyed point)."""
+    position sigma with the spread (no surveyed point, so the absolute error, e.g. the
+    broadcast ionosphere's that ``filter.iono_residual_sd_factor`` models, is not known)."""
     from tightnav.cli import main
     from tightnav.io.solution import read_solution_csv
 
@@ -124,6 +128,7 @@ def test_the_vn310_log_runs_from_a_configuration_file(shared_data: Path, tmp_pat
         f'[imu]\nfile = "{d / "vn310-imu.csv"}"\nformat = "vectornav"\n'
         "gyro_arw_deg_sqrt_h = 0.2\naccel_vrw_mps_sqrt_h = 0.05\ngyro_bias_sd_deg_h = 400.0\n"
         '[init]\nalignment = "auto"\n[filter]\nmode = "tc"\nelevation_weighting = "sin2"\n'
+        f"iono_residual_sd_factor = {iono_factor}\n"
         '[zupt]\nenabled = true\n[output]\nfile = "vn_tc.csv"\n'
     )
     assert main(["run", str(cfg)]) == 0
@@ -137,7 +142,8 @@ def test_the_vn310_log_runs_from_a_configuration_file(shared_data: Path, tmp_pat
     sd_h = float(np.median(np.hypot(s.sd_enu_m[ok, 0], s.sd_enu_m[ok, 1])))
     inside = float(np.mean(np.hypot(v[:, 0], v[:, 1]) <= 2 * np.hypot(sd_v[:, 0], sd_v[:, 1])))
     nees = float(np.mean(np.sum((v / sd_v) ** 2, axis=1)))
-    print(f"\n[figure] VN-310 from a TOML: {int(ok.sum())} tc rows, horizontal spread {spread:.3f}"
+    print(f"\n[figure] VN-310 from a TOML (iono states {iono_factor}): {int(ok.sum())} tc rows, "
+          f"horizontal spread {spread:.3f}"
           f" m against a median horizontal sd {sd_h:.3f} m; velocity inside 2DRMS {inside:.1%},"
           f" velocity NEES {nees:.2f} (3: consistent; below: pessimistic)")  # fmt: skip
     assert ok.sum() > 300 and spread < sd_h and inside >= 0.95
