@@ -316,3 +316,38 @@ def test_lc_on_rtk_fixes_and_the_compare_rows(tmp_path: Path) -> None:
         pipeline.compare(nobase, ["spp", "rtk", "lc-rtk"], out_dir=tmp_path / "x")
     with pytest.raises(ConfigError, match="gnss.base_obs: dgps needs a base station"):
         pipeline.compare(nobase, ["dgps"], out_dir=tmp_path / "x")
+
+
+def test_tc_solves_spp_only_where_it_needs_a_fix(example: Path, monkeypatch) -> None:
+    """A TC run does not solve SPP at every epoch, only where the filter needs a fix (the
+    start, the heading, a reset): far fewer epochs solved than read, the summary says so,
+    and the solution is the one of a run given the SPP of every epoch, bit for bit."""
+    from tightnav.gnss import spp as spp_mod
+
+    cfg = load_config(example / "run_tc.toml")
+    solved: list[int] = []
+    real_solve = spp_mod.solve_spp
+
+    def counting(gobs, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
+        solved.append(int(gobs.n_epochs))
+        return real_solve(gobs, *a, **k)
+
+    monkeypatch.setattr(spp_mod, "solve_spp", counting)
+    lazy = pipeline.run(cfg, example / "lazy.csv")
+    n_read = int(re.search(r"(\d+) epochs read", lazy.summary()).group(1))  # type: ignore[union-attr]
+    assert "SPP not solved per epoch" in lazy.summary()
+    # the start search on the first 60 s of IMU, then 120 s (the drive starts at rest)
+    assert 0 < sum(solved) < n_read / 2, (sum(solved), n_read)
+
+    real_files = spp_mod.run_spp_files
+
+    def solving(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        return real_files(*a, **{**k, "solve": True})
+
+    monkeypatch.setattr(spp_mod, "run_spp_files", solving)
+    every = pipeline.run(cfg, example / "every.csv")
+    assert "solutions: " in every.summary()
+    a, b = read_solution_csv(example / "lazy.csv"), read_solution_csv(example / "every.csv")
+    np.testing.assert_array_equal(a.r_eb_e, b.r_eb_e)
+    np.testing.assert_array_equal(a.rpy_rad, b.rpy_rad)
+    np.testing.assert_array_equal(a.sd_enu_m, b.sd_enu_m)

@@ -13,12 +13,15 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import ConfigError
 from .options import ImuOptions, Options
+
+if TYPE_CHECKING:
+    from .gnss.spp import SppOptions
 
 __all__ = [
     "DEFAULT_VARIANTS",
@@ -116,6 +119,14 @@ def output_paths(cfg: Options, out_path: Path) -> dict[str, Path]:
     return files
 
 
+def spp_options(cfg: Options) -> SppOptions:
+    """The SPP options of a run of ``cfg``: its observable options and the filter's
+    pseudorange sigma."""
+    from .gnss.spp import SppOptions
+
+    return SppOptions(observables=cfg.gnss, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
+
+
 #: GNSS-only differential modes (:mod:`tightnav.fusion.rtk`): no IMU, rows at the rover epochs.
 DIFFERENTIAL_MODES = ("dgps", "rtk")
 
@@ -131,7 +142,7 @@ def run(
     """Process the files of ``cfg``; write the solution (``out`` overrides ``[output] file``).
     ``progress``: the filter's progress bar on a terminal; ``covariance``: keep the filter's
     9×9 navigation covariance per row (``RunResult.filter_solution.P_nav``)."""
-    from .gnss.spp import SppOptions, run_spp_files
+    from .gnss.spp import run_spp_files
     from .io.export import write_outputs
     from .io.paths import check_outputs
     from .io.results import solution_from_spp
@@ -194,13 +205,17 @@ def run(
         tags = gobs.t_rx_gps_s
     else:
         fixes = None
-        spp_opt = SppOptions(observables=cfg.gnss, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
+        spp_opt = spp_options(cfg)
         keep = cfg.filter.mode != "spp"  # the filter needs the observables, SPP's rows not
-        spp_run = run_spp_files(cfg.gnss.obs, list(cfg.gnss.nav), spp_opt, keep_observables=keep)
+        # TC solves SPP only where it needs a fix (the start, the heading, a reset)
+        solve = cfg.filter.mode != "tc"
+        spp_run = run_spp_files(
+            cfg.gnss.obs, list(cfg.gnss.nav), spp_opt, keep_observables=keep, solve=solve
+        )
         spp, gobs, nav = spp_run.result, spp_run.observables, spp_run.nav
         lines.append(spp_run.summary())
         inputs = [cfg.gnss.obs, *cfg.gnss.nav]  # type: ignore[list-item]
-        tags = spp.t_rx_gps_s
+        tags = spp.t_rx_gps_s if spp is not None else gobs.t_rx_gps_s
     if cfg.filter.mode not in ("spp", *DIFFERENTIAL_MODES):
         inputs.append(cfg.imu.file)  # type: ignore[arg-type]
     prov = make_provenance(command or " ".join(["tightnav", *sys.argv[1:]]), inputs)
@@ -309,13 +324,12 @@ def _read_tc_differential(cfg: Options, lines: list[str]) -> tuple[Any, Any, Any
     (:func:`tightnav.fusion.rtk.read_differential`) and the rover's SPP (the filter's start,
     heading and receiver clock); returns (spp, rover observables, nav, the inputs)."""
     from .fusion.rtk import read_differential
-    from .gnss.spp import SppOptions, SppRun, solve_spp_chunked
+    from .gnss.spp import SppRun, solve_spp_chunked
 
     g = cfg.gnss
     d = read_differential(g.obs, g.base_obs, list(g.nav), cfg, g.differential == "phase")  # type: ignore[arg-type]
     gobs, nav = d.rovers[0], d.nav
-    spp_opt = SppOptions(observables=g, pseudorange_sd_m=cfg.filter.pseudorange_sd_m)
-    spp = solve_spp_chunked(gobs, nav, spp_opt)
+    spp = solve_spp_chunked(gobs, nav, spp_options(cfg))
     run = SppRun(
         result=spp, obs_path=str(g.obs), nav_paths=[str(p) for p in g.nav],
         n_epochs_read=d.n_rover_epochs, warnings=d.warnings, observables=gobs, nav=nav,
@@ -505,10 +519,14 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
             'use "imu" for a row at every sample'
         )
     src = cfg.gnss.solution if cfg.gnss.solution is not None else cfg.gnss.obs
-    ok = fixes.valid if fixes is not None else spp.valid
+    if fixes is not None:
+        ok, t_fix = fixes.valid, fixes.t_fix
+    elif spp is not None:
+        ok, t_fix = spp.valid, spp.t_gps_s
+    else:  # TC without SPP per epoch: the epochs that could have a fix (4 or more satellites)
+        ok, t_fix = np.diff(gobs.epoch_start) >= 4, gobs.t_rx_gps_s
     if not ok.any():
         raise ConfigError(f"{src}: no epoch with a GNSS fix to start the filter from")
-    t_fix = fixes.t_fix if fixes is not None else spp.t_gps_s
     t_gnss = (float(t_fix[ok][0]), float(t_fix[ok][-1]))
     if cfg.init.start_tow_s is not None and fixes is not None:
         what = "gnss.solution" if cfg.gnss.solution is not None else "gnss.differential"
@@ -531,7 +549,9 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
     if fixes is not None:
         init = engine.initial_state_from_fixes(fixes, imu, cfg)
     else:
-        init = engine.initial_state_from_spp(gobs, nav, imu, cfg, spp=spp)
+        init = engine.initial_state_from_spp(
+            gobs, nav, imu, cfg, spp=spp, spp_options=spp_options(cfg)
+        )
     lines.append(f"  start at GPS s {init.t_gps_s:.2f}: {init.how}")
     dense = bool(cfg.filter.smoother) and rate is not None  # smoothed rows between epochs
     kw = {
@@ -553,7 +573,9 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
         )
         lines += report.lines()
     else:
-        fsol = engine.run_tc(gobs, nav, imu, cfg, init=init, spp=spp, **kw)
+        fsol = engine.run_tc(
+            gobs, nav, imu, cfg, init=init, spp=spp, spp_options=spp_options(cfg), **kw
+        )
     for t, what in fsol.events:
         lines.append(f"  at GPS s {t:.2f}: {what}")
     if dense:
@@ -610,9 +632,11 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
 
 
 def _from_epoch(gobs, spp, k: int):  # noqa: ANN001, ANN202
-    """Observables and SPP result from epoch ``k`` on (for ``init.start_tow_s``)."""
+    """Observables and SPP result (None: none) from epoch ``k`` on (``init.start_tow_s``)."""
     from dataclasses import replace
 
+    if spp is None:
+        return gobs.epochs(k, gobs.n_epochs), None
     sp2 = replace(
         spp,
         **{

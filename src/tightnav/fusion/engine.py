@@ -154,6 +154,7 @@ def run_tc(
     row_sink: Callable[[TcSolution], None] | None = None,
     spp: SppResult | None = None,
     grid_hz: float | None = None,
+    spp_options: SppOptions | None = None,
 ) -> TcSolution:
     """Tightly coupled GNSS/INS over the whole record (module docstring).
 
@@ -175,12 +176,14 @@ def run_tc(
     (all rows, in time order) while the returned solution keeps only the epoch rows.
     ``spp``: the SPP result of ``gobs`` (one row per epoch), used for the start and, when the
     start's heading is unknown, for the heading alignment from the GNSS course (solved here
-    when needed and not given). ``grid_hz``: INS rows on the grid of multiples of
+    when needed and not given, chunk by chunk, with ``spp_options``: default the SPP defaults
+    with ``options.gnss``). ``grid_hz``: INS rows on the grid of multiples of
     ``1/grid_hz`` GPS s wherever no epoch is recorded (GNSS outages) and to the end of the
     IMU data (:class:`GridModel`; not with ``output_rate_hz``).
     """
+    spp_opt = spp_options or SppOptions(observables=options.gnss)
     if init is None:
-        init = initial_state_from_spp(gobs, nav, imu, options, spp=spp)
+        init = initial_state_from_spp(gobs, nav, imu, options, spp=spp, spp_options=spp_opt)
     layout = filter_layout(options)
     flt = ErrorStateFilter(options, layout, init, imu)
     outages = options.gnss.outage_mask(gobs.t_rx_gps_s)
@@ -188,7 +191,7 @@ def run_tc(
     if spp is not None:
         lookup = FixLookup(spp=spp)
     else:  # solved on demand: only a reset or an unknown heading needs them
-        lookup = FixLookup(gobs=gobs, nav=nav, spp_options=SppOptions(observables=options.gnss))
+        lookup = FixLookup(gobs=gobs, nav=nav, spp_options=spp_opt)
     return _run_with(
         flt, model, init, lookup, grid_hz=grid_hz, output_rate_hz=output_rate_hz,
         progress=progress, store_covariance=store_covariance, smoother=smoother,

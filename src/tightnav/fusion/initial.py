@@ -95,22 +95,27 @@ def initial_state_from_spp(
     imu: ImuData | ImuBuffer,
     options: Options,
     spp: SppResult | None = None,
+    spp_options: SppOptions | None = None,
 ) -> InitialState:
     """Start state from SPP at the first suitable epoch inside the IMU record (module
-    docstring). Without ``spp`` SPP is solved here, :data:`~tightnav.gnss.spp.SPP_CHUNK_EPOCHS`
-    epochs at a time from the start of the IMU data until a suitable epoch is found; with an
+    docstring). Without ``spp`` SPP is solved here (with ``spp_options``, default the SPP
+    defaults with the observable options of ``options.gnss``),
+    :data:`~tightnav.gnss.spp.SPP_CHUNK_EPOCHS` epochs at a time from the start of the IMU
+    data until a suitable epoch is found; with an
     :class:`~tightnav.imu.buffer.ImuBuffer` the search runs on the first :data:`INIT_HEAD_S`
     seconds of the samples it holds, doubled until a start is found or the data end (the
     samples read stay in the buffer for the filter)."""
     if isinstance(imu, ImuBuffer):
-        return _over_buffer(imu, lambda head: initial_state_from_spp(gobs, nav, head, options, spp))
+        return _over_buffer(
+            imu, lambda head: initial_state_from_spp(gobs, nav, head, options, spp, spp_options)
+        )
     if spp is not None:
         fx = Fixes.from_spp(spp)
         k = _start_index(fx, imu, options, 0, fx.n)
         if k is not None:
             return _with_clock(_align(fx, k, imu, options), spp, k, options)
     else:
-        spp_opt = SppOptions(observables=options.gnss)
+        spp_opt = spp_options or SppOptions(observables=options.gnss)
         E = gobs.n_epochs
         t_imu0 = float(imu.t_gps_s[0] - imu.dt_s[0])
         k = int(np.searchsorted(gobs.t_rx_gps_s, t_imu0, side="left"))

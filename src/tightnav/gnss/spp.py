@@ -749,7 +749,8 @@ def _copied(g: GnssObservables) -> dict[str, np.ndarray]:
 class SppRun:
     """SPP of a pair of files: the result and what was read or skipped on the way."""
 
-    result: SppResult
+    #: the solutions; None when the files were only read (``run_spp_files(solve=False)``)
+    result: SppResult | None
     obs_path: str
     nav_paths: list[str]
     n_epochs_read: int
@@ -758,19 +759,32 @@ class SppRun:
     nav: NavData | None = None
 
     def summary(self) -> str:
-        """A few lines for the terminal: epochs, solutions by status, what was skipped."""
+        """A few lines for the terminal: epochs, solutions by status (or, read without
+        solving, the epochs with measurements), what was skipped."""
         res = self.result
         lines = [f"{self.obs_path}: {self.n_epochs_read} epochs read"]
-        st, counts = np.unique(res.status, return_counts=True)
-        lines.append(
-            "  solutions: "
-            + ", ".join(f"{s} {c}" for s, c in zip(st, counts, strict=True))
-            + f" (valid {int(res.valid.sum())} of {res.status.size})"
-        )
-        n_ex = sum(len(e) for e in res.excluded)
-        if n_ex:
-            lines.append(f"  FDE excluded {n_ex} satellite measurements")
-        for reason, n in res.skipped.items():
+        if res is None:
+            g = self.observables
+            assert g is not None  # read without solving: the observables are kept
+            n_sat = np.diff(g.epoch_start)
+            lines.append(
+                f"  measurements: {int(np.count_nonzero(n_sat))} epochs with satellites, "
+                f"{int(np.count_nonzero(n_sat >= 4))} with 4 or more (SPP not solved per "
+                "epoch: only where the filter needs a fix)"
+            )
+            skipped = g.skipped
+        else:
+            st, counts = np.unique(res.status, return_counts=True)
+            lines.append(
+                "  solutions: "
+                + ", ".join(f"{s} {c}" for s, c in zip(st, counts, strict=True))
+                + f" (valid {int(res.valid.sum())} of {res.status.size})"
+            )
+            n_ex = sum(len(e) for e in res.excluded)
+            if n_ex:
+                lines.append(f"  FDE excluded {n_ex} satellite measurements")
+            skipped = res.skipped
+        for reason, n in skipped.items():
             lines.append(f"  skipped: {reason}: {n}")
         for w in self.warnings:
             lines.append(f"  warning: {w}")
@@ -787,8 +801,11 @@ def run_spp_files(
     options: SppOptions | None = None,
     *,
     keep_observables: bool = True,
+    solve: bool = True,
 ) -> SppRun:
-    """Read a RINEX observation file and navigation file(s) and solve SPP for every epoch.
+    """Read a RINEX observation file and navigation file(s) and solve SPP for every epoch
+    (with ``solve`` false only read them: ``SppRun.result`` is None and the observables are
+    kept — a tightly coupled run solves SPP only where it needs a fix).
 
     ``obs_path`` may also be a u-blox UBX log (:func:`tightnav.gnss.ubx.is_ubx_file`): its
     RXM-RAWX observations are used, with the ephemerides of its RXM-SFRBX frames when no
@@ -835,8 +852,9 @@ def run_spp_files(
             warnings = obs.warnings
             g = builder.add(obs)
             del obs  # the chunk's observations are no longer needed
-            solver.add(g)
-            if keep_observables:
+            if solve:
+                solver.add(g)
+            if keep_observables or not solve:
                 kept.append(g)
             del g
     finally:
@@ -849,7 +867,7 @@ def run_spp_files(
             f"iono-free needs two frequencies per satellite and none has them ({why}); "
             "use the Klobuchar model for single-frequency data",
         )
-    res = solver.finish(builder.skipped)
+    res = solver.finish(builder.skipped) if solve else None
     if stream is not None:
         warnings = stream.warnings
     return SppRun(
@@ -858,6 +876,6 @@ def run_spp_files(
         nav_paths=[str(p) for p in nav_paths],
         n_epochs_read=n_epochs,
         warnings=[*warnings, *nav.warnings],
-        observables=builder.join(kept) if keep_observables else None,
+        observables=builder.join(kept) if keep_observables or not solve else None,
         nav=nav,
     )
