@@ -30,9 +30,10 @@ the filter is timed:
   changes it by a factor of two). ``--gnss-hz 1,10``: the side-by-side at each GNSS rate.
 
 With ``--whole-run`` also ``tightnav run`` end to end on the files (``pipeline.run``: RINEX
-read, SPP of all epochs, IMU CSV streamed, TC, solution CSV written), as KF-GINS's figure
-includes its own file reading; with ``--side-by-side-only`` as well, that end-to-end run (TC-KF
-and TC-MLS, best of ``--repeat``) at each ``--gnss-hz`` rate after its side-by-side. With
+read, SPP where the filter needs a fix, IMU CSV streamed, TC, solution CSV written), as
+KF-GINS's figure includes its own file reading: in each side-by-side (TC-KF and TC-MLS, in the
+same alternating rounds as KF-GINS, with their ratios) and, without ``--side-by-side-only``,
+once more on the hour with its traced peak memory. With
 ``--stream`` also the run as ``tightnav run`` does it: the IMU written to a canonical IMU CSV
 and read back in chunks
 (:func:`tightnav.imu.io.open_imu_stream` → :class:`tightnav.imu.buffer.ImuBuffer`), timed
@@ -240,39 +241,48 @@ def _streamed(sc, cfg, repeat: int) -> None:
         )
 
 
-def _whole_run(sc, nav_paths: list[Path], method: str = "kf", repeat: int = 1) -> None:
-    """``tightnav run`` end to end on files (``pipeline.run``: RINEX reading, SPP of every
-    epoch, IMU CSV streamed, TC with ``method``, solution CSV written): wall time (best of
-    ``repeat``) and traced peak."""
+def _run_config(sc, folder: Path, nav_paths: list[Path], method: str):  # noqa: ANN202
+    """``tightnav run``'s inputs for the scenario ``sc`` in ``folder`` (the IMU CSV and the
+    RINEX once, a TOML per ``method``; the solution CSV beside them); returns the loaded
+    configuration."""
     from tightnav.config import load_config
     from tightnav.imu.io import write_imu_csv
-    from tightnav.pipeline import run
     from tightnav.sim.gnss import write_rinex
 
-    with tempfile.TemporaryDirectory() as d:
-        folder = Path(d)
+    if not (folder / "imu.csv").is_file():
         write_imu_csv(folder / "imu.csv", sc.imu)
         write_rinex(folder / "gnss.obs", sc.sim)
-        o = sc.filter_options()
-        s = {**vars(o.imu)}
-        navs = ", ".join(f'"{p}"' for p in nav_paths)
-        (folder / "run.toml").write_text(
-            f'[gnss]\nobs = "gnss.obs"\nnav = [{navs}]\nsystems = ["G", "E"]\n'
-            f'[imu]\nfile = "imu.csv"\nlever_arm_m = {list(s["lever_arm_m"])}\n'
-            f"gyro_noise_psd_rad2ps = {s['gyro_noise_psd_rad2ps']}\n"
-            f"accel_noise_psd_m2ps3 = {s['accel_noise_psd_m2ps3']}\n"
-            f"gyro_bias_psd_rad2ps3 = {s['gyro_bias_psd_rad2ps3']}\n"
-            f"accel_bias_psd_m2ps5 = {s['accel_bias_psd_m2ps5']}\n"
-            f'[filter]\nmode = "tc"\nmethod = "{method}"\nelevation_weighting = "equal"\n'
-            '[output]\nfile = "solution.csv"\n'
-        )
-        cfg = load_config(folder / "run.toml")
-        secs, res = _timed(lambda: run(cfg), repeat)
+    o = sc.filter_options()
+    s = {**vars(o.imu)}
+    navs = ", ".join(f'"{p}"' for p in nav_paths)
+    path = folder / f"run_{method}.toml"
+    path.write_text(
+        f'[gnss]\nobs = "gnss.obs"\nnav = [{navs}]\nsystems = ["G", "E"]\n'
+        f'[imu]\nfile = "imu.csv"\nlever_arm_m = {list(s["lever_arm_m"])}\n'
+        f"gyro_noise_psd_rad2ps = {s['gyro_noise_psd_rad2ps']}\n"
+        f"accel_noise_psd_m2ps3 = {s['accel_noise_psd_m2ps3']}\n"
+        f"gyro_bias_psd_rad2ps3 = {s['gyro_bias_psd_rad2ps3']}\n"
+        f"accel_bias_psd_m2ps5 = {s['accel_bias_psd_m2ps5']}\n"
+        f'[filter]\nmode = "tc"\nmethod = "{method}"\nelevation_weighting = "equal"\n'
+        f'[output]\nfile = "solution_{method}.csv"\n'
+    )
+    return load_config(path)
+
+
+def _whole_run(sc, nav_paths: list[Path], method: str = "kf", repeat: int = 1) -> None:
+    """``tightnav run`` end to end on files (``pipeline.run``: RINEX reading, SPP where the
+    filter needs a fix, IMU CSV streamed, TC with ``method``, solution CSV written): wall time
+    (best of ``repeat``) and traced peak."""
+    from tightnav.pipeline import run
+
+    with tempfile.TemporaryDirectory() as d:
+        cfg = _run_config(sc, Path(d), nav_paths, method)
+        secs, res = _timed(lambda: run(cfg, progress=False), repeat)
         span = float(sc.imu.t_gps_s[-1] - sc.imu.t_gps_s[0])
         label = f"tightnav run, TC-{method.upper()} (files to CSV)"
         _report(label, secs, sc.imu.n, span, secs * 3600.0 / span)
         print(f"  {len(res.solution)} epochs written; " + res.lines[-2].strip())
-        peak, rss = _peak_memory(lambda: run(cfg))
+        peak, rss = _peak_memory(lambda: run(cfg, progress=False))
         print(f"  peak {peak:.1f} MiB traced, max RSS +{rss:.1f} MiB (inputs and outputs included)")
 
 
@@ -374,9 +384,16 @@ def _kfgins_rms(sc, folder: Path) -> str:
     return f"horizontal RMS {np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)):.3f} m"
 
 
-def _side_by_side(sc, kfgins: Path | None, repeat: int, label: str) -> None:
+def _side_by_side(
+    sc, kfgins: Path | None, repeat: int, label: str, nav_paths: list[Path] | None = None
+) -> None:
     """run_tc (kf, mls) and KF-GINS on the same scenario, alternating, ``repeat`` rounds:
-    medians and spread of wall and CPU time, and the ratios of the medians."""
+    medians and spread of wall and CPU time, and the ratios of the medians. With
+    ``nav_paths`` also ``tightnav run`` end to end from the files (``pipeline.run`` on the
+    RINEX, the navigation files and the IMU CSV, solution CSV written; TC-KF and TC-MLS) in
+    the same rounds — the like of KF-GINS's own figure, which includes reading its files."""
+    from tightnav.pipeline import run
+
     gobs, nav, imu = sc.gobs, sc.nav, sc.imu
     span = float(imu.t_gps_s[-1] - imu.t_gps_s[0])
     cfgs = {m: sc.filter_options(m) for m in ("kf", "mls")}
@@ -388,6 +405,12 @@ def _side_by_side(sc, kfgins: Path | None, repeat: int, label: str) -> None:
     times: dict[str, list[tuple[float, float]]] = {"TC-KF": [], "TC-MLS": []}
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
+        runs = {}  # end to end from files: label -> configuration
+        if nav_paths is not None:
+            for method in ("kf", "mls"):
+                runs[f"run TC-{method.upper()}"] = _run_config(sc, folder, nav_paths, method)
+                times[f"run TC-{method.upper()}"] = []
+                run(runs[f"run TC-{method.upper()}"], progress=False)  # warm-up
         if kfgins is not None:
             t = time.perf_counter()
             yaml = _kfgins_inputs(sc, folder)
@@ -399,6 +422,11 @@ def _side_by_side(sc, kfgins: Path | None, repeat: int, label: str) -> None:
                 gc.collect()
                 t, c = time.perf_counter(), time.process_time()
                 run_tc(gobs, nav, imu, cfgs[method])
+                times[name].append((time.perf_counter() - t, time.process_time() - c))
+            for name, rc in runs.items():
+                gc.collect()
+                t, c = time.perf_counter(), time.process_time()
+                run(rc, progress=False)
                 times[name].append((time.perf_counter() - t, time.process_time() - c))
             if kfgins is not None:
                 r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -415,13 +443,13 @@ def _side_by_side(sc, kfgins: Path | None, repeat: int, label: str) -> None:
         a = np.array(tc)
         med[name] = np.median(a, axis=0)
         print(
-            f"{label}: {name:8s} wall median {med[name][0]:.2f} s (spread "
+            f"{label}: {name:14s} wall median {med[name][0]:.2f} s (spread "
             f"{np.ptp(a[:, 0]):.2f}), CPU median {med[name][1]:.2f} s (spread "
             f"{np.ptp(a[:, 1]):.2f}) over {len(tc)}; per hour {med[name][0] * 3600 / span:.2f} s"
         )
     if "KF-GINS" in med:
         k = med["KF-GINS"]
-        for name in ("TC-KF", "TC-MLS"):
+        for name in ("TC-KF", "TC-MLS", *runs):
             print(
                 f"{label}: {name} / KF-GINS (same run, medians): wall "
                 f"{med[name][0] / k[0]:.2f}×, CPU {med[name][1] / k[1]:.2f}×"
@@ -464,10 +492,10 @@ def main() -> None:
     for hz in rates:
         sc_r, nav_name_r, nav_paths_r = _simulate(args.minutes, 1.0 / hz)
         print(f"side-by-side at {hz:g} Hz GNSS ({sc_r.gobs.n_epochs} epochs, nav {nav_name_r}):")
-        _side_by_side(sc_r, args.kfgins, args.repeat, f"{hz:g} Hz")
-        if args.whole_run and args.side_by_side_only:  # end to end from files at this rate
-            for method in ("kf", "mls"):
-                _whole_run(sc_r, nav_paths_r, method, args.repeat)
+        # with --whole-run also end to end from files, in the same rounds
+        _side_by_side(
+            sc_r, args.kfgins, args.repeat, f"{hz:g} Hz", nav_paths_r if args.whole_run else None
+        )
     if args.side_by_side_only:
         return
 
