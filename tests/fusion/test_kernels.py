@@ -72,12 +72,14 @@ def _mls_gains_numpy(dz, H, P, R, fixed, k0, k1, iterations):  # noqa: ANN001, A
 
 def test_compiled_mls_gains_match_numpy() -> None:
     """kernels.mls_gains_nb against the same iteration from robust's NumPy functions, on
-    problems with outliers (rejected and down-weighted rows), correlated R and fixed rows."""
-    from tightnav.fusion.kernels import mls_gains_nb
+    problems with outliers (rejected and down-weighted rows), correlated R and fixed rows;
+    when it says its last update is the one with the final gains (``done``, converged on the
+    diagonal path), that update is kalman_update_gains_nb's with them, bit for bit."""
+    from tightnav.fusion.kernels import kalman_update_gains_nb, mls_gains_nb
     from tightnav.fusion.robust import REJECTED_GAIN
 
     rng = np.random.default_rng(5)
-    n_down = n_rej = 0
+    n_down = n_rej = n_done = 0
     for trial in range(40):
         m, n = int(rng.integers(4, 30)), 17
         H = rng.standard_normal((m, n))
@@ -95,20 +97,29 @@ def test_compiled_mls_gains_match_numpy() -> None:
             fixed[0] = True
         for iterations in (0, 1, 3, 10):
             want = _mls_gains_numpy(dz, H, P, R, fixed, 1.5, 4.0, iterations)
-            got = mls_gains_nb(dz, H, P, R, fixed, 1.5, 4.0, iterations, REJECTED_GAIN)
+            got, dx, Pn, done = mls_gains_nb(
+                dz, H, P, R, fixed, 1.5, 4.0, iterations, REJECTED_GAIN
+            )
             np.testing.assert_allclose(got, want, rtol=1e-9)
+            if done:
+                n_done += 1
+                x0 = rng.standard_normal(n)
+                xs, Ps = kalman_update_gains_nb(x0, P, H, dz, R, got, REJECTED_GAIN)
+                np.testing.assert_array_equal(x0 + dx, xs)
+                np.testing.assert_array_equal(Pn, Ps)
             assert np.array_equal(got == REJECTED_GAIN, want == REJECTED_GAIN)
             if iterations == 10:
                 n_rej += int((got == REJECTED_GAIN).sum())
                 n_down += int(((got > 1.0) & (got < REJECTED_GAIN)).sum())
-    # both branches of the IGG-III gain exercised
-    assert n_rej >= 5 and n_down >= 5, (n_rej, n_down)
+    # both branches of the IGG-III gain exercised, and converged updates handed back
+    assert n_rej >= 5 and n_down >= 5 and n_done >= 10, (n_rej, n_down, n_done)
 
 
 def test_compiled_gain_weighted_update_matches_weighted_R() -> None:
-    """kernels.kalman_update_gains_nb (rows selected and inflated inside) against the Kalman
-    update of the rows kept with robust.weighted_R's covariance: identical figures; the prior
-    back when every row is rejected."""
+    """kernels.kalman_update_gains_nb (rows selected and inflated inside) against the batch
+    Kalman update of the rows kept with robust.weighted_R's covariance: identical figures for
+    a full R; for a diagonal R (updated one row at a time) the same to rounding (1e-12 of the
+    state's sigma and of the covariance); the prior back when every row is rejected."""
     from tightnav.fusion import robust
     from tightnav.fusion.kernels import kalman_update_gains_nb, kalman_update_nb
 
@@ -131,12 +142,55 @@ def test_compiled_gain_weighted_update_matches_weighted_R() -> None:
             x, P, np.ascontiguousarray(H[use]), dz[use], robust.weighted_R(R, gains, use)
         )
         got = kalman_update_gains_nb(x, P, H, dz, R, gains, robust.REJECTED_GAIN)
-        np.testing.assert_array_equal(got[0], want[0])
-        np.testing.assert_array_equal(got[1], want[1])
+        if trial % 3 == 2:  # full R: the batch path itself
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+        else:
+            sd = np.sqrt(np.diag(P))
+            assert np.max(np.abs(got[0] - want[0]) / sd) < 1e-12
+            assert np.max(np.abs(got[1] - want[1])) < 1e-12 * np.max(np.abs(P))
+            np.testing.assert_array_equal(got[1], got[1].T)
     rej = np.full(m, robust.REJECTED_GAIN)
     xo, Po = kalman_update_gains_nb(x, P, H, dz, R, rej, robust.REJECTED_GAIN)
     np.testing.assert_array_equal(xo, x)
     np.testing.assert_array_equal(Po, P)
+
+
+def test_sequential_update_matches_batch() -> None:
+    """kernels._sequential_update_nb (uncorrelated rows one at a time, sparse rows as the TC
+    rows are) against the batch kalman_update_nb with R = diag(r·gains): the same correction
+    and covariance to rounding, δzᵀS⁻¹δz as the batch's; False for a non-positive S."""
+    from tightnav.fusion.kernels import _sequential_update_nb, kalman_update_nb
+
+    rng = np.random.default_rng(21)
+    for _ in range(30):
+        m, n = int(rng.integers(1, 30)), int(rng.integers(9, 20))
+        H = rng.standard_normal((m, n)) * (rng.random((m, n)) < 0.5)
+        A = rng.standard_normal((n, n))
+        P = A @ A.T * 0.1 + np.eye(n) * rng.uniform(0.01, 100.0)
+        r = rng.uniform(0.01, 9.0, m)
+        gains = np.where(rng.random(m) < 0.2, rng.uniform(1.0, 50.0, m), 1.0)
+        gains[rng.random(m) < 0.1] = 1e8
+        dz = rng.standard_normal(m) * 3.0
+        use = gains < 1e8
+        dx, Pn, chi2, ok = _sequential_update_nb(P, H, dz, r, gains, 1e8)
+        assert ok
+        if not use.any():
+            np.testing.assert_array_equal(dx, np.zeros(n))
+            np.testing.assert_array_equal(Pn, P)
+            continue
+        Hu = np.ascontiguousarray(H[use])
+        Ru = np.diag(r[use] * gains[use])
+        xw, Pw = kalman_update_nb(np.zeros(n), P, Hu, dz[use], Ru)
+        sd = np.sqrt(np.diag(P))
+        assert np.max(np.abs(dx - xw) / sd) < 1e-11
+        assert np.max(np.abs(Pn - Pw)) < 1e-11 * np.max(np.abs(P))
+        S = Hu @ P @ Hu.T + Ru
+        want = dz[use] @ np.linalg.solve(S, dz[use])
+        assert abs(chi2 - want) < 1e-10 * max(want, 1.0)
+    _, _, _, ok = _sequential_update_nb(-np.eye(3), np.eye(3), np.ones(3), np.ones(3) * 0.5,
+                                        np.ones(3), 1e8)  # fmt: skip
+    assert not ok
 
 
 def test_compiled_mean_rates() -> None:
@@ -175,7 +229,7 @@ def test_mls_gains_without_positive_definite_S() -> None:
     dz = rng.standard_normal(m)
     fixed = np.zeros(m, dtype=bool)
     want = _mls_gains_numpy(dz, H, P, R, fixed, 1.5, 4.0, 3)
-    got = mls_gains_nb(dz, H, P, R, fixed, 1.5, 4.0, 3, REJECTED_GAIN)
+    got = mls_gains_nb(dz, H, P, R, fixed, 1.5, 4.0, 3, REJECTED_GAIN)[0]
     np.testing.assert_allclose(got, want, rtol=1e-9)
 
 

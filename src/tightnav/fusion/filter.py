@@ -418,7 +418,7 @@ class ErrorStateFilter:
             np.ascontiguousarray(ms.R, dtype=np.float64),
         )
         self.last_kind = ms.kind
-        x, P, gains, P_prior = weighting.solve(ms, self.P, self.solve)
+        x, P, gains, P_prior = weighting.solve(ms, self.x, self.P, self.solve)
         self.last_starved = bool(weighting.last_starved)
         self.last_dx = x - self.x
         self.last_P_prior = P_prior

@@ -203,12 +203,19 @@ def kalman_update_gains_nb(
     """:func:`kalman_update_nb` with the rows' variances inflated by ``gains`` (m,): the rows
     with a gain below ``rejected`` and their covariance ``G½ R G½``
     (:func:`tightnav.fusion.robust.weighted_R`); the prior unchanged (copies) when no row is
-    left."""
+    left. A diagonal ``R`` takes :func:`_sequential_update_nb` (one row at a time)."""
     m = dz.shape[0]
     use = np.flatnonzero(gains < rejected)
     mu = use.shape[0]
     if mu == 0:
         return x.copy(), P.copy()
+    if _is_diagonal_nb(R):  # uncorrelated rows (TC, ZUPT, NHC): one row at a time
+        r = np.empty(m)
+        for i in range(m):
+            r[i] = R[i, i]
+        dx, Pn, _, ok = _sequential_update_nb(P, H, dz, r, gains, rejected)
+        if ok:
+            return x + dx, Pn
     plain = mu == m
     for i in range(m):
         if gains[i] != 1.0:
@@ -225,6 +232,83 @@ def kalman_update_gains_nb(
         for b in range(mu):
             Ru[a, b] = R[use[a], use[b]] * s[a] * s[b]
     return kalman_update_nb(x, P, Hu, dzu, Ru)
+
+
+@njit(cache=True)
+def _is_diagonal_nb(R: np.ndarray) -> bool:
+    """Whether the off-diagonal elements of ``R`` (m, m) are all zero."""
+    m = R.shape[0]
+    for a in range(m):
+        for b in range(m):
+            if a != b and R[a, b] != 0.0:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _sequential_update_nb(
+    P: np.ndarray,
+    H: np.ndarray,
+    dz: np.ndarray,
+    r: np.ndarray,
+    gains: np.ndarray,
+    rejected: float,
+) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """The Kalman update of uncorrelated rows (variances ``r`` (m,) times ``gains``; rows at
+    ``rejected`` or above left out) one row at a time — the same ``x⁺ − x⁻`` and ``P⁺`` as the
+    batch :func:`kalman_update_nb` with ``R = diag(r·gains)`` (exactly so in exact
+    arithmetic), in ``O(m n (n + nnz))`` with ``nnz`` the non-zeros of a row of ``H`` instead
+    of the batch's ``O(m n² + m² n + m³)``. Row ``i``, against the state already updated by
+    the rows before it: ``e = δz_i − h_i δx``, ``p = P h_iᵀ``, ``s = h_i p + r_i g_i``, ``δx +=
+    p e / s``, ``P −= p pᵀ / s``. Returns ``(δx, P⁺, δzᵀ S⁻¹ δz, ok)``: the correction, the
+    symmetrised covariance, the sum of ``e² / s`` (the batch's ``δzᵀ S⁻¹ δz``) and False when
+    an ``s`` is not positive (then the caller takes the batch path)."""
+    n = P.shape[0]
+    m = dz.shape[0]
+    Pn = P.copy()
+    dx = np.zeros(n)
+    idx = np.empty(n, dtype=np.int64)
+    hv = np.empty(n)
+    p = np.empty(n)
+    chi2 = 0.0
+    for i in range(m):
+        g = gains[i]
+        if g >= rejected:
+            continue
+        q = 0  # the row's non-zeros
+        for j in range(n):
+            if H[i, j] != 0.0:
+                idx[q] = j
+                hv[q] = H[i, j]
+                q += 1
+        e = dz[i]
+        for a in range(q):
+            e -= hv[a] * dx[idx[a]]
+        for j in range(n):
+            p[j] = 0.0
+        for a in range(q):  # P hᵀ from the rows of the symmetric P (contiguous)
+            ha = hv[a]
+            row = Pn[idx[a]]
+            for j in range(n):
+                p[j] += ha * row[j]
+        s = r[i] * g
+        for a in range(q):
+            s += hv[a] * p[idx[a]]
+        if not s > 0.0:
+            return dx, Pn, chi2, False
+        chi2 += e * e / s
+        for j in range(n):
+            kj = p[j] / s
+            dx[j] += kj * e
+            row = Pn[j]
+            for c in range(n):
+                row[c] -= kj * p[c]
+    for j in range(n):
+        for c in range(j + 1, n):
+            v = 0.5 * (Pn[j, c] + Pn[c, j])
+            Pn[j, c] = v
+            Pn[c, j] = v
+    return dx, Pn, chi2, True
 
 
 @njit(cache=True)
@@ -309,54 +393,6 @@ def igg3_gain_nb(a: float, k0: float, k1: float, rejected: float) -> float:
 
 
 @njit(cache=True)
-def _chol_solve_diag_nb(S: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``S⁻¹ b`` and ``diag(S⁻¹)`` of a symmetric positive definite ``S`` (m, m) by its
-    Cholesky factor ``S = L Lᵀ`` (``diag(S⁻¹)_i = Σ_k (L⁻¹)_ki²``); False when ``S`` is not
-    positive definite (to the factorisation)."""
-    m = S.shape[0]
-    L = np.zeros((m, m))
-    for j in range(m):
-        d = S[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            return b, b, False
-        ljj = math.sqrt(d)
-        L[j, j] = ljj
-        for i in range(j + 1, m):
-            t = S[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / ljj
-    # L⁻¹ (lower triangular), column by column
-    Li = np.zeros((m, m))
-    for c in range(m):
-        Li[c, c] = 1.0 / L[c, c]
-        for i in range(c + 1, m):
-            t = 0.0
-            for k in range(c, i):
-                t -= L[i, k] * Li[k, c]
-            Li[i, c] = t / L[i, i]
-    y = np.zeros(m)  # L⁻¹ b
-    for i in range(m):
-        t = 0.0
-        for k in range(i + 1):
-            t += Li[i, k] * b[k]
-        y[i] = t
-    x = np.zeros(m)  # L⁻ᵀ y
-    dg = np.zeros(m)
-    for i in range(m):
-        t = 0.0
-        q = 0.0
-        for k in range(i, m):
-            t += Li[k, i] * y[k]
-            q += Li[k, i] * Li[k, i]
-        x[i] = t
-        dg[i] = q
-    return x, dg, True
-
-
-@njit(cache=True)
 def _mls_gains_diag_nb(
     dz: np.ndarray,
     H: np.ndarray,
@@ -367,45 +403,49 @@ def _mls_gains_diag_nb(
     k1: float,
     iterations: int,
     rejected: float,
-) -> np.ndarray:
-    """:func:`mls_gains_nb` for a diagonal ``R``: ``H P Hᵀ`` once (the prior does not change
-    between the iterations), then per iteration ``S = (H P Hᵀ)_use + R_g`` factorised by
-    Cholesky for ``S⁻¹ δz`` and ``diag(S⁻¹)`` (``diag(Q_v) = R_g² diag(S⁻¹)``). Returns an
-    empty array when an ``S`` is not positive definite (the caller then takes the general
-    path)."""
-    m = dz.shape[0]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, bool]:
+    """:func:`mls_gains_nb` for a diagonal ``R``: per iteration the update with the current
+    gains one row at a time (:func:`_sequential_update_nb`), which gives ``δzᵀ S⁻¹ δz``, the
+    post-fit residuals ``v = δz − H δx`` (``= R_g S⁻¹ δz``) and their variances ``diag(Q_v) =
+    r_g − diag(H P⁺ Hᵀ)`` (``= R_g² diag(S⁻¹)``) without forming ``S``. Returns ``(gains, δx,
+    P⁺, done, ok)`` as :func:`mls_gains_nb` and False as ``ok`` when an update is not
+    positive definite (the caller then takes the general path)."""
+    m, n = H.shape
     gains = np.ones(m)
-    HPHt = H @ P @ H.T
+    r = np.empty(m)
+    for i in range(m):
+        r[i] = R[i, i]
+    dx, Pn = np.zeros(n), P
     for _ in range(iterations):
         use = np.flatnonzero(gains < rejected)
         mu = use.shape[0]
         if mu == 0:
             break
-        S = np.empty((mu, mu))
-        dzu = np.empty(mu)
-        ru = np.empty(mu)
+        dx, Pn, chi2, ok = _sequential_update_nb(P, H, dz, r, gains, rejected)
+        if not ok:
+            return gains, dx, Pn, False, False
+        sigma0_2 = max(chi2 / mu, 1.0)
+        v = np.empty(mu)
+        qv = np.empty(mu)
         for a in range(mu):
             ua = use[a]
-            s = math.sqrt(gains[ua])
-            ru[a] = R[ua, ua] * s * s
-            dzu[a] = dz[ua]
-            for b in range(mu):
-                S[a, b] = HPHt[ua, use[b]]
-            S[a, a] += ru[a]
-        Sinv_dz, dSinv, ok = _chol_solve_diag_nb(S, dzu)
-        if not ok:
-            return np.zeros(0)
-        sigma0_2 = max((dzu @ Sinv_dz) / mu, 1.0)
-        v = np.empty(mu)
-        qv = np.empty(mu)  # diag(Q_v) = R_g² diag(S⁻¹)
-        for a in range(mu):
-            v[a] = ru[a] * Sinv_dz[a]
-            qv[a] = ru[a] * ru[a] * dSinv[a]
+            hdx = 0.0
+            hph = 0.0
+            for j in range(n):
+                hj = H[ua, j]
+                if hj != 0.0:
+                    hdx += hj * dx[j]
+                    t = 0.0
+                    for c in range(n):
+                        t += Pn[j, c] * H[ua, c]
+                    hph += hj * t
+            v[a] = dz[ua] - hdx
+            qv[a] = r[ua] * gains[ua] - hph
         new, same = _igg3_step_nb(gains, use, v, qv, sigma0_2, fixed, k0, k1, rejected)
-        if same:
-            break
+        if same:  # converged: this update is the one with the final gains
+            return gains, dx, Pn, True, True
         gains = new
-    return gains
+    return gains, dx, Pn, False, True
 
 
 @njit(cache=True)
@@ -449,7 +489,7 @@ def mls_gains_nb(
     k1: float,
     iterations: int,
     rejected: float,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """The M-LS-KF's variance gains (m,) of one update from the same prior ``P`` (n, n): from
     gains 1, up to ``iterations`` times the standardised post-fit residuals of the update with
     the current gains (rows at ``rejected`` left out; ``S = H P Hᵀ + R_g``, ``σ₀² = max(δzᵀ
@@ -459,20 +499,20 @@ def mls_gains_nb(
     stops when the gains change no more than ``numpy.allclose``'s default tolerances or no row
     is left. ``dz`` (m,) innovations, ``H`` (m, n), ``R`` (m, m) nominal covariance, in the
     measurement units; C-contiguous float64. A diagonal ``R`` takes
-    :func:`_mls_gains_diag_nb` (Cholesky, ``H P Hᵀ`` once), the general solve otherwise."""
+    :func:`_mls_gains_diag_nb` (one row at a time), the general solve otherwise.
+
+    Returns ``(gains, δx, P⁺, done)``: with ``done`` the correction ``x⁺ − x⁻`` and covariance
+    of the update with exactly these gains (the last iteration's, when the gains converged on
+    the diagonal path: the caller need not solve again), else ``δx``, ``P⁺`` mean nothing."""
     m = dz.shape[0]
     gains = np.ones(m)
-    # a diagonal R (the TC and LC rows): v and diag(Q_v) element by element — the same
-    # figures as the products with R_g (its off-diagonal zeros add exact zeros), m³ fewer flops
-    diag_R = True
-    for a in range(m):
-        for b in range(m):
-            if a != b and R[a, b] != 0.0:
-                diag_R = False
+    # a diagonal R (the TC, ZUPT and NHC rows): one row at a time; the general path below
+    # takes v and diag(Q_v) element by element then (its off-diagonal zeros add exact zeros)
+    diag_R = _is_diagonal_nb(R)
     if diag_R:
-        out = _mls_gains_diag_nb(dz, H, P, R, fixed, k0, k1, iterations, rejected)
-        if out.shape[0] == m:
-            return out
+        g, dx, Pn, done, ok = _mls_gains_diag_nb(dz, H, P, R, fixed, k0, k1, iterations, rejected)
+        if ok:
+            return g, dx, Pn, done
     for _ in range(iterations):
         use = np.flatnonzero(gains < rejected)
         mu = use.shape[0]
@@ -509,14 +549,15 @@ def mls_gains_nb(
         if same:
             break
         gains = new
-    return gains
+    return gains, np.zeros(H.shape[1]), P, False
 
 
 @njit(cache=True)
 def feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray, ix: np.ndarray) -> None:
     """Closed-loop correction of the strapdown state in place: ``r −= x[POS]`` (m), ``v −=
     x[VEL]`` (m/s), ``C ← (I − [δψ×]) C`` with ``δψ = x[ATT]`` (rad), re-orthonormalised
-    (``U Vᵀ`` of its SVD with ``det = +1``, as :func:`tightnav.rotation.orthonormalize`).
+    (its polar factor ``U Vᵀ`` with ``det = +1``, as :func:`tightnav.rotation.orthonormalize`;
+    :func:`_nearest_rotation_nb`).
     ``r``, ``v``: ECEF position and velocity; ``C``: C_b_e; ``x``: the state vector; ``ix``:
     the layout's kernel index."""
     a, vi, p = ix[0], ix[1], ix[2]
@@ -527,11 +568,34 @@ def feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray, ix: 
     M[0, 1], M[0, 2] = x[a + 2], -x[a + 1]
     M[1, 0], M[1, 2] = -x[a + 2], x[a]
     M[2, 0], M[2, 1] = x[a + 1], -x[a]
-    M = M @ C
+    C[:, :] = _nearest_rotation_nb(M @ C)
+
+
+@njit(cache=True)
+def _nearest_rotation_nb(M: np.ndarray) -> np.ndarray:
+    """The rotation nearest to a near-rotation ``M`` (3, 3) — its polar factor, ``U Vᵀ`` of
+    its SVD, as :func:`tightnav.rotation.orthonormalize` — by the Newton–Schulz iteration
+    ``M ← M (3 I − MᵀM) / 2``, which converges quadratically to it while the singular values
+    are within (0, √3); until ``MᵀM`` is the identity to 1e-15, else (far from a rotation, or a
+    reflection) by the SVD."""
+    Y = M.copy()
+    for _ in range(8):
+        G = Y.T @ Y
+        err = 0.0
+        for i in range(3):
+            for j in range(3):
+                err = max(err, abs(G[i, j] - (1.0 if i == j else 0.0)))
+        if err < 1e-15:
+            if np.linalg.det(Y) > 0.0:
+                return Y
+            break
+        if err > 0.5:  # outside the iteration's safe range
+            break
+        Y = Y @ (1.5 * np.eye(3) - 0.5 * G)
     U, _, Vt = np.linalg.svd(M)
     if np.linalg.det(U @ Vt) < 0.0:
         U[:, 2] *= -1.0
-    C[:, :] = U @ Vt
+    return U @ Vt
 
 
 @njit(cache=True)

@@ -154,8 +154,9 @@ class Weighting(Protocol):
     n_starved: int
     last_starved: bool
 
-    def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
-        """``(x⁺, P⁺, gains, P used)``: the updated state and covariance, each row's final
+    def solve(self, ms: object, x: np.ndarray, P: np.ndarray, solve: Solve) -> WeightedUpdate:
+        """``(x⁺, P⁺, gains, P used)`` of the prior ``x``, ``P``: the updated state and
+        covariance (``solve``: the filter's Kalman update with given gains), each row's final
         variance gain (:data:`REJECTED_GAIN`: rejected) and the prior covariance used."""
         ...
 
@@ -206,7 +207,7 @@ class KfWeighting:
         self.n_starved = 0
         self.last_starved = False
 
-    def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
+    def solve(self, ms: object, x: np.ndarray, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         gains = _gated_gains(ms, P, self.chi2_gate)
         x, Pn = solve(ms, gains, P)
         return x, Pn, gains, P
@@ -247,7 +248,7 @@ class IaeWeighting(_StarvableWeighting):
         super().__init__(starved_share)
         self.k0, self.k1 = k0, k1
 
-    def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
+    def solve(self, ms: object, x: np.ndarray, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         gains = iae_gain(ms.dz, ms.H, P, ms.R, self.k0, self.k1)  # type: ignore[attr-defined]
         fixed = _fixed_rows(ms)
         if fixed is not None:
@@ -263,8 +264,8 @@ class MlsWeighting(_StarvableWeighting):
     gains multiplied by their IGG-III gain, re-update from the same prior; until the gains
     stop changing or ``iterations`` re-updates (:func:`mls_standardised_residuals`). The
     iteration of the gains is compiled (:func:`tightnav.fusion.kernels.mls_gains_nb`: the
-    residuals need only the prior, not the intermediate updates); one Kalman solve with the
-    final gains."""
+    residuals need only the prior, not the intermediate updates); its last update is the
+    result when the gains converged, else one Kalman solve with the final gains."""
 
     def __init__(
         self, k0: float, k1: float, iterations: int, starved_share: float | None = None
@@ -272,11 +273,11 @@ class MlsWeighting(_StarvableWeighting):
         super().__init__(starved_share)
         self.k0, self.k1, self.iterations = k0, k1, iterations
 
-    def solve(self, ms: object, P: np.ndarray, solve: Solve) -> WeightedUpdate:
+    def solve(self, ms: object, x: np.ndarray, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         from .kernels import mls_gains_nb
 
         fixed = _fixed_rows(ms)
-        gains = mls_gains_nb(
+        gains, dx, Pn, done = mls_gains_nb(
             np.ascontiguousarray(ms.dz, dtype=np.float64),  # type: ignore[attr-defined]
             np.ascontiguousarray(ms.H, dtype=np.float64),  # type: ignore[attr-defined]
             np.ascontiguousarray(P, dtype=np.float64),
@@ -289,8 +290,10 @@ class MlsWeighting(_StarvableWeighting):
         )
         if (starved := self._fallback(ms, gains, fixed, P, solve)) is not None:
             return starved
-        x, Pn = solve(ms, gains, P)
-        return x, Pn, gains, P
+        if done:  # the iteration's last update had these gains
+            return x + dx, Pn, gains, P
+        xn, Pn = solve(ms, gains, P)
+        return xn, Pn, gains, P
 
 
 def make_weighting(
