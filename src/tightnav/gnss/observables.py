@@ -917,6 +917,32 @@ def _where_evaluated(
 _EMPTY = np.zeros(0)
 
 
+def _f64(a: np.ndarray | None) -> np.ndarray:
+    """C-contiguous float64 (one signature for the compiled calls); None: empty."""
+    return _EMPTY if a is None else np.ascontiguousarray(a, dtype=np.float64)
+
+
+def atmosphere_args(t_rx_gps_s: float, nav: NavData, opt: ObservableOptions) -> tuple:
+    """The atmosphere arguments of :func:`tightnav.gnss.epoch_kernels.correct_epoch_nb` for an
+    epoch at ``t_rx_gps_s``: ``(iono_mode, gps_a, gps_b, bds_a, bds_b, tropo_mode, doy,
+    niell)`` as ``opt`` asks for them (the navigation data's ionosphere read only for
+    Klobuchar; the day of year only for the Niell mapping)."""
+    from . import epoch_kernels as ek
+
+    iono_mode = ek.IONO_KLOBUCHAR if opt.iono == "klobuchar" else ek.IONO_NONE
+    iono = nav.iono if iono_mode == ek.IONO_KLOBUCHAR else {}  # nav read only when needed
+    if opt.tropo != "saastamoinen":
+        tropo_mode, doy = ek.TROPO_NONE, 0.0
+    elif opt.tropo_mapping == "niell":
+        tropo_mode, doy = ek.TROPO_NIELL, corrections.day_of_year(float(t_rx_gps_s))
+    else:
+        tropo_mode, doy = ek.TROPO_COSZ, 0.0
+    return (
+        iono_mode, _f64(iono.get("GPSA")), _f64(iono.get("GPSB")), _f64(iono.get("BDSA")),
+        _f64(iono.get("BDSB")), tropo_mode, doy, ek.NIELL_TABLES,
+    )  # fmt: skip
+
+
 def _correct_epoch_compiled(
     gobs: GnssObservables,
     k: int,
@@ -931,24 +957,13 @@ def _correct_epoch_compiled(
     call (:func:`tightnav.gnss.epoch_kernels.correct_epoch_nb`, imported at the first call)."""
     from . import epoch_kernels as ek
 
-    iono_mode = ek.IONO_KLOBUCHAR if opt.iono == "klobuchar" else ek.IONO_NONE
-    iono = nav.iono if iono_mode == ek.IONO_KLOBUCHAR else {}  # nav read only when needed
-    if opt.tropo != "saastamoinen":
-        tropo_mode, doy = ek.TROPO_NONE, 0.0
-    elif opt.tropo_mapping == "niell":
-        tropo_mode, doy = ek.TROPO_NIELL, corrections.day_of_year(float(gobs.t_rx_gps_s[k]))
-    else:
-        tropo_mode, doy = ek.TROPO_COSZ, 0.0
-
-    def c(a: np.ndarray | None) -> np.ndarray:  # one signature: C-contiguous float64
-        return _EMPTY if a is None else np.ascontiguousarray(a, dtype=np.float64)
-
+    c = _f64
+    t = float(gobs.t_rx_gps_s[k])
     return ek.correct_epoch_nb(
         c(r_ea_e), c(gobs.r_ej_e[sl]), c(gobs.v_ej_e[sl]), c(gobs.pseudorange_raw_m[sl]),
         c(gobs.dt_sv_s[sl]), c(gobs.doppler_hz[sl]), c(gobs.freq_hz[sl]),
-        c(gobs.ddt_sv_sps[sl]), np.ascontiguousarray(gobs.system[sl] == "C"),
-        float(gobs.t_rx_gps_s[k]), iono_mode, c(iono.get("GPSA")), c(iono.get("GPSB")),
-        c(iono.get("BDSA")), c(iono.get("BDSB")), tropo_mode, doy, ek.NIELL_TABLES,
+        c(gobs.ddt_sv_sps[sl]), np.ascontiguousarray(gobs.system[sl] == "C"), t,
+        *atmosphere_args(t, nav, opt),
     )  # fmt: skip
 
 

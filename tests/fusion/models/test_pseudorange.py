@@ -335,3 +335,49 @@ def test_iono_error_states_make_the_sigmas_cover_a_correlated_iono_error() -> No
           f"{np.round(inside, 3)}, NEES {np.round(nees, 2)}, mean {np.mean(nees):.2f}")  # fmt: skip
     assert white[2] > 50.0 and white[1] < 0.5  # white noise in R: sigmas far too small
     assert min(inside) >= 0.95 and 1.5 < float(np.mean(nees)) < 4.5
+
+
+@pytest.mark.parametrize("systems", [("G", "E"), ("G",)])
+def test_one_call_epochs_match_the_corrected_measurements_path(systems) -> None:
+    """PseudorangeModel's rows in one compiled call (pseudorange_nb.tc_epoch_nb) against the
+    two-step path (correct_epoch, its masks and the system selection, then tc_measurements):
+    the same rows, bit for bit, over the simulated drive's epochs — an elevation mask of 15°
+    and a C/N0 mask that drop satellites, Galileo left out, a second call for the same epoch
+    after a clock shift."""
+    from tightnav.fusion.engine import filter_layout
+    from tightnav.fusion.filter import ErrorStateFilter
+    from tightnav.fusion.initial import initial_state_from_spp
+    from tightnav.fusion.models.pseudorange import PseudorangeModel
+    from tightnav.sim.scenario import mems_drive
+
+    sc = mems_drive()
+    cfg = sc.filter_options("kf").with_({
+        "gnss.systems": systems, "gnss.elevation_mask_deg": 15.0, "gnss.cn0_mask_dbhz": 42.0,
+        "imu.lever_arm_m": (0.3, -0.2, -1.1),
+    })  # fmt: skip
+    init = initial_state_from_spp(sc.gobs, sc.nav, sc.imu, cfg)
+    lay = filter_layout(cfg)
+    flt = ErrorStateFilter(cfg, lay, init, sc.imu)
+    fast = PseudorangeModel(sc.gobs, sc.nav, cfg, lay)
+    slow = PseudorangeModel(sc.gobs, sc.nav, cfg, lay)
+    tags = sc.gobs.t_rx_gps_s
+    n_rows = n_dropped = 0
+    for k in range(1, sc.gobs.n_epochs, 7):
+        if not flt.predict_to(float(tags[k])):
+            break
+        flt.x[lay.index("CLK")] = 120.0 + k  # a clock state, and a second call after a shift
+        for shift in (0.0, 35.0):
+            flt.x[lay.index("CLK")] += shift
+            snap = flt.snapshot()
+            a = fast._rows_compiled(k, float(tags[k]), snap)
+            b = slow._rows_with_iono_states(k, float(tags[k]), snap)
+            assert (a is None) == (b is None)
+            if a is None:
+                continue
+            for name in ("dz", "H", "R", "kind", "sat"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+            n_rows += a.m
+        n_dropped += int(sc.gobs.epoch_start[k + 1] - sc.gobs.epoch_start[k]) - int(
+            np.count_nonzero(a.kind == KIND_PSEUDORANGE) if a is not None else 0
+        )
+    assert n_rows > 500 and n_dropped > 20, (n_rows, n_dropped)

@@ -54,6 +54,7 @@ from ...constants import C_MPS
 from ...gnss.observables import (
     EpochMeasurements,
     GnssObservables,
+    atmosphere_args,
     correct_epoch,
     select,
 )
@@ -131,22 +132,18 @@ def tc_measurements(
     reception time. One compiled call
     (:func:`tightnav.fusion.models.pseudorange_nb.tc_rows_nb`).
     """
-    from .pseudorange_nb import ELEVATION_RULES, tc_rows_nb  # compiled: loaded at first use
-
-    f = options.filter
+    nb = _kernels()
 
     def c(a: np.ndarray) -> np.ndarray:  # one signature: C-contiguous float64
         return np.ascontiguousarray(a, dtype=np.float64)
 
-    dz, H, var, row_sat = tc_rows_nb(
+    dz, H, var, row_sat = nb.tc_rows_nb(
         c(r_eb_e), c(v_eb_e), c(C_b_e), c(omega_ib_b), c(options.imu.lever_arm_m), float(dt_s),
         c(x), layout.kernel_index, layout.n, np.ascontiguousarray(isb_col, dtype=np.int64),
         c(meas.r_ej_e), c(meas.v_ej_e), c(meas.pseudorange_m), c(meas.range_rate_mps),
         c(meas.el_rad), c(meas.cn0_dbhz),
         _NO_FACTOR if meas.pr_var_factor is None else c(meas.pr_var_factor),
-        ELEVATION_RULES.get(f.elevation_weighting, ELEVATION_RULES["equal"]),
-        bool(f.cn0_weighting), float(f.cn0_ref_dbhz), f.pseudorange_sd_m**2,
-        f.range_rate_sd_mps**2, bool(f.use_range_rate), bool(layout.scale_factors),
+        *_weighting_args(options, layout),
     )  # fmt: skip
     kind = np.full(dz.shape[0], KIND_RANGE_RATE)
     kind[: meas.n] = KIND_PSEUDORANGE
@@ -154,6 +151,28 @@ def tc_measurements(
 
 
 _NO_FACTOR = np.zeros(0)
+_NB = None
+
+
+def _kernels():  # noqa: ANN202
+    """:mod:`tightnav.fusion.models.pseudorange_nb`, imported (compiled) at the first use."""
+    global _NB
+    if _NB is None:
+        from . import pseudorange_nb
+
+        _NB = pseudorange_nb
+    return _NB
+
+
+def _weighting_args(options: Options, layout: StateLayout) -> tuple:
+    """The weighting and layout arguments that end :func:`tc_rows_nb`'s (elevation rule,
+    C/N0 weighting and reference, nominal variances, range rates used, gyro scale factors)."""
+    f, nb = options.filter, _kernels()
+    return (
+        nb.ELEVATION_RULES.get(f.elevation_weighting, nb.ELEVATION_RULES["equal"]),
+        bool(f.cn0_weighting), float(f.cn0_ref_dbhz), f.pseudorange_sd_m**2,
+        f.range_rate_sd_mps**2, bool(f.use_range_rate), bool(layout.scale_factors),
+    )  # fmt: skip
 
 
 class PseudorangeModel(ReceiverEpochs):
@@ -192,6 +211,10 @@ class PseudorangeModel(ReceiverEpochs):
         self._ion_t: float | None = None  # time of the last Gauss-Markov step
         self._ion_seen: dict[str, float] = {}  # satellite -> last epoch with it
         self._ion_var: dict[str, float] = {}  # satellite -> its latest steady-state variance
+        #: the whole file's arrays for the one-call epochs (:meth:`_rows_compiled`), at first use
+        self._file: tuple[np.ndarray, ...] | None = None
+        #: (layout, isb_columns of every row) of the last layout seen
+        self._isb_rows: tuple[StateLayout, np.ndarray] | None = None
 
     def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
         return t_tag - clock_pred_m / C_MPS
@@ -222,6 +245,65 @@ class PseudorangeModel(ReceiverEpochs):
         return col
 
     def rows(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
+        if self._ion_factor > 0.0:  # the corrections first, then the states, then the rows
+            return self._rows_with_iono_states(k, t_tag, snap)
+        return self._rows_compiled(k, t_tag, snap)
+
+    def _rows_compiled(self, k: int, t_tag: float, snap: NavSnapshot) -> MeasurementSet | None:
+        """The rows of epoch ``k`` in one compiled call
+        (:func:`~tightnav.fusion.models.pseudorange_nb.tc_epoch_nb`: the corrections and masks
+        of :func:`~tightnav.gnss.observables.correct_epoch`, then :func:`tc_measurements`'s
+        kernel), the same figures as :meth:`_rows_with_iono_states` without those states. A
+        second call for the same epoch (after a clock-jump repair, which moves neither the
+        position nor the attitude) corrects at the same antenna position again."""
+        gobs = self.gobs
+        a, b = int(gobs.epoch_start[k]), int(gobs.epoch_start[k + 1])
+        if b <= a or (self.outages is not None and self.outages[k]):
+            return None
+        if self._file is None:
+            self._file = self._file_arrays()
+        lay, x = snap.layout, snap.x
+        if self._isb_rows is None or self._isb_rows[0] is not lay:
+            self._isb_rows = (lay, isb_columns(lay, gobs.system))
+        r_a = snap.r_eb_e + snap.C_b_e @ self._lever  # antenna position (as antenna_state)
+        t_rx = float(gobs.t_rx_gps_s[k])
+        t_true = t_tag - x[lay.index("CLK")] / C_MPS
+        opt = self.options.gnss
+        c = np.ascontiguousarray
+        dz, H, R, kind, row = _kernels().tc_epoch_nb(
+            a, b, c(r_a, dtype=np.float64), *self._file, self._isb_rows[1], t_rx,
+            *atmosphere_args(t_rx, self.nav, opt), float(np.radians(opt.elevation_mask_deg)),
+            float(opt.cn0_mask_dbhz), c(snap.r_eb_e, dtype=np.float64),
+            c(snap.v_eb_e, dtype=np.float64), c(snap.C_b_e, dtype=np.float64),
+            c(snap.omega_ib_b, dtype=np.float64), self._lever_f64, float(snap.t_gps_s - t_true),
+            c(x, dtype=np.float64), lay.kernel_index, lay.n,
+            *_weighting_args(self.options, lay), KIND_PSEUDORANGE, KIND_RANGE_RATE,
+        )  # fmt: skip
+        if dz.shape[0] == 0:
+            return None
+        return MeasurementSet(dz=dz, H=H, R=R, kind=kind, sat=gobs.sat[row])
+
+    def _file_arrays(self) -> tuple[np.ndarray, ...]:
+        """The observables' arrays :func:`tc_epoch_nb` takes, C-contiguous (``r_ej`` … ``cn0``,
+        ``var_factor``, ``allowed``)."""
+        g = self.gobs
+
+        def f(v: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(v, dtype=np.float64)
+
+        self._lever_f64 = f(self.options.imu.lever_arm_m)
+        return (
+            f(g.r_ej_e), f(g.v_ej_e), f(g.pseudorange_raw_m), f(g.dt_sv_s), f(g.doppler_hz),
+            f(g.freq_hz), f(g.ddt_sv_sps), np.ascontiguousarray(g.system == "C"),
+            f(g.cn0_dbhz), _NO_FACTOR if g.pr_var_factor is None else f(g.pr_var_factor),
+            np.ascontiguousarray(np.isin(g.system, list(self.options.gnss.systems))),
+        )  # fmt: skip
+
+    def _rows_with_iono_states(
+        self, k: int, t_tag: float, snap: NavSnapshot
+    ) -> MeasurementSet | None:
+        """The rows of epoch ``k`` from its corrected measurements (:meth:`_epoch_measurements`)
+        with the ionosphere-error states (module docstring) stepped and changed first."""
         meas = self._epoch_measurements(k, snap)
         if meas is None or meas.n == 0:
             return None

@@ -4,7 +4,11 @@
 state by the lever arm, line of sight (:func:`tightnav.gnss.epoch_kernels.los_nb`), predicted
 pseudoranges and range rates, their Jacobian rows and variances — in one compiled call, the
 same operations in the same order as the NumPy form it replaced (the formulas are in the
-docstring of :mod:`tightnav.fusion.models.pseudorange`). Imported at the first TC epoch only.
+docstring of :mod:`tightnav.fusion.models.pseudorange`). :func:`tc_epoch_nb` is the whole
+epoch in one call: the corrections (:func:`tightnav.gnss.epoch_kernels.correct_epoch_nb`),
+the masks of :func:`tightnav.gnss.observables.correct_epoch` and the systems, then
+:func:`tc_rows_nb` — the same kernels on the same figures, without the Python between them.
+Imported at the first TC epoch only.
 
 Units: SI (m, m/s, rad, rad/s); states as in :mod:`tightnav.fusion.layout`.
 """
@@ -17,9 +21,9 @@ import numpy as np
 from numba import njit
 
 from ...constants import C_MPS, OMEGA_IE_RADPS
-from ...gnss.epoch_kernels import los_nb
+from ...gnss.epoch_kernels import correct_epoch_nb, los_nb
 
-__all__ = ["ELEVATION_RULES", "tc_rows_nb"]
+__all__ = ["ELEVATION_RULES", "tc_epoch_nb", "tc_rows_nb"]
 
 #: ``rule`` of :func:`tc_rows_nb` by the name of ``filter.elevation_weighting``.
 ELEVATION_RULES = {"seed": 0, "sin": 1, "sin2": 2, "equal": 3}
@@ -184,3 +188,111 @@ def tc_rows_nb(
         row_sat[k] = i
         k += 1
     return dz, H, var, row_sat
+
+
+@njit(cache=True)
+def tc_epoch_nb(
+    a: int,
+    b: int,
+    r_ea: np.ndarray,
+    r_ej: np.ndarray,
+    v_ej: np.ndarray,
+    pr_raw: np.ndarray,
+    dt_sv: np.ndarray,
+    doppler: np.ndarray,
+    freq: np.ndarray,
+    ddt_sv: np.ndarray,
+    bds: np.ndarray,
+    cn0: np.ndarray,
+    var_factor: np.ndarray,
+    allowed: np.ndarray,
+    isb_col: np.ndarray,
+    t_rx_gps_s: float,
+    iono_mode: int,
+    gps_a: np.ndarray,
+    gps_b: np.ndarray,
+    bds_a: np.ndarray,
+    bds_b: np.ndarray,
+    tropo_mode: int,
+    doy: float,
+    niell: np.ndarray,
+    el_mask_rad: float,
+    cn0_mask: float,
+    r_eb: np.ndarray,
+    v_eb: np.ndarray,
+    C: np.ndarray,
+    w: np.ndarray,
+    lev: np.ndarray,
+    dt_s: float,
+    x: np.ndarray,
+    ix: np.ndarray,
+    n: int,
+    rule: int,
+    cn0_weighting: bool,
+    cn0_ref: float,
+    var_pr0: float,
+    var_rr0: float,
+    use_rr: bool,
+    scale_factors: bool,
+    kind_pr: int,
+    kind_rr: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of the epoch in rows ``a:b`` of the whole file's observable arrays (per row:
+    ``r_ej``, ``v_ej``, ``pr_raw``, ``dt_sv``, ``doppler``, ``freq``, ``ddt_sv``, ``bds`` as
+    :func:`~tightnav.gnss.epoch_kernels.correct_epoch_nb`; ``cn0``; ``var_factor`` (empty: 1);
+    ``allowed`` the rows of the systems used; ``isb_col`` as :func:`tc_rows_nb`): corrections
+    at the antenna ``r_ea`` (``t_rx_gps_s`` and the atmosphere arguments as
+    :func:`~tightnav.gnss.epoch_kernels.correct_epoch_nb`); the satellites at or above
+    ``el_mask_rad``, not below ``cn0_mask`` (when positive; an unknown C/N0 passes), of the
+    allowed systems; their rows by :func:`tc_rows_nb` (the state and weighting arguments
+    from ``r_eb`` on). Returns ``(dz, H, R, kind, row)``: ``R`` the diagonal covariance,
+    ``kind`` ``kind_pr`` / ``kind_rr`` per row and ``row`` the file row of each row's
+    satellite; empty when no satellite is kept."""
+    el, _, _, _, pr, rr = correct_epoch_nb(
+        r_ea, r_ej[a:b], v_ej[a:b], pr_raw[a:b], dt_sv[a:b], doppler[a:b], freq[a:b],
+        ddt_sv[a:b], bds[a:b], t_rx_gps_s, iono_mode, gps_a, gps_b, bds_a, bds_b, tropo_mode,
+        doy, niell,
+    )  # fmt: skip
+    m = b - a
+    keep = np.empty(m, dtype=np.int64)
+    q = 0
+    for i in range(m):
+        ok = el[i] >= el_mask_rad and allowed[a + i]
+        if cn0_mask > 0.0 and cn0[a + i] < cn0_mask:
+            ok = False
+        if ok:
+            keep[q] = i
+            q += 1
+    if q == 0:
+        return np.zeros(0), np.zeros((0, n)), np.zeros((0, 0)), np.zeros(0, np.int64), keep[:0]
+    k = keep[:q]
+    r_k = np.empty((q, 3))
+    v_k = np.empty((q, 3))
+    pr_k = np.empty(q)
+    rr_k = np.empty(q)
+    el_k = np.empty(q)
+    cn0_k = np.empty(q)
+    isb_k = np.empty(q, dtype=np.int64)
+    vf_k = np.empty(q if var_factor.shape[0] > 0 else 0)
+    for j in range(q):
+        i = k[j]
+        for c in range(3):
+            r_k[j, c] = r_ej[a + i, c]
+            v_k[j, c] = v_ej[a + i, c]
+        pr_k[j], rr_k[j], el_k[j] = pr[i], rr[i], el[i]
+        cn0_k[j], isb_k[j] = cn0[a + i], isb_col[a + i]
+        if vf_k.shape[0]:
+            vf_k[j] = var_factor[a + i]
+    dz, H, var, row_sat = tc_rows_nb(
+        r_eb, v_eb, C, w, lev, dt_s, x, ix, n, isb_k, r_k, v_k, pr_k, rr_k, el_k, cn0_k, vf_k,
+        rule, cn0_weighting, cn0_ref, var_pr0, var_rr0, use_rr, scale_factors,
+    )  # fmt: skip
+    M = dz.shape[0]
+    R = np.zeros((M, M))
+    kind = np.empty(M, dtype=np.int64)
+    row = np.empty(M, dtype=np.int64)
+    for j in range(M):
+        R[j, j] = var[j]
+        kind[j] = kind_pr if j < q else kind_rr
+        row[j] = a + k[row_sat[j]]
+    return dz, H, R, kind, row
