@@ -297,8 +297,9 @@ def _sequential_update_nb(
         if not s > 0.0:
             return dx, Pn, chi2, False
         chi2 += e * e / s
+        inv = 1.0 / s
         for j in range(n):
-            kj = p[j] / s
+            kj = p[j] * inv
             dx[j] += kj * e
             row = Pn[j]
             for c in range(n):
@@ -415,6 +416,7 @@ def _mls_gains_diag_nb(
     r = np.empty(m)
     for i in range(m):
         r[i] = R[i, i]
+    nz = np.empty(n, dtype=np.int64)
     dx, Pn = np.zeros(n), P
     for _ in range(iterations):
         use = np.flatnonzero(gains < rejected)
@@ -429,16 +431,21 @@ def _mls_gains_diag_nb(
         qv = np.empty(mu)
         for a in range(mu):
             ua = use[a]
+            q = 0  # the row's non-zeros
+            for j in range(n):
+                if H[ua, j] != 0.0:
+                    nz[q] = j
+                    q += 1
             hdx = 0.0
             hph = 0.0
-            for j in range(n):
+            for b in range(q):
+                j = nz[b]
                 hj = H[ua, j]
-                if hj != 0.0:
-                    hdx += hj * dx[j]
-                    t = 0.0
-                    for c in range(n):
-                        t += Pn[j, c] * H[ua, c]
-                    hph += hj * t
+                hdx += hj * dx[j]
+                t = 0.0
+                for c in range(q):
+                    t += Pn[j, nz[c]] * H[ua, nz[c]]
+                hph += hj * t
             v[a] = dz[ua] - hdx
             qv[a] = r[ua] * gains[ua] - hph
         new, same = _igg3_step_nb(gains, use, v, qv, sigma0_2, fixed, k0, k1, rejected)
