@@ -74,7 +74,8 @@ def test_compiled_mls_gains_match_numpy() -> None:
     """kernels.mls_gains_nb against the same iteration from robust's NumPy functions, on
     problems with outliers (rejected and down-weighted rows), correlated R and fixed rows;
     when it says its last update is the one with the final gains (``done``, converged on the
-    diagonal path), that update is kalman_update_gains_nb's with them, bit for bit."""
+    diagonal path, where the rows whose gains changed are re-weighted in place), that update
+    is kalman_update_gains_nb's with them to rounding (1e-10 of the state's sigma and of P)."""
     from tightnav.fusion.kernels import kalman_update_gains_nb, mls_gains_nb
     from tightnav.fusion.robust import REJECTED_GAIN
 
@@ -105,8 +106,8 @@ def test_compiled_mls_gains_match_numpy() -> None:
                 n_done += 1
                 x0 = rng.standard_normal(n)
                 xs, Ps = kalman_update_gains_nb(x0, P, H, dz, R, got, REJECTED_GAIN)
-                np.testing.assert_array_equal(x0 + dx, xs)
-                np.testing.assert_array_equal(Pn, Ps)
+                assert np.max(np.abs(x0 + dx - xs) / np.sqrt(np.diag(P))) < 1e-10
+                assert np.max(np.abs(Pn - Ps)) < 1e-10 * np.max(np.abs(P))
             assert np.array_equal(got == REJECTED_GAIN, want == REJECTED_GAIN)
             if iterations == 10:
                 n_rej += int((got == REJECTED_GAIN).sum())

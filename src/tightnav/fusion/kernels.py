@@ -394,6 +394,75 @@ def igg3_gain_nb(a: float, k0: float, k1: float, rejected: float) -> float:
 
 
 @njit(cache=True)
+def _reweight_rows_nb(
+    dx: np.ndarray,
+    Pn: np.ndarray,
+    H: np.ndarray,
+    dz: np.ndarray,
+    r: np.ndarray,
+    g_old: np.ndarray,
+    g_new: np.ndarray,
+    rejected: float,
+) -> bool:
+    """The update ``dx``, ``Pn`` (in place) of uncorrelated rows with variances ``r·g_old``
+    turned into the one with ``r·g_new`` (gains that only grow, as the M-LS's do): each
+    changed row once more as a measurement of weight ``1/(r g_new) − 1/(r g_old) < 0`` (0 for
+    a row now at ``rejected``) — the information form's rank-one change, by the formulas of
+    :func:`_sequential_update_nb` with that negative variance. False (``dx``, ``Pn`` then
+    unusable) when a gain fell, or a row carries so much of what is known of a state that
+    taking its weight back cancels (``|s|`` below 1e-6 of its variance): solve again then."""
+    n = Pn.shape[0]
+    idx = np.empty(n, dtype=np.int64)
+    hv = np.empty(n)
+    p = np.empty(n)
+    changed = False
+    for i in range(dz.shape[0]):
+        go, gn = g_old[i], g_new[i]
+        if go >= rejected or gn == go:
+            continue
+        if gn < go:
+            return False
+        w = (0.0 if gn >= rejected else 1.0 / (r[i] * gn)) - 1.0 / (r[i] * go)
+        var = 1.0 / w
+        q = 0
+        for j in range(n):
+            if H[i, j] != 0.0:
+                idx[q] = j
+                hv[q] = H[i, j]
+                q += 1
+        e = dz[i]
+        for a in range(q):
+            e -= hv[a] * dx[idx[a]]
+        for j in range(n):
+            p[j] = 0.0
+        for a in range(q):
+            ha = hv[a]
+            row = Pn[idx[a]]
+            for j in range(n):
+                p[j] += ha * row[j]
+        s = var
+        for a in range(q):
+            s += hv[a] * p[idx[a]]
+        if not (s < 0.0 and -s > 1e-6 * -var):
+            return False
+        inv = 1.0 / s
+        for j in range(n):
+            kj = p[j] * inv
+            dx[j] += kj * e
+            row = Pn[j]
+            for c in range(n):
+                row[c] -= kj * p[c]
+        changed = True
+    if changed:
+        for j in range(n):
+            for c in range(j + 1, n):
+                v = 0.5 * (Pn[j, c] + Pn[c, j])
+                Pn[j, c] = v
+                Pn[c, j] = v
+    return True
+
+
+@njit(cache=True)
 def _mls_gains_diag_nb(
     dz: np.ndarray,
     H: np.ndarray,
@@ -405,49 +474,59 @@ def _mls_gains_diag_nb(
     iterations: int,
     rejected: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, bool]:
-    """:func:`mls_gains_nb` for a diagonal ``R``: per iteration the update with the current
-    gains one row at a time (:func:`_sequential_update_nb`), which gives ``δzᵀ S⁻¹ δz``, the
-    post-fit residuals ``v = δz − H δx`` (``= R_g S⁻¹ δz``) and their variances ``diag(Q_v) =
-    r_g − diag(H P⁺ Hᵀ)`` (``= R_g² diag(S⁻¹)``) without forming ``S``. Returns ``(gains, δx,
-    P⁺, done, ok)`` as :func:`mls_gains_nb` and False as ``ok`` when an update is not
-    positive definite (the caller then takes the general path)."""
+    """:func:`mls_gains_nb` for a diagonal ``R``: the update with gains 1 one row at a time
+    (:func:`_sequential_update_nb`), then per iteration only the rows whose gain changed
+    re-weighted (:func:`_reweight_rows_nb`; solved again from the prior when that cancels).
+    Each update gives the post-fit residuals ``v = δz − H δx`` (``= R_g S⁻¹ δz``), their
+    variances ``diag(Q_v) = r_g − diag(H P⁺ Hᵀ)`` (``= R_g² diag(S⁻¹)``) and ``δzᵀ S⁻¹ δz =
+    δzᵀ R_g⁻¹ v`` without forming ``S``. Returns ``(gains, δx, P⁺, done, ok)`` as
+    :func:`mls_gains_nb` and False as ``ok`` when an update is not positive definite (the
+    caller then takes the general path)."""
     m, n = H.shape
     gains = np.ones(m)
     r = np.empty(m)
     for i in range(m):
         r[i] = R[i, i]
-    nz = np.empty(n, dtype=np.int64)
+    nz = np.empty((m, n), dtype=np.int64)  # each row's non-zero columns
+    nnz = np.zeros(m, dtype=np.int64)
+    for i in range(m):
+        for j in range(n):
+            if H[i, j] != 0.0:
+                nz[i, nnz[i]] = j
+                nnz[i] += 1
     dx, Pn = np.zeros(n), P
+    g_upd = gains  # the gains of the update dx, Pn (none yet)
+    have = False
     for _ in range(iterations):
         use = np.flatnonzero(gains < rejected)
         mu = use.shape[0]
         if mu == 0:
             break
-        dx, Pn, chi2, ok = _sequential_update_nb(P, H, dz, r, gains, rejected)
-        if not ok:
-            return gains, dx, Pn, False, False
-        sigma0_2 = max(chi2 / mu, 1.0)
+        if not (have and _reweight_rows_nb(dx, Pn, H, dz, r, g_upd, gains, rejected)):
+            dx, Pn, _, ok = _sequential_update_nb(P, H, dz, r, gains, rejected)
+            if not ok:
+                return gains, dx, Pn, False, False
+        have, g_upd = True, gains
+        chi2 = 0.0
         v = np.empty(mu)
         qv = np.empty(mu)
         for a in range(mu):
             ua = use[a]
-            q = 0  # the row's non-zeros
-            for j in range(n):
-                if H[ua, j] != 0.0:
-                    nz[q] = j
-                    q += 1
+            q = nnz[ua]
             hdx = 0.0
             hph = 0.0
             for b in range(q):
-                j = nz[b]
+                j = nz[ua, b]
                 hj = H[ua, j]
                 hdx += hj * dx[j]
                 t = 0.0
                 for c in range(q):
-                    t += Pn[j, nz[c]] * H[ua, nz[c]]
+                    t += Pn[j, nz[ua, c]] * H[ua, nz[ua, c]]
                 hph += hj * t
             v[a] = dz[ua] - hdx
             qv[a] = r[ua] * gains[ua] - hph
+            chi2 += dz[ua] * v[a] / (r[ua] * gains[ua])
+        sigma0_2 = max(chi2 / mu, 1.0)
         new, same = _igg3_step_nb(gains, use, v, qv, sigma0_2, fixed, k0, k1, rejected)
         if same:  # converged: this update is the one with the final gains
             return gains, dx, Pn, True, True
