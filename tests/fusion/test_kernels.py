@@ -259,3 +259,25 @@ def test_compiled_innovation_summary() -> None:
     v[0] = np.nan
     _, mx, n_down = innovation_summary_nb(v, kind, groups, np.zeros(0), 1e12)
     assert np.isnan(mx) and n_down == 0
+
+
+def test_masked_max_abs_matches_numpy() -> None:
+    """kernels.masked_max_abs_nb against ``numpy.abs(v[table[kind]]).max()``: −1 without a
+    flagged row, NaN when a flagged row is NaN (an unflagged NaN ignored)."""
+    from tightnav.fusion.kernels import masked_max_abs_nb
+
+    rng = np.random.default_rng(2)
+    table = np.array([True, False, True])
+    for _ in range(50):
+        m = int(rng.integers(0, 12))
+        v = rng.normal(0.0, 100.0, m)
+        kind = rng.integers(0, 3, m)
+        if m and rng.random() < 0.3:
+            v[int(rng.integers(0, m))] = np.nan
+        rows = table[kind]
+        got = masked_max_abs_nb(v, kind, table)
+        if not rows.any():
+            assert got == -1.0
+        else:
+            want = float(np.abs(v[rows]).max())
+            assert (np.isnan(got) and np.isnan(want)) or got == want

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ..constants import C_MPS
+from .kernels import masked_max_abs_nb
 from .models.base import MeasurementSet, kinds_with
 
 __all__ = ["MS_M", "clock_jump"]
@@ -33,12 +34,14 @@ def clock_jump(ms: MeasurementSet, var_clock_m2: float, threshold_m: float) -> f
     ``var_clock_m2``: the predicted variance of the clock state (m²); ``threshold_m``: the
     smallest common innovation taken for a jump (module docstring).
     """
-    rows = kinds_with(clock_common=True)[ms.kind]
-    if not np.count_nonzero(rows):
+    table = kinds_with(clock_common=True)
+    mx = masked_max_abs_nb(ms.dz, ms.kind, table)
+    if mx < 0.0:  # no such row
         return 0.0
-    dz = ms.dz[rows]
-    if float(np.abs(dz).max()) <= threshold_m:
+    if mx <= threshold_m:
         return 0.0  # |median| ≤ max |dz|: no candidate (the test below would fail)
+    rows = table[ms.kind]
+    dz = ms.dz[rows]
     common = float(np.median(dz))
     sig = math.sqrt(var_clock_m2 + float(np.median(np.diag(ms.R)[rows])))
     if abs(common) <= max(threshold_m, 6.0 * sig):

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..options import Options
 from .initial import UNKNOWN_HEADING_SD_RAD, course_heading_sd
-from .kernels import state_fault_nb
+from .kernels import integrity_figures_nb
 from .models.base import KINDS, kinds_with
 from .models.position_fix import FixLookup
 
@@ -118,6 +118,10 @@ class InnovationReport:
         ]
 
 
+_NONE = np.zeros(0)
+_NO_KIND = np.zeros(0, dtype=np.int64)
+
+
 def _gnss_summary() -> np.ndarray:
     """Lookup table: the GNSS row kinds (``pr`` and ``rr`` summaries)."""
     return kinds_with(summary="pr") | kinds_with(summary="rr")
@@ -159,37 +163,32 @@ class IntegrityMonitor:
     def _reason(self, flt: ErrorStateFilter) -> str | None:
         """Why the filter looks diverged, or None."""
         sd = flt.sd
-        fault = state_fault_nb(flt.P, flt.x, sd.r_eb_e)
+        t = sd.t_gps_s
+        if self._vel is None:
+            self._vel = flt.layout["VEL"]
+        v_p, t_p = (self._prev[1], self._prev[0]) if self._prev is not None else (_NONE, 0.0)
+        # the predicted motion since the previous epoch: the velocity before this epoch's
+        # update (a large correction after an outage is no implausible acceleration)
+        dv = flt.last_dx[self._vel] if flt.last_dx is not None else _NONE
+        v, kind = flt.last_innov, flt.last_kind
+        has_innov = v is not None and kind is not None
+        fault, speed, acc, nis = integrity_figures_nb(
+            flt.P, flt.x, sd.r_eb_e, sd.v_eb_e, t, v_p, t_p, dv,
+            v if has_innov else _NONE, kind if has_innov else _NO_KIND, self._gnss,
+        )  # fmt: skip
         if fault == 1:
             return "non-finite state or covariance"
         if fault == 2:
             return "covariance lost its positive diagonal"
-        v_e = sd.v_eb_e
-        speed = math.sqrt(float(v_e @ v_e))
         if speed > self.max_speed:
             return f"speed {speed:.1f} m/s above integrity.max_speed_mps = {self.max_speed:g}"
-        t = sd.t_gps_s
-        if self._prev is not None:
-            # the predicted motion since the previous epoch (the velocity before this epoch's
-            # update: a large correction after an outage is no implausible acceleration)
-            t_p, v_p = self._prev
-            if self._vel is None:
-                self._vel = flt.layout["VEL"]
-            dv = sd.v_eb_e - v_p
-            if flt.last_dx is not None:
-                dv = dv + flt.last_dx[self._vel]
-            if t > t_p + 1e-3:
-                acc = math.sqrt(float(dv @ dv)) / (t - t_p)
-                if acc > self.max_accel:
-                    return (
-                        f"acceleration {acc:.1f} m/s² above integrity.max_accel_mps2 = "
-                        f"{self.max_accel:g}"
-                    )
-        v, kind = flt.last_innov, flt.last_kind
-        if v is not None and kind is not None:
-            g = v[self._gnss[kind]]
-            if g.size:
-                self._nis.append(float(g @ g) / g.size)
+        if acc > self.max_accel:
+            return (
+                f"acceleration {acc:.1f} m/s² above integrity.max_accel_mps2 = {self.max_accel:g}"
+            )
+        if has_innov:
+            if not math.isnan(nis):
+                self._nis.append(nis)
             self._starved.append(flt.last_starved)
         n_starved = self._starved.count(True) if flt.last_starved or self._starved else 0
         if n_starved >= STARVED_EPOCHS and self._quiet <= 0:

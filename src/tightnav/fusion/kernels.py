@@ -18,9 +18,10 @@ sample from Python):
 - :func:`mls_gains_nb`: the M-LS-KF's iterated IGG-III variance gains of one update
   (:class:`tightnav.fusion.robust.MlsWeighting`);
 - :func:`feedback_nb`: the closed-loop correction of the strapdown state;
-- :func:`standardised_innovations_nb`, :func:`innovation_summary_nb`, :func:`state_fault_nb`:
-  the per-epoch bookkeeping (the recorded innovations and their summaries, the integrity
-  monitor's sanity test).
+- :func:`standardised_innovations_nb`, :func:`innovation_summary_nb`, :func:`state_fault_nb`,
+  :func:`integrity_figures_nb`, :func:`masked_max_abs_nb`: the per-epoch bookkeeping (the
+  recorded innovations and their summaries, the integrity monitor's tests, the clock-jump
+  test's first look).
 
 Units: SI throughout (s, m, m/s, m/s², rad, rad/s); increments in rad and m/s; states as in
 :mod:`tightnav.fusion.layout`.
@@ -44,8 +45,10 @@ __all__ = [
     "feedback_nb",
     "gravity_terms_nb",
     "innovation_summary_nb",
+    "integrity_figures_nb",
     "interval_increments_nb",
     "kalman_update_gains_nb",
+    "masked_max_abs_nb",
     "kalman_update_nb",
     "mean_rates_nb",
     "mls_gains_nb",
@@ -359,6 +362,61 @@ def innovation_summary_nb(
         if gains[i] > 1.0 and gains[i] < rejected:
             n_down += 1
     return rms, mx, n_down
+
+
+@njit(cache=True)
+def integrity_figures_nb(
+    P: np.ndarray,
+    x: np.ndarray,
+    r: np.ndarray,
+    v: np.ndarray,
+    t: float,
+    v_prev: np.ndarray,
+    t_prev: float,
+    dv_update: np.ndarray,
+    innov: np.ndarray,
+    kind: np.ndarray,
+    table: np.ndarray,
+) -> tuple[int, float, float, float]:
+    """The integrity monitor's figures of an epoch in one call: :func:`state_fault_nb`
+    (``P``, ``x``, ``r``); the speed ``|v|`` (m/s); the acceleration ``|v − v_prev +
+    dv_update| / (t − t_prev)`` (m/s²; NaN without a previous epoch — ``v_prev`` empty — or
+    within 1 ms of it; ``dv_update`` the update's velocity correction, empty: none); the mean
+    squared standardised innovation of the rows whose kind is flagged in ``table`` (NaN when
+    none)."""
+    fault = state_fault_nb(P, x, r)
+    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    acc = math.nan
+    if v_prev.shape[0] == 3 and t > t_prev + 1e-3:
+        ss = 0.0
+        for c in range(3):
+            d = v[c] - v_prev[c]
+            if dv_update.shape[0] == 3:
+                d = d + dv_update[c]
+            ss += d * d
+        acc = math.sqrt(ss) / (t - t_prev)
+    s2 = 0.0
+    cnt = 0
+    for i in range(innov.shape[0]):
+        if table[kind[i]]:
+            s2 += innov[i] * innov[i]
+            cnt += 1
+    return fault, speed, acc, s2 / cnt if cnt else math.nan
+
+
+@njit(cache=True)
+def masked_max_abs_nb(v: np.ndarray, kind: np.ndarray, table: np.ndarray) -> float:
+    """``max |v|`` over the rows whose kind code is flagged in ``table``; −1 when there is no
+    such row, NaN when one of them is NaN (as ``numpy.abs(v[rows]).max()``)."""
+    mx = -1.0
+    for i in range(v.shape[0]):
+        if table[kind[i]]:
+            a = abs(v[i])
+            if a != a:
+                return a
+            if a > mx:
+                mx = a
+    return mx
 
 
 @njit(cache=True)

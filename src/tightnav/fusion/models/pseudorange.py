@@ -51,6 +51,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...constants import C_MPS
+from ...gnss import corrections
 from ...gnss.observables import (
     EpochMeasurements,
     GnssObservables,
@@ -213,8 +214,9 @@ class PseudorangeModel(ReceiverEpochs):
         self._ion_var: dict[str, float] = {}  # satellite -> its latest steady-state variance
         #: the whole file's arrays for the one-call epochs (:meth:`_rows_compiled`), at first use
         self._file: tuple[np.ndarray, ...] | None = None
-        #: (layout, isb_columns of every row) of the last layout seen
-        self._isb_rows: tuple[StateLayout, np.ndarray] | None = None
+        #: (layout, isb_columns of every row, the weighting arguments, the clock index) of the
+        #: last layout seen
+        self._lay_args: tuple | None = None
 
     def state_time(self, k: int, t_tag: float, clock_pred_m: float) -> float:
         return t_tag - clock_pred_m / C_MPS
@@ -260,38 +262,47 @@ class PseudorangeModel(ReceiverEpochs):
         a, b = int(gobs.epoch_start[k]), int(gobs.epoch_start[k + 1])
         if b <= a or (self.outages is not None and self.outages[k]):
             return None
-        if self._file is None:
-            self._file = self._file_arrays()
-        lay, x = snap.layout, snap.x
-        if self._isb_rows is None or self._isb_rows[0] is not lay:
-            self._isb_rows = (lay, isb_columns(lay, gobs.system))
-        r_a = snap.r_eb_e + snap.C_b_e @ self._lever  # antenna position (as antenna_state)
         t_rx = float(gobs.t_rx_gps_s[k])
-        t_true = t_tag - x[lay.index("CLK")] / C_MPS
-        opt = self.options.gnss
+        if self._file is None:
+            self._file = self._file_arrays(t_rx)
+        lay, x = snap.layout, snap.x
+        if self._lay_args is None or self._lay_args[0] is not lay:  # per layout, not per epoch
+            self._lay_args = (
+                lay, isb_columns(lay, gobs.system), _weighting_args(self.options, lay),
+                lay.index("CLK"),
+            )  # fmt: skip
+        _, isb_rows, weighting, i_clk = self._lay_args
+        atm = self._atm
+        if self._niell:  # the seasonal term's day of year
+            atm = (*atm[:6], corrections.day_of_year(t_rx), atm[7])
+        r_a = snap.r_eb_e + snap.C_b_e @ self._lever  # antenna position (as antenna_state)
+        t_true = t_tag - x[i_clk] / C_MPS
         c = np.ascontiguousarray
         dz, H, R, kind, row = _kernels().tc_epoch_nb(
-            a, b, c(r_a, dtype=np.float64), *self._file, self._isb_rows[1], t_rx,
-            *atmosphere_args(t_rx, self.nav, opt), float(np.radians(opt.elevation_mask_deg)),
-            float(opt.cn0_mask_dbhz), c(snap.r_eb_e, dtype=np.float64),
-            c(snap.v_eb_e, dtype=np.float64), c(snap.C_b_e, dtype=np.float64),
-            c(snap.omega_ib_b, dtype=np.float64), self._lever_f64, float(snap.t_gps_s - t_true),
-            c(x, dtype=np.float64), lay.kernel_index, lay.n,
-            *_weighting_args(self.options, lay), KIND_PSEUDORANGE, KIND_RANGE_RATE,
+            a, b, c(r_a, dtype=np.float64), *self._file, isb_rows, t_rx, *atm, *self._masks,
+            c(snap.r_eb_e, dtype=np.float64), c(snap.v_eb_e, dtype=np.float64),
+            c(snap.C_b_e, dtype=np.float64), c(snap.omega_ib_b, dtype=np.float64),
+            self._lever_f64, float(snap.t_gps_s - t_true), c(x, dtype=np.float64),
+            lay.kernel_index, lay.n, *weighting, KIND_PSEUDORANGE, KIND_RANGE_RATE,
         )  # fmt: skip
         if dz.shape[0] == 0:
             return None
         return MeasurementSet(dz=dz, H=H, R=R, kind=kind, sat=gobs.sat[row])
 
-    def _file_arrays(self) -> tuple[np.ndarray, ...]:
+    def _file_arrays(self, t_rx_gps_s: float) -> tuple[np.ndarray, ...]:
         """The observables' arrays :func:`tc_epoch_nb` takes, C-contiguous (``r_ej`` … ``cn0``,
-        ``var_factor``, ``allowed``)."""
-        g = self.gobs
+        ``var_factor``, ``allowed``); also the run's constant arguments: the atmosphere's
+        (:func:`~tightnav.gnss.observables.atmosphere_args`, the day of year of the Niell
+        mapping set per epoch), the masks, the lever arm."""
+        g, opt = self.gobs, self.options.gnss
 
         def f(v: np.ndarray) -> np.ndarray:
             return np.ascontiguousarray(v, dtype=np.float64)
 
         self._lever_f64 = f(self.options.imu.lever_arm_m)
+        self._atm = atmosphere_args(t_rx_gps_s, self.nav, opt)
+        self._niell = opt.tropo == "saastamoinen" and opt.tropo_mapping == "niell"
+        self._masks = (float(np.radians(opt.elevation_mask_deg)), float(opt.cn0_mask_dbhz))
         return (
             f(g.r_ej_e), f(g.v_ej_e), f(g.pseudorange_raw_m), f(g.dt_sv_s), f(g.doppler_hz),
             f(g.freq_hz), f(g.ddt_sv_sps), np.ascontiguousarray(g.system == "C"),
