@@ -20,6 +20,25 @@ def test_euler_jacobian_matches_finite_differences() -> None:
         np.testing.assert_allclose(J[:, i], (p - m) / 2e-6, atol=1e-6)
 
 
+def test_euler_jacobian_batch_inverse_and_pseudo_inverse_at_90_deg_pitch() -> None:
+    """A batch with rows at ±90° pitch: those take the pseudo-inverse, the others the
+    inverse — the pseudo-inverse's figures to rounding (1e-12)."""
+    rng = np.random.default_rng(4)
+    rpy = rng.uniform(-1.5, 1.5, (40, 3))
+    rpy[[3, 17], 1] = [np.pi / 2, -np.pi / 2]
+    J = euler_jacobian(rpy)
+    th, ps = rpy[:, 1], rpy[:, 2]
+    M = np.zeros((40, 3, 3))
+    M[:, 0, 0], M[:, 1, 0], M[:, 2, 0] = (
+        np.cos(th) * np.cos(ps),
+        np.cos(th) * np.sin(ps),
+        -np.sin(th),
+    )
+    M[:, 0, 1], M[:, 1, 1], M[:, 2, 2] = -np.sin(ps), np.cos(ps), 1.0
+    np.testing.assert_allclose(J, np.linalg.pinv(M), atol=1e-12)
+    assert np.all(np.isfinite(J))
+
+
 def test_columns_declared_once_drive_the_solution_and_the_csv(tmp_path) -> None:
     """TcSolution's row fields, a new row block and the CSV extras all come from COLUMNS."""
     from dataclasses import fields

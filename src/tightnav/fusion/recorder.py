@@ -607,4 +607,10 @@ def euler_jacobian(rpy: np.ndarray) -> np.ndarray:
     M[..., 0, 0], M[..., 1, 0], M[..., 2, 0] = ct * cp, ct * sp, -st
     M[..., 0, 1], M[..., 1, 1] = -sp, cp
     M[..., 2, 2] = 1.0
-    return np.linalg.pinv(M)
+    # det M = cos θ: the inverse where it is not near 0, the pseudo-inverse there
+    regular = np.abs(ct) > 1e-9
+    if regular.all():
+        return np.linalg.inv(M)
+    out = np.linalg.pinv(M)
+    out[regular] = np.linalg.inv(M[regular])
+    return out
