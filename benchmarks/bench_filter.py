@@ -25,7 +25,9 @@ the filter is timed:
   for it (the same IMU increments as its text IMU file, the SPP positions of the same GNSS
   epochs with their sigmas as its GNSS file, the truth's initial state, the IMU model's
   noise, the lever arm), timed in the same run, alternating with run_tc (method ``kf`` and
-  ``mls``): medians and spread of wall and CPU time, and the ratios of the medians. Without
+  ``mls``): medians, spread and best of wall and CPU time, and the ratios of the medians and
+  of the best times (the machine's load comes and goes within a run: the best of each is the
+  figure least touched by it). Without
   ``--kfgins`` no ratio is printed (there is no stored reference figure: the machine's load
   changes it by a factor of two). ``--gnss-hz 1,10``: the side-by-side at each GNSS rate.
 
@@ -438,21 +440,22 @@ def _side_by_side(
                 times["KF-GINS"].append((wall, cpu))
         if kfgins is not None:
             print(f"{label}: KF-GINS {_kfgins_rms(sc, folder)}")
-    med = {}
+    med, best = {}, {}
     for name, tc in times.items():
         a = np.array(tc)
-        med[name] = np.median(a, axis=0)
+        med[name], best[name] = np.median(a, axis=0), a.min(axis=0)
         print(
             f"{label}: {name:14s} wall median {med[name][0]:.2f} s (spread "
-            f"{np.ptp(a[:, 0]):.2f}), CPU median {med[name][1]:.2f} s (spread "
-            f"{np.ptp(a[:, 1]):.2f}) over {len(tc)}; per hour {med[name][0] * 3600 / span:.2f} s"
+            f"{np.ptp(a[:, 0]):.2f}, best {best[name][0]:.2f}), CPU median {med[name][1]:.2f} s "
+            f"(spread {np.ptp(a[:, 1]):.2f}) over {len(tc)}; per hour "
+            f"{med[name][0] * 3600 / span:.2f} s"
         )
     if "KF-GINS" in med:
-        k = med["KF-GINS"]
+        k, kb = med["KF-GINS"], best["KF-GINS"]
         for name in ("TC-KF", "TC-MLS", *runs):
             print(
-                f"{label}: {name} / KF-GINS (same run, medians): wall "
-                f"{med[name][0] / k[0]:.2f}×, CPU {med[name][1] / k[1]:.2f}×"
+                f"{label}: {name} / KF-GINS (same run): medians wall {med[name][0] / k[0]:.2f}×, "
+                f"CPU {med[name][1] / k[1]:.2f}×; best of each wall {best[name][0] / kb[0]:.2f}×"
             )
 
 
