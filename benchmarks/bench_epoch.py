@@ -11,10 +11,12 @@ load). Printed:
 
 - the wall time of the run without the profiler (best and median of ``--repeat``) and per GNSS
   epoch;
-- one cProfile run: the cumulative time per GNSS epoch (ms) of each stage — the corrections of
-  the epoch (``correct_epoch``, of which the atmospheric delays), the measurement rows
-  (``tc_measurements``), the update (``ErrorStateFilter.update``, of which the robust
-  weighting and its Kalman solves) and the prediction (``predict_to``). The profiler adds its
+- one cProfile run: the cumulative time per GNSS epoch (ms) of each stage — the corrections
+  and rows of the epoch (``PseudorangeModel.rows``; where they are two Python calls,
+  ``correct_epoch`` and ``tc_measurements`` below it, zero where the epoch is one compiled
+  call), the update (``ErrorStateFilter.update``, of which the robust weighting and its
+  Kalman solves), the prediction (``predict_to``), the snapshot, the output row and the
+  integrity monitor. The profiler adds its
   own cost per Python call, so these figures are above the unprofiled ones; compare them with
   each other and with a profile of another version, not with the wall time.
 """
@@ -39,16 +41,16 @@ from tightnav.sim.scenario import DRIVE_BLOCK, DRIVE_T0_GPS_S, mems_drive  # noq
 
 #: (label, file suffix, function name) of the stages reported, in print order.
 STAGES = (
-    ("corrections (correct_epoch)", "gnss/observables.py", "correct_epoch"),
-    ("  atmospheric delays", "gnss/observables.py", "atmospheric_delays"),
-    ("  line of sight", "gnss/observables.py", "line_of_sight"),
-    ("measurement rows (tc_measurements)", "models/pseudorange.py", "tc_measurements"),
+    ("corrections and rows (PseudorangeModel.rows)", "models/pseudorange.py", "rows"),
+    ("  corrections (correct_epoch)", "gnss/observables.py", "correct_epoch"),
+    ("  measurement rows (tc_measurements)", "models/pseudorange.py", "tc_measurements"),
     ("update (ErrorStateFilter.update)", "fusion/filter.py", "update"),
     ("  robust weighting (Weighting.solve)", "fusion/robust.py", "solve"),
     ("  Kalman solves (ErrorStateFilter.solve)", "fusion/filter.py", "solve"),
     ("prediction (predict_to)", "fusion/filter.py", "predict_to"),
     ("snapshot", "fusion/filter.py", "snapshot"),
     ("output row (record)", "fusion/recorder.py", "record"),
+    ("integrity monitor (after_epoch)", "fusion/integrity.py", "after_epoch"),
 )
 
 

@@ -1,7 +1,8 @@
 """Configuration-driven runs (``tightnav run CONFIG.toml``): files in, solution files out.
 
 :func:`run` reads the RINEX and IMU files of an :class:`~tightnav.options.Options`, solves SPP
-(always: it initialises the filters), then the configured mode — ``spp``, ``lc`` or ``tc`` with
+(at every epoch for ``spp`` and ``lc``; for ``tc`` only where the filter needs a fix: its
+start, the heading, a reset), then the configured mode — ``spp``, ``lc`` or ``tc`` with
 the configured method (lc with ``gnss.differential`` code/phase: on the DGNSS/RTK fixes
 against ``gnss.base_obs`` instead of SPP), or dgps/rtk — and writes the solution in the
 formats of ``[output] format`` (CSV, RTKLIB .pos, NMEA, KML, GeoJSON) and plots on request.
