@@ -322,6 +322,7 @@ def test_tc_solves_spp_only_where_it_needs_a_fix(example: Path, monkeypatch) -> 
     """A TC run does not solve SPP at every epoch, only where the filter needs a fix (the
     start, the heading, a reset): far fewer epochs solved than read, the summary says so,
     and the solution is the one of a run given the SPP of every epoch, bit for bit."""
+    from tightnav.fusion import initial
     from tightnav.gnss import spp as spp_mod
 
     cfg = load_config(example / "run_tc.toml")
@@ -332,7 +333,9 @@ def test_tc_solves_spp_only_where_it_needs_a_fix(example: Path, monkeypatch) -> 
         solved.append(int(gobs.n_epochs))
         return real_solve(gobs, *a, **k)
 
+    # where SPP is solved: by the start search (initial) and on demand (FixLookup, spp_mod)
     monkeypatch.setattr(spp_mod, "solve_spp", counting)
+    monkeypatch.setattr(initial, "solve_spp", counting)
     lazy = pipeline.run(cfg, example / "lazy.csv")
     n_read = int(re.search(r"(\d+) epochs read", lazy.summary()).group(1))  # type: ignore[union-attr]
     assert "SPP not solved per epoch" in lazy.summary()
