@@ -278,41 +278,75 @@ def _sequential_update_nb(
         g = gains[i]
         if g >= rejected:
             continue
-        q = 0  # the row's non-zeros
-        for j in range(n):
-            if H[i, j] != 0.0:
-                idx[q] = j
-                hv[q] = H[i, j]
-                q += 1
-        e = dz[i]
-        for a in range(q):
-            e -= hv[a] * dx[idx[a]]
-        for j in range(n):
-            p[j] = 0.0
-        for a in range(q):  # P hᵀ from the rows of the symmetric P (contiguous)
-            ha = hv[a]
-            row = Pn[idx[a]]
-            for j in range(n):
-                p[j] += ha * row[j]
-        s = r[i] * g
-        for a in range(q):
-            s += hv[a] * p[idx[a]]
+        e, s = _row_terms_nb(dx, Pn, H, dz, i, r[i] * g, idx, hv, p)
         if not s > 0.0:
             return dx, Pn, chi2, False
         chi2 += e * e / s
-        inv = 1.0 / s
+        _row_apply_nb(dx, Pn, p, e, s)
+    _symmetrise_nb(Pn)
+    return dx, Pn, chi2, True
+
+
+@njit(cache=True)
+def _row_terms_nb(
+    dx: np.ndarray,
+    Pn: np.ndarray,
+    H: np.ndarray,
+    dz: np.ndarray,
+    i: int,
+    var: float,
+    idx: np.ndarray,
+    hv: np.ndarray,
+    p: np.ndarray,
+) -> tuple[float, float]:
+    """Row ``i`` against the update so far (``dx``, ``Pn``) with variance ``var``: its
+    innovation ``e = δz_i − h_i δx`` and ``s = h_i p + var``, with ``p = Pn h_iᵀ`` written to
+    ``p`` (``idx``, ``hv``: work space for the row's non-zeros)."""
+    n = Pn.shape[0]
+    q = 0  # the row's non-zeros
+    for j in range(n):
+        if H[i, j] != 0.0:
+            idx[q] = j
+            hv[q] = H[i, j]
+            q += 1
+    e = dz[i]
+    for a in range(q):
+        e -= hv[a] * dx[idx[a]]
+    for j in range(n):
+        p[j] = 0.0
+    for a in range(q):  # P hᵀ from the rows of the symmetric P (contiguous)
+        ha = hv[a]
+        row = Pn[idx[a]]
         for j in range(n):
-            kj = p[j] * inv
-            dx[j] += kj * e
-            row = Pn[j]
-            for c in range(n):
-                row[c] -= kj * p[c]
+            p[j] += ha * row[j]
+    s = var
+    for a in range(q):
+        s += hv[a] * p[idx[a]]
+    return e, s
+
+
+@njit(cache=True)
+def _row_apply_nb(dx: np.ndarray, Pn: np.ndarray, p: np.ndarray, e: float, s: float) -> None:
+    """The row's correction in place: ``δx += p e / s``, ``P −= p pᵀ / s``."""
+    n = Pn.shape[0]
+    inv = 1.0 / s
+    for j in range(n):
+        kj = p[j] * inv
+        dx[j] += kj * e
+        row = Pn[j]
+        for c in range(n):
+            row[c] -= kj * p[c]
+
+
+@njit(cache=True)
+def _symmetrise_nb(Pn: np.ndarray) -> None:
+    """``(P + Pᵀ) / 2`` in place."""
+    n = Pn.shape[0]
     for j in range(n):
         for c in range(j + 1, n):
             v = 0.5 * (Pn[j, c] + Pn[c, j])
             Pn[j, c] = v
             Pn[c, j] = v
-    return dx, Pn, chi2, True
 
 
 @njit(cache=True)
@@ -482,41 +516,13 @@ def _reweight_rows_nb(
             return False
         w = (0.0 if gn >= rejected else 1.0 / (r[i] * gn)) - 1.0 / (r[i] * go)
         var = 1.0 / w
-        q = 0
-        for j in range(n):
-            if H[i, j] != 0.0:
-                idx[q] = j
-                hv[q] = H[i, j]
-                q += 1
-        e = dz[i]
-        for a in range(q):
-            e -= hv[a] * dx[idx[a]]
-        for j in range(n):
-            p[j] = 0.0
-        for a in range(q):
-            ha = hv[a]
-            row = Pn[idx[a]]
-            for j in range(n):
-                p[j] += ha * row[j]
-        s = var
-        for a in range(q):
-            s += hv[a] * p[idx[a]]
+        e, s = _row_terms_nb(dx, Pn, H, dz, i, var, idx, hv, p)
         if not (s < 0.0 and -s > 1e-6 * -var):
             return False
-        inv = 1.0 / s
-        for j in range(n):
-            kj = p[j] * inv
-            dx[j] += kj * e
-            row = Pn[j]
-            for c in range(n):
-                row[c] -= kj * p[c]
+        _row_apply_nb(dx, Pn, p, e, s)
         changed = True
     if changed:
-        for j in range(n):
-            for c in range(j + 1, n):
-                v = 0.5 * (Pn[j, c] + Pn[c, j])
-                Pn[j, c] = v
-                Pn[c, j] = v
+        _symmetrise_nb(Pn)
     return True
 
 
