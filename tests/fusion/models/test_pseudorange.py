@@ -337,20 +337,28 @@ def test_iono_error_states_make_the_sigmas_cover_a_correlated_iono_error() -> No
     assert min(inside) >= 0.95 and 1.5 < float(np.mean(nees)) < 4.5
 
 
-@pytest.mark.parametrize("systems", [("G", "E"), ("G",)])
-def test_one_call_epochs_match_the_corrected_measurements_path(systems) -> None:
+@pytest.mark.parametrize("systems,iono", [(("G", "E"), "klobuchar"), (("G",), "klobuchar"),
+                                          (("G", "E"), "iono-free")])  # fmt: skip
+def test_one_call_epochs_match_the_corrected_measurements_path(systems, iono) -> None:
     """PseudorangeModel's rows in one compiled call (pseudorange_nb.tc_epoch_nb) against the
     two-step path (correct_epoch, its masks and the system selection, then tc_measurements):
     the same rows, bit for bit, over the simulated drive's epochs — an elevation mask of 15°
-    and a C/N0 mask that drop satellites, Galileo left out, a second call for the same epoch
-    after a clock shift."""
+    and a C/N0 mask that drop satellites, Galileo left out, the iono-free combination (its
+    noise factor per satellite), a second call for the same epoch after a clock shift."""
     from tightnav.fusion.engine import filter_layout
     from tightnav.fusion.filter import ErrorStateFilter
     from tightnav.fusion.initial import initial_state_from_spp
     from tightnav.fusion.models.pseudorange import PseudorangeModel
     from tightnav.sim.scenario import mems_drive
 
+    from tightnav.gnss.observables import ObservableOptions
+
     sc = mems_drive()
+    if iono == "iono-free":
+        sc = sc.with_gnss(
+            second_frequency=True, options=ObservableOptions(systems=systems, iono="iono-free")
+        )
+        assert sc.gobs.pr_var_factor is not None
     cfg = sc.filter_options("kf").with_({
         "gnss.systems": systems, "gnss.elevation_mask_deg": 15.0, "gnss.cn0_mask_dbhz": 42.0,
         "imu.lever_arm_m": (0.3, -0.2, -1.1),
