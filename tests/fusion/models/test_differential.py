@@ -212,13 +212,16 @@ def test_unflagged_slips_are_found_by_the_ins_aided_test(rose: Rose) -> None:
     assert not rep_off.slips_by  # no other detector sees these slips
 
 
-def test_a_gap_longer_than_max_gap_restarts_the_ambiguities(rose: Rose) -> None:
+@pytest.mark.parametrize("min_lock", [1, 3])
+def test_a_gap_longer_than_max_gap_restarts_the_ambiguities(rose: Rose, min_lock: int) -> None:
     """70 s outages (beyond ``rtk.max_gap_s`` = 60 s): every ambiguity starts again from the
-    code after each; with ``rtk.ar_min_lock_epochs = 3`` the re-fix takes a few epochs and no
-    fix is wrong (with 1, a single-epoch partial fix right after the first gap was 3 m off)."""
+    code after each; the re-fix takes at most a few epochs and no fix is wrong, whether an
+    ambiguity may take part in a fix from its first epoch (``rtk.ar_min_lock_epochs = 1``, the
+    default) or from its third (an earlier version fixed 3 m off with 1, from a single epoch
+    right after a gap)."""
     cfg = rose.cfg.with_(
         {"gnss.outage_s": 70.0, "gnss.outage_every_s": 300.0, "gnss.outage_first_s": 100.0,
-         "rtk.ar_min_lock_epochs": 3}
+         "rtk.ar_min_lock_epochs": min_lock}
     )  # fmt: skip
     sol, rep = _tc(rose, cfg)
     e = position_errors(sol.to_solution(), rose.truth).e_enu_m
@@ -227,8 +230,8 @@ def test_a_gap_longer_than_max_gap_restarts_the_ambiguities(rose: Rose) -> None:
     ends = rose.rover.t_rx_gps_s[1:][mask[:-1] & ~mask[1:]]
     refix = [float(sol.t_gps_s[(sol.t_gps_s >= te - 1e-6) & fixed][0] - te) for te in ends]
     wrong = int((np.linalg.norm(e[fixed], axis=1) > 0.10).sum())
-    print(f"\n[figure] 70 s outages: {rep.restarts} restarts, re-fixed after {refix} s, "
-          f"wrong fixes {wrong}")  # fmt: skip
+    print(f"\n[figure] 70 s outages, ar_min_lock_epochs {min_lock}: {rep.restarts} restarts, "
+          f"re-fixed after {refix} s, wrong fixes {wrong}")  # fmt: skip
     assert rep.restarts == 2 and len(refix) == 2 and max(refix) <= 5.0 and wrong == 0
 
 

@@ -349,9 +349,8 @@ def test_one_call_epochs_match_the_corrected_measurements_path(systems, iono) ->
     from tightnav.fusion.filter import ErrorStateFilter
     from tightnav.fusion.initial import initial_state_from_spp
     from tightnav.fusion.models.pseudorange import PseudorangeModel
-    from tightnav.sim.scenario import mems_drive
-
     from tightnav.gnss.observables import ObservableOptions
+    from tightnav.sim.scenario import mems_drive
 
     sc = mems_drive()
     if iono == "iono-free":
