@@ -1,7 +1,8 @@
 """Speed and memory of the GNSS/INS filter on one simulated hour (the issue's benchmark).
 
 Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_filter.py [--minutes M] [--lc]
-[--smoother] [--stream] [--whole-run] [--profile] [--kfgins PATH] [--gnss-hz 1,10]``. Prints
+[--smoother] [--stream] [--whole-run] [--profile] [--kfgins PATH] [--gnss-hz 1,10]
+[--side-by-side-only] [--load]``. Prints
 figures only (no assertions).
 
 The job (:func:`tightnav.sim.scenario.mems_drive` on 12 × ``DRIVE_BLOCK``, with the filter
@@ -35,7 +36,8 @@ With ``--whole-run`` also ``tightnav run`` end to end on the files (``pipeline.r
 read, SPP where the filter needs a fix, IMU CSV streamed, TC, solution CSV written), as
 KF-GINS's figure includes its own file reading: in each side-by-side (TC-KF and TC-MLS, in the
 same alternating rounds as KF-GINS, with their ratios) and, without ``--side-by-side-only``,
-once more on the hour with its traced peak memory. With
+once more on the hour with its traced peak memory. ``--load``: the side-by-side rounds run
+beside a busy loop in another process (the other core of a two-core machine taken). With
 ``--stream`` also the run as ``tightnav run`` does it: the IMU written to a canonical IMU CSV
 and read back in chunks
 (:func:`tightnav.imu.io.open_imu_stream` → :class:`tightnav.imu.buffer.ImuBuffer`), timed
@@ -79,6 +81,7 @@ A TC epoch now takes 0.56–0.61 ms; most of it is the NumPy GNSS side (``tc_mea
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import resource
 import subprocess
@@ -386,14 +389,61 @@ def _kfgins_rms(sc, folder: Path) -> str:
     return f"horizontal RMS {np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)):.3f} m"
 
 
+def _rounds(gobs, nav, imu, cfgs, runs, kfgins, yaml, repeat: int, times) -> None:  # noqa: ANN001
+    """``repeat`` rounds of run_tc (kf, mls), the end-to-end runs of ``runs`` and KF-GINS
+    (when given), in that order, their (wall, CPU) times appended to ``times``."""
+    from tightnav.pipeline import run
+
+    for _ in range(repeat):
+        for name, method in (("TC-KF", "kf"), ("TC-MLS", "mls")):
+            gc.collect()
+            t, c = time.perf_counter(), time.process_time()
+            run_tc(gobs, nav, imu, cfgs[method])
+            times[name].append((time.perf_counter() - t, time.process_time() - c))
+        for name, rc in runs.items():
+            gc.collect()
+            t, c = time.perf_counter(), time.process_time()
+            run(rc, progress=False)
+            times[name].append((time.perf_counter() - t, time.process_time() - c))
+        if kfgins is not None:
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t = time.perf_counter()
+            subprocess.run([str(kfgins), str(yaml)], check=True, stdout=subprocess.DEVNULL)
+            wall = time.perf_counter() - t
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+            times["KF-GINS"].append((wall, cpu))
+
+
+@contextlib.contextmanager
+def _busy_core(on: bool):  # noqa: ANN202
+    """With ``on``, a busy loop in another process while the block runs (the other core of
+    a two-core machine taken, as by a second job)."""
+    if not on:
+        yield
+        return
+    p = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        yield
+    finally:
+        p.kill()
+        p.wait()
+
+
 def _side_by_side(
-    sc, kfgins: Path | None, repeat: int, label: str, nav_paths: list[Path] | None = None
+    sc,
+    kfgins: Path | None,
+    repeat: int,
+    label: str,
+    nav_paths: list[Path] | None = None,
+    load: bool = False,
 ) -> None:
     """run_tc (kf, mls) and KF-GINS on the same scenario, alternating, ``repeat`` rounds:
     medians and spread of wall and CPU time, and the ratios of the medians. With
     ``nav_paths`` also ``tightnav run`` end to end from the files (``pipeline.run`` on the
     RINEX, the navigation files and the IMU CSV, solution CSV written; TC-KF and TC-MLS) in
-    the same rounds — the like of KF-GINS's own figure, which includes reading its files."""
+    the same rounds — the like of KF-GINS's own figure, which includes reading its files. With
+    ``load``, the rounds run beside a busy loop (:func:`_busy_core`)."""
     from tightnav.pipeline import run
 
     gobs, nav, imu = sc.gobs, sc.nav, sc.imu
@@ -419,25 +469,8 @@ def _side_by_side(
             print(f"{label}: KF-GINS inputs written in {time.perf_counter() - t:.1f} s")
             times["KF-GINS"] = []
         run_tc(gobs, nav, imu.slice(imu.t_gps_s <= T0 + 30.0), cfgs["mls"])  # cache load
-        for _ in range(repeat):
-            for name, method in (("TC-KF", "kf"), ("TC-MLS", "mls")):
-                gc.collect()
-                t, c = time.perf_counter(), time.process_time()
-                run_tc(gobs, nav, imu, cfgs[method])
-                times[name].append((time.perf_counter() - t, time.process_time() - c))
-            for name, rc in runs.items():
-                gc.collect()
-                t, c = time.perf_counter(), time.process_time()
-                run(rc, progress=False)
-                times[name].append((time.perf_counter() - t, time.process_time() - c))
-            if kfgins is not None:
-                r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-                t = time.perf_counter()
-                subprocess.run([str(kfgins), str(yaml)], check=True, stdout=subprocess.DEVNULL)
-                wall = time.perf_counter() - t
-                r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-                cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-                times["KF-GINS"].append((wall, cpu))
+        with _busy_core(load):
+            _rounds(gobs, nav, imu, cfgs, runs, kfgins, yaml if kfgins else None, repeat, times)
         if kfgins is not None:
             print(f"{label}: KF-GINS {_kfgins_rms(sc, folder)}")
     med, best = {}, {}
@@ -490,6 +523,12 @@ def main() -> None:
         "(default: 1 when --kfgins is given, else none)",
     )
     ap.add_argument("--side-by-side-only", action="store_true", help="only the side-by-side runs")
+    ap.add_argument(
+        "--load",
+        action="store_true",
+        help="run the side-by-side rounds beside a busy loop in another process (a loaded "
+        "two-core machine)",
+    )
     args = ap.parse_args()
     rates = [float(r) for r in args.gnss_hz.split(",") if r] or ([1.0] if args.kfgins else [])
     for hz in rates:
@@ -497,8 +536,9 @@ def main() -> None:
         print(f"side-by-side at {hz:g} Hz GNSS ({sc_r.gobs.n_epochs} epochs, nav {nav_name_r}):")
         # with --whole-run also end to end from files, in the same rounds
         _side_by_side(
-            sc_r, args.kfgins, args.repeat, f"{hz:g} Hz", nav_paths_r if args.whole_run else None
-        )
+            sc_r, args.kfgins, args.repeat, f"{hz:g} Hz" + (" loaded" if args.load else ""),
+            nav_paths_r if args.whole_run else None, load=args.load,
+        )  # fmt: skip
     if args.side_by_side_only:
         return
 
