@@ -281,3 +281,31 @@ def test_masked_max_abs_matches_numpy() -> None:
         else:
             want = float(np.abs(v[rows]).max())
             assert (np.isnan(got) and np.isnan(want)) or got == want
+
+
+def test_feedback_orthonormalises_like_the_svd() -> None:
+    """kernels.feedback_nb against ``r − δr``, ``v − δv``, ``orthonormalize((I − [δψ×]) C)``:
+    the same rotation to 1e-14 for corrections up to ~0.5 rad; beyond the Newton–Schulz
+    range it returns False and leaves the product, which orthonormalize then finishes (as
+    ErrorStateFilter.feedback does) — the same rotation again."""
+    from tightnav.fusion.kernels import feedback_nb
+    from tightnav.rotation import exp_so3, orthonormalize, skew
+
+    rng = np.random.default_rng(9)
+    ix = np.array([0, 3, 6] + [0] * 6, dtype=np.int64)  # ATT, VEL, POS first
+    n_fallback = 0
+    for trial in range(200):
+        x = rng.standard_normal(9) * np.r_[np.full(3, 10 ** rng.uniform(-9, 0.5)), 1.0, 1.0, 1.0,
+                                           5.0, 5.0, 5.0]  # fmt: skip
+        C0 = exp_so3(rng.standard_normal(3))
+        r0, v0 = rng.standard_normal(3) * 1e6, rng.standard_normal(3) * 10
+        r, v, C = r0.copy(), v0.copy(), C0.copy()
+        ok = feedback_nb(r, v, C, x, ix)
+        if not ok:
+            n_fallback += 1
+            C = orthonormalize(C)
+        np.testing.assert_array_equal(r, r0 - x[6:9])
+        np.testing.assert_array_equal(v, v0 - x[3:6])
+        want = orthonormalize((np.eye(3) - skew(x[0:3])) @ C0)
+        assert np.abs(C - want).max() < 1e-14, trial
+    assert 0 < n_fallback < 200

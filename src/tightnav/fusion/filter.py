@@ -37,6 +37,7 @@ from ..imu.buffer import ImuBuffer
 from ..imu.data import ImuData
 from ..ins.mechanization import Strapdown
 from ..options import Options
+from ..rotation import orthonormalize
 from . import robust
 from .dynamics import block_initial_sds, block_psds, initial_covariance, process_noise_rate
 from .initial import InitialState
@@ -439,7 +440,8 @@ class ErrorStateFilter:
         x = self.x
         lay = self.layout
         # in place on the strapdown state: r ← r − δr, v ← v − δv, C ← orth((I − [δψ×]) C)
-        feedback_nb(self.sd.r_eb_e, self.sd.v_eb_e, self.sd.C_b_e, x, lay.kernel_index)
+        if not feedback_nb(self.sd.r_eb_e, self.sd.v_eb_e, self.sd.C_b_e, x, lay.kernel_index):
+            self.sd.C_b_e[:, :] = orthonormalize(self.sd.C_b_e)  # a correction of ~1 rad
         self.b_a = self.b_a + x[lay["BA"]]
         self.b_g = self.b_g + x[lay["BG"]]
         if lay.scale_factors:

@@ -703,49 +703,65 @@ def mls_gains_nb(
 
 
 @njit(cache=True)
-def feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray, ix: np.ndarray) -> None:
+def feedback_nb(r: np.ndarray, v: np.ndarray, C: np.ndarray, x: np.ndarray, ix: np.ndarray) -> bool:
     """Closed-loop correction of the strapdown state in place: ``r −= x[POS]`` (m), ``v −=
     x[VEL]`` (m/s), ``C ← (I − [δψ×]) C`` with ``δψ = x[ATT]`` (rad), re-orthonormalised
-    (its polar factor ``U Vᵀ`` with ``det = +1``, as :func:`tightnav.rotation.orthonormalize`;
-    :func:`_nearest_rotation_nb`).
+    (its polar factor ``U Vᵀ`` with ``det = +1``, as :func:`tightnav.rotation.orthonormalize`,
+    by :func:`_nearest_rotation_nb`). Returns False when that iteration does not converge
+    (an attitude correction of the order of a radian): ``C`` is then the product, not yet
+    orthonormalised — the caller finishes it with :func:`tightnav.rotation.orthonormalize`.
     ``r``, ``v``: ECEF position and velocity; ``C``: C_b_e; ``x``: the state vector; ``ix``:
     the layout's kernel index."""
     a, vi, p = ix[0], ix[1], ix[2]
     for i in range(3):
         r[i] -= x[p + i]
         v[i] -= x[vi + i]
-    M = np.eye(3)
-    M[0, 1], M[0, 2] = x[a + 2], -x[a + 1]
-    M[1, 0], M[1, 2] = -x[a + 2], x[a]
-    M[2, 0], M[2, 1] = x[a + 1], -x[a]
-    C[:, :] = _nearest_rotation_nb(M @ C)
+    d0, d1, d2 = x[a], x[a + 1], x[a + 2]
+    M = np.empty((3, 3))
+    for j in range(3):  # (I − [δψ×]) C
+        c0, c1, c2 = C[0, j], C[1, j], C[2, j]
+        M[0, j] = c0 + d2 * c1 - d1 * c2
+        M[1, j] = -d2 * c0 + c1 + d0 * c2
+        M[2, j] = d1 * c0 - d0 * c1 + c2
+    Y, ok = _nearest_rotation_nb(M)
+    C[:, :] = Y
+    return ok
 
 
 @njit(cache=True)
-def _nearest_rotation_nb(M: np.ndarray) -> np.ndarray:
+def _nearest_rotation_nb(M: np.ndarray) -> tuple[np.ndarray, bool]:
     """The rotation nearest to a near-rotation ``M`` (3, 3) — its polar factor, ``U Vᵀ`` of
-    its SVD, as :func:`tightnav.rotation.orthonormalize` — by the Newton–Schulz iteration
-    ``M ← M (3 I − MᵀM) / 2``, which converges quadratically to it while the singular values
-    are within (0, √3); until ``MᵀM`` is the identity to 1e-15, else (far from a rotation, or a
-    reflection) by the SVD."""
+    its SVD — by the Newton–Schulz iteration ``M ← M (3 I − MᵀM) / 2``, which converges
+    quadratically to it while the singular values are within (0, √3): until ``MᵀM`` is the
+    identity to 1e-15. Returns ``(rotation, True)``, or ``(M, False)`` when ``M`` is too far
+    from a rotation for the iteration (or a reflection)."""
     Y = M.copy()
+    G = np.empty((3, 3))
+    Z = np.empty((3, 3))
     for _ in range(8):
-        G = Y.T @ Y
         err = 0.0
         for i in range(3):
             for j in range(3):
-                err = max(err, abs(G[i, j] - (1.0 if i == j else 0.0)))
+                g = Y[0, i] * Y[0, j] + Y[1, i] * Y[1, j] + Y[2, i] * Y[2, j]
+                G[i, j] = g
+                err = max(err, abs(g - (1.0 if i == j else 0.0)))
         if err < 1e-15:
-            if np.linalg.det(Y) > 0.0:
-                return Y
-            break
+            det = (
+                Y[0, 0] * (Y[1, 1] * Y[2, 2] - Y[1, 2] * Y[2, 1])
+                - Y[0, 1] * (Y[1, 0] * Y[2, 2] - Y[1, 2] * Y[2, 0])
+                + Y[0, 2] * (Y[1, 0] * Y[2, 1] - Y[1, 1] * Y[2, 0])
+            )
+            return (Y, True) if det > 0.0 else (M, False)
         if err > 0.5:  # outside the iteration's safe range
-            break
-        Y = Y @ (1.5 * np.eye(3) - 0.5 * G)
-    U, _, Vt = np.linalg.svd(M)
-    if np.linalg.det(U @ Vt) < 0.0:
-        U[:, 2] *= -1.0
-    return U @ Vt
+            return M, False
+        for i in range(3):
+            for j in range(3):
+                t = 0.0
+                for k in range(3):
+                    t += Y[i, k] * ((1.5 if k == j else 0.0) - 0.5 * G[k, j])
+                Z[i, j] = t
+        Y, Z = Z, Y
+    return M, False
 
 
 @njit(cache=True)

@@ -60,7 +60,7 @@ from ...gnss.differential import ReceiverGrid
 from ...gnss.observables import GnssObservables, line_of_sight, range_rate
 from ...gnss.rinex.nav import NavData
 from ...options import Options
-from ...rotation import skew
+from ...rotation import orthonormalize, skew
 from ..dd import (
     KIND_CODE,
     KIND_PHASE,
@@ -445,7 +445,8 @@ class DifferentialModel(ReceiverEpochs):
             return EpochOutcome(STATUS_RTK_FLOAT, ratio=fix.ratio, age_s=age)
         sd = flt.sd
         r, v, C = sd.r_eb_e.copy(), sd.v_eb_e.copy(), sd.C_b_e.copy()
-        feedback_nb(r, v, C, np.ascontiguousarray(fix.x), lay.kernel_index)
+        if not feedback_nb(r, v, C, np.ascontiguousarray(fix.x), lay.kernel_index):
+            C = orthonormalize(C)
         nav = (r, v, C, fix.P[:9, :9].copy())
         if self.ro.fix_and_hold:  # the filter held to the integers, then fed back
             D, dz, R = fix.hold_rows()
