@@ -339,8 +339,10 @@ def test_tc_solves_spp_only_where_it_needs_a_fix(example: Path, monkeypatch) -> 
     lazy = pipeline.run(cfg, example / "lazy.csv")
     n_read = int(re.search(r"(\d+) epochs read", lazy.summary()).group(1))  # type: ignore[union-attr]
     assert "SPP not solved per epoch" in lazy.summary()
-    # the start search on the first 60 s of IMU, then 120 s (the drive starts at rest)
-    assert 0 < sum(solved) < n_read / 2, (sum(solved), n_read)
+    # the start search on the first 60 s of IMU, then 120 s (the drive starts at rest): one
+    # chunk of epochs solved, not again for the longer head
+    print(f"\n[figure] TC run: SPP solved for {sum(solved)} of {n_read} epochs ({solved})")
+    assert 0 < sum(solved) < n_read / 4, (sum(solved), n_read)
 
     real_files = spp_mod.run_spp_files
 

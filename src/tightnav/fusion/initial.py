@@ -104,11 +104,27 @@ def initial_state_from_spp(
     data until a suitable epoch is found; with an
     :class:`~tightnav.imu.buffer.ImuBuffer` the search runs on the first :data:`INIT_HEAD_S`
     seconds of the samples it holds, doubled until a start is found or the data end (the
-    samples read stay in the buffer for the filter)."""
+    samples read stay in the buffer for the filter; the epochs solved for a shorter head are
+    not solved again)."""
+    cache: dict[tuple[int, int], tuple[SppResult, Fixes]] = {}
     if isinstance(imu, ImuBuffer):
         return _over_buffer(
-            imu, lambda head: initial_state_from_spp(gobs, nav, head, options, spp, spp_options)
+            imu, lambda head: _start_from_spp(gobs, nav, head, options, spp, spp_options, cache)
         )
+    return _start_from_spp(gobs, nav, imu, options, spp, spp_options, cache)
+
+
+def _start_from_spp(
+    gobs: GnssObservables,
+    nav: NavData,
+    imu: ImuData,
+    options: Options,
+    spp: SppResult | None,
+    spp_options: SppOptions | None,
+    cache: dict[tuple[int, int], tuple[SppResult, Fixes]],
+) -> InitialState:
+    """:func:`initial_state_from_spp` on a record ``imu``; the chunks of epochs solved kept in
+    ``cache`` by their epoch range."""
     if spp is not None:
         fx = Fixes.from_spp(spp)
         k = _start_index(fx, imu, options, 0, fx.n)
@@ -122,8 +138,10 @@ def initial_state_from_spp(
         while k < E and gobs.t_rx_gps_s[k] < imu.t_gps_s[-1] + 1.0:
             # one epoch either side of the searched ones (the GNSS acceleration needs them)
             a, b = max(k - 1, 0), min(k + SPP_CHUNK_EPOCHS + 1, E)
-            res = solve_spp(gobs.epochs(a, b), nav, spp_opt)
-            fx = Fixes.from_spp(res)
+            if (a, b) not in cache:
+                res = solve_spp(gobs.epochs(a, b), nav, spp_opt)
+                cache[a, b] = (res, Fixes.from_spp(res))
+            res, fx = cache[a, b]
             j = _start_index(fx, imu, options, k - a, min(k + SPP_CHUNK_EPOCHS, E) - a)
             if j is not None:
                 return _with_clock(_align(fx, j, imu, options), res, j, options)
