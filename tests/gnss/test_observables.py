@@ -264,7 +264,7 @@ def test_observables_built_chunk_by_chunk_equal_the_whole_file(
     """ObservablesBuilder over ObsStream's chunks (a small chunk size forced), joined: the
     arrays, the skipped counts (satellite lists of all chunks) and the carrier-phase columns of
     build_observables on the file read whole; a copy of the file 6 h later follows it (no
-    valid ephemeris there)."""
+    valid ephemeris there). Joined consuming the parts: the same arrays, the parts emptied."""
     from dataclasses import fields
 
     from tightnav.gnss.observables import GnssOptions, ObservablesBuilder
@@ -290,7 +290,12 @@ def test_observables_built_chunk_by_chunk_equal_the_whole_file(
             assert stream.chunked
             parts = [builder.add(c) for c in stream]
     assert len(parts) > 5
-    joined = builder.join(parts)
+    kept = builder.join(parts)
+    joined = builder.join(parts, consume=True)  # the parts' columns taken as they are joined
+    assert all(p.sat is None and p.r_ej_e is None for p in parts)
+    for f in fields(whole):
+        if isinstance(getattr(kept, f.name), np.ndarray):
+            np.testing.assert_array_equal(getattr(joined, f.name), getattr(kept, f.name))
     assert joined.skipped == whole.skipped and list(joined.skipped) == list(whole.skipped)
     # GLONASS orbits are integrated with equal RK4 steps over the rows of one call, their
     # number set by the row farthest from its ephemeris time: a chunk's steps differ from

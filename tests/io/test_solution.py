@@ -162,6 +162,20 @@ def test_block_writer_equals_one_write(tmp_path):
     assert (tmp_path / "blocks.csv").read_text() == (tmp_path / "one.csv").read_text()
 
 
+def test_whole_solution_written_in_row_blocks_is_the_one_block_file(tmp_path, monkeypatch):
+    """write_solution_csv formats WRITE_BLOCK_ROWS rows at a time: the same bytes as one
+    block, with the time-of-week decimals of the whole solution (a block of whole seconds in
+    a file with sub-millisecond tags keeps the file's decimals)."""
+    from tightnav.io import solution as sol_mod
+
+    sol = make_solution(n=40, sub_ms=True)
+    sol.gps_tow_s[:10] = np.round(sol.gps_tow_s[:10])  # a first block of whole seconds
+    write_solution_csv(tmp_path / "one.csv", sol)
+    monkeypatch.setattr(sol_mod, "WRITE_BLOCK_ROWS", 7)
+    write_solution_csv(tmp_path / "blocks.csv", sol)
+    assert (tmp_path / "blocks.csv").read_bytes() == (tmp_path / "one.csv").read_bytes()
+
+
 def test_week_rollover_and_t_gps_s():
     sol = make_solution(n=30)
     assert sol.gps_week[0] == 2244 and sol.gps_week[-1] == 2245

@@ -651,8 +651,10 @@ def _signals(
             stream.close()
     if stream is not None:
         header, warnings = stream.header, stream.warnings
-    g1 = builder.join(first)
-    g2 = replace(concat_observables(second), skipped=g1.skipped) if dual else None
+    g1 = builder.join(first, consume=True)  # the chunks are not needed after
+    g2 = None
+    if dual:
+        g2 = replace(concat_observables(second, consume=True), skipped=g1.skipped)
     return _FileInfo(header, list(warnings), n_epochs), g1, g2
 
 

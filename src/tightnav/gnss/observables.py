@@ -453,10 +453,11 @@ class ObservablesBuilder:
         """What the chunks added so far skipped, counted over all of them."""
         return _format_skips(self._skips)
 
-    def join(self, parts: Sequence[GnssObservables]) -> GnssObservables:
+    def join(self, parts: Sequence[GnssObservables], consume: bool = False) -> GnssObservables:
         """The observables of ``parts`` (chunks from :meth:`add`, in epoch order) as one,
-        ``skipped`` and the carrier-phase columns those of all chunks added."""
-        g = concat_observables(parts)
+        ``skipped`` and the carrier-phase columns those of all chunks added; ``consume``: as
+        :func:`concat_observables`."""
+        g = concat_observables(parts, consume=consume)
         no_phase = self.options.iono == "iono-free" or not self._any_phase
         return replace(
             g,
@@ -466,13 +467,21 @@ class ObservablesBuilder:
         )
 
 
-def concat_observables(parts: Sequence[GnssObservables]) -> GnssObservables:
+def concat_observables(parts: Sequence[GnssObservables], consume: bool = False) -> GnssObservables:
     """Observables of consecutive epochs (``parts`` in epoch order) as one (``skipped``: the
-    first part's; a column that some parts lack is NaN there, LLI 0)."""
+    first part's; a column that some parts lack is NaN there, LLI 0). With ``consume`` each
+    column is taken from the parts once joined (the parts are left without it), so that the
+    parts and the whole are not held at once: the peak is the whole and one column."""
     if len(parts) == 1:
         return parts[0]
     kw: dict[str, object] = {}
+    rows = [p.sat.shape for p in parts]
     for name in GnssObservables.__dataclass_fields__:
+        if consume and kw:  # the column joined last: taken from the parts
+            last = next(reversed(kw))
+            if last != "skipped":
+                for p in parts:
+                    setattr(p, last, None)
         vals = [getattr(p, name) for p in parts]
         if name == "epoch_start":
             offs = np.cumsum([0] + [int(v[-1]) for v in vals[:-1]])
@@ -487,8 +496,8 @@ def concat_observables(parts: Sequence[GnssObservables]) -> GnssObservables:
             fill, dt = (0, np.int8) if name == "lli" else (np.nan, np.float64)
             kw[name] = np.concatenate(
                 [
-                    v if v is not None else np.full(p.sat.shape, fill, dt)
-                    for v, p in zip(vals, parts, strict=True)
+                    v if v is not None else np.full(shape, fill, dt)
+                    for v, shape in zip(vals, rows, strict=True)
                 ]
             )
     return GnssObservables(**kw)  # type: ignore[arg-type]

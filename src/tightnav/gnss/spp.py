@@ -876,6 +876,6 @@ def run_spp_files(
         nav_paths=[str(p) for p in nav_paths],
         n_epochs_read=n_epochs,
         warnings=[*warnings, *nav.warnings],
-        observables=builder.join(kept) if keep_observables or not solve else None,
+        observables=builder.join(kept, consume=True) if keep_observables or not solve else None,
         nav=nav,
     )

@@ -471,14 +471,16 @@ def _column_groups(sol: Solution) -> list[tuple[tuple[str, ...], np.ndarray, boo
     return [(names, arr, ang) for names, arr, ang in groups if arr is not None]
 
 
-def _csv_header_and_rows(sol: Solution) -> tuple[list[str], str]:
-    """The header fields and the formatted data lines of ``sol`` (module docstring layout)."""
+def _csv_header_and_rows(sol: Solution, tow_decimals: int | None = None) -> tuple[list[str], str]:
+    """The header fields and the formatted data lines of ``sol`` (module docstring layout);
+    ``tow_decimals``: the time of week's decimals (default: the fewest that hold ``sol``'s)."""
     n = len(sol)
+    tow_dec = _tow_decimals(sol.gps_tow_s) if tow_decimals is None else tow_decimals
     lat, lon, h = sol.geodetic()
     header = list(SOLUTION_CSV_BASE_COLUMNS)
     cols: list[_Column] = [
         ("%d", sol.gps_week.tolist()),
-        _fmt_float(sol.gps_tow_s, _tow_decimals(sol.gps_tow_s)),
+        _fmt_float(sol.gps_tow_s, tow_dec),
         _fmt_float(sol.r_eb_e[:, 0], 4),
         _fmt_float(sol.r_eb_e[:, 1], 4),
         _fmt_float(sol.r_eb_e[:, 2], 4),
@@ -532,11 +534,12 @@ class SolutionCsvWriter:
         #: data rows written so far
         self.n_rows = 0
 
-    def write(self, sol: Solution) -> None:
-        """Append the rows of ``sol`` (ValueError: other columns than the first block's)."""
+    def write(self, sol: Solution, tow_decimals: int | None = None) -> None:
+        """Append the rows of ``sol`` (ValueError: other columns than the first block's);
+        ``tow_decimals``: as :func:`_csv_header_and_rows`."""
         from .paths import atomic_output
 
-        header, rows = _csv_header_and_rows(sol)
+        header, rows = _csv_header_and_rows(sol, tow_decimals)
         parts: list[str] = []
         if self._header is None:
             for key, value in self._prov.items():
@@ -598,6 +601,10 @@ class SolutionCsvWriter:
             self._drop(exc)
 
 
+#: Rows a whole solution is formatted at a time by :func:`write_solution_csv`.
+WRITE_BLOCK_ROWS = 8192
+
+
 def write_solution_csv(
     path: str | Path, sol: Solution, provenance: dict[str, str] | None = None
 ) -> None:
@@ -605,10 +612,15 @@ def write_solution_csv(
 
     ``provenance`` items are written first as ``# key: value`` lines (see
     :func:`make_provenance`). Latitude/longitude/height are derived from ``r_eb_e``.
-    Raises ValueError for column names or mode strings that cannot be written as CSV.
+    Raises ValueError for column names or mode strings that cannot be written as CSV. The
+    rows are formatted :data:`WRITE_BLOCK_ROWS` at a time (a day's text is never held whole),
+    the same file as in one block.
     """
+    n, tow_dec = len(sol), _tow_decimals(sol.gps_tow_s)
     with SolutionCsvWriter(path, provenance) as w:
-        w.write(sol)
+        for a in range(0, max(n, 1), WRITE_BLOCK_ROWS):
+            w.write(sol if n <= WRITE_BLOCK_ROWS else sol.subset(slice(a, a + WRITE_BLOCK_ROWS)),
+                    tow_dec)  # fmt: skip
 
 
 # ============================================================================================
