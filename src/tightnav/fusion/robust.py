@@ -209,8 +209,8 @@ class KfWeighting:
 
     def solve(self, ms: object, x: np.ndarray, P: np.ndarray, solve: Solve) -> WeightedUpdate:
         gains = _gated_gains(ms, P, self.chi2_gate)
-        x, Pn = solve(ms, gains, P)
-        return x, Pn, gains, P
+        xn, Pn = solve(ms, gains, P)
+        return xn, Pn, gains, P
 
 
 class _StarvableWeighting:
@@ -255,17 +255,18 @@ class IaeWeighting(_StarvableWeighting):
             gains[fixed] = 1.0
         if (starved := self._fallback(ms, gains, fixed, P, solve)) is not None:
             return starved
-        x, Pn = solve(ms, gains, P)
-        return x, Pn, gains, P
+        xn, Pn = solve(ms, gains, P)
+        return xn, Pn, gains, P
 
 
 class MlsWeighting(_StarvableWeighting):
     """M-LS-KF: update, standardised post-fit residuals (with the variances of that update),
     gains multiplied by their IGG-III gain, re-update from the same prior; until the gains
     stop changing or ``iterations`` re-updates (:func:`mls_standardised_residuals`). The
-    iteration of the gains is compiled (:func:`tightnav.fusion.kernels.mls_gains_nb`: the
-    residuals need only the prior, not the intermediate updates); its last update is the
-    result when the gains converged, else one Kalman solve with the final gains."""
+    iteration of the gains is compiled (:func:`tightnav.fusion.kernels.mls_gains_nb`: for a
+    diagonal R each iteration turns the last update into the one with the new gains by the
+    rows whose gains changed); its last update is the result when the gains converged, else
+    one Kalman solve with the final gains."""
 
     def __init__(
         self, k0: float, k1: float, iterations: int, starved_share: float | None = None

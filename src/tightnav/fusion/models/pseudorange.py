@@ -4,7 +4,8 @@ For the current nominal (INS) state the model returns one
 :class:`~tightnav.fusion.models.base.MeasurementSet` ``(dz, H, R)`` for the satellites of one
 epoch's GNSS TC record (:class:`tightnav.gnss.observables.EpochMeasurements`, corrected for
 the satellite clock, relativity, group delay and the atmosphere at the predicted antenna
-position by :func:`tightnav.gnss.observables.correct_epoch`). Row kinds: ``pseudorange``
+position as :func:`tightnav.gnss.observables.correct_epoch` does, in one compiled call with
+the rows: :func:`~tightnav.fusion.models.pseudorange_nb.tc_epoch_nb`). Row kinds: ``pseudorange``
 (m; a receiver clock jump shifts them all alike) and ``range_rate`` (m/s).
 
 Antenna state from the IMU state and the lever arm ``l = l_ba^b`` (body FRD, IMU → antenna),
