@@ -73,9 +73,15 @@ The streamed run (``--stream``, 2026-12-14) holds at most 16 682 of the 360 000 
 span. What does grow is O(GNSS epochs): the observables (6.8 MiB per hour at 14 satellites,
 read before the run) and the output rows (~0.4 kB per row).
 
-A TC epoch now takes 0.56–0.61 ms; most of it is the NumPy GNSS side (``tc_measurements``,
+A TC epoch then took 0.56–0.61 ms; most of it was the NumPy GNSS side (``tc_measurements``,
 ``line_of_sight``, Klobuchar and Saastamoinen/Niell per epoch); the prediction (100 IMU samples,
-10 covariance steps) and the update with feedback are ~0.035 ms each (compiled).
+10 covariance steps) and the update with feedback were ~0.035 ms each (compiled).
+
+2026-12-20 (issue 14, same-run ratios to KF-GINS, medians of 9 alternating rounds, ``--gnss-hz
+10 --minutes 10 --repeat 9 --side-by-side-only --whole-run``): ``tightnav run`` from the files
+TC-MLS 0.86× (1.50× at b8fbab6 in a run just before), TC-KF 0.78× (1.31×); the filter alone
+TC-MLS 0.56×, TC-KF 0.48×; with ``--load`` 0.87× and 0.77×. One hour at 1 Hz (``--gnss-hz 1
+--minutes 60 --repeat 3``): ``tightnav run`` TC-KF 0.20×, TC-MLS 0.19×.
 """
 
 from __future__ import annotations
