@@ -524,8 +524,10 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
         ok, t_fix = fixes.valid, fixes.t_fix
     elif spp is not None:
         ok, t_fix = spp.valid, spp.t_gps_s
-    else:  # TC without SPP per epoch: the epochs that could have a fix (4 or more satellites)
-        ok, t_fix = np.diff(gobs.epoch_start) >= 4, gobs.t_rx_gps_s
+    else:  # TC without SPP per epoch: the epochs that could have a fix
+        from .gnss.spp import fixable_epochs
+
+        ok, t_fix = fixable_epochs(gobs), gobs.t_rx_gps_s
     if not ok.any():
         raise ConfigError(f"{src}: no epoch with a GNSS fix to start the filter from")
     t_gnss = (float(t_fix[ok][0]), float(t_fix[ok][-1]))
@@ -547,12 +549,11 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
             f"IMU and GNSS do not overlap in time: {cfg.imu.file} covers GPS s "
             f"{imu.t_start_gps_s:.1f}–{end}, {src} {t_gnss[0]:.1f}–{t_gnss[1]:.1f}"
         )
+    spp_opt = spp_options(cfg)  # those of the SPP solved where the filter needs a fix
     if fixes is not None:
         init = engine.initial_state_from_fixes(fixes, imu, cfg)
     else:
-        init = engine.initial_state_from_spp(
-            gobs, nav, imu, cfg, spp=spp, spp_options=spp_options(cfg)
-        )
+        init = engine.initial_state_from_spp(gobs, nav, imu, cfg, spp=spp, spp_options=spp_opt)
     lines.append(f"  start at GPS s {init.t_gps_s:.2f}: {init.how}")
     dense = bool(cfg.filter.smoother) and rate is not None  # smoothed rows between epochs
     kw = {
@@ -574,9 +575,7 @@ def _run_filter_on(cfg: Options, gobs, nav, spp, fixes, lines, stream, correct, 
         )
         lines += report.lines()
     else:
-        fsol = engine.run_tc(
-            gobs, nav, imu, cfg, init=init, spp=spp, spp_options=spp_options(cfg), **kw
-        )
+        fsol = engine.run_tc(gobs, nav, imu, cfg, init=init, spp=spp, spp_options=spp_opt, **kw)
     for t, what in fsol.events:
         lines.append(f"  at GPS s {t:.2f}: {what}")
     if dense:

@@ -477,12 +477,10 @@ def concat_observables(parts: Sequence[GnssObservables], consume: bool = False) 
     kw: dict[str, object] = {}
     rows = [p.sat.shape for p in parts]
     for name in GnssObservables.__dataclass_fields__:
-        if consume and kw:  # the column joined last: taken from the parts
-            last = next(reversed(kw))
-            if last != "skipped":
-                for p in parts:
-                    setattr(p, last, None)
         vals = [getattr(p, name) for p in parts]
+        if consume and name != "skipped":  # the column taken from the parts
+            for p in parts:
+                setattr(p, name, None)
         if name == "epoch_start":
             offs = np.cumsum([0] + [int(v[-1]) for v in vals[:-1]])
             kw[name] = np.concatenate(

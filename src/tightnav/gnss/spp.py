@@ -745,6 +745,11 @@ def _copied(g: GnssObservables) -> dict[str, np.ndarray]:
     }
 
 
+def fixable_epochs(gobs: GnssObservables) -> np.ndarray:
+    """The epochs (E,) with satellites enough for a fix of position and clock (4 or more)."""
+    return np.diff(gobs.epoch_start) >= 4
+
+
 @dataclass
 class SppRun:
     """SPP of a pair of files: the result and what was read or skipped on the way."""
@@ -766,10 +771,10 @@ class SppRun:
         if res is None:
             g = self.observables
             assert g is not None  # read without solving: the observables are kept
-            n_sat = np.diff(g.epoch_start)
+            n_any = int(np.count_nonzero(np.diff(g.epoch_start)))
             lines.append(
-                f"  measurements: {int(np.count_nonzero(n_sat))} epochs with satellites, "
-                f"{int(np.count_nonzero(n_sat >= 4))} with 4 or more (SPP not solved per "
+                f"  measurements: {n_any} epochs with satellites, "
+                f"{int(np.count_nonzero(fixable_epochs(g)))} with 4 or more (SPP not solved per "
                 "epoch: only where the filter needs a fix)"
             )
             skipped = g.skipped
@@ -822,6 +827,7 @@ def run_spp_files(
     from .ubx import is_ubx_file, read_observations
 
     opt = options or SppOptions()
+    keep_observables = keep_observables or not solve  # read only: for a filter after
     codes = needed_codes(opt.observables)
     stream = None
     if is_ubx_file(obs_path):
@@ -854,7 +860,7 @@ def run_spp_files(
             del obs  # the chunk's observations are no longer needed
             if solve:
                 solver.add(g)
-            if keep_observables or not solve:
+            if keep_observables:
                 kept.append(g)
             del g
     finally:
@@ -876,6 +882,6 @@ def run_spp_files(
         nav_paths=[str(p) for p in nav_paths],
         n_epochs_read=n_epochs,
         warnings=[*warnings, *nav.warnings],
-        observables=builder.join(kept, consume=True) if keep_observables or not solve else None,
+        observables=builder.join(kept, consume=True) if keep_observables else None,
         nav=nav,
     )

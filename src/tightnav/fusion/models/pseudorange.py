@@ -228,16 +228,23 @@ class PseudorangeModel(ReceiverEpochs):
         if self._meas is not None and self._meas[0] == k:
             return self._meas[1]
         gobs = self.gobs
-        if gobs.epoch_start[k + 1] <= gobs.epoch_start[k]:
+        if not self._has_epoch(k):
             return None
-        if self.outages is not None and self.outages[k]:
-            return None
-        r_a = snap.r_eb_e + snap.C_b_e @ self._lever  # antenna position (as antenna_state)
-        meas = correct_epoch(gobs, k, self.nav, r_a, self.options.gnss)
+        meas = correct_epoch(gobs, k, self.nav, self._antenna(snap), self.options.gnss)
         if not self._allowed.issuperset(meas.system.tolist()):
             meas = select(meas, np.isin(meas.system, self.options.gnss.systems))
         self._meas = (k, meas)
         return meas
+
+    def _has_epoch(self, k: int) -> bool:
+        """Epoch ``k`` has satellites and is not left out (a simulated outage)."""
+        return self.gobs.epoch_start[k + 1] > self.gobs.epoch_start[k] and not (
+            self.outages is not None and self.outages[k]
+        )
+
+    def _antenna(self, snap: NavSnapshot) -> np.ndarray:
+        """The antenna position of the snapshot (m, ECEF; as antenna_state)."""
+        return snap.r_eb_e + snap.C_b_e @ self._lever
 
     def _isb_columns(self, system: np.ndarray) -> np.ndarray:
         """:func:`isb_columns` of the layout, kept per pattern of system letters."""
@@ -260,9 +267,9 @@ class PseudorangeModel(ReceiverEpochs):
         second call for the same epoch (after a clock-jump repair, which moves neither the
         position nor the attitude) corrects at the same antenna position again."""
         gobs = self.gobs
-        a, b = int(gobs.epoch_start[k]), int(gobs.epoch_start[k + 1])
-        if b <= a or (self.outages is not None and self.outages[k]):
+        if not self._has_epoch(k):
             return None
+        a, b = int(gobs.epoch_start[k]), int(gobs.epoch_start[k + 1])
         t_rx = float(gobs.t_rx_gps_s[k])
         if self._file is None:
             self._file = self._file_arrays(t_rx)
@@ -276,11 +283,11 @@ class PseudorangeModel(ReceiverEpochs):
         atm = self._atm
         if self._niell:  # the seasonal term's day of year
             atm = (*atm[:6], corrections.day_of_year(t_rx), atm[7])
-        r_a = snap.r_eb_e + snap.C_b_e @ self._lever  # antenna position (as antenna_state)
         t_true = t_tag - x[i_clk] / C_MPS
         c = np.ascontiguousarray
+        r_a = c(self._antenna(snap), dtype=np.float64)
         dz, H, R, kind, row = _kernels().tc_epoch_nb(
-            a, b, c(r_a, dtype=np.float64), *self._file, isb_rows, t_rx, *atm, *self._masks,
+            a, b, r_a, *self._file, isb_rows, t_rx, *atm, *self._masks,
             c(snap.r_eb_e, dtype=np.float64), c(snap.v_eb_e, dtype=np.float64),
             c(snap.C_b_e, dtype=np.float64), c(snap.omega_ib_b, dtype=np.float64),
             self._lever_f64, float(snap.t_gps_s - t_true), c(x, dtype=np.float64),
